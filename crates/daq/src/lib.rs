@@ -1,0 +1,98 @@
+//! The boundary between the control loop and the hardware: the [`Board`] trait, its shared error
+//! kinds, and the simulated board ([`sim::SimBoard`]).
+//!
+//! The loop only ever sees joint angles in the model's convention (see `pendubot-model`: φ1
+//! from upright, φ2 relative to link 1, rad) and writes a motor torque in N·m. Everything
+//! board-specific — counts, volts, offsets, signs, wrap-around of counters, watchdogs — lives
+//! behind the trait, so the same control path runs on the simulator and on a rig.
+//!
+//! Backends are chosen once at start-up and used through generics (no `dyn` in the loop).
+
+pub mod sim;
+
+/// What went wrong, in terms the loop can act on without knowing the backend.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// The board did not answer in time.
+    Timeout,
+    /// The board or its library went away.
+    Disconnected,
+    /// A channel, value or range is outside what the board supports.
+    OutOfRange,
+    /// The board or the amplifier reported a fault (or a safety check tripped).
+    Fault,
+    /// The board could not be opened or configured as asked.
+    Config,
+    /// Anything else.
+    Other,
+}
+
+/// An error of a board backend: it has a [`kind`](BoardError::kind) and a readable message.
+pub trait BoardError: std::error::Error + Send + Sync + 'static {
+    /// The shared kind of this error.
+    fn kind(&self) -> ErrorKind;
+}
+
+/// Measured joint angles in the model's convention, rad.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Angles {
+    /// φ1: link 1 from upright, counter-clockwise positive.
+    pub phi1: f64,
+    /// φ2: link 2 relative to link 1.
+    pub phi2: f64,
+}
+
+/// A DAQ board wired to a pendubot.
+///
+/// The loop calls, once per period and in this order: [`read_angles`](Board::read_angles),
+/// [`write_torque`](Board::write_torque), [`heartbeat`](Board::heartbeat).
+///
+/// # For backend authors
+///
+/// * `write_torque` saturates at [`torque_limit_nm`](Board::torque_limit_nm) before converting to
+///   the board's unit, and the output is latched before it returns.
+/// * A non-finite torque is written as zero and reported as an [`ErrorKind::OutOfRange`] error.
+/// * Dropping a board writes zero to the output and disables the amplifier.
+/// * `read_angles` returns angles already scaled, signed and offset into the model convention;
+///   they need not be wrapped.
+pub trait Board {
+    /// The backend's error type.
+    type Error: BoardError;
+
+    /// Reads both joint angles.
+    fn read_angles(&mut self) -> Result<Angles, Self::Error>;
+
+    /// Commands the motor torque in N·m (saturated at the torque limit).
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), Self::Error>;
+
+    /// Enables or disables the motor amplifier.
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), Self::Error>;
+
+    /// The saturation applied by [`write_torque`](Board::write_torque), N·m.
+    fn torque_limit_nm(&self) -> f64;
+
+    /// Called once per period after the write: reloads a hardware watchdog where there is one.
+    fn heartbeat(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// Commands zero torque. Provided; backends rarely need to override it.
+    fn zero(&mut self) -> Result<(), Self::Error> {
+        self.write_torque(0.0)
+    }
+
+    /// Drives the output to zero and disables the amplifier, trying both even if the first
+    /// fails; returns the first error.
+    fn safe_stop(&mut self) -> Result<(), Self::Error> {
+        let z = self.zero();
+        let a = self.set_amplifier(false);
+        z.and(a)
+    }
+}
+
+/// Saturates a torque command at `±limit`; a non-finite command becomes 0.
+#[inline]
+pub fn saturate(tau_nm: f64, limit_nm: f64) -> f64 {
+    if tau_nm.is_finite() { tau_nm.clamp(-limit_nm, limit_nm) } else { 0.0 }
+}

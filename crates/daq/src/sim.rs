@@ -1,0 +1,1 @@
+//! The simulated board (placeholder until the sim lands).

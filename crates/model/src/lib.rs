@@ -1,0 +1,517 @@
+//! The pendubot plant: the Euler–Lagrange model of eq. (1) of the paper, its energies, its
+//! linearization at the four equilibria, a fixed-step RK4 integrator and angle wrapping.
+//!
+//! # Conventions (the one place they are written down)
+//!
+//! * State `x = [φ1, φ̇1, φ2, φ̇2]` ([`State`]). φ1 is the absolute angle of link 1 measured
+//!   **from upright**, counter-clockwise positive; φ2 is the angle of link 2 **relative to
+//!   link 1**. Units are SI throughout: rad, rad/s, N·m, s.
+//! * Equilibria ([`Equilibrium`]): `A_u = (0,0,0,0)`, `A_r = (π,0,0,0)`, `A_ru = (π,0,π,0)`,
+//!   `A_ur = (0,0,π,0)`.
+//! * Angles live on the circle. Every difference `x − A` used by a feedback law, a Lyapunov
+//!   function or a set test wraps the two angle components into `[−π, π)`: use [`delta`].
+//! * The gravity vector is the corrected one of `docs/conventions.md` (erratum 1):
+//!   `P(φ) = [−θ4 γ sin φ1 − θ5 γ sin(φ1+φ2); −θ5 γ sin(φ1+φ2)]`.
+//!
+//! # Real-time contract
+//!
+//! Everything here works on fixed-size nalgebra types, allocates nothing and never panics on
+//! finite input, so it may be called from the control loop.
+
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use std::f64::consts::PI;
+
+/// The state `x = [φ1, φ̇1, φ2, φ̇2]`.
+pub type State = SVector<f64, 4>;
+/// A 4×4 matrix on the state (linearizations, Lyapunov matrices).
+pub type Matrix4 = SMatrix<f64, 4, 4>;
+/// The input column of a linearization, `G = ∂f/∂u`.
+pub type InputVector = SVector<f64, 4>;
+
+/// The control period of the paper, `T_s = 0.0005 s` (section III).
+pub const TS_PAPER: f64 = 0.0005;
+
+/// The model parameters θ1..θ7 of eq. (1) and the gravity γ.
+///
+/// `θ1 = m1 a1² + m2 l1² + I1`, `θ2 = m1 a2² + I2`, `θ3 = m2 l1 a2`, `θ4 = m1 a1 + m2 l1`,
+/// `θ5 = m2 a2`, `θ6 = ν1`, `θ7 = ν2` (section II).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Theta {
+    pub theta1: f64,
+    pub theta2: f64,
+    pub theta3: f64,
+    pub theta4: f64,
+    pub theta5: f64,
+    pub theta6: f64,
+    pub theta7: f64,
+    /// γ, the gravitational acceleration in m/s².
+    pub gravity: f64,
+}
+
+impl Theta {
+    /// The parameters identified in section III-A of the paper, with γ = 9.81 m/s².
+    pub const PAPER: Theta = Theta {
+        theta1: 0.0266,
+        theta2: 0.0092,
+        theta3: 0.0074,
+        theta4: 0.1803,
+        theta5: 0.0634,
+        theta6: 0.0130,
+        theta7: 0.0042,
+        gravity: 9.81,
+    };
+
+    /// θ1..θ7 as an array (index 0 is θ1).
+    pub fn to_array(&self) -> [f64; 7] {
+        [
+            self.theta1,
+            self.theta2,
+            self.theta3,
+            self.theta4,
+            self.theta5,
+            self.theta6,
+            self.theta7,
+        ]
+    }
+
+    /// Builds θ from an array (index 0 is θ1) and γ.
+    pub fn from_array(t: [f64; 7], gravity: f64) -> Theta {
+        Theta {
+            theta1: t[0],
+            theta2: t[1],
+            theta3: t[2],
+            theta4: t[3],
+            theta5: t[4],
+            theta6: t[5],
+            theta7: t[6],
+            gravity,
+        }
+    }
+
+    /// `N(φ)`: the inertia matrix of eq. (1).
+    pub fn n(&self, phi2: f64) -> Matrix2<f64> {
+        let c2 = phi2.cos();
+        let n12 = self.theta2 + self.theta3 * c2;
+        Matrix2::new(
+            self.theta1 + self.theta2 + 2.0 * self.theta3 * c2,
+            n12,
+            n12,
+            self.theta2,
+        )
+    }
+
+    /// `O(φ, φ̇)`: the Coriolis and centrifugal matrix of eq. (1).
+    pub fn o(&self, phi2: f64, dphi1: f64, dphi2: f64) -> Matrix2<f64> {
+        let s = self.theta3 * phi2.sin();
+        Matrix2::new(-s * dphi2, -s * dphi2 - s * dphi1, s * dphi1, 0.0)
+    }
+
+    /// `P(φ)`: the gravity vector, the gradient of `U(φ) = θ4 γ cos φ1 + θ5 γ cos(φ1+φ2)`
+    /// (eq. 1 corrected, erratum 1 in `docs/conventions.md`).
+    pub fn p(&self, phi1: f64, phi2: f64) -> Vector2<f64> {
+        let s12 = self.gravity * self.theta5 * (phi1 + phi2).sin();
+        Vector2::new(-self.gravity * self.theta4 * phi1.sin() - s12, -s12)
+    }
+
+    /// `Q(φ̇) = [θ6 φ̇1; θ7 φ̇2]`: viscous friction of eq. (1).
+    pub fn q(&self, dphi1: f64, dphi2: f64) -> Vector2<f64> {
+        Vector2::new(self.theta6 * dphi1, self.theta7 * dphi2)
+    }
+
+    /// The joint accelerations `φ̈ = N⁻¹ (R − O φ̇ − P − Q) + N⁻¹ [d1; d2]` of eq. (1), with an
+    /// optional external torque `d` on each joint (disturbances in the simulator).
+    #[inline]
+    pub fn accelerations(&self, x: &State, u: f64, d: Vector2<f64>) -> Vector2<f64> {
+        let (phi1, dphi1, phi2, dphi2) = (x[0], x[1], x[2], x[3]);
+        let (s2, c2) = phi2.sin_cos();
+        let th = self;
+        // N, O φ̇, P and Q written out (same as the methods above, fused for speed).
+        let n11 = th.theta1 + th.theta2 + 2.0 * th.theta3 * c2;
+        let n12 = th.theta2 + th.theta3 * c2;
+        let n22 = th.theta2;
+        let s = th.theta3 * s2;
+        let o_dphi1 = -s * dphi2 * dphi1 + (-s * dphi2 - s * dphi1) * dphi2;
+        let o_dphi2 = s * dphi1 * dphi1;
+        let s12 = th.gravity * th.theta5 * (phi1 + phi2).sin();
+        let p1 = -th.gravity * th.theta4 * phi1.sin() - s12;
+        let p2 = -s12;
+        let r1 = u + d[0] - o_dphi1 - p1 - th.theta6 * dphi1;
+        let r2 = d[1] - o_dphi2 - p2 - th.theta7 * dphi2;
+        let det = n11 * n22 - n12 * n12;
+        Vector2::new((n22 * r1 - n12 * r2) / det, (n11 * r2 - n12 * r1) / det)
+    }
+
+    /// `f(x, u)`: the state equation (2) built from eq. (1).
+    #[inline]
+    pub fn f(&self, x: &State, u: f64) -> State {
+        self.f_disturbed(x, u, Vector2::zeros())
+    }
+
+    /// `f(x, u)` with an external torque `d` on each joint (for the simulated board).
+    #[inline]
+    pub fn f_disturbed(&self, x: &State, u: f64, d: Vector2<f64>) -> State {
+        let a = self.accelerations(x, u, d);
+        State::new(x[1], a[0], x[3], a[1])
+    }
+
+    /// `g_e(x) = ∂f/∂u`: the input vector field, `[0, (N⁻¹ e1)_1, 0, (N⁻¹ e1)_2]`.
+    pub fn g_e(&self, x: &State) -> State {
+        let n = self.n(x[2]);
+        let det = n[(0, 0)] * n[(1, 1)] - n[(0, 1)] * n[(1, 0)];
+        State::new(0.0, n[(1, 1)] / det, 0.0, -n[(1, 0)] / det)
+    }
+
+    /// `K(x) = ½ φ̇ᵀ N(φ) φ̇`: kinetic energy (section III-A).
+    pub fn kinetic(&self, x: &State) -> f64 {
+        let v = Vector2::new(x[1], x[3]);
+        0.5 * v.dot(&(self.n(x[2]) * v))
+    }
+
+    /// `U_r(x) = θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) + 1)`: potential energy relative to
+    /// `A_r` (section III-A).
+    pub fn u_r(&self, x: &State) -> f64 {
+        self.gravity * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+    }
+
+    /// `U_ur(x)`: potential energy relative to `A_ur`, `θ4 γ (cos φ1 − 1) + θ5 γ (cos(φ1+φ2) + 1)`
+    /// (section III-C.2).
+    pub fn u_ur(&self, x: &State) -> f64 {
+        self.gravity * (self.theta4 * (x[0].cos() - 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+    }
+
+    /// `U_ru(x)`: potential energy relative to `A_ru`, `θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) − 1)`
+    /// (section III-C.2).
+    pub fn u_ru(&self, x: &State) -> f64 {
+        self.gravity * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() - 1.0))
+    }
+
+    /// `W_r(x) = K(x) + U_r(x)`: total energy relative to `A_r` (section III-D).
+    pub fn w_r(&self, x: &State) -> f64 {
+        self.kinetic(x) + self.u_r(x)
+    }
+
+    /// `W_ur(x) = K(x) + U_ur(x)` (section III-C.2).
+    pub fn w_ur(&self, x: &State) -> f64 {
+        self.kinetic(x) + self.u_ur(x)
+    }
+
+    /// `W_ru(x) = K(x) + U_ru(x)` (section III-C.2).
+    pub fn w_ru(&self, x: &State) -> f64 {
+        self.kinetic(x) + self.u_ru(x)
+    }
+
+    /// `(F, G)`: the linearization `ẋ ≈ F (x − A) + G u` of eq. (2) at an equilibrium,
+    /// analytic (eq. 4 at `A_u`, eq. 5 at `A_r`).
+    ///
+    /// At an equilibrium `φ̇ = 0` and `P(φ) = 0`, so the derivative of `N⁻¹` multiplies zero and
+    /// the quadratic Coriolis terms drop out: `∂φ̈/∂φ = −N⁻¹ ∂P/∂φ`, `∂φ̈/∂φ̇ = −N⁻¹ diag(θ6, θ7)`.
+    #[allow(non_snake_case)]
+    pub fn linearize(&self, at: Equilibrium) -> (Matrix4, InputVector) {
+        let a = at.state();
+        let N_inv = self
+            .n(a[2])
+            .try_inverse()
+            .unwrap_or_else(|| Matrix2::from_element(f64::NAN));
+        let c1 = a[0].cos();
+        let c12 = (a[0] + a[2]).cos();
+        let g = self.gravity;
+        #[rustfmt::skip]
+        let dP = Matrix2::new(
+            -g * self.theta4 * c1 - g * self.theta5 * c12, -g * self.theta5 * c12,
+            -g * self.theta5 * c12,                        -g * self.theta5 * c12,
+        );
+        let dphi = -N_inv * dP;
+        let ddphi = -N_inv * Matrix2::new(self.theta6, 0.0, 0.0, self.theta7);
+        let mut F = Matrix4::zeros();
+        F[(0, 1)] = 1.0;
+        F[(2, 3)] = 1.0;
+        for (row, i) in [(1usize, 0usize), (3, 1)] {
+            F[(row, 0)] = dphi[(i, 0)];
+            F[(row, 2)] = dphi[(i, 1)];
+            F[(row, 1)] = ddphi[(i, 0)];
+            F[(row, 3)] = ddphi[(i, 1)];
+        }
+        let G = InputVector::new(0.0, N_inv[(0, 0)], 0.0, N_inv[(1, 0)]);
+        (F, G)
+    }
+}
+
+/// The four equilibria of the pendubot (section II).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Equilibrium {
+    /// `A_u = (0, 0, 0, 0)`: both links up.
+    Upright,
+    /// `A_r = (π, 0, 0, 0)`: both links resting.
+    Rest,
+    /// `A_ur = (0, 0, π, 0)`: link 1 up, link 2 hanging down.
+    UpRest,
+    /// `A_ru = (π, 0, π, 0)`: link 1 hanging down, link 2 up.
+    RestUp,
+}
+
+impl Equilibrium {
+    /// All four, in the order u, r, ur, ru.
+    pub const ALL: [Equilibrium; 4] = [
+        Equilibrium::Upright,
+        Equilibrium::Rest,
+        Equilibrium::UpRest,
+        Equilibrium::RestUp,
+    ];
+
+    /// The equilibrium as a state.
+    pub fn state(self) -> State {
+        match self {
+            Equilibrium::Upright => State::new(0.0, 0.0, 0.0, 0.0),
+            Equilibrium::Rest => State::new(PI, 0.0, 0.0, 0.0),
+            Equilibrium::UpRest => State::new(0.0, 0.0, PI, 0.0),
+            Equilibrium::RestUp => State::new(PI, 0.0, PI, 0.0),
+        }
+    }
+
+    /// The short name used on the command line: `upright`, `rest`, `ur`, `ru`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Equilibrium::Upright => "upright",
+            Equilibrium::Rest => "rest",
+            Equilibrium::UpRest => "ur",
+            Equilibrium::RestUp => "ru",
+        }
+    }
+
+    /// Parses a command-line name (see [`Equilibrium::name`]).
+    pub fn from_name(s: &str) -> Option<Equilibrium> {
+        Equilibrium::ALL.into_iter().find(|e| e.name() == s)
+    }
+}
+
+/// Wraps an angle into `[−π, π)`.
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    // rem_euclid can return exactly 2π for tiny negative inputs through rounding.
+    if w >= PI { w - 2.0 * PI } else { w }
+}
+
+/// `x − A` with both angle components wrapped into `[−π, π)`.
+#[inline]
+pub fn delta(x: &State, a: &State) -> State {
+    State::new(
+        wrap_angle(x[0] - a[0]),
+        x[1] - a[1],
+        wrap_angle(x[2] - a[2]),
+        x[3] - a[3],
+    )
+}
+
+/// The state with both angles wrapped into `[−π, π)`.
+#[inline]
+pub fn wrap_state(x: &State) -> State {
+    State::new(wrap_angle(x[0]), x[1], wrap_angle(x[2]), x[3])
+}
+
+/// One classical fourth-order Runge–Kutta step of `ẋ = f(x, u) + disturbance`, with `u` and `d`
+/// held over the step (a zero-order hold).
+#[inline]
+pub fn rk4_step(theta: &Theta, x: &State, u: f64, d: Vector2<f64>, h: f64) -> State {
+    let k1 = theta.f_disturbed(x, u, d);
+    let k2 = theta.f_disturbed(&(x + k1 * (0.5 * h)), u, d);
+    let k3 = theta.f_disturbed(&(x + k2 * (0.5 * h)), u, d);
+    let k4 = theta.f_disturbed(&(x + k3 * h), u, d);
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
+}
+
+/// Integrates over `period` in `substeps` equal RK4 steps with `u` and `d` held.
+#[inline]
+pub fn integrate(
+    theta: &Theta,
+    x: &State,
+    u: f64,
+    d: Vector2<f64>,
+    period: f64,
+    substeps: u32,
+) -> State {
+    let h = period / f64::from(substeps.max(1));
+    let mut x = *x;
+    for _ in 0..substeps.max(1) {
+        x = rk4_step(theta, &x, u, d, h);
+    }
+    x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TH: Theta = Theta::PAPER;
+
+    fn numerical_jacobian(th: &Theta, x: &State) -> (Matrix4, InputVector) {
+        let eps = 1e-6;
+        let mut jf = Matrix4::zeros();
+        for j in 0..4 {
+            let mut xp = *x;
+            let mut xm = *x;
+            xp[j] += eps;
+            xm[j] -= eps;
+            let col = (th.f(&xp, 0.0) - th.f(&xm, 0.0)) / (2.0 * eps);
+            jf.set_column(j, &col);
+        }
+        let g = (th.f(x, eps) - th.f(x, -eps)) / (2.0 * eps);
+        (jf, g)
+    }
+
+    #[test]
+    fn equilibria_are_equilibria() {
+        for e in Equilibrium::ALL {
+            let fx = TH.f(&e.state(), 0.0);
+            assert!(fx.norm() < 1e-12, "{e:?}: f = {fx}");
+        }
+        // And a non-equilibrium is not (guards against a gravity vector that vanishes).
+        assert!(TH.f(&State::new(0.3, 0.0, 0.0, 0.0), 0.0).norm() > 1.0);
+    }
+
+    /// Asserts that `actual` rounds to each printed literal at the literal's own number of
+    /// decimals ("equal to the printed digits").
+    fn assert_printed(actual: f64, printed: &str, what: &str) {
+        let p: f64 = printed.parse().unwrap();
+        let decimals = printed.split('.').nth(1).map_or(0, str::len) as i32;
+        let tol = 0.5 * 10f64.powi(-decimals) + 1e-12;
+        assert!((actual - p).abs() <= tol, "{what} = {actual} does not round to {printed}");
+    }
+
+    fn assert_printed_matrix(f: &Matrix4, printed: [[&str; 4]; 4], name: &str) {
+        for (i, row) in printed.iter().enumerate() {
+            for (j, p) in row.iter().enumerate() {
+                assert_printed(f[(i, j)], p, &format!("{name}[{i}][{j}]"));
+            }
+        }
+    }
+
+    #[test]
+    fn linearization_at_upright_matches_eq_4() {
+        let (f, g) = TH.linearize(Equilibrium::Upright);
+        #[rustfmt::skip]
+        let printed = [
+            ["0", "1", "0", "0"],
+            ["61.4", "-0.63", "-24.2", "0.37"],
+            ["0", "0", "0", "1"],
+            ["-43.2", "1.14", "111", "-1.12"],
+        ];
+        assert_printed_matrix(&f, printed, "F_u");
+        for (i, p) in ["0", "48", "0", "-87"].iter().enumerate() {
+            assert_printed(g[i], p, &format!("G_u[{i}]"));
+        }
+    }
+
+    #[test]
+    fn linearization_at_rest_matches_eq_5() {
+        let (fu, gu) = TH.linearize(Equilibrium::Upright);
+        let (fr, gr) = TH.linearize(Equilibrium::Rest);
+        #[rustfmt::skip]
+        let printed = [
+            ["0", "1", "0", "0"],
+            ["-61.4", "-0.63", "24.2", "0.37"],
+            ["0", "0", "0", "1"],
+            ["43.2", "1.14", "-111", "-1.12"],
+        ];
+        assert_printed_matrix(&fr, printed, "F_r");
+        assert_eq!(gr, gu);
+        // Gravity entries flip sign, friction entries do not.
+        assert!((fr[(1, 0)] + fu[(1, 0)]).abs() < 1e-12);
+        assert_eq!(fr[(1, 1)], fu[(1, 1)]);
+    }
+
+    #[test]
+    fn analytic_linearization_matches_finite_differences_at_all_equilibria() {
+        for e in Equilibrium::ALL {
+            let (f, g) = TH.linearize(e);
+            let (fnum, gnum) = numerical_jacobian(&TH, &e.state());
+            assert!((f - fnum).abs().max() < 1e-5, "{e:?}: {f} vs {fnum}");
+            assert!((g - gnum).abs().max() < 1e-5, "{e:?}: {g} vs {gnum}");
+        }
+    }
+
+    #[test]
+    fn g_e_is_the_input_derivative() {
+        let x = State::new(0.4, -1.0, 2.2, 3.0);
+        let num = (TH.f(&x, 1e-3) - TH.f(&x, -1e-3)) / 2e-3;
+        assert!((TH.g_e(&x) - num).norm() < 1e-8);
+    }
+
+    #[test]
+    fn potentials_vanish_at_their_nodes() {
+        assert!(TH.u_r(&Equilibrium::Rest.state()).abs() < 1e-12);
+        assert!(TH.u_ur(&Equilibrium::UpRest.state()).abs() < 1e-12);
+        assert!(TH.u_ru(&Equilibrium::RestUp.state()).abs() < 1e-12);
+        // A_r is the minimum of U_r; upright holds 2 (θ4 + θ5) γ.
+        let top = TH.u_r(&Equilibrium::Upright.state());
+        assert!((top - 2.0 * (TH.theta4 + TH.theta5) * TH.gravity).abs() < 1e-12);
+    }
+
+    #[test]
+    fn p_is_the_gradient_of_the_potential() {
+        let x = State::new(0.7, 0.0, -1.9, 0.0);
+        let eps = 1e-6;
+        let du = |i: usize| {
+            let mut xp = x;
+            let mut xm = x;
+            xp[i] += eps;
+            xm[i] -= eps;
+            (TH.u_r(&xp) - TH.u_r(&xm)) / (2.0 * eps)
+        };
+        let p = TH.p(x[0], x[2]);
+        assert!((p[0] - du(0)).abs() < 1e-7);
+        assert!((p[1] - du(2)).abs() < 1e-7);
+    }
+
+    #[test]
+    fn rk4_conserves_energy_without_friction() {
+        let th = Theta { theta6: 0.0, theta7: 0.0, ..TH };
+        let h = TS_PAPER / 4.0;
+        for x0 in [
+            State::new(2.0, 0.0, 1.0, 0.0),
+            State::new(0.1, 4.0, -2.5, -3.0),
+            State::new(3.0, -5.0, 0.2, 5.0),
+        ] {
+            let w0 = th.w_r(&x0);
+            let mut x = x0;
+            let mut worst: f64 = 0.0;
+            for _ in 0..(10.0 / h).round() as usize {
+                x = rk4_step(&th, &x, 0.0, Vector2::zeros(), h);
+                worst = worst.max(((th.w_r(&x) - w0) / w0).abs());
+            }
+            assert!(worst < 1e-8, "x0 = {x0:?}: relative energy drift {worst:e}");
+            // The motion is not trivial: it moved a long way.
+            assert!((x - x0).norm() > 0.1);
+        }
+    }
+
+    #[test]
+    fn friction_dissipates_energy() {
+        let mut x = State::new(2.0, 0.0, 1.0, 0.0);
+        let w0 = TH.w_r(&x);
+        for _ in 0..20_000 {
+            x = rk4_step(&TH, &x, 0.0, Vector2::zeros(), TS_PAPER);
+        }
+        assert!(TH.w_r(&x) < 0.9 * w0);
+    }
+
+    #[test]
+    fn wrap_angle_range() {
+        for a in [-10.0, -PI, -PI + 1e-12, -1e-17, 0.0, 1.0, PI, 3.0 * PI, 1e6] {
+            let w = wrap_angle(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
+            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+        }
+        assert_eq!(wrap_angle(PI), -PI);
+        let d = delta(&State::new(-PI + 0.1, 0.0, 0.0, 0.0), &Equilibrium::Rest.state());
+        assert!((d[0] - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn equilibrium_names_round_trip() {
+        for e in Equilibrium::ALL {
+            assert_eq!(Equilibrium::from_name(e.name()), Some(e));
+        }
+        assert_eq!(Equilibrium::from_name("sideways"), None);
+    }
+}
