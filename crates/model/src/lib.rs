@@ -284,6 +284,20 @@ impl Equilibrium {
     }
 }
 
+/// Whether `actual` agrees with a number printed in the paper to the printed digits: it rounds
+/// or truncates to `printed` at the literal's own number of decimals (the paper does both, e.g.
+/// K_u's −91.75 is printed −91.7). Used by the tests that check the paper's tables.
+pub fn matches_printed(actual: f64, printed: &str) -> bool {
+    let Ok(p) = printed.parse::<f64>() else {
+        return false;
+    };
+    let decimals = printed.split('.').nth(1).map_or(0, str::len) as i32;
+    let unit = 10f64.powi(-decimals);
+    let rounds = (actual - p).abs() <= 0.5 * unit + 1e-12;
+    let truncated = (actual / unit).trunc() * unit;
+    rounds || (truncated - p).abs() <= 1e-9 * unit.max(1.0)
+}
+
 /// Wraps an angle into `[−π, π)`.
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
@@ -369,13 +383,8 @@ mod tests {
         assert!(TH.f(&State::new(0.3, 0.0, 0.0, 0.0), 0.0).norm() > 1.0);
     }
 
-    /// Asserts that `actual` rounds to each printed literal at the literal's own number of
-    /// decimals ("equal to the printed digits").
     fn assert_printed(actual: f64, printed: &str, what: &str) {
-        let p: f64 = printed.parse().unwrap();
-        let decimals = printed.split('.').nth(1).map_or(0, str::len) as i32;
-        let tol = 0.5 * 10f64.powi(-decimals) + 1e-12;
-        assert!((actual - p).abs() <= tol, "{what} = {actual} does not round to {printed}");
+        assert!(matches_printed(actual, printed), "{what} = {actual} does not match printed {printed}");
     }
 
     fn assert_printed_matrix(f: &Matrix4, printed: [[&str; 4]; 4], name: &str) {
@@ -505,6 +514,15 @@ mod tests {
         assert_eq!(wrap_angle(PI), -PI);
         let d = delta(&State::new(-PI + 0.1, 0.0, 0.0, 0.0), &Equilibrium::Rest.state());
         assert!((d[0] - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn printed_digit_comparison() {
+        assert!(matches_printed(-91.75, "-91.7"));
+        assert!(matches_printed(61.43, "61.4"));
+        assert!(matches_printed(110.7, "111"));
+        assert!(!matches_printed(61.52, "61.4"));
+        assert!(!matches_printed(-0.9, "-0.96"));
     }
 
     #[test]
