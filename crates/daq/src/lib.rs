@@ -91,8 +91,4 @@ pub trait Board {
     }
 }
 
-/// Saturates a torque command at `±limit`; a non-finite command becomes 0.
-#[inline]
-pub fn saturate(tau_nm: f64, limit_nm: f64) -> f64 {
-    if tau_nm.is_finite() { tau_nm.clamp(-limit_nm, limit_nm) } else { 0.0 }
-}
+pub use pendubot_model::saturate;

@@ -298,6 +298,12 @@ pub fn matches_printed(actual: f64, printed: &str) -> bool {
     rounds || (truncated - p).abs() <= 1e-9 * unit.max(1.0)
 }
 
+/// Saturates a torque at `±limit_nm`; a non-finite value becomes 0 (the safe output).
+#[inline]
+pub fn saturate(tau_nm: f64, limit_nm: f64) -> f64 {
+    if tau_nm.is_finite() { tau_nm.clamp(-limit_nm, limit_nm) } else { 0.0 }
+}
+
 /// Wraps an angle into `[−π, π)`.
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {

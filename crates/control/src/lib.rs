@@ -1,0 +1,23 @@
+//! The throw-and-catch hybrid controller of sections II and III of the paper, as plain structs
+//! with `step` methods: no I/O, no allocation and no panics in `step`, so the same code runs in
+//! the daemon's real-time loop, in `pendubot sim` and in the Monte Carlo tests.
+//!
+//! * [`laws`]: the local stabilizers κ_u, κ_r (section III-B), the bootstrap κ0 (III-D), and the
+//!   partial feedback linearization with PD outer loop used to design throws (III-C, eq. 8).
+//! * [`schedule`]: open-loop schedules α_r→u, α_ur→r, α_ru→r, played back as `α(τ)`.
+//! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
+//! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
+//!   their update laws (III-F), and the output κ_c of eq. (9).
+//!
+//! State order, units and the angle-wrapping rule are those of `pendubot-model`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+
+pub mod laws;
+pub mod observer;
+pub mod schedule;
+pub mod supervisor;
+
+pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
+pub use observer::Observer;
+pub use schedule::Schedule;
+pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Sets};

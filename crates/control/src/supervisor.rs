@@ -1,0 +1,511 @@
+//! The hybrid supervisor of section III-F: the closed-loop state `ξ = (x̂, q, p, τ)`, the jump
+//! sets `D_t`, `D_c`, `D_r` with their update laws, and the output `κ_c(ξ)` of eq. (9).
+//!
+//! * `q ∈ {−3, −2, 0, 1, 2}`: catch at `A_u` (−3) or `A_r` (−2), recovery (0), throw from node 1
+//!   of path p (`α_ur→r` for p = 1, `α_ru→r` for p = 2) or from node 2 (`α_r→u`).
+//! * `p ∈ {1, 2}`: the path, `A_ur → A_r → A_u` (1) or `A_ru → A_r → A_u` (2).
+//! * τ: the timer, reset to zero at every jump, flowing at rate 1.
+//!
+//! # Jump rules and their priorities
+//!
+//! At most one jump is taken per period, evaluated on the estimate x̂ in this order:
+//!
+//! | q | first set that holds | jump to |
+//! | --- | --- | --- |
+//! | −3 (κ_u) | `D_3^r`: V_u ≥ ĉ_u | q = 0 |
+//! | −2 (κ_r) | `D_2^r`: V_r ≥ ĉ_r; then `S_r→u`: W_r ≤ c_r→u | q = 0; q = 2 |
+//! | 2 (α_r→u) | `D_3^c`: V_u ≤ c_u; then τ ≥ τ_r→u | q = −3; q = 0 |
+//! | 1 (α_ur→r, α_ru→r) | `D_2^c`: V_r ≤ c_r; then τ ≥ τ_1,p | q = −2; q = 0 |
+//! | 0 (κ0) | `D_3^c`, then `D_2^c`, then `S_ur→r` (p = 1), then `S_ru→r` (p = 2) | −3, −2, (1, 1), (1, 2) |
+//!
+//! A catch is preferred to a time-out in the same period (the throw did land), and the upright
+//! catch to the resting one. The hysteresis is in the thresholds: a catch needs `V ≤ c`, leaving
+//! needs `V ≥ ĉ > c`. While in a throw only the catch set of the *next* node counts, since the
+//! throw starts inside the catch set of the node it leaves. The throw sets near the saddles
+//! `A_ur`, `A_ru` are `|W| ≤ c` intersected with a box of half-width ρ on the wrapped angles
+//! (see `docs/conventions.md`).
+//!
+//! # Real-time contract
+//!
+//! [`Hybrid::step`] allocates nothing, does no I/O, and does not panic; a non-finite estimate
+//! gives zero torque and [`Output::fault`].
+
+use crate::laws::{Bootstrap, Stabilizer};
+use crate::observer::Observer;
+use crate::schedule::Schedule;
+use nalgebra::Vector2;
+use pendubot_model::{Equilibrium, State, Theta, delta, saturate};
+
+/// The constants of the jump sets (section III-B, III-C; values of the paper in
+/// `config/sets.toml`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sets {
+    /// ĉ_u: leave κ_u when `V_u ≥ ĉ_u`.
+    pub c_hat_u: f64,
+    /// c_u: catch at `A_u` when `V_u ≤ c_u`.
+    pub c_u: f64,
+    /// ĉ_r: leave κ_r when `V_r ≥ ĉ_r`.
+    pub c_hat_r: f64,
+    /// c_r: catch at `A_r` when `V_r ≤ c_r`.
+    pub c_r: f64,
+    /// c_r→u: `S_r→u = {W_r ≤ c_r→u}`.
+    pub c_r_to_u: f64,
+    /// c_ur→r: `S_ur→r = {|W_ur| ≤ c_ur→r} ∩ box(A_ur, ρ_ur)`.
+    pub c_ur_to_r: f64,
+    /// c_ru→r: `S_ru→r = {|W_ru| ≤ c_ru→r} ∩ box(A_ru, ρ_ru)`.
+    pub c_ru_to_r: f64,
+    /// ρ_ur: half-width of the angle box around `A_ur`, rad.
+    pub rho_ur: f64,
+    /// ρ_ru: half-width of the angle box around `A_ru`, rad.
+    pub rho_ru: f64,
+    /// τ_r→u: time-out of α_r→u, s.
+    pub tau_r_to_u: f64,
+    /// τ_ur→r: time-out of α_ur→r, s.
+    pub tau_ur_to_r: f64,
+    /// τ_ru→r: time-out of α_ru→r, s.
+    pub tau_ru_to_r: f64,
+}
+
+/// The three open-loop schedules.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedules {
+    /// α_r→u.
+    pub r_to_u: Schedule,
+    /// α_ur→r.
+    pub ur_to_r: Schedule,
+    /// α_ru→r.
+    pub ru_to_r: Schedule,
+}
+
+/// Everything the hybrid controller is built from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HybridParams {
+    /// The controller's model θ (observer, energies).
+    pub theta: Theta,
+    /// The control period `T_s`, s.
+    pub ts: f64,
+    /// The output saturation, N·m (the board's torque limit).
+    pub torque_limit_nm: f64,
+    /// κ_u.
+    pub kappa_u: Stabilizer,
+    /// κ_r.
+    pub kappa_r: Stabilizer,
+    /// κ0.
+    pub kappa0: Bootstrap,
+    /// The observer gain `L` as printed (rows).
+    pub l: [[f64; 2]; 4],
+    /// The jump-set constants.
+    pub sets: Sets,
+    /// α_r→u, α_ur→r, α_ru→r.
+    pub schedules: Schedules,
+}
+
+/// The discrete part of ξ: the logic variables q and p.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Mode {
+    /// q ∈ {−3, −2, 0, 1, 2}.
+    pub q: i8,
+    /// p ∈ {1, 2}.
+    pub p: u8,
+}
+
+impl Mode {
+    /// Recovery on path 1: the initial mode.
+    pub const START: Mode = Mode { q: 0, p: 1 };
+
+    /// A human name for the mode: "catch upright", "throw r->u", …
+    pub fn name(self) -> &'static str {
+        match (self.q, self.p) {
+            (-3, _) => "catch upright (kappa_u)",
+            (-2, _) => "catch rest (kappa_r)",
+            (0, _) => "recovery (kappa_0)",
+            (1, 1) => "throw ur->r",
+            (1, _) => "throw ru->r",
+            (2, _) => "throw r->u",
+            _ => "invalid",
+        }
+    }
+}
+
+/// A jump of the supervisor, with the set that fired.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jump {
+    /// The mode before.
+    pub from: Mode,
+    /// The mode after.
+    pub to: Mode,
+    /// Which jump set fired, e.g. `"D_c: V_u <= c_u"`.
+    pub reason: &'static str,
+}
+
+/// What one period produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// The torque command `κ_c(ξ)`, saturated, N·m.
+    pub u: f64,
+    /// The estimate x̂ the decision was made on.
+    pub x_hat: State,
+    /// The mode after this period's jump, if any.
+    pub mode: Mode,
+    /// τ after this period, s.
+    pub tau: f64,
+    /// The jump taken in this period.
+    pub jump: Option<Jump>,
+    /// V_u(x̂), V_r(x̂) and W_r(x̂), for logging.
+    pub v_u: f64,
+    /// V_r(x̂).
+    pub v_r: f64,
+    /// W_r(x̂).
+    pub w_r: f64,
+    /// The estimate was not finite: the output is zero and the caller must stop safely.
+    pub fault: bool,
+}
+
+/// The hybrid controller: observer, supervisor and laws.
+#[derive(Debug, Clone)]
+pub struct Hybrid {
+    params: HybridParams,
+    observer: Observer,
+    mode: Mode,
+    tau: f64,
+    u_prev: f64,
+    started: bool,
+    a_ur: State,
+    a_ru: State,
+}
+
+impl Hybrid {
+    /// A controller in recovery mode whose observer starts at the first measurement.
+    pub fn new(params: HybridParams) -> Hybrid {
+        let observer = Observer::new(params.theta, params.l, State::zeros());
+        Hybrid {
+            params,
+            observer,
+            mode: Mode::START,
+            tau: 0.0,
+            u_prev: 0.0,
+            started: false,
+            a_ur: Equilibrium::UpRest.state(),
+            a_ru: Equilibrium::RestUp.state(),
+        }
+    }
+
+    /// The parameters it runs on.
+    pub fn params(&self) -> &HybridParams {
+        &self.params
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The current estimate.
+    pub fn x_hat(&self) -> State {
+        self.observer.x_hat
+    }
+
+    /// `x ∈ S_ur→r`.
+    pub fn in_s_ur_to_r(&self, x: &State) -> bool {
+        let s = &self.params.sets;
+        let d = delta(x, &self.a_ur);
+        self.params.theta.w_ur(x).abs() <= s.c_ur_to_r
+            && d[0].abs() <= s.rho_ur
+            && d[2].abs() <= s.rho_ur
+    }
+
+    /// `x ∈ S_ru→r`.
+    pub fn in_s_ru_to_r(&self, x: &State) -> bool {
+        let s = &self.params.sets;
+        let d = delta(x, &self.a_ru);
+        self.params.theta.w_ru(x).abs() <= s.c_ru_to_r
+            && d[0].abs() <= s.rho_ru
+            && d[2].abs() <= s.rho_ru
+    }
+
+    /// `x ∈ S_r→u`.
+    pub fn in_s_r_to_u(&self, x: &State) -> bool {
+        self.params.theta.w_r(x) <= self.params.sets.c_r_to_u
+    }
+
+    /// The jump (if any) from `mode` at `x̂` with timer `tau`: the sets D_t, D_c, D_r in the
+    /// priority order of the module documentation.
+    pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, &'static str)> {
+        let s = &self.params.sets;
+        let v_u = self.params.kappa_u.v(x);
+        let v_r = self.params.kappa_r.v(x);
+        let p = mode.p;
+        match mode.q {
+            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, "D_r: V_u >= c^_u")),
+            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, "D_r: V_r >= c^_r")),
+            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, "D_t: W_r <= c_r->u")),
+            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, "D_r: tau >= tau_r->u")),
+            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
+            1 if p == 1 && tau >= s.tau_ur_to_r => {
+                Some((Mode { q: 0, p }, "D_r: tau >= tau_ur->r"))
+            }
+            1 if p == 2 && tau >= s.tau_ru_to_r => {
+                Some((Mode { q: 0, p }, "D_r: tau >= tau_ru->r"))
+            }
+            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
+            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, "D_t: x in S_ur->r")),
+            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, "D_t: x in S_ru->r")),
+            _ => None,
+        }
+    }
+
+    /// `κ_c(ξ)` of eq. (9), before saturation.
+    pub fn law(&self, mode: Mode, x: &State, tau: f64) -> f64 {
+        let p = &self.params;
+        match (mode.q, mode.p) {
+            (-3, _) => p.kappa_u.u(x),
+            (-2, _) => p.kappa_r.u(x),
+            (2, _) => p.schedules.r_to_u.at(tau),
+            (1, 1) => p.schedules.ur_to_r.at(tau),
+            (1, _) => p.schedules.ru_to_r.at(tau),
+            _ => p.kappa0.u(&p.theta, x),
+        }
+    }
+
+    /// One period: update the observer with the measured angles `y = [φ1, φ2]` (rad) and the
+    /// input applied over the last period, take at most one jump, and return the new command.
+    pub fn step(&mut self, y: Vector2<f64>) -> Output {
+        let ts = self.params.ts;
+        let mut jump = None;
+        let x_hat = if self.started {
+            self.tau += ts;
+            self.observer.step(y, self.u_prev, ts)
+        } else {
+            self.started = true;
+            self.observer.reset(y);
+            jump = Some(Jump {
+                from: self.mode,
+                to: self.mode,
+                reason: "start",
+            });
+            self.observer.x_hat
+        };
+        if !x_hat.iter().all(|v| v.is_finite()) {
+            self.u_prev = 0.0;
+            return Output {
+                u: 0.0,
+                x_hat,
+                mode: self.mode,
+                tau: self.tau,
+                jump,
+                v_u: f64::NAN,
+                v_r: f64::NAN,
+                w_r: f64::NAN,
+                fault: true,
+            };
+        }
+        if let Some((to, reason)) = self.jump_from(self.mode, &x_hat, self.tau) {
+            jump = Some(Jump {
+                from: self.mode,
+                to,
+                reason,
+            });
+            self.mode = to;
+            self.tau = 0.0;
+        }
+        let u = saturate(
+            self.law(self.mode, &x_hat, self.tau),
+            self.params.torque_limit_nm,
+        );
+        self.u_prev = u;
+        Output {
+            u,
+            x_hat,
+            mode: self.mode,
+            tau: self.tau,
+            jump,
+            v_u: self.params.kappa_u.v(&x_hat),
+            v_r: self.params.kappa_r.v(&x_hat),
+            w_r: self.params.theta.w_r(&x_hat),
+            fault: false,
+        }
+    }
+}
+
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::observer::L_PAPER;
+    use nalgebra::Matrix4;
+
+    /// The DARE solutions of the paper's design (docs/paper-notes: P_u, P_r).
+    #[rustfmt::skip]
+    pub(crate) fn paper_params() -> HybridParams {
+        let p_u = Matrix4::new(
+            1446590.0, 249952.0, 1299749.0, 140735.0,
+            249952.0, 43934.0, 226931.0, 24714.0,
+            1299749.0, 226931.0, 1191330.0, 127912.0,
+            140735.0, 24714.0, 127912.0, 13954.0,
+        );
+        let p_r = Matrix4::new(
+            100810.0, -762.2, 81924.0, -263.0,
+            -762.2, 3403.8, -3089.4, 1838.2,
+            81924.0, -3089.4, 90700.0, -1487.9,
+            -263.0, 1838.2, -1487.9, 1043.4,
+        );
+        let sched = |v: f64| Schedule { u: vec![v; 10], ts: 0.0005 };
+        HybridParams {
+            theta: Theta::PAPER,
+            ts: 0.0005,
+            torque_limit_nm: 10.0,
+            kappa_u: Stabilizer::new(Equilibrium::Upright, [-91.75, -15.22, -89.15, -10.63], p_u),
+            kappa_r: Stabilizer::new(Equilibrium::Rest, [-6.683, 1.950, -9.300, -0.9662], p_r),
+            kappa0: Bootstrap { lambda: 0.2 },
+            l: L_PAPER,
+            sets: Sets {
+                c_hat_u: 15000.0, c_u: 14250.0, c_hat_r: 1000.0, c_r: 950.0,
+                c_r_to_u: 1e-4, c_ur_to_r: 0.1, c_ru_to_r: 0.1, rho_ur: 0.3, rho_ru: 0.3,
+                tau_r_to_u: 1.5, tau_ur_to_r: 2.0, tau_ru_to_r: 2.0,
+            },
+            schedules: Schedules { r_to_u: sched(1.0), ur_to_r: sched(2.0), ru_to_r: sched(3.0) },
+        }
+    }
+
+    const Q_U: Mode = Mode { q: -3, p: 1 };
+    const Q_R: Mode = Mode { q: -2, p: 1 };
+    const REC: Mode = Mode { q: 0, p: 1 };
+    const THROW_RU: Mode = Mode { q: 2, p: 1 };
+
+    fn x(a: f64, b: f64, c: f64, d: f64) -> State {
+        State::new(a, b, c, d)
+    }
+
+    /// A state on the ray from `A` in direction `dir` with `V = level` under `k`.
+    fn at_level(k: &Stabilizer, dir: State, level: f64) -> State {
+        let a = k.at.state();
+        let v1 = dir.dot(&(k.p * dir));
+        a + dir * (level / v1).sqrt()
+    }
+
+    #[test]
+    fn recovery_catches_upright_before_rest_and_rest_before_throws() {
+        let h = Hybrid::new(paper_params());
+        let pi = std::f64::consts::PI;
+        assert_eq!(h.jump_from(REC, &x(0.01, 0.0, 0.0, 0.0), 0.0).unwrap().0.q, -3);
+        // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
+        let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
+        assert_eq!((to.q, why), (-2, "D_c: V_r <= c_r"));
+        assert_eq!(h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0, Mode { q: 1, p: 1 });
+        assert_eq!(h.jump_from(REC, &x(pi, 0.0, pi, 0.0), 0.0).unwrap().0, Mode { q: 1, p: 2 });
+        // Far from everything: stay in recovery.
+        assert_eq!(h.jump_from(REC, &x(1.5, 3.0, -1.0, 2.0), 0.0), None);
+    }
+
+    #[test]
+    fn saddle_sets_are_local_to_their_node() {
+        let h = Hybrid::new(paper_params());
+        let pi = std::f64::consts::PI;
+        // |W_ur| ≤ 0.1 alone holds at many points far from A_ur; the box keeps them out.
+        let far = x(1.2, 0.0, pi - 1.2 + 0.6, 0.0);
+        let w = h.params().theta.w_ur(&far);
+        assert!(!h.in_s_ur_to_r(&far), "W_ur = {w}");
+        assert!(h.in_s_ur_to_r(&x(0.05, 0.0, pi - 0.05, 0.0)));
+        assert!(!h.in_s_ur_to_r(&x(0.05, 5.0, pi - 0.05, 0.0)), "too fast");
+        assert!(h.in_s_ru_to_r(&x(-pi + 0.02, 0.0, pi, 0.0)));
+        assert!(!h.in_s_ru_to_r(&x(pi, 0.0, 0.0, 0.0)), "A_r is not near A_ru");
+    }
+
+    #[test]
+    fn catch_at_rest_throws_from_s_r_to_u_and_leaves_above_c_hat_r() {
+        let h = Hybrid::new(paper_params());
+        let k = &h.params().kappa_r;
+        let a_r = Equilibrium::Rest.state();
+        assert_eq!(h.jump_from(Q_R, &a_r, 0.0).unwrap(), (THROW_RU, "D_t: W_r <= c_r->u"));
+        let dir = x(0.1, 0.3, -0.05, 0.2);
+        // Hysteresis: between c_r and ĉ_r nothing happens from either side.
+        let mid = at_level(k, dir, 975.0);
+        assert_eq!(h.jump_from(Q_R, &mid, 0.0), None);
+        assert_eq!(h.jump_from(REC, &mid, 0.0), None);
+        let out = at_level(k, dir, 1000.5);
+        assert_eq!(h.jump_from(Q_R, &out, 0.0).unwrap().0, REC);
+        let inside = at_level(k, dir, 949.0);
+        assert_eq!(h.jump_from(REC, &inside, 0.0).unwrap().0, Q_R);
+    }
+
+    #[test]
+    fn upright_hysteresis() {
+        let h = Hybrid::new(paper_params());
+        let k = &h.params().kappa_u;
+        let dir = x(0.01, -0.2, 0.02, 0.5);
+        let mid = at_level(k, dir, 14_600.0);
+        assert_eq!(h.jump_from(Q_U, &mid, 0.0), None, "stays caught below ĉ_u");
+        assert_eq!(h.jump_from(REC, &mid, 0.0), None, "no catch above c_u");
+        assert_eq!(
+            h.jump_from(Q_U, &at_level(k, dir, 15_001.0), 0.0).unwrap(),
+            (REC, "D_r: V_u >= c^_u")
+        );
+        assert_eq!(h.jump_from(REC, &at_level(k, dir, 14_200.0), 0.0).unwrap().0, Q_U);
+    }
+
+    #[test]
+    fn throw_time_outs_and_catch_priority() {
+        let h = Hybrid::new(paper_params());
+        let away = x(2.0, 1.0, 0.5, 0.0);
+        assert_eq!(h.jump_from(THROW_RU, &away, 1.49), None);
+        assert_eq!(h.jump_from(THROW_RU, &away, 1.5).unwrap(), (REC, "D_r: tau >= tau_r->u"));
+        // Landed at the time-out: the catch wins.
+        let landed = x(0.01, 0.0, 0.0, 0.0);
+        assert_eq!(h.jump_from(THROW_RU, &landed, 1.6).unwrap().0, Q_U);
+        // A throw from A_r starts inside D_2^c: it must not be caught back at rest.
+        assert_eq!(h.jump_from(THROW_RU, &Equilibrium::Rest.state(), 0.0), None);
+        let ur = Mode { q: 1, p: 1 };
+        let ru = Mode { q: 1, p: 2 };
+        assert_eq!(h.jump_from(ur, &away, 1.9), None);
+        assert_eq!(h.jump_from(ur, &away, 2.0).unwrap(), (REC, "D_r: tau >= tau_ur->r"));
+        assert_eq!(
+            h.jump_from(ru, &away, 2.0).unwrap(),
+            (Mode { q: 0, p: 2 }, "D_r: tau >= tau_ru->r")
+        );
+        assert_eq!(h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0, Mode { q: -2, p: 2 });
+    }
+
+    #[test]
+    fn output_follows_eq_9() {
+        let h = Hybrid::new(paper_params());
+        let x0 = x(0.02, 0.1, -0.01, 0.0);
+        assert_eq!(h.law(Q_U, &x0, 0.0), h.params().kappa_u.u(&x0));
+        assert_eq!(h.law(THROW_RU, &x0, 0.0), 1.0);
+        assert_eq!(h.law(Mode { q: 1, p: 1 }, &x0, 0.0), 2.0);
+        assert_eq!(h.law(Mode { q: 1, p: 2 }, &x0, 0.0), 3.0);
+        assert_eq!(h.law(THROW_RU, &x0, 1.0), 0.0, "after the recording ends");
+        assert!((h.law(REC, &x0, 0.0) + 0.2 * 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn step_reports_start_then_jumps_with_reasons_and_resets_tau() {
+        let mut h = Hybrid::new(paper_params());
+        let y = Vector2::new(std::f64::consts::PI, 0.0);
+        let first = h.step(y);
+        assert_eq!(first.jump.unwrap().reason, "D_c: V_r <= c_r");
+        assert_eq!(first.jump.unwrap().from, REC);
+        assert_eq!(first.mode, Q_R);
+        assert_eq!(first.tau, 0.0);
+        let second = h.step(y);
+        assert_eq!(second.mode, THROW_RU);
+        assert_eq!(second.u, 1.0);
+        let third = h.step(y);
+        assert!(third.jump.is_none());
+        assert!((third.tau - 0.0005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn output_is_saturated_and_a_bad_estimate_faults_to_zero() {
+        let mut p = paper_params();
+        p.schedules.r_to_u = Schedule { u: vec![50.0; 10], ts: 0.0005 };
+        let mut h = Hybrid::new(p);
+        let y = Vector2::new(std::f64::consts::PI, 0.0);
+        h.step(y);
+        assert_eq!(h.step(y).u, 10.0);
+        let bad = h.step(Vector2::new(f64::NAN, 0.0));
+        assert!(bad.fault);
+        assert_eq!(bad.u, 0.0);
+    }
+}
