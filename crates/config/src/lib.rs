@@ -1,0 +1,893 @@
+//! The configuration: TOML files read with serde into raw shapes ([`raw`]), then validated once
+//! into [`Config`], with `--set dotted.key=VALUE` overrides applied before validation.
+//!
+//! Layout (all paths inside a file are relative to that file, so a copied `config/` folder is a
+//! self-contained variant):
+//!
+//! * the main file (`config/pendubot.toml`): `[files]`, `[plant]`, `[board]`, `[sim]`, `[rt]`,
+//!   `[log]`;
+//! * the gains file named by `files.gains`: LQR weights, K and P of κ_u and κ_r, the observer's
+//!   L and κ0's λ — addressed as `gains.*` in overrides;
+//! * the sets file named by `files.sets`: c, ĉ, c', ρ and τ of the jump sets — `sets.*`;
+//! * one schedule file per throw, written by `pendubot design throws`.
+//!
+//! Every error names the file, the key and, where the TOML source has it, the line; nothing
+//! starts on a bad file.
+
+pub mod raw;
+
+use pendubot_model::Matrix4;
+use pendubot_control::supervisor::Schedules;
+use pendubot_control::{Bootstrap, HybridParams, Schedule, Sets, Stabilizer};
+use pendubot_daq::sim::SimSettings;
+use pendubot_model::{Equilibrium, Theta};
+use serde::de::DeserializeOwned;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A configuration error: which file, which key, which line, and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file (or `--set` for a command-line override).
+    pub file: String,
+    /// The dotted key, when the error belongs to one.
+    pub key: Option<String>,
+    /// The 1-based line in the file, when the source has it.
+    pub line: Option<usize>,
+    /// What is wrong, quoting the bad value.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if let Some(k) = &self.key {
+            write!(f, ": key `{k}`")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// A `--set dotted.key=VALUE` override; VALUE is parsed as a TOML value, or taken as a string
+/// when it does not parse (so `--set board.kind=sim` needs no quotes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// The dotted key.
+    pub key: Vec<String>,
+    /// The value.
+    pub value: toml::Value,
+    /// The argument as typed.
+    pub text: String,
+}
+
+impl Override {
+    /// Parses `dotted.key=VALUE`.
+    pub fn parse(arg: &str) -> Result<Override, ConfigError> {
+        let err = |m: String| ConfigError {
+            file: "--set".into(),
+            key: None,
+            line: None,
+            message: m,
+        };
+        let (k, v) = arg
+            .split_once('=')
+            .ok_or_else(|| err(format!("`{arg}` is not of the form dotted.key=VALUE")))?;
+        let key: Vec<String> = k.trim().split('.').map(|s| s.trim().to_string()).collect();
+        if key.iter().any(|s| s.is_empty()) {
+            return Err(err(format!("`{k}` is not a dotted key")));
+        }
+        let value = match toml::from_str::<toml::Table>(&format!("v = {v}")) {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(v.to_string())),
+            Err(_) => toml::Value::String(v.trim().to_string()),
+        };
+        Ok(Override {
+            key,
+            value,
+            text: arg.to_string(),
+        })
+    }
+}
+
+/// Which board the daemon drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoardKind {
+    /// The simulated board of `[sim]`.
+    Sim,
+    /// A Quanser board through the HIL SDK.
+    QuanserHil,
+    /// A Comedi board (e.g. the paper's MultiQ-3).
+    Comedi,
+}
+
+/// `[board]`: the kind and the backend's own tables, passed on to the backend.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardConfig {
+    /// `board.kind`.
+    pub kind: BoardKind,
+    /// The whole `[board]` table as read, for the hardware backends.
+    pub table: toml::Table,
+}
+
+/// `[rt]`: the real-time loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RtConfig {
+    /// `rt.period_us` (default 500: the paper's 2 kHz).
+    pub period_us: u32,
+    /// `rt.cpu`: the isolated core the loop is pinned to (default 1).
+    pub cpu: Option<usize>,
+    /// `rt.priority`: SCHED_FIFO priority, 1..=99 (default 80).
+    pub priority: i32,
+    /// `rt.require_realtime`: refuse to run without SCHED_FIFO and locked memory.
+    pub require_realtime: bool,
+    /// `rt.max_consecutive_overruns`: stop safely after this many missed deadlines in a row.
+    pub max_consecutive_overruns: u32,
+    /// `rt.lock_memory`: mlockall before the loop starts (default true).
+    pub lock_memory: bool,
+}
+
+/// `[log]`: the MCAP logger.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogConfig {
+    /// `log.dir`, resolved against the main file's folder.
+    pub dir: PathBuf,
+    /// `log.compression`: `"zstd"` or `"none"`.
+    pub compression: String,
+    /// `log.flush_interval_ms`: at most 1000, so a crash loses at most a second.
+    pub flush_interval_ms: u64,
+    /// `log.queue_capacity`: records the loop can hand over before it drops.
+    pub queue_capacity: usize,
+}
+
+/// The gains file, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gains {
+    /// The LQR weights `diag(Q)` and `R` that `design lqr` uses.
+    pub lqr_q: [f64; 4],
+    /// `R`.
+    pub lqr_r: f64,
+    /// κ_u.
+    pub kappa_u: Stabilizer,
+    /// κ_r.
+    pub kappa_r: Stabilizer,
+    /// The observer gain L (rows).
+    pub l: [[f64; 2]; 4],
+    /// κ0.
+    pub kappa0: Bootstrap,
+}
+
+/// The files a configuration consists of, resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Files {
+    /// The main file.
+    pub main: PathBuf,
+    /// The gains file.
+    pub gains: PathBuf,
+    /// The sets file.
+    pub sets: PathBuf,
+    /// α_r→u.
+    pub schedule_r_to_u: PathBuf,
+    /// α_ur→r.
+    pub schedule_ur_to_r: PathBuf,
+    /// α_ru→r.
+    pub schedule_ru_to_r: PathBuf,
+}
+
+/// A loaded, validated configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// The files it came from.
+    pub files: Files,
+    /// `[plant]`: the controller's model.
+    pub plant: Theta,
+    /// `[board]`.
+    pub board: BoardConfig,
+    /// `[sim]`: the simulated board, its true plant resolved.
+    pub sim: SimSettings,
+    /// `[rt]`.
+    pub rt: RtConfig,
+    /// `[log]`.
+    pub log: LogConfig,
+    /// The gains file.
+    pub gains: Gains,
+    /// The sets file.
+    pub sets: Sets,
+    /// The schedules, when they were required or found.
+    pub schedules: Option<Schedules>,
+    /// The whole resolved configuration as TOML (main file with overrides, plus `gains`,
+    /// `sets` and `schedules` tables), stored in every log.
+    pub resolved_toml: String,
+}
+
+/// Whether the schedules must exist for the load to succeed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScheduleRequirement {
+    /// The controller will run: missing schedules are an error.
+    Required,
+    /// A design tool: missing schedules are fine.
+    Optional,
+}
+
+impl Config {
+    /// The control period `T_s`, s.
+    pub fn ts(&self) -> f64 {
+        f64::from(self.rt.period_us) * 1e-6
+    }
+
+    /// The torque limit the controller saturates at: the simulated board's, or the hardware
+    /// motor table's `torque_limit_nm`.
+    pub fn torque_limit_nm(&self) -> f64 {
+        match self.board.kind {
+            BoardKind::Sim => self.sim.torque_limit_nm,
+            _ => self
+                .board
+                .table
+                .get("motor")
+                .and_then(|m| m.get("torque_limit_nm"))
+                .and_then(toml::Value::as_float)
+                .unwrap_or(self.sim.torque_limit_nm),
+        }
+    }
+
+    /// The hybrid controller's parameters; an error if a schedule is missing.
+    pub fn hybrid_params(&self) -> Result<HybridParams, ConfigError> {
+        let schedules = self.schedules.clone().ok_or_else(|| ConfigError {
+            file: self.files.schedule_r_to_u.display().to_string(),
+            key: None,
+            line: None,
+            message: "the throw schedules are missing: run `pendubot design throws --write`".into(),
+        })?;
+        Ok(HybridParams {
+            theta: self.plant,
+            ts: self.ts(),
+            torque_limit_nm: self.torque_limit_nm(),
+            kappa_u: self.gains.kappa_u.clone(),
+            kappa_r: self.gains.kappa_r.clone(),
+            kappa0: self.gains.kappa0,
+            l: self.gains.l,
+            sets: self.sets,
+            schedules,
+        })
+    }
+}
+
+/// One TOML file being read: its path, source text and parsed table.
+struct Source {
+    path: PathBuf,
+    text: String,
+    table: toml::Table,
+    /// The overrides applied to this file (key relative to the file).
+    overridden: Vec<(Vec<String>, String)>,
+}
+
+impl Source {
+    fn read(path: &Path) -> Result<Source, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.display().to_string(),
+            key: None,
+            line: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        let table = text.parse::<toml::Table>().map_err(|e| ConfigError {
+            file: path.display().to_string(),
+            key: None,
+            line: e.span().map(|s| line_of_offset(&text, s.start)),
+            message: format!("invalid TOML: {}", e.message()),
+        })?;
+        Ok(Source {
+            path: path.to_path_buf(),
+            text,
+            table,
+            overridden: Vec::new(),
+        })
+    }
+
+    fn error(&self, key: &[String], message: String) -> ConfigError {
+        let joined = key.join(".");
+        if let Some((_, text)) = self
+            .overridden
+            .iter()
+            .find(|(k, _)| key.starts_with(k) || k.starts_with(key))
+        {
+            return ConfigError {
+                file: format!("{} (overridden by --set {text})", self.path.display()),
+                key: Some(joined),
+                line: None,
+                message,
+            };
+        }
+        ConfigError {
+            file: self.path.display().to_string(),
+            key: (!key.is_empty()).then_some(joined),
+            line: line_of_key(&self.text, key),
+            message,
+        }
+    }
+
+    fn apply(&mut self, key: &[String], value: &toml::Value, text: &str) -> Result<(), ConfigError> {
+        let mut table = &mut self.table;
+        for (i, k) in key.iter().enumerate() {
+            if i + 1 == key.len() {
+                table.insert(k.clone(), value.clone());
+                break;
+            }
+            let entry = table
+                .entry(k.clone())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            table = match entry {
+                toml::Value::Table(t) => t,
+                _ => {
+                    return Err(ConfigError {
+                        file: "--set".into(),
+                        key: Some(key[..=i].join(".")),
+                        line: None,
+                        message: format!("`{text}`: `{}` is not a table", key[..=i].join(".")),
+                    });
+                }
+            };
+        }
+        self.overridden.push((key.to_vec(), text.to_string()));
+        Ok(())
+    }
+
+    /// Rejects NaN and infinities anywhere in the file, naming the key.
+    fn check_finite(&self) -> Result<(), ConfigError> {
+        fn walk(v: &toml::Value, path: &mut Vec<String>) -> Option<(Vec<String>, f64)> {
+            match v {
+                toml::Value::Float(f) if !f.is_finite() => Some((path.clone(), *f)),
+                toml::Value::Table(t) => t.iter().find_map(|(k, v)| {
+                    path.push(k.clone());
+                    let r = walk(v, path);
+                    path.pop();
+                    r
+                }),
+                toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, v)| {
+                    path.push(i.to_string());
+                    let r = walk(v, path);
+                    path.pop();
+                    r
+                }),
+                _ => None,
+            }
+        }
+        let root = toml::Value::Table(self.table.clone());
+        match walk(&root, &mut Vec::new()) {
+            Some((key, f)) => Err(self.error(&key, format!("must be a finite number, got {f}"))),
+            None => Ok(()),
+        }
+    }
+
+    fn deserialize<T: DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        let value = toml::Value::Table(self.table.clone());
+        serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
+            let mut key: Vec<String> = e
+                .path()
+                .iter()
+                .map(|s| s.to_string())
+                .filter(|s| s != "?")
+                .collect();
+            let message = e.inner().message().to_string();
+            // serde may name the unknown or missing key only in the message.
+            let named = ["unknown field `", "missing field `"]
+                .iter()
+                .find_map(|p| message.strip_prefix(p))
+                .and_then(|r| r.split('`').next());
+            if let Some(name) = named
+                && key.last().map(String::as_str) != Some(name)
+            {
+                key.push(name.to_string());
+            }
+            self.error(&key, message)
+        })
+    }
+}
+
+/// The 1-based line of a byte offset.
+fn line_of_offset(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// The line where a dotted key (array indices as numbers) is written in the source, or the line
+/// of its deepest written parent.
+fn line_of_key(text: &str, key: &[String]) -> Option<usize> {
+    let doc = toml_edit::Document::parse(text.to_string()).ok()?;
+    let mut item: &toml_edit::Item = doc.as_item();
+    let mut best: Option<usize> = None;
+    for k in key {
+        let next = if let Some(t) = item.as_table_like() {
+            if let Some(span) = t.key(k).and_then(toml_edit::Key::span) {
+                best = Some(span.start);
+            }
+            t.get(k)
+        } else if let (Some(a), Ok(i)) = (item.as_array(), k.parse::<usize>()) {
+            if let Some(span) = a.get(i).and_then(toml_edit::Value::span) {
+                best = Some(span.start);
+            }
+            a.get(i).map(|_| item)
+        } else {
+            None
+        };
+        match next {
+            Some(n) if std::ptr::eq(n, item) => {
+                // Inside an array value: stop at the element's span.
+                break;
+            }
+            Some(n) => item = n,
+            None => break,
+        }
+    }
+    best.map(|o| line_of_offset(text, o))
+}
+
+/// Loads and validates the configuration at `path` with `overrides` applied.
+pub fn load(
+    path: &Path,
+    overrides: &[Override],
+    schedules: ScheduleRequirement,
+) -> Result<Config, ConfigError> {
+    let mut main = Source::read(path)?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut gains_overrides = Vec::new();
+    let mut sets_overrides = Vec::new();
+    for o in overrides {
+        match o.key.first().map(String::as_str) {
+            Some("gains") => gains_overrides.push(o),
+            Some("sets") => sets_overrides.push(o),
+            _ => main.apply(&o.key, &o.value, &o.text)?,
+        }
+    }
+    main.check_finite()?;
+    let raw: raw::RawMain = main.deserialize()?;
+
+    let resolve = |rel: &str| dir.join(rel);
+    let files = Files {
+        main: path.to_path_buf(),
+        gains: resolve(&raw.files.gains),
+        sets: resolve(&raw.files.sets),
+        schedule_r_to_u: resolve(&raw.files.schedule_r_to_u),
+        schedule_ur_to_r: resolve(&raw.files.schedule_ur_to_r),
+        schedule_ru_to_r: resolve(&raw.files.schedule_ru_to_r),
+    };
+
+    let plant = validate_theta(&main, &["plant"], &raw.plant)?;
+    let board = validate_board(&main, &raw.board)?;
+    let sim = validate_sim(&main, &raw.sim, plant)?;
+    let rt = validate_rt(&main, &raw.rt)?;
+    let log = validate_log(&main, &raw.log, &dir)?;
+
+    let mut gains_src = Source::read(&files.gains)?;
+    for o in gains_overrides {
+        gains_src.apply(&o.key[1..], &o.value, &o.text)?;
+    }
+    gains_src.check_finite()?;
+    let gains = validate_gains(&gains_src, &gains_src.deserialize()?)?;
+
+    let mut sets_src = Source::read(&files.sets)?;
+    for o in sets_overrides {
+        sets_src.apply(&o.key[1..], &o.value, &o.text)?;
+    }
+    sets_src.check_finite()?;
+    let sets = validate_sets(&sets_src, &sets_src.deserialize()?)?;
+
+    let ts = f64::from(rt.period_us) * 1e-6;
+    let limit = match board.kind {
+        BoardKind::Sim => sim.torque_limit_nm,
+        _ => f64::INFINITY,
+    };
+    let mut schedule_tables = toml::Table::new();
+    let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Schedule>, ConfigError> {
+        if schedules == ScheduleRequirement::Optional && !p.exists() {
+            return Ok(None);
+        }
+        let src = Source::read(p)?;
+        src.check_finite()?;
+        let raw: raw::RawSchedule = src.deserialize()?;
+        let s = validate_schedule(&src, &raw, ts, limit)?;
+        schedule_tables.insert(name.to_string(), toml::Value::Table(src.table.clone()));
+        Ok(Some(s))
+    };
+    let r_to_u = load_schedule("r_to_u", &files.schedule_r_to_u)?;
+    let ur_to_r = load_schedule("ur_to_r", &files.schedule_ur_to_r)?;
+    let ru_to_r = load_schedule("ru_to_r", &files.schedule_ru_to_r)?;
+    let schedules = match (r_to_u, ur_to_r, ru_to_r) {
+        (Some(r_to_u), Some(ur_to_r), Some(ru_to_r)) => Some(Schedules {
+            r_to_u,
+            ur_to_r,
+            ru_to_r,
+        }),
+        _ => None,
+    };
+
+    let mut resolved = main.table.clone();
+    resolved.insert("gains".into(), toml::Value::Table(gains_src.table.clone()));
+    resolved.insert("sets".into(), toml::Value::Table(sets_src.table.clone()));
+    resolved.insert("schedules".into(), toml::Value::Table(schedule_tables));
+    let resolved_toml = toml::to_string(&resolved).unwrap_or_default();
+
+    Ok(Config {
+        files,
+        plant,
+        board,
+        sim,
+        rt,
+        log,
+        gains,
+        sets,
+        schedules,
+        resolved_toml,
+    })
+}
+
+fn key(path: &[&str]) -> Vec<String> {
+    path.iter().map(|s| s.to_string()).collect()
+}
+
+fn validate_theta(src: &Source, at: &[&str], p: &raw::RawPlant) -> Result<Theta, ConfigError> {
+    let theta = Theta::from_array(
+        [
+            p.theta1, p.theta2, p.theta3, p.theta4, p.theta5, p.theta6, p.theta7,
+        ],
+        p.gravity,
+    );
+    let names = ["theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7"];
+    for (i, v) in theta.to_array().iter().enumerate() {
+        let must_be_positive = i < 5;
+        if (must_be_positive && *v <= 0.0) || *v < 0.0 {
+            let what = if must_be_positive { "positive" } else { "non-negative" };
+            let mut k = key(at);
+            k.push(names[i].into());
+            return Err(src.error(&k, format!("must be {what}, got {v}")));
+        }
+    }
+    if theta.gravity <= 0.0 {
+        let mut k = key(at);
+        k.push("gravity".into());
+        return Err(src.error(&k, format!("must be positive, got {}", theta.gravity)));
+    }
+    // N(φ) must be positive definite for every φ2: θ1 θ2 > θ3².
+    if theta.theta1 * theta.theta2 <= theta.theta3 * theta.theta3 {
+        let mut k = key(at);
+        k.push("theta3".into());
+        return Err(src.error(
+            &k,
+            format!(
+                "the inertia matrix N is singular for some φ2: need theta1·theta2 > theta3² ({} <= {})",
+                theta.theta1 * theta.theta2,
+                theta.theta3 * theta.theta3
+            ),
+        ));
+    }
+    Ok(theta)
+}
+
+fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardConfig, ConfigError> {
+    let kind = match b.kind.as_str() {
+        "sim" => BoardKind::Sim,
+        "quanser-hil" => BoardKind::QuanserHil,
+        "comedi" => BoardKind::Comedi,
+        other => {
+            return Err(src.error(
+                &key(&["board", "kind"]),
+                format!("unknown board kind \"{other}\" (expected \"sim\", \"quanser-hil\" or \"comedi\")"),
+            ));
+        }
+    };
+    let table = src
+        .table
+        .get("board")
+        .and_then(toml::Value::as_table)
+        .cloned()
+        .unwrap_or_default();
+    Ok(BoardConfig { kind, table })
+}
+
+fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettings, ConfigError> {
+    let d = SimSettings::default();
+    let o = &s.plant;
+    let true_plant = raw::RawPlant {
+        theta1: o.theta1.unwrap_or(plant.theta1),
+        theta2: o.theta2.unwrap_or(plant.theta2),
+        theta3: o.theta3.unwrap_or(plant.theta3),
+        theta4: o.theta4.unwrap_or(plant.theta4),
+        theta5: o.theta5.unwrap_or(plant.theta5),
+        theta6: o.theta6.unwrap_or(plant.theta6),
+        theta7: o.theta7.unwrap_or(plant.theta7),
+        gravity: o.gravity.unwrap_or(plant.gravity),
+    };
+    let settings = SimSettings {
+        plant: validate_theta(src, &["sim", "plant"], &true_plant)?,
+        encoder_counts_per_rev: s.encoder_counts_per_rev.unwrap_or(d.encoder_counts_per_rev),
+        angle_noise_rad: s.angle_noise_rad.unwrap_or(d.angle_noise_rad),
+        torque_limit_nm: s.torque_limit_nm.unwrap_or(d.torque_limit_nm),
+        dac_bits: s.dac_bits.unwrap_or(d.dac_bits),
+        delay_steps: s.delay_steps.unwrap_or(d.delay_steps),
+        substeps: s.substeps.unwrap_or(d.substeps),
+        seed: s.seed.unwrap_or(d.seed),
+    };
+    let bad = |k: &str, m: String| Err(src.error(&key(&["sim", k]), m));
+    if settings.angle_noise_rad < 0.0 {
+        return bad("angle_noise_rad", format!("must be >= 0, got {}", settings.angle_noise_rad));
+    }
+    if settings.torque_limit_nm <= 0.0 {
+        return bad("torque_limit_nm", format!("must be positive, got {}", settings.torque_limit_nm));
+    }
+    if settings.dac_bits > 32 {
+        return bad("dac_bits", format!("must be at most 32, got {}", settings.dac_bits));
+    }
+    if settings.delay_steps > pendubot_daq::sim::MAX_DELAY_STEPS {
+        return bad(
+            "delay_steps",
+            format!(
+                "must be at most {}, got {}",
+                pendubot_daq::sim::MAX_DELAY_STEPS,
+                settings.delay_steps
+            ),
+        );
+    }
+    if settings.substeps == 0 {
+        return bad("substeps", "must be at least 1, got 0".into());
+    }
+    Ok(settings)
+}
+
+fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
+    let rt = RtConfig {
+        period_us: r.period_us.unwrap_or(500),
+        cpu: r.cpu.or(Some(1)),
+        priority: r.priority.unwrap_or(80),
+        require_realtime: r.require_realtime.unwrap_or(false),
+        max_consecutive_overruns: r.max_consecutive_overruns.unwrap_or(10),
+        lock_memory: r.lock_memory.unwrap_or(true),
+    };
+    let bad = |k: &str, m: String| Err(src.error(&key(&["rt", k]), m));
+    if rt.period_us == 0 {
+        return bad("period_us", "must be positive, got 0".into());
+    }
+    if !(1..=99).contains(&rt.priority) {
+        return bad("priority", format!("SCHED_FIFO priority must be 1..=99, got {}", rt.priority));
+    }
+    if rt.max_consecutive_overruns == 0 {
+        return bad("max_consecutive_overruns", "must be at least 1, got 0".into());
+    }
+    Ok(rt)
+}
+
+fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, ConfigError> {
+    let log = LogConfig {
+        dir: dir.join(l.dir.as_deref().unwrap_or("../logs")),
+        compression: l.compression.clone().unwrap_or_else(|| "zstd".into()),
+        flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
+        queue_capacity: l.queue_capacity.unwrap_or(8192),
+    };
+    let bad = |k: &str, m: String| Err(src.error(&key(&["log", k]), m));
+    if log.compression != "zstd" && log.compression != "none" {
+        return bad(
+            "compression",
+            format!("must be \"zstd\" or \"none\", got \"{}\"", log.compression),
+        );
+    }
+    if !(1..=1000).contains(&log.flush_interval_ms) {
+        return bad(
+            "flush_interval_ms",
+            format!(
+                "must be 1..=1000 so a crash loses at most a second, got {}",
+                log.flush_interval_ms
+            ),
+        );
+    }
+    if log.queue_capacity < 16 {
+        return bad("queue_capacity", format!("must be at least 16, got {}", log.queue_capacity));
+    }
+    Ok(log)
+}
+
+/// `P` must be symmetric positive definite: it defines the Lyapunov function V.
+fn validate_p(src: &Source, at: &str, p: &[[f64; 4]; 4]) -> Result<Matrix4, ConfigError> {
+    let m = Matrix4::from_fn(|i, j| p[i][j]);
+    let scale = m.abs().max().max(f64::MIN_POSITIVE);
+    if (m - m.transpose()).abs().max() > 1e-9 * scale {
+        return Err(src.error(&key(&[at, "p"]), "P must be symmetric".into()));
+    }
+    if m.cholesky().is_none() {
+        let eig = m.symmetric_eigenvalues().min();
+        return Err(src.error(
+            &key(&[at, "p"]),
+            format!("P must be positive definite (smallest eigenvalue {eig:.4e})"),
+        ));
+    }
+    Ok(m)
+}
+
+fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, ConfigError> {
+    if g.lqr.q.iter().any(|q| *q < 0.0) {
+        return Err(src.error(&key(&["lqr", "q"]), format!("weights must be >= 0, got {:?}", g.lqr.q)));
+    }
+    if g.lqr.r <= 0.0 {
+        return Err(src.error(&key(&["lqr", "r"]), format!("must be positive, got {}", g.lqr.r)));
+    }
+    if g.bootstrap.lambda <= 0.0 {
+        return Err(src.error(
+            &key(&["bootstrap", "lambda"]),
+            format!("λ must be positive, got {}", g.bootstrap.lambda),
+        ));
+    }
+    let p_u = validate_p(src, "upright", &g.upright.p)?;
+    let p_r = validate_p(src, "rest", &g.rest.p)?;
+    Ok(Gains {
+        lqr_q: g.lqr.q,
+        lqr_r: g.lqr.r,
+        kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u),
+        kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
+        l: g.observer.l,
+        kappa0: Bootstrap {
+            lambda: g.bootstrap.lambda,
+        },
+    })
+}
+
+fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
+    let positive = [
+        ("c_hat_u", s.c_hat_u),
+        ("c_u", s.c_u),
+        ("c_hat_r", s.c_hat_r),
+        ("c_r", s.c_r),
+        ("c_r_to_u", s.c_r_to_u),
+        ("c_ur_to_r", s.c_ur_to_r),
+        ("c_ru_to_r", s.c_ru_to_r),
+        ("rho_ur", s.rho_ur),
+        ("rho_ru", s.rho_ru),
+        ("tau_r_to_u", s.tau_r_to_u),
+        ("tau_ur_to_r", s.tau_ur_to_r),
+        ("tau_ru_to_r", s.tau_ru_to_r),
+    ];
+    for (k, v) in positive {
+        if v <= 0.0 {
+            return Err(src.error(&key(&[k]), format!("must be positive, got {v}")));
+        }
+    }
+    if s.c_u >= s.c_hat_u {
+        return Err(src.error(
+            &key(&["c_u"]),
+            format!("hysteresis needs c_u < c_hat_u, got {} >= {}", s.c_u, s.c_hat_u),
+        ));
+    }
+    if s.c_r >= s.c_hat_r {
+        return Err(src.error(
+            &key(&["c_r"]),
+            format!("hysteresis needs c_r < c_hat_r, got {} >= {}", s.c_r, s.c_hat_r),
+        ));
+    }
+    for (k, v) in [("rho_ur", s.rho_ur), ("rho_ru", s.rho_ru)] {
+        if v > std::f64::consts::PI {
+            return Err(src.error(&key(&[k]), format!("must be at most π, got {v}")));
+        }
+    }
+    Ok(Sets {
+        c_hat_u: s.c_hat_u,
+        c_u: s.c_u,
+        c_hat_r: s.c_hat_r,
+        c_r: s.c_r,
+        c_r_to_u: s.c_r_to_u,
+        c_ur_to_r: s.c_ur_to_r,
+        c_ru_to_r: s.c_ru_to_r,
+        rho_ur: s.rho_ur,
+        rho_ru: s.rho_ru,
+        tau_r_to_u: s.tau_r_to_u,
+        tau_ur_to_r: s.tau_ur_to_r,
+        tau_ru_to_r: s.tau_ru_to_r,
+    })
+}
+
+fn validate_schedule(
+    src: &Source,
+    s: &raw::RawSchedule,
+    ts: f64,
+    limit: f64,
+) -> Result<Schedule, ConfigError> {
+    if (s.period_s - ts).abs() > 1e-12 {
+        return Err(src.error(
+            &key(&["period_s"]),
+            format!(
+                "schedule step {} s is not the control period T_s = {ts} s (rt.period_us); record it again with `pendubot design throws --write`",
+                s.period_s
+            ),
+        ));
+    }
+    if s.u.is_empty() {
+        return Err(src.error(&key(&["u"]), "the schedule is empty".into()));
+    }
+    if let Some((i, v)) = s.u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
+        return Err(src.error(
+            &key(&["u", &i.to_string()]),
+            format!("{v} N·m exceeds the torque limit {limit} N·m; design the throws again for this limit"),
+        ));
+    }
+    Ok(Schedule {
+        u: s.u.clone(),
+        ts: s.period_s,
+    })
+}
+
+/// Sets dotted keys in a TOML file, keeping everything else in it (comments, order, other
+/// keys) as it was. Used by the `--write` options of the design tools.
+pub fn update_file(path: &Path, updates: &[(&str, toml_edit::Item)]) -> Result<(), ConfigError> {
+    let err = |key: Option<String>, m: String| ConfigError {
+        file: path.display().to_string(),
+        key,
+        line: None,
+        message: m,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| err(None, format!("cannot read: {e}")))?;
+    let mut doc = text
+        .parse::<toml_edit::DocumentMut>()
+        .map_err(|e| err(None, format!("invalid TOML: {e}")))?;
+    for (dotted, item) in updates {
+        let parts: Vec<&str> = dotted.split('.').collect();
+        let mut table: &mut dyn toml_edit::TableLike = doc.as_table_mut();
+        for p in &parts[..parts.len() - 1] {
+            if !table.contains_key(p) {
+                table.insert(p, toml_edit::Item::Table(toml_edit::Table::new()));
+            }
+            table = table
+                .get_mut(p)
+                .and_then(toml_edit::Item::as_table_like_mut)
+                .ok_or_else(|| err(Some(dotted.to_string()), format!("`{p}` is not a table")))?;
+        }
+        let last = parts[parts.len() - 1];
+        match table.get_mut(last) {
+            // Keep the key's decoration (comments around it) when replacing a value.
+            Some(existing) if existing.is_value() && item.is_value() => {
+                let decor = existing.as_value().map(|v| v.decor().clone());
+                *existing = item.clone();
+                if let (Some(d), Some(v)) = (decor, existing.as_value_mut()) {
+                    *v.decor_mut() = d;
+                }
+            }
+            _ => {
+                table.insert(last, item.clone());
+            }
+        }
+    }
+    write_atomically(path, doc.to_string().as_bytes())
+        .map_err(|e| err(None, format!("cannot write: {e}")))
+}
+
+/// Writes a file through a temporary sibling and a rename, so a crash never leaves half a file.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp-write");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// A TOML array of floats, as a `toml_edit` item.
+pub fn float_array(v: &[f64]) -> toml_edit::Item {
+    let mut a = toml_edit::Array::new();
+    for x in v {
+        a.push(*x);
+    }
+    toml_edit::Item::Value(toml_edit::Value::Array(a))
+}
+
+/// A TOML array of float rows (a matrix), one row per line.
+pub fn float_matrix<const C: usize>(rows: &[[f64; C]]) -> toml_edit::Item {
+    let mut a = toml_edit::Array::new();
+    for r in rows {
+        let mut row = toml_edit::Array::new();
+        for x in r {
+            row.push(*x);
+        }
+        let mut v = toml_edit::Value::Array(row);
+        v.decor_mut().set_prefix("\n  ");
+        a.push_formatted(v);
+    }
+    a.set_trailing("\n");
+    a.set_trailing_comma(true);
+    toml_edit::Item::Value(toml_edit::Value::Array(a))
+}
+
+#[cfg(test)]
+mod tests;

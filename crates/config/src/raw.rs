@@ -1,0 +1,179 @@
+//! The raw TOML shapes, as serde reads them (unknown keys are errors). Validation into the real
+//! types happens once, in `lib.rs`.
+
+use serde::Deserialize;
+
+/// `config/pendubot.toml`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMain {
+    pub files: RawFiles,
+    pub plant: RawPlant,
+    pub board: RawBoard,
+    #[serde(default)]
+    pub sim: RawSim,
+    #[serde(default)]
+    pub rt: RawRt,
+    #[serde(default)]
+    pub log: RawLog,
+}
+
+/// `[files]`: the other files of the configuration, relative to the main file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawFiles {
+    pub gains: String,
+    pub sets: String,
+    pub schedule_r_to_u: String,
+    pub schedule_ur_to_r: String,
+    pub schedule_ru_to_r: String,
+}
+
+/// `[plant]`: θ1..θ7 and γ.
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlant {
+    pub theta1: f64,
+    pub theta2: f64,
+    pub theta3: f64,
+    pub theta4: f64,
+    pub theta5: f64,
+    pub theta6: f64,
+    pub theta7: f64,
+    #[serde(default = "gravity")]
+    pub gravity: f64,
+}
+
+fn gravity() -> f64 {
+    9.81
+}
+
+/// `[sim.plant]`: any θ of the true plant that differs from `[plant]`.
+#[derive(Debug, Deserialize, Default, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlantOverride {
+    pub theta1: Option<f64>,
+    pub theta2: Option<f64>,
+    pub theta3: Option<f64>,
+    pub theta4: Option<f64>,
+    pub theta5: Option<f64>,
+    pub theta6: Option<f64>,
+    pub theta7: Option<f64>,
+    pub gravity: Option<f64>,
+}
+
+/// `[board]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBoard {
+    pub kind: String,
+    /// The hardware backends' own tables, validated by their backend.
+    pub quanser_hil: Option<toml::Value>,
+    pub comedi: Option<toml::Value>,
+    pub joint1: Option<toml::Value>,
+    pub joint2: Option<toml::Value>,
+    pub motor: Option<toml::Value>,
+}
+
+/// `[sim]`: the simulated board (see `pendubot_daq::sim` for the meaning and defaults).
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawSim {
+    #[serde(default)]
+    pub plant: RawPlantOverride,
+    pub encoder_counts_per_rev: Option<u32>,
+    pub angle_noise_rad: Option<f64>,
+    pub torque_limit_nm: Option<f64>,
+    pub dac_bits: Option<u32>,
+    pub delay_steps: Option<usize>,
+    pub substeps: Option<u32>,
+    pub seed: Option<u64>,
+}
+
+/// `[rt]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawRt {
+    pub period_us: Option<u32>,
+    pub cpu: Option<usize>,
+    pub priority: Option<i32>,
+    pub require_realtime: Option<bool>,
+    pub max_consecutive_overruns: Option<u32>,
+    pub lock_memory: Option<bool>,
+}
+
+/// `[log]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawLog {
+    pub dir: Option<String>,
+    pub compression: Option<String>,
+    pub flush_interval_ms: Option<u64>,
+    pub queue_capacity: Option<usize>,
+}
+
+/// The gains file (`config/gains.toml`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGains {
+    pub lqr: RawLqrWeights,
+    pub upright: RawStabilizer,
+    pub rest: RawStabilizer,
+    pub observer: RawObserver,
+    pub bootstrap: RawBootstrap,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLqrWeights {
+    pub q: [f64; 4],
+    pub r: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawStabilizer {
+    pub k: [f64; 4],
+    pub p: [[f64; 4]; 4],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawObserver {
+    pub l: [[f64; 2]; 4],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBootstrap {
+    pub lambda: f64,
+}
+
+/// The sets file (`config/sets.toml`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSets {
+    pub c_hat_u: f64,
+    pub c_u: f64,
+    pub c_hat_r: f64,
+    pub c_r: f64,
+    pub c_r_to_u: f64,
+    pub c_ur_to_r: f64,
+    pub c_ru_to_r: f64,
+    pub rho_ur: f64,
+    pub rho_ru: f64,
+    pub tau_r_to_u: f64,
+    pub tau_ur_to_r: f64,
+    pub tau_ru_to_r: f64,
+}
+
+/// A schedule file (`config/schedules/*.toml`), written by `pendubot design throws`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSchedule {
+    pub period_s: f64,
+    /// How it was designed (free-form, kept for the record).
+    #[serde(default)]
+    pub design: Option<toml::Table>,
+    pub u: Vec<f64>,
+}

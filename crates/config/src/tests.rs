@@ -1,0 +1,237 @@
+//! Tests of loading, validation and the error messages (each class names its key).
+
+use super::*;
+
+/// A copy of the repository's `config/` folder in a temporary directory.
+struct Fixture {
+    dir: tempfile::TempDir,
+}
+
+impl Fixture {
+    fn new() -> Fixture {
+        let dir = tempfile::tempdir().unwrap();
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        for name in ["pendubot.toml", "gains.toml", "sets.toml"] {
+            std::fs::copy(src.join(name), dir.path().join(name)).unwrap();
+        }
+        std::fs::create_dir(dir.path().join("schedules")).unwrap();
+        Fixture { dir }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    fn edit(&self, name: &str, from: &str, to: &str) {
+        let p = self.path(name);
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.contains(from), "{name} does not contain {from:?}");
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    }
+
+    fn load(&self, overrides: &[&str]) -> Result<Config, ConfigError> {
+        let o: Vec<Override> = overrides.iter().map(|s| Override::parse(s).unwrap()).collect();
+        load(&self.path("pendubot.toml"), &o, ScheduleRequirement::Optional)
+    }
+
+    fn write_schedule(&self, name: &str, period: f64, u: &[f64]) {
+        let body = format!(
+            "period_s = {period}\nu = [{}]\n",
+            u.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", ")
+        );
+        std::fs::write(self.path(&format!("schedules/{name}.toml")), body).unwrap();
+    }
+
+    fn line_of(&self, name: &str, needle: &str) -> usize {
+        let text = std::fs::read_to_string(self.path(name)).unwrap();
+        text.lines().position(|l| l.contains(needle)).unwrap() + 1
+    }
+}
+
+#[test]
+fn the_default_configuration_loads_with_the_papers_numbers() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.plant, Theta::PAPER);
+    assert_eq!(c.sim.plant, Theta::PAPER);
+    assert_eq!(c.board.kind, BoardKind::Sim);
+    assert!((c.ts() - 0.0005).abs() < 1e-15);
+    assert_eq!(c.sets.c_hat_u, 15000.0);
+    assert_eq!(c.sets.c_u, 0.95 * 15000.0);
+    assert_eq!(c.sets.c_r, 0.95 * 1000.0);
+    assert_eq!(c.gains.kappa0.lambda, 0.2);
+    assert_eq!(c.gains.l[3][1], 233.0);
+    assert!(c.schedules.is_none());
+    assert!(c.resolved_toml.contains("[gains.upright]") || c.resolved_toml.contains("gains"));
+    assert!(c.log.dir.ends_with("../logs"));
+}
+
+#[test]
+fn the_repository_configuration_loads_with_its_schedules() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+    let c = load(&path, &[], ScheduleRequirement::Required).unwrap();
+    let s = c.schedules.as_ref().unwrap();
+    assert!(s.r_to_u.u.len() > 100);
+    assert!(c.hybrid_params().is_ok());
+}
+
+#[test]
+fn unknown_key_names_key_and_line() {
+    let f = Fixture::new();
+    f.edit("pendubot.toml", "theta4 = 0.1803", "theta4 = 0.1803\nthetaa = 1.0");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("plant.thetaa"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("pendubot.toml", "thetaa")), "{e}");
+    assert!(e.to_string().contains("pendubot.toml:"), "{e}");
+    assert!(e.message.contains("unknown field"), "{e}");
+}
+
+#[test]
+fn wrong_type_names_key_and_line() {
+    let f = Fixture::new();
+    f.edit("pendubot.toml", "period_us = 500", "period_us = \"fast\"");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("rt.period_us"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("pendubot.toml", "period_us")), "{e}");
+}
+
+#[test]
+fn non_finite_number_names_key_and_line() {
+    let f = Fixture::new();
+    f.edit("gains.toml", "lambda = 0.2", "lambda = nan");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("bootstrap.lambda"), "{e}");
+    assert!(e.file.ends_with("gains.toml"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("gains.toml", "lambda = nan")), "{e}");
+    assert!(e.message.contains("finite"), "{e}");
+    let f = Fixture::new();
+    f.edit("pendubot.toml", "theta2 = 0.0092", "theta2 = inf");
+    assert_eq!(f.load(&[]).unwrap_err().key.as_deref(), Some("plant.theta2"));
+}
+
+#[test]
+fn non_positive_definite_p_names_key() {
+    let f = Fixture::new();
+    f.edit("gains.toml", "[1446590.0, 249952.0", "[-1446590.0, 249952.0");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("upright.p"), "{e}");
+    assert!(e.message.contains("positive definite"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("gains.toml", "p = [")), "{e}");
+    let f = Fixture::new();
+    f.edit("gains.toml", "[-762.2, 3403.8", "[-700.0, 3403.8");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("rest.p"), "{e}");
+    assert!(e.message.contains("symmetric"), "{e}");
+}
+
+#[test]
+fn schedule_whose_step_is_not_ts_names_key() {
+    let f = Fixture::new();
+    for n in ["r_to_u", "ur_to_r", "ru_to_r"] {
+        f.write_schedule(n, 0.0005, &[0.5, 1.0]);
+    }
+    assert!(f.load(&[]).unwrap().schedules.is_some());
+    f.write_schedule("ur_to_r", 0.001, &[0.5, 1.0]);
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("period_s"), "{e}");
+    assert!(e.file.ends_with("ur_to_r.toml"), "{e}");
+    assert_eq!(e.line, Some(1));
+    // And with the period changed instead, all three are wrong.
+    f.write_schedule("ur_to_r", 0.0005, &[0.5, 1.0]);
+    let e = f.load(&["rt.period_us=1000"]).unwrap_err();
+    assert!(e.message.contains("not the control period"), "{e}");
+}
+
+#[test]
+fn schedule_above_the_torque_limit_names_the_sample() {
+    let f = Fixture::new();
+    for n in ["r_to_u", "ur_to_r", "ru_to_r"] {
+        f.write_schedule(n, 0.0005, &[0.5, 1.0]);
+    }
+    f.write_schedule("r_to_u", 0.0005, &[0.5, 12.0]);
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("u.1"), "{e}");
+    assert!(e.message.contains("torque limit"), "{e}");
+}
+
+#[test]
+fn missing_key_and_missing_file_are_named() {
+    let f = Fixture::new();
+    f.edit("sets.toml", "c_r_to_u = 0.0001", "");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("c_r_to_u"), "{e}");
+    assert!(e.message.contains("missing field"), "{e}");
+    let f = Fixture::new();
+    std::fs::remove_file(f.path("gains.toml")).unwrap();
+    let e = f.load(&[]).unwrap_err();
+    assert!(e.file.ends_with("gains.toml") && e.message.contains("cannot read"), "{e}");
+}
+
+#[test]
+fn syntax_error_gives_the_line() {
+    let f = Fixture::new();
+    f.edit("sets.toml", "rho_ur = 0.3", "rho_ur = = 0.3");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.line, Some(f.line_of("sets.toml", "rho_ur")), "{e}");
+    assert!(e.message.contains("invalid TOML"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_name_their_key() {
+    let cases: [(&str, &str, &str, &str); 6] = [
+        ("pendubot.toml", "kind = \"sim\"", "kind = \"usb\"", "board.kind"),
+        ("pendubot.toml", "priority = 80", "priority = 120", "rt.priority"),
+        ("pendubot.toml", "flush_interval_ms = 500", "flush_interval_ms = 5000", "log.flush_interval_ms"),
+        ("pendubot.toml", "theta5 = 0.0634", "theta5 = -0.0634", "plant.theta5"),
+        ("sets.toml", "c_u = 14250.0", "c_u = 16000.0", "c_u"),
+        ("gains.toml", "r = 1.0", "r = 0.0", "lqr.r"),
+    ];
+    for (file, from, to, key) in cases {
+        let f = Fixture::new();
+        f.edit(file, from, to);
+        let e = f.load(&[]).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some(key), "{e}");
+        assert!(e.line.is_some(), "{e}");
+    }
+}
+
+#[test]
+fn overrides_apply_to_every_file_and_bad_ones_say_so() {
+    let f = Fixture::new();
+    let c = f
+        .load(&["sim.plant.theta4=0.19", "sets.c_hat_u=16000", "gains.bootstrap.lambda=0.3", "board.kind=sim"])
+        .unwrap();
+    assert_eq!(c.sim.plant.theta4, 0.19);
+    assert_eq!(c.plant.theta4, 0.1803, "the controller's model is unchanged");
+    assert_eq!(c.sets.c_hat_u, 16000.0);
+    assert_eq!(c.gains.kappa0.lambda, 0.3);
+    let e = f.load(&["sim.plant.theta4=-1"]).unwrap_err();
+    assert!(e.file.contains("--set sim.plant.theta4=-1"), "{e}");
+    assert_eq!(e.key.as_deref(), Some("sim.plant.theta4"));
+    let e = f.load(&["rt.no_such_key=1"]).unwrap_err();
+    assert!(e.file.contains("--set"), "{e}");
+    assert_eq!(e.key.as_deref(), Some("rt.no_such_key"));
+    assert!(Override::parse("novalue").is_err());
+    assert!(Override::parse("a..b=1").is_err());
+}
+
+#[test]
+fn update_file_keeps_everything_else() {
+    let f = Fixture::new();
+    let before = std::fs::read_to_string(f.path("gains.toml")).unwrap();
+    update_file(
+        &f.path("gains.toml"),
+        &[("upright.k", float_array(&[-1.0, -2.0, -3.0, -4.0]))],
+    )
+    .unwrap();
+    let after = std::fs::read_to_string(f.path("gains.toml")).unwrap();
+    assert_ne!(before, after);
+    // Every comment line is still there, and the other tables are byte-identical.
+    for l in before.lines().filter(|l| l.trim_start().starts_with('#')) {
+        assert!(after.contains(l), "lost comment {l:?}");
+    }
+    let tail = |s: &str| s[s.find("\n[rest]").unwrap()..].to_string();
+    assert_eq!(tail(&before), tail(&after));
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.gains.kappa_u.k[2], -3.0);
+}
