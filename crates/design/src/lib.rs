@@ -5,4 +5,6 @@
 //! Nothing here runs in the real-time loop: these are tools whose results are written to the
 //! configuration and loaded by the controller.
 
+pub mod basins;
 pub mod lqr;
+pub mod throws;

@@ -1,0 +1,176 @@
+//! Basin estimates for κ_u and κ_r (section III-B). Two questions are asked of the simulated
+//! plant with the board's torque limit, from states sampled on a level set `V(x) = L`:
+//!
+//! * ĉ: the largest L from which every sample converges to the node under the saturated
+//!   stabilizer (the paper's "sublevel set contained in the basin of attraction"; it found
+//!   ĉ_u = 15000 and ĉ_r = 1000 by trial and error on its rig);
+//! * c: for the configured ĉ, the largest L from which every sample converges *without V ever
+//!   exceeding ĉ* — the catch level at which the supervisor's hysteresis (catch below c, leave
+//!   above ĉ) never abandons a catch that would have succeeded.
+
+use nalgebra::Vector2;
+use pendubot_control::Stabilizer;
+use pendubot_model::{State, Theta, integrate, saturate};
+
+/// How a basin is estimated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasinOptions {
+    /// Boundary states sampled per level.
+    pub samples: usize,
+    /// Simulated time each sample gets to converge, s.
+    pub horizon_s: f64,
+    /// A sample has converged when `V` falls below this fraction of its start.
+    pub converged_fraction: f64,
+    /// A sample fails if `V` ever exceeds its start times this factor. With the supervisor's
+    /// hysteresis a catch at `c = 0.95 ĉ` is abandoned at `ĉ`, so the default is 1/0.95.
+    pub max_growth: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for BasinOptions {
+    fn default() -> Self {
+        BasinOptions {
+            samples: 100,
+            horizon_s: 6.0,
+            converged_fraction: 1e-3,
+            max_growth: 1.0 / 0.95,
+            seed: 3,
+        }
+    }
+}
+
+/// The setting of the question.
+#[derive(Debug, Clone)]
+pub struct BasinSetup {
+    /// The stabilizer (its P defines V).
+    pub kappa: Stabilizer,
+    /// The plant it runs on.
+    pub plant: Theta,
+    /// `T_s`, s.
+    pub ts: f64,
+    /// The torque limit, N·m.
+    pub torque_limit_nm: f64,
+    /// RK4 steps per period.
+    pub substeps: u32,
+}
+
+/// A state on `V(x) = level` in a uniformly random direction (in the metric of P).
+pub fn boundary_sample(kappa: &Stabilizer, level: f64, rng: &mut fastrand::Rng) -> State {
+    // Gaussian direction in coordinates z = Lᵀ δ (P = L Lᵀ), so V = |z|².
+    let mut g = || {
+        let u1 = 1.0 - rng.f64();
+        let u2 = rng.f64();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let d = State::new(g(), g(), g(), g());
+    let v1 = d.dot(&(kappa.p * d));
+    kappa.at.state() + d * (level / v1).sqrt()
+}
+
+/// Whether the saturated stabilizer brings `x0` to its node within the horizon.
+pub fn converges(setup: &BasinSetup, x0: &State, opts: &BasinOptions) -> bool {
+    let v0 = setup.kappa.v(x0);
+    let mut x = *x0;
+    for _ in 0..(opts.horizon_s / setup.ts).round() as usize {
+        let u = saturate(setup.kappa.u(&x), setup.torque_limit_nm);
+        x = integrate(&setup.plant, &x, u, Vector2::zeros(), setup.ts, setup.substeps);
+        let v = setup.kappa.v(&x);
+        if !v.is_finite() || v > opts.max_growth * v0 {
+            return false;
+        }
+        if v < opts.converged_fraction * v0 {
+            return true;
+        }
+    }
+    false
+}
+
+/// The fraction of boundary samples at `level` that converge.
+pub fn success_rate(setup: &BasinSetup, level: f64, opts: &BasinOptions) -> f64 {
+    let mut rng = fastrand::Rng::with_seed(opts.seed);
+    let ok = (0..opts.samples)
+        .filter(|_| converges(setup, &boundary_sample(&setup.kappa, level, &mut rng), opts))
+        .count();
+    ok as f64 / opts.samples.max(1) as f64
+}
+
+/// The result of a basin estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BasinEstimate {
+    /// The largest level found at which every sample converged.
+    pub c_hat: f64,
+    /// `(level, success rate)` for each level tried, in order.
+    pub tried: Vec<(f64, f64)>,
+}
+
+/// Bisects (on a log scale) for the largest level at which every boundary sample converges,
+/// between `lo` (assumed to pass) and `hi`.
+pub fn estimate(
+    setup: &BasinSetup,
+    lo: f64,
+    hi: f64,
+    iterations: usize,
+    opts: &BasinOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> BasinEstimate {
+    let mut tried = Vec::new();
+    let (mut lo, mut hi) = (lo, hi);
+    let r_hi = success_rate(setup, hi, opts);
+    tried.push((hi, r_hi));
+    if r_hi >= 1.0 {
+        return BasinEstimate { c_hat: hi, tried };
+    }
+    for i in 0..iterations {
+        progress(i, iterations);
+        let mid = (lo * hi).sqrt();
+        let r = success_rate(setup, mid, opts);
+        tried.push((mid, r));
+        if r >= 1.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    progress(iterations, iterations);
+    BasinEstimate { c_hat: lo, tried }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lqr::{LqrWeights, design};
+    use pendubot_model::Equilibrium;
+
+    fn setup(at: Equilibrium, limit: f64) -> BasinSetup {
+        let d = design(&Theta::PAPER, at, &LqrWeights::PAPER).unwrap();
+        BasinSetup {
+            kappa: Stabilizer::new(at, d.k, d.p),
+            plant: Theta::PAPER,
+            ts: 0.0005,
+            torque_limit_nm: limit,
+            substeps: 2,
+        }
+    }
+
+    #[test]
+    fn boundary_samples_lie_on_the_level() {
+        let s = setup(Equilibrium::Upright, 10.0);
+        let mut rng = fastrand::Rng::with_seed(1);
+        for _ in 0..10 {
+            let x = boundary_sample(&s.kappa, 15000.0, &mut rng);
+            assert!((s.kappa.v(&x) - 15000.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_papers_upright_basin_holds_without_a_torque_limit_and_a_huge_one_does_not() {
+        let opts = BasinOptions { samples: 20, ..BasinOptions::default() };
+        let s = setup(Equilibrium::Upright, 1e9);
+        assert_eq!(success_rate(&s, 15000.0, &opts), 1.0);
+        assert!(success_rate(&s, 3e6, &opts) < 1.0);
+        // A tight torque limit shrinks it.
+        let tight = setup(Equilibrium::Upright, 2.0);
+        assert!(success_rate(&tight, 15000.0, &opts) < 1.0);
+    }
+}

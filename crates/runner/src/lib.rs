@@ -1,0 +1,94 @@
+//! The control path, once: [`ControlLoop::period`] reads the board, runs the observer and the
+//! hybrid supervisor, and writes the command — the same code in the daemon's real-time loop
+//! (real clock) and in `pendubot sim`, the design tools and the tests (virtual time, through
+//! [`simulate`]). Only the clock and the board differ, never this path.
+//!
+//! Safety: any board error or a non-finite estimate drives the output to zero and disables the
+//! amplifier before the error is returned.
+//!
+//! Real-time contract: `period` allocates nothing, does no I/O besides the board, and does not
+//! panic.
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+
+pub mod sim;
+
+use nalgebra::Vector2;
+use pendubot_control::{Hybrid, Output};
+use pendubot_daq::{Angles, Board, ErrorKind};
+
+/// Why a period could not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopFault<E: std::error::Error + 'static> {
+    /// The board failed; the output was zeroed.
+    #[error("board error: {0}")]
+    Board(#[source] E),
+    /// The estimate became non-finite; the output was zeroed.
+    #[error("the state estimate is not finite")]
+    Estimate,
+}
+
+impl<E: pendubot_daq::BoardError> LoopFault<E> {
+    /// The kind of the fault, for deciding what to do.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            LoopFault::Board(e) => e.kind(),
+            LoopFault::Estimate => ErrorKind::Fault,
+        }
+    }
+}
+
+/// What one period measured and decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Period {
+    /// The period's index from the start.
+    pub k: u64,
+    /// The measured angles.
+    pub y: Angles,
+    /// The controller's output.
+    pub out: Output,
+}
+
+/// The board and the controller, wired.
+#[derive(Debug)]
+pub struct ControlLoop<B: Board> {
+    /// The board.
+    pub board: B,
+    /// The hybrid controller.
+    pub hybrid: Hybrid,
+    k: u64,
+}
+
+impl<B: Board> ControlLoop<B> {
+    /// Wires a board and a controller.
+    pub fn new(board: B, hybrid: Hybrid) -> ControlLoop<B> {
+        ControlLoop { board, hybrid, k: 0 }
+    }
+
+    /// One control period: read, estimate, decide, write, heartbeat.
+    #[inline]
+    pub fn period(&mut self) -> Result<Period, LoopFault<B::Error>> {
+        let y = match self.board.read_angles() {
+            Ok(y) => y,
+            Err(e) => return Err(self.fail(LoopFault::Board(e))),
+        };
+        let out = self.hybrid.step(Vector2::new(y.phi1, y.phi2));
+        if out.fault {
+            return Err(self.fail(LoopFault::Estimate));
+        }
+        if let Err(e) = self.board.write_torque(out.u) {
+            return Err(self.fail(LoopFault::Board(e)));
+        }
+        if let Err(e) = self.board.heartbeat() {
+            return Err(self.fail(LoopFault::Board(e)));
+        }
+        let k = self.k;
+        self.k += 1;
+        Ok(Period { k, y, out })
+    }
+
+    /// Zero torque and amplifier off first, then hand the fault back.
+    fn fail(&mut self, f: LoopFault<B::Error>) -> LoopFault<B::Error> {
+        let _ = self.board.safe_stop();
+        f
+    }
+}
