@@ -1,0 +1,564 @@
+//! Parameter identification of the pendubot (section III-A of the paper): the open-loop
+//! excitation that drives the plant, and the least-squares fit of θ1..θ7 from the energy
+//! theorem, eq. (3).
+//!
+//! # Why it is shaped so
+//!
+//! The two halves run in different places. [`excitation`] runs inside the 2 kHz loop, so it
+//! is a small allocation-free struct with a `sample` method. [`identify`] runs offline on a
+//! [`Recording`] of that experiment; it allocates freely and reports every bad input as an
+//! [`IdentifyError`] instead of panicking, because recordings come from hardware.
+//!
+//! # The regression (eq. 3 over a window `[t_a, t_b]`)
+//!
+//! ```text
+//! ∫ u φ̇1 dt = ΔK + ΔU_r + θ6 ∫ φ̇1² dt + θ7 ∫ φ̇2² dt
+//!
+//! K   = θ1 · ½φ̇1² + θ2 · ½(φ̇1+φ̇2)² + θ3 · cos φ2 (φ̇1² + φ̇1 φ̇2)
+//! U_r = θ4 · γ (cos φ1 + 1) + θ5 · γ (cos(φ1+φ2) + 1)
+//! ```
+//!
+//! so each window gives one row, linear in θ, with the input work on the right. Conventions
+//! (state order, angles, units) are those of `pendubot_model`; `docs/identification.md`
+//! explains the choices (velocities, windows, solver) and the accuracy measured.
+
+pub mod excitation;
+pub mod nnls;
+pub mod savgol;
+
+use nalgebra::{DMatrix, DVector};
+use pendubot_model::Theta;
+use std::f64::consts::PI;
+use thiserror::Error;
+
+pub use excitation::{DEFAULT_HOLD_S, Excitation, ExcitationConfig, ExcitationError};
+
+/// A recorded identification experiment, sampled at a uniform step.
+///
+/// `u[k]` is the torque applied (held) over `[t[k], t[k+1])`, as the loop writes it after
+/// reading `φ(t[k])`. Angles are in rad, possibly quantized and possibly wrapped (they are
+/// unwrapped before use); `φ1` from upright, `φ2` relative to link 1 (see `pendubot_model`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recording {
+    /// Sample times, s, uniformly spaced.
+    pub t: Vec<f64>,
+    /// φ1, rad.
+    pub phi1: Vec<f64>,
+    /// φ2, rad.
+    pub phi2: Vec<f64>,
+    /// The applied torque u, N·m.
+    pub u: Vec<f64>,
+    /// Velocity estimates logged by the loop (e.g. the observer's), if any.
+    pub velocities: Option<Velocities>,
+}
+
+/// Logged joint velocities, rad/s, one per sample of the [`Recording`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Velocities {
+    /// φ̇1, rad/s.
+    pub dphi1: Vec<f64>,
+    /// φ̇2, rad/s.
+    pub dphi2: Vec<f64>,
+}
+
+/// Where the velocities come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VelocitySource {
+    /// The logged [`Velocities`] if the recording has them, otherwise the Savitzky–Golay
+    /// derivative of the angles.
+    LoggedIfPresent,
+    /// Always the Savitzky–Golay derivative of the angles.
+    Smoothed,
+}
+
+/// How the input work `∫ u φ̇1 dt` is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorkIntegral {
+    /// `Σ u[k] (φ1[k+1] − φ1[k])`: exact for a zero-order-hold input, needs no velocity, and
+    /// the quantization error telescopes within each hold.
+    HeldInput,
+    /// The paper's `trapz(t, u φ̇1)` over the samples (it smears each step of `u` over one
+    /// period).
+    Trapezoid,
+}
+
+/// How the recording is cut into windows, one regression row each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Windows {
+    /// Windows of `length_s` starting every `stride_s`.
+    Sliding { length_s: f64, stride_s: f64 },
+    /// `count` windows `[t_0, t_0 + k T / count]`, k = 1..=count: eq. (3) read literally,
+    /// `∫_0^t`, with the paper's 32 "iterations" as the default count.
+    FromStart { count: usize },
+}
+
+/// The settings of [`identify`]. SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IdentifyOptions {
+    /// γ, m/s² (known, not identified).
+    pub gravity: f64,
+    /// Where the velocities come from.
+    pub velocity: VelocitySource,
+    /// Half-width `m` of the Savitzky–Golay window, in samples (`2m + 1` samples).
+    pub savgol_half_width: usize,
+    /// Polynomial order of the Savitzky–Golay filter.
+    pub savgol_order: usize,
+    /// How the input work is integrated.
+    pub work: WorkIntegral,
+    /// The windows.
+    pub windows: Windows,
+    /// The largest condition number of the column-scaled regressor that is accepted.
+    pub max_condition: f64,
+    /// The largest relative deviation of one time step from the mean step.
+    pub time_step_tolerance: f64,
+}
+
+impl Default for IdentifyOptions {
+    /// The settings whose accuracy `docs/identification.md` reports.
+    fn default() -> Self {
+        IdentifyOptions {
+            gravity: 9.81,
+            velocity: VelocitySource::LoggedIfPresent,
+            savgol_half_width: 20,
+            savgol_order: 3,
+            work: WorkIntegral::HeldInput,
+            windows: Windows::Sliding {
+                length_s: 1.0,
+                stride_s: 0.05,
+            },
+            max_condition: 1e4,
+            time_step_tolerance: 0.05,
+        }
+    }
+}
+
+/// The identified parameters and how well they fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identified {
+    /// θ1..θ7, with γ as given in the options.
+    pub theta: Theta,
+    /// The number of windows, i.e. of regression rows.
+    pub rows: usize,
+    /// Fit quality.
+    pub fit: Fit,
+}
+
+/// Fit quality of an [`Identified`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    /// `‖A θ − b‖ / ‖b‖`, with `b` the input work of each window.
+    pub relative_residual: f64,
+    /// `1 − ‖A θ − b‖² / ‖b − mean(b)‖²`.
+    pub r_squared: f64,
+    /// Condition number of the column-scaled regressor (σ_max / σ_min).
+    pub condition_number: f64,
+    /// Relative standard error of each θ from the residual, `√(σ² (AᵀA)⁻¹_jj) / θ_j`. The
+    /// windows overlap, so their errors are correlated and this is optimistic: read it as a
+    /// ranking of how well each θ is determined, not as a confidence interval.
+    pub relative_std_error: [f64; 7],
+    /// Which θ the non-negativity constraint holds at zero (a sign of too little
+    /// excitation or a wrong model when it is any of θ1..θ5).
+    pub at_bound: [bool; 7],
+}
+
+/// Why a recording could not be identified.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum IdentifyError {
+    /// A signal's length differs from that of `t`.
+    #[error("signal `{signal}` has {len} samples but `t` has {expected}")]
+    LengthMismatch {
+        signal: &'static str,
+        len: usize,
+        expected: usize,
+    },
+    /// Too few samples for the filter and the windows.
+    #[error(
+        "recording too short: {samples} samples, need at least {needed} for the filter and 7 windows"
+    )]
+    TooShort { samples: usize, needed: usize },
+    /// A NaN or infinity in the data.
+    #[error("signal `{signal}` is not finite at sample {index}: {value}")]
+    NonFinite {
+        signal: &'static str,
+        index: usize,
+        value: f64,
+    },
+    /// A time step that is not positive or deviates from the mean step.
+    #[error(
+        "time step {dt} s after sample {index} deviates from the mean step {nominal} s by more than {tolerance} (relative)"
+    )]
+    NonUniformTime {
+        index: usize,
+        dt: f64,
+        nominal: f64,
+        tolerance: f64,
+    },
+    /// The regressor is (nearly) rank deficient: the plant was not excited enough.
+    #[error(
+        "too little excitation: condition number {condition:.3e} of the scaled regressor exceeds {max:.3e}"
+    )]
+    TooLittleExcitation { condition: f64, max: f64 },
+    /// No work was done on the plant, so the scale of θ is not observable.
+    #[error(
+        "too little excitation: the input did no work (largest |∫ u φ̇1 dt| over a window is {work} J)"
+    )]
+    NoInputWork { work: f64 },
+    /// An option out of range.
+    #[error("invalid option `{option}` = {value}")]
+    InvalidOption { option: &'static str, value: f64 },
+    /// The non-negative least-squares solver reached its iteration cap.
+    #[error("nnls did not converge in {iterations} iterations")]
+    Solver { iterations: usize },
+}
+
+/// The regression of eq. (3): one row per window, `a θ = b`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Regression {
+    /// The regressor, `rows × 7`, columns for θ1..θ7 (unscaled).
+    pub a: DMatrix<f64>,
+    /// The input work of each window, J.
+    pub b: DVector<f64>,
+}
+
+/// Builds the regression of eq. (3) from a recording (validating it and the options).
+pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression, IdentifyError> {
+    check_options(opts)?;
+    let n = data.t.len();
+    check_lengths(data)?;
+    let filter = savgol::SavGol::new(opts.savgol_half_width, opts.savgol_order).ok_or(
+        IdentifyError::InvalidOption {
+            option: "savgol_order",
+            value: opts.savgol_order as f64,
+        },
+    )?;
+    let m = filter.half_width();
+    check_finite(data)?;
+    let dt = if n >= 2 {
+        (data.t[n - 1] - data.t[0]) / (n - 1) as f64
+    } else {
+        0.0
+    };
+    let windows = window_pairs(n, m, dt, opts)?;
+    check_time(&data.t, dt, opts.time_step_tolerance)?;
+
+    let phi1 = unwrap(&data.phi1);
+    let phi2 = unwrap(&data.phi2);
+    let logged = match (opts.velocity, &data.velocities) {
+        (VelocitySource::LoggedIfPresent, Some(v)) => Some(v),
+        _ => None,
+    };
+
+    // Per-sample series on the interior samples m ..= n − 1 − m (index k − m).
+    let interior = m..n - m;
+    let len = interior.len();
+    let mut e = vec![[0.0; 5]; len];
+    let mut sq1 = vec![0.0; len];
+    let mut sq2 = vec![0.0; len];
+    let mut uv = vec![0.0; len];
+    for (i, k) in interior.clone().enumerate() {
+        let (p1, d1) = filter.at(&phi1, k, dt).unwrap_or_default();
+        let (p2, d2) = filter.at(&phi2, k, dt).unwrap_or_default();
+        let (d1, d2) = logged.map_or((d1, d2), |v| (v.dphi1[k], v.dphi2[k]));
+        let g = opts.gravity;
+        e[i] = [
+            0.5 * d1 * d1,
+            0.5 * (d1 + d2) * (d1 + d2),
+            p2.cos() * (d1 * d1 + d1 * d2),
+            g * p1.cos(),
+            g * (p1 + p2).cos(),
+        ];
+        sq1[i] = d1 * d1;
+        sq2[i] = d2 * d2;
+        uv[i] = data.u[k] * d1;
+    }
+    // Cumulative integrals from the first interior sample.
+    let mut c1 = vec![0.0; len];
+    let mut c2 = vec![0.0; len];
+    let mut work = vec![0.0; len];
+    for i in 1..len {
+        let k = m + i;
+        let h = data.t[k] - data.t[k - 1];
+        c1[i] = c1[i - 1] + 0.5 * h * (sq1[i] + sq1[i - 1]);
+        c2[i] = c2[i - 1] + 0.5 * h * (sq2[i] + sq2[i - 1]);
+        work[i] = work[i - 1]
+            + match opts.work {
+                WorkIntegral::HeldInput => data.u[k - 1] * (phi1[k] - phi1[k - 1]),
+                WorkIntegral::Trapezoid => 0.5 * h * (uv[i] + uv[i - 1]),
+            };
+    }
+    let rows = windows.len();
+    let mut a = DMatrix::zeros(rows, 7);
+    let mut b = DVector::zeros(rows);
+    for (r, &(i, j)) in windows.iter().enumerate() {
+        for c in 0..5 {
+            a[(r, c)] = e[j][c] - e[i][c];
+        }
+        a[(r, 5)] = c1[j] - c1[i];
+        a[(r, 6)] = c2[j] - c2[i];
+        b[r] = work[j] - work[i];
+    }
+    Ok(Regression { a, b })
+}
+
+/// Identifies θ1..θ7 from a recording by non-negative least squares on eq. (3) (section
+/// III-A).
+pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
+    let Regression { a, b } = regression(data, opts)?;
+    let rows = a.nrows();
+    let largest_work = b.amax();
+    let u_scale = data.u.iter().fold(0.0_f64, |s, u| s.max(u.abs()));
+    // Work below a millionth of what 1 N·m through 1 rad would do, per unit of the input
+    // amplitude, is numerically no work at all.
+    if largest_work <= 1e-9 * u_scale.max(1e-300) || largest_work == 0.0 {
+        return Err(IdentifyError::NoInputWork { work: largest_work });
+    }
+
+    // Scale the columns to unit norm for conditioning; an all-zero column is rank deficiency.
+    let scale: Vec<f64> = (0..7).map(|j| a.column(j).norm()).collect();
+    if scale.iter().any(|&s| !(s > 0.0 && s.is_finite())) {
+        return Err(IdentifyError::TooLittleExcitation {
+            condition: f64::INFINITY,
+            max: opts.max_condition,
+        });
+    }
+    let mut scaled = a.clone();
+    for (j, s) in scale.iter().enumerate() {
+        scaled.column_mut(j).scale_mut(1.0 / s);
+    }
+    let sv = scaled.clone().svd(false, false).singular_values;
+    let condition = sv.max() / sv.min();
+    if !(condition <= opts.max_condition) {
+        return Err(IdentifyError::TooLittleExcitation {
+            condition,
+            max: opts.max_condition,
+        });
+    }
+
+    let sol = nnls::nnls(&scaled, &b).map_err(|e| IdentifyError::Solver {
+        iterations: e.iterations,
+    })?;
+    let mut theta = [0.0; 7];
+    for j in 0..7 {
+        theta[j] = sol.x[j] / scale[j];
+    }
+
+    let residual = &b - &a * DVector::from_column_slice(&theta);
+    let rss = residual.norm_squared();
+    let mean = b.mean();
+    let tss = b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+    let dof = (rows as f64 - 7.0).max(1.0);
+    let sigma2 = rss / dof;
+    let gram_inv = (scaled.tr_mul(&scaled))
+        .try_inverse()
+        .unwrap_or_else(|| DMatrix::from_element(7, 7, f64::NAN));
+    let mut relative_std_error = [0.0; 7];
+    let mut at_bound = [false; 7];
+    for j in 0..7 {
+        // In scaled coordinates the standard error of x_j is √(σ² G⁻¹_jj).
+        relative_std_error[j] = (sigma2 * gram_inv[(j, j)]).sqrt() / sol.x[j].abs();
+        at_bound[j] = sol.x[j] == 0.0;
+    }
+    Ok(Identified {
+        theta: Theta::from_array(theta, opts.gravity),
+        rows,
+        fit: Fit {
+            relative_residual: rss.sqrt() / b.norm(),
+            r_squared: if tss > 0.0 { 1.0 - rss / tss } else { f64::NAN },
+            condition_number: condition,
+            relative_std_error,
+            at_bound,
+        },
+    })
+}
+
+fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
+    let bad = |option, value| Err(IdentifyError::InvalidOption { option, value });
+    if !(o.gravity.is_finite() && o.gravity > 0.0) {
+        return bad("gravity", o.gravity);
+    }
+    if !(o.max_condition >= 1.0) {
+        return bad("max_condition", o.max_condition);
+    }
+    if !(o.time_step_tolerance.is_finite() && o.time_step_tolerance >= 0.0) {
+        return bad("time_step_tolerance", o.time_step_tolerance);
+    }
+    if o.savgol_half_width == 0 {
+        return bad("savgol_half_width", 0.0);
+    }
+    match o.windows {
+        Windows::Sliding { length_s, stride_s } => {
+            if !(length_s.is_finite() && length_s > 0.0) {
+                return bad("windows.length_s", length_s);
+            }
+            if !(stride_s.is_finite() && stride_s > 0.0) {
+                return bad("windows.stride_s", stride_s);
+            }
+        }
+        Windows::FromStart { count } => {
+            if count < 7 {
+                return bad("windows.count", count as f64);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_lengths(d: &Recording) -> Result<(), IdentifyError> {
+    let expected = d.t.len();
+    let mut signals = vec![
+        ("phi1", d.phi1.len()),
+        ("phi2", d.phi2.len()),
+        ("u", d.u.len()),
+    ];
+    if let Some(v) = &d.velocities {
+        signals.push(("dphi1", v.dphi1.len()));
+        signals.push(("dphi2", v.dphi2.len()));
+    }
+    for (signal, len) in signals {
+        if len != expected {
+            return Err(IdentifyError::LengthMismatch {
+                signal,
+                len,
+                expected,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_finite(d: &Recording) -> Result<(), IdentifyError> {
+    let mut signals = vec![
+        ("t", &d.t),
+        ("phi1", &d.phi1),
+        ("phi2", &d.phi2),
+        ("u", &d.u),
+    ];
+    if let Some(v) = &d.velocities {
+        signals.push(("dphi1", &v.dphi1));
+        signals.push(("dphi2", &v.dphi2));
+    }
+    for (signal, x) in signals {
+        if let Some((index, &value)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(IdentifyError::NonFinite {
+                signal,
+                index,
+                value,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_time(t: &[f64], nominal: f64, tolerance: f64) -> Result<(), IdentifyError> {
+    for (index, w) in t.windows(2).enumerate() {
+        let dt = w[1] - w[0];
+        if !(dt > 0.0 && (dt - nominal).abs() <= tolerance * nominal) {
+            return Err(IdentifyError::NonUniformTime {
+                index,
+                dt,
+                nominal,
+                tolerance,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The `(start, end)` pairs of the windows, as indices into the interior samples
+/// `m ..= n − 1 − m`; `TooShort` if fewer than 7 fit.
+fn window_pairs(
+    n: usize,
+    m: usize,
+    dt: f64,
+    opts: &IdentifyOptions,
+) -> Result<Vec<(usize, usize)>, IdentifyError> {
+    let samples = |s: f64| ((s / dt).round().max(1.0)).min(1e12) as usize;
+    let (needed, pairs) = match opts.windows {
+        Windows::Sliding { length_s, stride_s } => {
+            let (len, stride) = if dt > 0.0 {
+                (samples(length_s), samples(stride_s))
+            } else {
+                (1, 1)
+            };
+            let needed = 2 * m + len + 6 * stride + 1;
+            let interior = n.saturating_sub(2 * m);
+            let pairs: Vec<(usize, usize)> = (0..)
+                .map(|r| r * stride)
+                .take_while(|&i| i + len < interior)
+                .map(|i| (i, i + len))
+                .collect();
+            (needed, pairs)
+        }
+        Windows::FromStart { count } => {
+            let needed = 2 * m + count + 1;
+            let last = n.saturating_sub(2 * m + 1);
+            let pairs = if last >= count {
+                (1..=count).map(|k| (0, k * last / count)).collect()
+            } else {
+                Vec::new()
+            };
+            (needed, pairs)
+        }
+    };
+    if n < needed || pairs.len() < 7 {
+        return Err(IdentifyError::TooShort { samples: n, needed });
+    }
+    Ok(pairs)
+}
+
+/// Removes the 2π jumps of a wrapped angle (a jump of more than π between two samples).
+fn unwrap(phi: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(phi.len());
+    let mut offset = 0.0;
+    let mut prev = None;
+    for &p in phi {
+        if let Some(q) = prev {
+            let jump: f64 = p - q;
+            if jump.abs() > PI {
+                offset -= 2.0 * PI * (jump / (2.0 * PI)).round();
+            }
+        }
+        prev = Some(p);
+        out.push(p + offset);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unwrap_removes_jumps_only() {
+        let raw = [3.0, 3.1, -3.1, -3.0, 3.1, 0.5];
+        let u = unwrap(&raw);
+        assert!((u[2] - (2.0 * PI - 3.1)).abs() < 1e-12);
+        assert!((u[4] - 3.1).abs() < 1e-12);
+        // 3.1 → 0.5 is a jump of 2.6 < π: kept.
+        assert!((u[5] - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn from_start_windows_grow_from_the_first_sample() {
+        let opts = IdentifyOptions {
+            windows: Windows::FromStart { count: 32 },
+            ..IdentifyOptions::default()
+        };
+        let p = window_pairs(10_041, 20, 0.0005, &opts).unwrap();
+        assert_eq!(p.len(), 32);
+        assert!(p.iter().all(|&(a, _)| a == 0));
+        assert_eq!(p[31].1, 10_000);
+        assert!(p.windows(2).all(|w| w[0].1 < w[1].1));
+    }
+
+    #[test]
+    fn sliding_windows_fit_inside_the_interior() {
+        let opts = IdentifyOptions::default();
+        // 15 s at 2 kHz: interior 30 001 − 40 samples, windows of 2000 every 100.
+        let p = window_pairs(30_001, 20, 0.0005, &opts).unwrap();
+        assert_eq!(p[0], (0, 2000));
+        assert!(p.iter().all(|&(a, b)| b - a == 2000 && b < 30_001 - 40));
+        assert_eq!(p.len(), (30_001 - 40 - 2000 - 1) / 100 + 1);
+    }
+}
