@@ -12,19 +12,20 @@
 //!
 //! A new draw every period (`hold = T_s` = 0.5 ms) is white up to 1 kHz, but the pendubot's
 //! modes sit near 1–2 Hz (√61 and √111 rad/s at the equilibria, eq. 4): almost all of the
-//! input power is filtered away by the inertia, the links barely move, and the energy terms
-//! of the regression drown in the encoder quantization. Holding each draw for
-//! [`DEFAULT_HOLD_S`] = 50 ms puts the power below ~10 Hz (the first spectral null of the
-//! hold is at 20 Hz), where the links respond with swings of several rad/s, while the draws
-//! are still ~300 independent values over 15 s. See `docs/identification.md` for the
-//! measured effect of the hold on the identified θ.
+//! input power is filtered away by the inertia, the links barely move (under 1 rad/s), and
+//! the energy terms of the regression drown in the encoder quantization. Holding each draw
+//! for [`DEFAULT_HOLD_S`] = 100 ms puts the power below ~5 Hz (the first spectral null of
+//! the hold is at 10 Hz), where the links answer with swings of 10–25 rad/s, while 150
+//! independent draws remain in 15 s. The holds also give the identification long stretches
+//! of smooth motion to estimate velocities in (`Windows::HoldCenters`). See
+//! `docs/identification.md` for the measured effect of the hold on the identified θ.
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use thiserror::Error;
 
-/// The default hold of one draw, 50 ms (100 periods at `T_s` = 0.5 ms). See the module doc.
-pub const DEFAULT_HOLD_S: f64 = 0.05;
+/// The default hold of one draw, 100 ms (200 periods at `T_s` = 0.5 ms). See the module doc.
+pub const DEFAULT_HOLD_S: f64 = 0.1;
 
 /// The configuration of an [`Excitation`]. SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,7 +130,7 @@ impl Excitation {
         if self.tick >= self.total_ticks {
             return 0.0;
         }
-        if self.tick % self.hold_ticks == 0 {
+        if self.tick.is_multiple_of(self.hold_ticks) {
             // 53 random bits give a uniform double in [0, 1).
             let unit = (self.rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
             self.current = self.u_min + self.span * unit;

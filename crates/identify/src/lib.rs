@@ -74,8 +74,13 @@ pub enum VelocitySource {
 /// How the input work `∫ u φ̇1 dt` is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WorkIntegral {
-    /// `Σ u[k] (φ1[k+1] − φ1[k])`: exact for a zero-order-hold input, needs no velocity, and
-    /// the quantization error telescopes within each hold.
+    /// [`WorkIntegral::HeldInput`] with the quantized φ1 replaced, at each step of u and at
+    /// window ends in the middle of a hold, by a local polynomial fit (a fit with a jump of
+    /// φ̈ at a step of u, [`savgol::SavGol::kinked`]). Only those samples matter: within a
+    /// hold the sum telescopes.
+    HeldInputRefined,
+    /// `Σ u[k] (φ1[k+1] − φ1[k])`: exact for a zero-order-hold input and needs no velocity;
+    /// the quantization of φ1 enters only at the steps of u.
     HeldInput,
     /// The paper's `trapz(t, u φ̇1)` over the samples (it smears each step of `u` over one
     /// period).
@@ -87,6 +92,15 @@ pub enum WorkIntegral {
 pub enum Windows {
     /// Windows of `length_s` starting every `stride_s`.
     Sliding { length_s: f64, stride_s: f64 },
+    /// Windows from the middle of one run of constant u to the middle of a later one, every
+    /// pair whose length is in `[min_length_s, max_length_s]`. There the trajectory is smooth
+    /// over the whole hold filter (`hold_half_width`), so K and U_r at the ends are
+    /// estimated with a wide filter and little bias. Runs shorter than `2 hold_half_width`
+    /// samples give no ends.
+    HoldCenters {
+        min_length_s: f64,
+        max_length_s: f64,
+    },
     /// `count` windows `[t_0, t_0 + k T / count]`, k = 1..=count: eq. (3) read literally,
     /// `∫_0^t`, with the paper's 32 "iterations" as the default count.
     FromStart { count: usize },
@@ -103,6 +117,10 @@ pub struct IdentifyOptions {
     pub savgol_half_width: usize,
     /// Polynomial order of the Savitzky–Golay filter.
     pub savgol_order: usize,
+    /// Half-width of the filters used in the middle of a hold and at a step of u, samples.
+    pub hold_half_width: usize,
+    /// Polynomial order of those filters (at least 2).
+    pub hold_order: usize,
     /// How the input work is integrated.
     pub work: WorkIntegral,
     /// The windows.
@@ -121,10 +139,12 @@ impl Default for IdentifyOptions {
             velocity: VelocitySource::LoggedIfPresent,
             savgol_half_width: 20,
             savgol_order: 3,
-            work: WorkIntegral::HeldInput,
-            windows: Windows::Sliding {
-                length_s: 1.0,
-                stride_s: 0.05,
+            hold_half_width: 60,
+            hold_order: 4,
+            work: WorkIntegral::HeldInputRefined,
+            windows: Windows::HoldCenters {
+                min_length_s: 0.5,
+                max_length_s: 2.0,
             },
             max_condition: 1e4,
             time_step_tolerance: 0.05,
@@ -232,15 +252,25 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
             value: opts.savgol_order as f64,
         },
     )?;
+    let bad_hold = IdentifyError::InvalidOption {
+        option: "hold_order",
+        value: opts.hold_order as f64,
+    };
+    let hold_filter =
+        savgol::SavGol::new(opts.hold_half_width, opts.hold_order).ok_or(bad_hold.clone())?;
+    let kink_filter =
+        savgol::SavGol::kinked(opts.hold_half_width, opts.hold_order).ok_or(bad_hold)?;
     let m = filter.half_width();
+    let mh = opts.hold_half_width;
     check_finite(data)?;
     let dt = if n >= 2 {
         (data.t[n - 1] - data.t[0]) / (n - 1) as f64
     } else {
         0.0
     };
-    let windows = window_pairs(n, m, dt, opts)?;
     check_time(&data.t, dt, opts.time_step_tolerance)?;
+    let runs = constant_runs(&data.u);
+    let plan = window_pairs(n, m, mh, dt, opts, &runs)?;
 
     let phi1 = unwrap(&data.phi1);
     let phi2 = unwrap(&data.phi2);
@@ -248,30 +278,62 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
         (VelocitySource::LoggedIfPresent, Some(v)) => Some(v),
         _ => None,
     };
-
-    // Per-sample series on the interior samples m ..= n − 1 − m (index k − m).
-    let interior = m..n - m;
-    let len = interior.len();
-    let mut e = vec![[0.0; 5]; len];
-    let mut sq1 = vec![0.0; len];
-    let mut sq2 = vec![0.0; len];
-    let mut uv = vec![0.0; len];
-    for (i, k) in interior.clone().enumerate() {
-        let (p1, d1) = filter.at(&phi1, k, dt).unwrap_or_default();
-        let (p2, d2) = filter.at(&phi2, k, dt).unwrap_or_default();
+    let g = opts.gravity;
+    // The five energy columns of one sample: ½φ̇1², ½(φ̇1+φ̇2)², cos φ2 (φ̇1² + φ̇1 φ̇2),
+    // γ cos φ1, γ cos(φ1+φ2).
+    let energy = |k: usize, f: &savgol::SavGol| -> [f64; 5] {
+        let (p1, d1) = f.at(&phi1, k, dt).unwrap_or_default();
+        let (p2, d2) = f.at(&phi2, k, dt).unwrap_or_default();
         let (d1, d2) = logged.map_or((d1, d2), |v| (v.dphi1[k], v.dphi2[k]));
-        let g = opts.gravity;
-        e[i] = [
+        [
             0.5 * d1 * d1,
             0.5 * (d1 + d2) * (d1 + d2),
             p2.cos() * (d1 * d1 + d1 * d2),
             g * p1.cos(),
             g * (p1 + p2).cos(),
-        ];
+        ]
+    };
+
+    // Velocities on the interior samples m ..= n − 1 − m (index k − m), for the integrals.
+    let interior = m..n - m;
+    let len = interior.len();
+    let mut sq1 = vec![0.0; len];
+    let mut sq2 = vec![0.0; len];
+    let mut uv = vec![0.0; len];
+    for (i, k) in interior.enumerate() {
+        let (_, d1) = filter.at(&phi1, k, dt).unwrap_or_default();
+        let (_, d2) = filter.at(&phi2, k, dt).unwrap_or_default();
+        let (d1, d2) = logged.map_or((d1, d2), |v| (v.dphi1[k], v.dphi2[k]));
         sq1[i] = d1 * d1;
         sq2[i] = d2 * d2;
         uv[i] = data.u[k] * d1;
     }
+
+    // φ1 for the held-input work: within a run of constant u the sum telescopes, so only the
+    // values at the steps of u and at the window ends matter; there the quantized angle is
+    // replaced by a local fit.
+    let mut phi1_work = phi1.clone();
+    if opts.work == WorkIntegral::HeldInputRefined {
+        for pair in runs.windows(2) {
+            let (a, s, b) = (pair[0].0, pair[0].1, pair[1].1);
+            if s - a >= mh
+                && b - s >= mh
+                && let Some((v, _)) = kink_filter.at(&phi1, s, dt)
+            {
+                phi1_work[s] = v;
+            }
+        }
+        if plan.at_hold_centers {
+            for &(i, j) in &plan.pairs {
+                for k in [i, j] {
+                    if let Some((v, _)) = hold_filter.at(&phi1, k, dt) {
+                        phi1_work[k] = v;
+                    }
+                }
+            }
+        }
+    }
+
     // Cumulative integrals from the first interior sample.
     let mut c1 = vec![0.0; len];
     let mut c2 = vec![0.0; len];
@@ -283,20 +345,28 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
         c2[i] = c2[i - 1] + 0.5 * h * (sq2[i] + sq2[i - 1]);
         work[i] = work[i - 1]
             + match opts.work {
-                WorkIntegral::HeldInput => data.u[k - 1] * (phi1[k] - phi1[k - 1]),
+                WorkIntegral::HeldInput | WorkIntegral::HeldInputRefined => {
+                    data.u[k - 1] * (phi1_work[k] - phi1_work[k - 1])
+                }
                 WorkIntegral::Trapezoid => 0.5 * h * (uv[i] + uv[i - 1]),
             };
     }
-    let rows = windows.len();
+    let end_filter = if plan.at_hold_centers {
+        &hold_filter
+    } else {
+        &filter
+    };
+    let rows = plan.pairs.len();
     let mut a = DMatrix::zeros(rows, 7);
     let mut b = DVector::zeros(rows);
-    for (r, &(i, j)) in windows.iter().enumerate() {
+    for (r, &(i, j)) in plan.pairs.iter().enumerate() {
+        let (ei, ej) = (energy(i, end_filter), energy(j, end_filter));
         for c in 0..5 {
-            a[(r, c)] = e[j][c] - e[i][c];
+            a[(r, c)] = ej[c] - ei[c];
         }
-        a[(r, 5)] = c1[j] - c1[i];
-        a[(r, 6)] = c2[j] - c2[i];
-        b[r] = work[j] - work[i];
+        a[(r, 5)] = c1[j - m] - c1[i - m];
+        a[(r, 6)] = c2[j - m] - c2[i - m];
+        b[r] = work[j - m] - work[i - m];
     }
     Ok(Regression { a, b })
 }
@@ -306,14 +376,6 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
 pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
     let Regression { a, b } = regression(data, opts)?;
     let rows = a.nrows();
-    let largest_work = b.amax();
-    let u_scale = data.u.iter().fold(0.0_f64, |s, u| s.max(u.abs()));
-    // Work below a millionth of what 1 N·m through 1 rad would do, per unit of the input
-    // amplitude, is numerically no work at all.
-    if largest_work <= 1e-9 * u_scale.max(1e-300) || largest_work == 0.0 {
-        return Err(IdentifyError::NoInputWork { work: largest_work });
-    }
-
     // Scale the columns to unit norm for conditioning; an all-zero column is rank deficiency.
     let scale: Vec<f64> = (0..7).map(|j| a.column(j).norm()).collect();
     if scale.iter().any(|&s| !(s > 0.0 && s.is_finite())) {
@@ -328,11 +390,16 @@ pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, 
     }
     let sv = scaled.clone().svd(false, false).singular_values;
     let condition = sv.max() / sv.min();
-    if !(condition <= opts.max_condition) {
+    if condition.is_nan() || condition > opts.max_condition {
         return Err(IdentifyError::TooLittleExcitation {
             condition,
             max: opts.max_condition,
         });
+    }
+    // The input work is the only term not multiplied by θ: without it θ = 0 fits.
+    let largest_work = b.amax();
+    if largest_work.is_nan() || largest_work <= 0.0 {
+        return Err(IdentifyError::NoInputWork { work: largest_work });
     }
 
     let sol = nnls::nnls(&scaled, &b).map_err(|e| IdentifyError::Solver {
@@ -377,7 +444,7 @@ fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
     if !(o.gravity.is_finite() && o.gravity > 0.0) {
         return bad("gravity", o.gravity);
     }
-    if !(o.max_condition >= 1.0) {
+    if o.max_condition.is_nan() || o.max_condition < 1.0 {
         return bad("max_condition", o.max_condition);
     }
     if !(o.time_step_tolerance.is_finite() && o.time_step_tolerance >= 0.0) {
@@ -386,6 +453,9 @@ fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
     if o.savgol_half_width == 0 {
         return bad("savgol_half_width", 0.0);
     }
+    if o.hold_half_width == 0 {
+        return bad("hold_half_width", 0.0);
+    }
     match o.windows {
         Windows::Sliding { length_s, stride_s } => {
             if !(length_s.is_finite() && length_s > 0.0) {
@@ -393,6 +463,17 @@ fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
             }
             if !(stride_s.is_finite() && stride_s > 0.0) {
                 return bad("windows.stride_s", stride_s);
+            }
+        }
+        Windows::HoldCenters {
+            min_length_s,
+            max_length_s,
+        } => {
+            if !(min_length_s.is_finite() && min_length_s > 0.0) {
+                return bad("windows.min_length_s", min_length_s);
+            }
+            if !(max_length_s.is_finite() && max_length_s >= min_length_s) {
+                return bad("windows.max_length_s", max_length_s);
             }
         }
         Windows::FromStart { count } => {
@@ -465,16 +546,42 @@ fn check_time(t: &[f64], nominal: f64, tolerance: f64) -> Result<(), IdentifyErr
     Ok(())
 }
 
-/// The `(start, end)` pairs of the windows, as indices into the interior samples
-/// `m ..= n − 1 − m`; `TooShort` if fewer than 7 fit.
+/// The windows as `(start, end)` sample indices, all inside the interior `m ..= n − 1 − m`.
+struct Plan {
+    pairs: Vec<(usize, usize)>,
+    /// Whether the ends sit in the middle of runs of constant u (and get the hold filter).
+    at_hold_centers: bool,
+}
+
+/// The runs of constant input, `(a, b)` with `u[a..b]` equal: the trajectory is smooth on
+/// the samples `a ..= b`. Consecutive runs share their boundary sample.
+fn constant_runs(u: &[f64]) -> Vec<(usize, usize)> {
+    let mut runs = Vec::new();
+    let mut a = 0;
+    for k in 1..u.len() {
+        if u[k] != u[a] {
+            runs.push((a, k));
+            a = k;
+        }
+    }
+    if u.len() > 1 {
+        runs.push((a, u.len() - 1));
+    }
+    runs
+}
+
+/// Cuts the recording into windows; `TooShort` if fewer than 7 fit.
 fn window_pairs(
     n: usize,
     m: usize,
+    mh: usize,
     dt: f64,
     opts: &IdentifyOptions,
-) -> Result<Vec<(usize, usize)>, IdentifyError> {
-    let samples = |s: f64| ((s / dt).round().max(1.0)).min(1e12) as usize;
-    let (needed, pairs) = match opts.windows {
+    runs: &[(usize, usize)],
+) -> Result<Plan, IdentifyError> {
+    let samples = |s: f64| (s / dt).round().clamp(1.0, 1e12) as usize;
+    let last = n.saturating_sub(m + 1);
+    let (needed, pairs, at_hold_centers) = match opts.windows {
         Windows::Sliding { length_s, stride_s } => {
             let (len, stride) = if dt > 0.0 {
                 (samples(length_s), samples(stride_s))
@@ -482,29 +589,60 @@ fn window_pairs(
                 (1, 1)
             };
             let needed = 2 * m + len + 6 * stride + 1;
-            let interior = n.saturating_sub(2 * m);
             let pairs: Vec<(usize, usize)> = (0..)
-                .map(|r| r * stride)
-                .take_while(|&i| i + len < interior)
+                .map(|r| m + r * stride)
+                .take_while(|&i| i + len <= last)
                 .map(|i| (i, i + len))
                 .collect();
-            (needed, pairs)
+            (needed, pairs, false)
         }
         Windows::FromStart { count } => {
             let needed = 2 * m + count + 1;
-            let last = n.saturating_sub(2 * m + 1);
-            let pairs = if last >= count {
-                (1..=count).map(|k| (0, k * last / count)).collect()
+            let span = last.saturating_sub(m);
+            let pairs = if span >= count {
+                (1..=count).map(|k| (m, m + k * span / count)).collect()
             } else {
                 Vec::new()
             };
-            (needed, pairs)
+            (needed, pairs, false)
+        }
+        Windows::HoldCenters {
+            min_length_s,
+            max_length_s,
+        } => {
+            let centers: Vec<usize> = runs
+                .iter()
+                .filter(|&&(a, b)| b - a >= 2 * mh)
+                .map(|&(a, b)| (a + b) / 2)
+                .filter(|&c| c >= m.max(mh) && c <= last && c + mh < n)
+                .collect();
+            let (lo, hi) = if dt > 0.0 {
+                (samples(min_length_s), samples(max_length_s))
+            } else {
+                (1, 0)
+            };
+            let mut pairs = Vec::new();
+            for (x, &i) in centers.iter().enumerate() {
+                for &j in &centers[x + 1..] {
+                    if j - i > hi {
+                        break;
+                    }
+                    if j - i >= lo {
+                        pairs.push((i, j));
+                    }
+                }
+            }
+            let needed = 2 * m.max(mh) + hi + 1;
+            (needed, pairs, true)
         }
     };
     if n < needed || pairs.len() < 7 {
         return Err(IdentifyError::TooShort { samples: n, needed });
     }
-    Ok(pairs)
+    Ok(Plan {
+        pairs,
+        at_hold_centers,
+    })
 }
 
 /// Removes the 2π jumps of a wrapped angle (a jump of more than π between two samples).
@@ -540,25 +678,65 @@ mod tests {
     }
 
     #[test]
-    fn from_start_windows_grow_from_the_first_sample() {
+    fn from_start_windows_grow_from_the_first_interior_sample() {
         let opts = IdentifyOptions {
             windows: Windows::FromStart { count: 32 },
             ..IdentifyOptions::default()
         };
-        let p = window_pairs(10_041, 20, 0.0005, &opts).unwrap();
+        let p = window_pairs(10_041, 20, 80, 0.0005, &opts, &[])
+            .unwrap()
+            .pairs;
         assert_eq!(p.len(), 32);
-        assert!(p.iter().all(|&(a, _)| a == 0));
-        assert_eq!(p[31].1, 10_000);
+        assert!(p.iter().all(|&(a, _)| a == 20));
+        assert_eq!(p[31].1, 10_020);
         assert!(p.windows(2).all(|w| w[0].1 < w[1].1));
     }
 
     #[test]
     fn sliding_windows_fit_inside_the_interior() {
-        let opts = IdentifyOptions::default();
-        // 15 s at 2 kHz: interior 30 001 − 40 samples, windows of 2000 every 100.
-        let p = window_pairs(30_001, 20, 0.0005, &opts).unwrap();
-        assert_eq!(p[0], (0, 2000));
-        assert!(p.iter().all(|&(a, b)| b - a == 2000 && b < 30_001 - 40));
-        assert_eq!(p.len(), (30_001 - 40 - 2000 - 1) / 100 + 1);
+        let opts = IdentifyOptions {
+            windows: Windows::Sliding {
+                length_s: 1.0,
+                stride_s: 0.05,
+            },
+            ..IdentifyOptions::default()
+        };
+        // 15 s at 2 kHz, m = 20: windows of 2000 samples every 100 in 20..=29 980.
+        let p = window_pairs(30_001, 20, 80, 0.0005, &opts, &[])
+            .unwrap()
+            .pairs;
+        assert_eq!(p[0], (20, 2020));
+        assert!(p.iter().all(|&(a, b)| b - a == 2000 && b <= 29_980));
+        assert_eq!(p.len(), (29_980 - 2020) / 100 + 1);
+    }
+
+    #[test]
+    fn hold_center_windows_join_the_middles_of_long_runs() {
+        // Runs of 200 samples, and one short run of 50 that gives no end.
+        let mut u = Vec::new();
+        for r in 0..40 {
+            let len = if r == 5 { 50 } else { 200 };
+            u.extend(std::iter::repeat_n(f64::from(r % 3), len));
+        }
+        let runs = constant_runs(&u);
+        assert_eq!(runs[0], (0, 200));
+        assert_eq!(runs[1], (200, 400));
+        let opts = IdentifyOptions {
+            windows: Windows::HoldCenters {
+                min_length_s: 0.5,
+                max_length_s: 1.0,
+            },
+            ..IdentifyOptions::default()
+        };
+        let plan = window_pairs(u.len(), 20, 80, 0.0005, &opts, &runs).unwrap();
+        assert!(plan.at_hold_centers);
+        let centers: Vec<usize> = runs.iter().map(|&(a, b)| (a + b) / 2).collect();
+        for &(i, j) in &plan.pairs {
+            assert!(centers.contains(&i) && centers.contains(&j));
+            assert!((1000..=2000).contains(&(j - i)));
+            assert_ne!(i, centers[5]);
+            assert_ne!(j, centers[5]);
+        }
+        assert!(plan.pairs.len() > 50);
     }
 }

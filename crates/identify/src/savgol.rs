@@ -24,17 +24,38 @@ impl SavGol {
     /// The filter of half-width `m ≥ 1` and polynomial order `1 ≤ order ≤ 2m`, or `None`
     /// outside those ranges.
     pub fn new(half_width: usize, order: usize) -> Option<SavGol> {
+        SavGol::build(half_width, order, false)
+    }
+
+    /// A filter for a signal whose second derivative may jump at the middle sample: the fit is
+    /// two polynomials of `order ≥ 2` that share value and slope there (the basis `τ^0..τ^p`
+    /// and `τ₊^2..τ₊^p`). This is the shape of an angle at a step of a zero-order-hold torque.
+    pub fn kinked(half_width: usize, order: usize) -> Option<SavGol> {
+        if order < 2 {
+            return None;
+        }
+        SavGol::build(half_width, order, true)
+    }
+
+    fn build(half_width: usize, order: usize, kink: bool) -> Option<SavGol> {
         let m = half_width;
-        if m == 0 || order == 0 || order > 2 * m || m > 100_000 {
+        let columns = if kink { 2 * order } else { order + 1 };
+        if m == 0 || order == 0 || columns > 2 * m + 1 || m > 100_000 {
             return None;
         }
         // Vandermonde matrix on the abscissa scaled to [−1, 1] (better conditioned).
         let len = 2 * m + 1;
         let scale = 1.0 / m as f64;
-        let j = DMatrix::from_fn(len, order + 1, |i, k| {
-            ((i as f64 - m as f64) * scale).powi(k as i32)
+        let j = DMatrix::from_fn(len, columns, |i, c| {
+            let tau = (i as f64 - m as f64) * scale;
+            if c <= order {
+                tau.powi(c as i32)
+            } else {
+                // τ₊^(c − order + 1): 2..=order.
+                tau.max(0.0).powi((c - order + 1) as i32)
+            }
         });
-        // The polynomial coefficients are c = J⁺ y; value = c0, slope = c1 / m per sample.
+        // The coefficients are c = J⁺ y; value = c0, slope = c1 / m per sample.
         let pinv = j.pseudo_inverse(1e-12).ok()?;
         let value = pinv.row(0).iter().copied().collect();
         let slope = pinv.row(1).iter().map(|w| w * scale).collect();
@@ -100,6 +121,29 @@ mod tests {
         let f = SavGol::new(7, 4).unwrap();
         assert!((f.value.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(f.slope.iter().sum::<f64>().abs() < 1e-12);
+    }
+
+    #[test]
+    fn kinked_fit_is_exact_at_a_jump_of_the_second_derivative() {
+        // Two cubics joined with equal value and slope at t = 0.3: a plain fit is biased
+        // there, the kinked one is not.
+        let y = |t: f64| {
+            let d = t - 0.3;
+            let base = 0.7 + 2.0 * d - 3.0 * d * d + d * d * d;
+            if d > 0.0 {
+                base + 40.0 * d * d - 9.0 * d * d * d
+            } else {
+                base
+            }
+        };
+        let dt = 0.001;
+        let s: Vec<f64> = (0..601).map(|k| y(k as f64 * dt)).collect();
+        let (v, d) = SavGol::kinked(40, 3).unwrap().at(&s, 300, dt).unwrap();
+        assert!((v - 0.7).abs() < 1e-11, "{v}");
+        assert!((d - 2.0).abs() < 1e-8, "{d}");
+        let (plain, _) = SavGol::new(40, 3).unwrap().at(&s, 300, dt).unwrap();
+        assert!((plain - 0.7).abs() > 1e-6, "{plain}");
+        assert!(SavGol::kinked(40, 1).is_none());
     }
 
     #[test]

@@ -4,10 +4,35 @@
 
 use nalgebra::Vector2;
 use pendubot_identify::{
-    Excitation, ExcitationConfig, IdentifyError, IdentifyOptions, Recording, Velocities, identify,
+    Excitation, ExcitationConfig, IdentifyError, IdentifyOptions, Recording, Velocities,
+    VelocitySource, Windows, WorkIntegral, identify,
 };
 use pendubot_model::{State, TS_PAPER, Theta, integrate};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::f64::consts::PI;
+
+/// Counts the allocations of the current thread (tests run on several threads).
+struct CountingAlloc;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
 
 const COUNTS_PER_REV: f64 = 4096.0;
 
@@ -20,6 +45,19 @@ fn simulate(
     x0: State,
     noise_counts: i64,
     noise_seed: u64,
+) -> (Recording, Vec<State>) {
+    simulate_with(theta, u, x0, noise_counts, noise_seed, 0.0)
+}
+
+/// [`simulate`] with an extra Coulomb friction torque of `coulomb` N·m on joint 1 (a
+/// disturbance outside the model of eq. 1).
+fn simulate_with(
+    theta: &Theta,
+    u: &[f64],
+    x0: State,
+    noise_counts: i64,
+    noise_seed: u64,
+    coulomb: f64,
 ) -> (Recording, Vec<State>) {
     let q = 2.0 * PI / COUNTS_PER_REV;
     let mut s = noise_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -43,7 +81,8 @@ fn simulate(
         rec.u.push(u.get(k).copied().unwrap_or(0.0));
         states.push(x);
         if let Some(&uk) = u.get(k) {
-            x = integrate(theta, &x, uk, Vector2::zeros(), TS_PAPER, 4);
+            let d = Vector2::new(-coulomb * x[1].signum(), 0.0);
+            x = integrate(theta, &x, uk, d, TS_PAPER, 4);
         }
     }
     (rec, states)
@@ -91,27 +130,405 @@ fn show(what: &str, e: &[f64; 7]) {
     println!("{what}: relative errors % θ1..θ7 = [{}]", pct.join(", "));
 }
 
-const PATTERNS: [[f64; 7]; 4] = [
+/// Perturbations of θ1..θ7 relative to the paper's values.
+const PATTERNS: [[f64; 7]; 5] = [
     [0.0; 7],
     [0.2, -0.2, 0.2, -0.2, 0.2, -0.2, 0.2],
     [-0.2, 0.2, -0.2, 0.2, -0.2, 0.2, -0.2],
+    [0.2, 0.2, 0.2, 0.2, -0.2, -0.2, -0.2],
     [0.15, 0.05, -0.1, 0.2, -0.05, 0.2, -0.2],
 ];
 
-#[test]
-fn identifies_perturbed_plants_from_quantized_angles() {
+fn check_patterns(noise_counts: i64) {
+    let mut worst = [0.0_f64; 7];
     for (p, pattern) in PATTERNS.iter().enumerate() {
         let truth = perturbed(*pattern);
-        let (rec, _) = simulate(&truth, &excitation(11 + p as u64), rest(), 0, 0);
+        let (rec, _) = simulate(
+            &truth,
+            &excitation(11 + p as u64),
+            rest(),
+            noise_counts,
+            p as u64,
+        );
         let id = identify(&rec, &IdentifyOptions::default()).unwrap();
         let e = relative_errors(&id.theta, &truth);
-        show(&format!("pattern {p}"), &e);
+        show(&format!("noise {noise_counts}, pattern {p}"), &e);
         println!(
-            "  rows {}, cond {:.1}, rel. residual {:.2e}, R² {:.6}",
+            "  rows {}, condition {:.1}, relative residual {:.2e}, R² {:.6}",
             id.rows, id.fit.condition_number, id.fit.relative_residual, id.fit.r_squared
         );
-        assert_accurate(&e, &format!("pattern {p}"));
-        assert!(id.fit.r_squared > 0.99);
+        assert_accurate(&e, &format!("noise {noise_counts}, pattern {p}"));
+        assert!(id.fit.r_squared > 0.999, "R² {}", id.fit.r_squared);
         assert!(id.fit.at_bound.iter().all(|b| !b));
+        assert!(id.rows > 500);
+        for (w, e) in worst.iter_mut().zip(e) {
+            *w = w.max(e.abs());
+        }
+    }
+    show(&format!("noise {noise_counts}, worst |error|"), &worst);
+}
+
+#[test]
+fn identifies_perturbed_plants_from_quantized_angles() {
+    check_patterns(0);
+}
+
+#[test]
+fn identifies_perturbed_plants_with_one_count_of_encoder_noise() {
+    check_patterns(1);
+}
+
+#[test]
+fn the_paper_literal_variant_still_lands_near_the_truth() {
+    // Windows [0, t] (32 of them) and trapz(u φ̇1): the paper's recipe. Less accurate; see
+    // docs/identification.md.
+    let truth = perturbed(PATTERNS[1]);
+    let (rec, _) = simulate(&truth, &excitation(21), rest(), 0, 0);
+    let opts = IdentifyOptions {
+        windows: Windows::FromStart { count: 32 },
+        work: WorkIntegral::Trapezoid,
+        ..IdentifyOptions::default()
+    };
+    let id = identify(&rec, &opts).unwrap();
+    assert_eq!(id.rows, 32);
+    let e = relative_errors(&id.theta, &truth);
+    show("paper-literal", &e);
+    assert!(e.iter().all(|e| e.abs() < 0.25), "{e:?}");
+}
+
+#[test]
+fn logged_velocities_are_used_unless_told_otherwise() {
+    let truth = Theta::PAPER;
+    let (rec, states) = simulate(&truth, &excitation(5), rest(), 0, 0);
+    let smoothed = identify(&rec, &IdentifyOptions::default()).unwrap();
+
+    // Exact velocities: at least as accurate as smoothing.
+    let exact = Recording {
+        velocities: Some(Velocities {
+            dphi1: states.iter().map(|x| x[1]).collect(),
+            dphi2: states.iter().map(|x| x[3]).collect(),
+        }),
+        ..rec.clone()
+    };
+    let id = identify(&exact, &IdentifyOptions::default()).unwrap();
+    let e = relative_errors(&id.theta, &truth);
+    show("exact logged velocities", &e);
+    assert_accurate(&e, "exact logged velocities");
+
+    // Velocities logged 10 % too large: the kinetic parameters come out ≈ 1/1.21 smaller,
+    // which shows they were used...
+    let scaled = Recording {
+        velocities: exact.velocities.as_ref().map(|v| Velocities {
+            dphi1: v.dphi1.iter().map(|d| 1.1 * d).collect(),
+            dphi2: v.dphi2.iter().map(|d| 1.1 * d).collect(),
+        }),
+        ..rec.clone()
+    };
+    let id = identify(&scaled, &IdentifyOptions::default()).unwrap();
+    assert!(id.theta.theta1 < 0.9 * truth.theta1, "{:?}", id.theta);
+    // ...and `Smoothed` ignores them.
+    let opts = IdentifyOptions {
+        velocity: VelocitySource::Smoothed,
+        ..IdentifyOptions::default()
+    };
+    assert_eq!(identify(&scaled, &opts).unwrap(), smoothed);
+}
+
+#[test]
+fn wrapped_angles_give_the_same_result() {
+    // φ2 of this excitation spins through full turns; wrap both angles into [−π, π).
+    let cfg = ExcitationConfig {
+        hold_s: 0.2,
+        ..ExcitationConfig::PAPER
+    };
+    let u: Vec<f64> = Excitation::new(&cfg, 3).unwrap().collect();
+    let (rec, states) = simulate(&Theta::PAPER, &u, rest(), 0, 0);
+    assert!(states.iter().any(|x| x[2].abs() > 2.0 * PI), "no full turn");
+    let wrapped = Recording {
+        phi1: rec
+            .phi1
+            .iter()
+            .map(|&a| pendubot_model::wrap_angle(a))
+            .collect(),
+        phi2: rec
+            .phi2
+            .iter()
+            .map(|&a| pendubot_model::wrap_angle(a))
+            .collect(),
+        ..rec.clone()
+    };
+    let a = identify(&rec, &IdentifyOptions::default()).unwrap();
+    let b = identify(&wrapped, &IdentifyOptions::default()).unwrap();
+    let (ta, tb) = (a.theta.to_array(), b.theta.to_array());
+    for i in 0..7 {
+        assert!(
+            (ta[i] - tb[i]).abs() <= 1e-9 * ta[i],
+            "θ{}: {} vs {}",
+            i + 1,
+            ta[i],
+            tb[i]
+        );
+    }
+}
+
+#[test]
+fn unmodelled_coulomb_friction_shows_in_the_fit_quality() {
+    let truth = Theta::PAPER;
+    let u = excitation(8);
+    let (clean, _) = simulate(&truth, &u, rest(), 0, 0);
+    let (dirty, _) = simulate_with(&truth, &u, rest(), 0, 0, 0.05);
+    let a = identify(&clean, &IdentifyOptions::default()).unwrap();
+    let b = identify(&dirty, &IdentifyOptions::default()).unwrap();
+    println!(
+        "relative residual clean {:.2e}, with 0.05 N·m Coulomb friction {:.2e}",
+        a.fit.relative_residual, b.fit.relative_residual
+    );
+    assert!(b.fit.relative_residual > 3.0 * a.fit.relative_residual);
+}
+
+#[test]
+fn excitation_sample_does_not_allocate() {
+    let mut e = Excitation::new(&ExcitationConfig::PAPER, 1).unwrap();
+    let before = ALLOCATIONS.with(Cell::get);
+    let mut sum = 0.0;
+    for _ in 0..40_000 {
+        sum += e.sample();
+    }
+    let after = ALLOCATIONS.with(Cell::get);
+    assert!(sum.is_finite());
+    assert_eq!(after - before, 0);
+    // The counter works: a Vec allocates.
+    let v = vec![sum; 3];
+    assert_eq!(ALLOCATIONS.with(Cell::get) - after, 1);
+    drop(v);
+}
+
+// --- The error classes ----------------------------------------------------------------------
+
+fn good_recording() -> Recording {
+    simulate(&Theta::PAPER, &excitation(2), rest(), 0, 0).0
+}
+
+#[test]
+fn inconsistent_lengths_are_named() {
+    let mut r = good_recording();
+    r.u.pop();
+    let e = identify(&r, &IdentifyOptions::default()).unwrap_err();
+    assert_eq!(
+        e,
+        IdentifyError::LengthMismatch {
+            signal: "u",
+            len: 30_000,
+            expected: 30_001
+        }
+    );
+    assert!(e.to_string().contains("`u` has 30000 samples"), "{e}");
+    let mut r = good_recording();
+    r.velocities = Some(Velocities {
+        dphi1: vec![0.0; 30_001],
+        dphi2: vec![0.0; 3],
+    });
+    assert!(matches!(
+        identify(&r, &IdentifyOptions::default()),
+        Err(IdentifyError::LengthMismatch {
+            signal: "dphi2",
+            len: 3,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn non_finite_data_is_located() {
+    let mut r = good_recording();
+    r.phi2[1234] = f64::NAN;
+    match identify(&r, &IdentifyOptions::default()) {
+        Err(IdentifyError::NonFinite {
+            signal,
+            index,
+            value,
+        }) => {
+            assert_eq!((signal, index), ("phi2", 1234));
+            assert!(value.is_nan());
+        }
+        other => panic!("{other:?}"),
+    }
+    let mut r = good_recording();
+    r.t[7] = f64::INFINITY;
+    assert!(matches!(
+        identify(&r, &IdentifyOptions::default()),
+        Err(IdentifyError::NonFinite {
+            signal: "t",
+            index: 7,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn a_dropped_sample_is_a_non_uniform_time_step() {
+    let mut r = good_recording();
+    for v in [&mut r.t, &mut r.phi1, &mut r.phi2, &mut r.u] {
+        v.remove(10_000);
+    }
+    match identify(&r, &IdentifyOptions::default()) {
+        Err(IdentifyError::NonUniformTime { index, dt, .. }) => {
+            assert_eq!(index, 9_999);
+            assert!((dt - 2.0 * TS_PAPER).abs() < 1e-12);
+        }
+        other => panic!("{other:?}"),
+    }
+    // Time going backwards, and a constant clock, too.
+    let mut r = good_recording();
+    r.t.swap(100, 101);
+    assert!(matches!(
+        identify(&r, &IdentifyOptions::default()),
+        Err(IdentifyError::NonUniformTime { index: 99, .. })
+    ));
+    let mut r = good_recording();
+    r.t.iter_mut().for_each(|t| *t = 1.0);
+    assert!(matches!(
+        identify(&r, &IdentifyOptions::default()),
+        Err(IdentifyError::NonUniformTime { .. })
+    ));
+}
+
+#[test]
+fn short_recordings_are_too_short() {
+    let full = good_recording();
+    for n in [0, 1, 2, 100, 3_000] {
+        let r = Recording {
+            t: full.t[..n].to_vec(),
+            phi1: full.phi1[..n].to_vec(),
+            phi2: full.phi2[..n].to_vec(),
+            u: full.u[..n].to_vec(),
+            velocities: None,
+        };
+        match identify(&r, &IdentifyOptions::default()) {
+            Err(IdentifyError::TooShort { samples, needed }) => {
+                assert_eq!(samples, n);
+                assert!(needed > n);
+            }
+            other => panic!("{n} samples: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn a_locked_second_link_is_too_little_excitation() {
+    // φ2 ≡ 0: ½φ̇1², ½(φ̇1+φ̇2)² and cos φ2 (φ̇1² + φ̇1φ̇2) become proportional.
+    let mut r = good_recording();
+    r.phi2.iter_mut().for_each(|p| *p = 0.0);
+    let e = identify(&r, &IdentifyOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, IdentifyError::TooLittleExcitation { .. }),
+        "{e:?}"
+    );
+    assert!(e.to_string().starts_with("too little excitation"), "{e}");
+    // A barely moving plant (0.1 mN·m of input, below one encoder count) too.
+    let cfg = ExcitationConfig {
+        u_min: -1e-4,
+        u_max: 1e-4,
+        ..ExcitationConfig::PAPER
+    };
+    let u: Vec<f64> = Excitation::new(&cfg, 4).unwrap().collect();
+    let (r, _) = simulate(&Theta::PAPER, &u, rest(), 0, 0);
+    assert!(matches!(
+        identify(&r, &IdentifyOptions::default()),
+        Err(IdentifyError::TooLittleExcitation { .. })
+    ));
+}
+
+#[test]
+fn a_nearly_collinear_regressor_is_rejected_by_its_condition_number() {
+    // Link 2 moves, but only a little, against link 1: the columns are far from zero yet
+    // nearly dependent.
+    let mut r = good_recording();
+    let q = 2.0 * PI / COUNTS_PER_REV;
+    r.phi2
+        .iter_mut()
+        .for_each(|p| *p = ((0.01 * *p) / q).round() * q);
+    match identify(&r, &IdentifyOptions::default()) {
+        Err(IdentifyError::TooLittleExcitation { condition, max }) => {
+            assert!(condition.is_finite() && condition > max, "{condition}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn free_motion_without_input_did_no_work() {
+    let u = vec![0.0; 30_000];
+    let (r, _) = simulate(&Theta::PAPER, &u, State::new(2.0, 0.0, 1.0, 0.0), 0, 0);
+    let opts = IdentifyOptions {
+        windows: Windows::Sliding {
+            length_s: 1.0,
+            stride_s: 0.05,
+        },
+        ..IdentifyOptions::default()
+    };
+    assert!(matches!(
+        identify(&r, &opts),
+        Err(IdentifyError::NoInputWork { .. })
+    ));
+}
+
+#[test]
+fn bad_options_are_named() {
+    let r = good_recording();
+    let d = IdentifyOptions::default();
+    let cases = [
+        (
+            "gravity",
+            IdentifyOptions {
+                gravity: -9.81,
+                ..d
+            },
+        ),
+        (
+            "savgol_half_width",
+            IdentifyOptions {
+                savgol_half_width: 0,
+                ..d
+            },
+        ),
+        (
+            "savgol_order",
+            IdentifyOptions {
+                savgol_order: 99,
+                ..d
+            },
+        ),
+        ("hold_order", IdentifyOptions { hold_order: 1, ..d }),
+        (
+            "max_condition",
+            IdentifyOptions {
+                max_condition: f64::NAN,
+                ..d
+            },
+        ),
+        (
+            "windows.max_length_s",
+            IdentifyOptions {
+                windows: Windows::HoldCenters {
+                    min_length_s: 1.0,
+                    max_length_s: 0.5,
+                },
+                ..d
+            },
+        ),
+        (
+            "windows.count",
+            IdentifyOptions {
+                windows: Windows::FromStart { count: 3 },
+                ..d
+            },
+        ),
+    ];
+    for (name, o) in cases {
+        match identify(&r, &o) {
+            Err(IdentifyError::InvalidOption { option, .. }) => assert_eq!(option, name),
+            other => panic!("{name}: {other:?}"),
+        }
     }
 }
