@@ -184,6 +184,20 @@ mod tests {
     }
 
     #[test]
+    fn the_sequence_for_a_seed_is_pinned() {
+        // Golden values: a dependency update that changed the stream would make recorded
+        // experiments unrepeatable, so it must fail here first.
+        let c = ExcitationConfig {
+            hold_s: 0.0,
+            ..ExcitationConfig::PAPER
+        };
+        let u: Vec<f64> = Excitation::new(&c, 42).unwrap().take(3).collect();
+        assert_eq!(u, GOLDEN);
+    }
+
+    const GOLDEN: [f64; 3] = [0.36379238461334285, 0.900550815344968, -0.1449671942869606];
+
+    #[test]
     fn draws_are_held_and_uniform_in_the_bounds() {
         let c = ExcitationConfig {
             u_min: -1.0,
