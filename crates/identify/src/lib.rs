@@ -197,6 +197,12 @@ pub enum IdentifyError {
         "recording too short: {samples} samples, need at least {needed} for the filter and 7 windows"
     )]
     TooShort { samples: usize, needed: usize },
+    /// Long enough, but fewer than 7 windows fit: with [`Windows::HoldCenters`], the input
+    /// does not hold its values long enough.
+    #[error(
+        "only {windows} windows fit, need 7 (`Windows::HoldCenters` needs runs of constant u of at least {min_run} samples; use `Windows::Sliding` otherwise)"
+    )]
+    TooFewWindows { windows: usize, min_run: usize },
     /// A NaN or infinity in the data.
     #[error("signal `{signal}` is not finite at sample {index}: {value}")]
     NonFinite {
@@ -398,6 +404,13 @@ pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, 
     }
     // The input work is the only term not multiplied by θ: without it θ = 0 fits.
     let largest_work = b.amax();
+    if largest_work.is_infinite() {
+        return Err(IdentifyError::NonFinite {
+            signal: "input work",
+            index: b.iamax(),
+            value: largest_work,
+        });
+    }
     if largest_work.is_nan() || largest_work <= 0.0 {
         return Err(IdentifyError::NoInputWork { work: largest_work });
     }
@@ -636,8 +649,14 @@ fn window_pairs(
             (needed, pairs, true)
         }
     };
-    if n < needed || pairs.len() < 7 {
+    if n < needed {
         return Err(IdentifyError::TooShort { samples: n, needed });
+    }
+    if pairs.len() < 7 {
+        return Err(IdentifyError::TooFewWindows {
+            windows: pairs.len(),
+            min_run: 2 * mh,
+        });
     }
     Ok(Plan {
         pairs,

@@ -110,7 +110,8 @@ fn the_paper_literal_variant_still_lands_near_the_truth() {
     assert_eq!(id.rows, 32);
     let e = relative_errors(&id.theta, &truth);
     show("paper-literal", &e);
-    assert!(e.iter().all(|e| e.abs() < 0.25), "{e:?}");
+    // Measured worst case over 20 experiments: 5 % (docs/identification.md).
+    assert!(e.iter().all(|e| e.abs() < 0.10), "{e:?}");
 }
 
 #[test]
@@ -332,6 +333,25 @@ fn short_recordings_are_too_short() {
 }
 
 #[test]
+fn an_input_without_holds_gives_no_hold_centred_windows() {
+    let cfg = ExcitationConfig {
+        hold_s: 0.0,
+        ..ExcitationConfig::PAPER
+    };
+    let u: Vec<f64> = Excitation::new(&cfg, 6).unwrap().collect();
+    let (r, _) = simulate(&Theta::PAPER, &u, rest(), 0, 0);
+    let e = identify(&r, &IdentifyOptions::default()).unwrap_err();
+    assert_eq!(
+        e,
+        IdentifyError::TooFewWindows {
+            windows: 0,
+            min_run: 120
+        }
+    );
+    assert!(e.to_string().contains("Windows::Sliding"), "{e}");
+}
+
+#[test]
 fn a_locked_second_link_is_too_little_excitation() {
     // φ2 ≡ 0: ½φ̇1², ½(φ̇1+φ̇2)² and cos φ2 (φ̇1² + φ̇1φ̇2) become proportional.
     let mut r = good_recording();
@@ -446,6 +466,41 @@ fn bad_options_are_named() {
         match identify(&r, &o) {
             Err(IdentifyError::InvalidOption { option, .. }) => assert_eq!(option, name),
             other => panic!("{name}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn garbage_recordings_give_errors_not_panics() {
+    let mut s: u64 = 0x1234_5678;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let short = IdentifyOptions {
+        windows: Windows::Sliding {
+            length_s: 0.01,
+            stride_s: 0.001,
+        },
+        ..IdentifyOptions::default()
+    };
+    for case in 0..200 {
+        let n = (next() * 400.0) as usize;
+        let mut r = Recording::default();
+        for k in 0..n {
+            r.t.push(k as f64 * 0.001 + if case % 5 == 0 { 1e-4 * next() } else { 0.0 });
+            r.phi1.push(100.0 * (next() - 0.5));
+            r.phi2.push(if case % 7 == 0 { 1e300 } else { next() });
+            r.u.push(if case % 3 == 0 { 0.0 } else { next() - 0.5 });
+        }
+        if case % 11 == 0 && n > 0 {
+            r.u[n / 2] = f64::NAN;
+        }
+        for opts in [IdentifyOptions::default(), short] {
+            // Any outcome but a panic.
+            let _ = identify(&r, &opts);
         }
     }
 }
