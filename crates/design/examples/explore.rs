@@ -9,8 +9,8 @@ fn main() {
     let kr = design(&th, Equilibrium::Rest, &LqrWeights::PAPER).unwrap();
     for kind in ThrowKind::ALL {
         let (st, c, ch, tau, set) = match kind {
-            ThrowKind::RToU => (Stabilizer::new(Equilibrium::Upright, ku.k, ku.p), 14250.0, 15000.0, 1.5, ThrowSet { c: 1e-4, rho: 0.0 }),
-            _ => (Stabilizer::new(Equilibrium::Rest, kr.k, kr.p), 950.0, 1000.0, 2.0, ThrowSet { c: 0.1, rho: 0.1 }),
+            ThrowKind::RToU => (Stabilizer::new(Equilibrium::Upright, ku.k, ku.p), 9000.0, 15000.0, 1.5, ThrowSet { c: 1e-4, rho: 0.0 }),
+            _ => (Stabilizer::new(Equilibrium::Rest, kr.k, kr.p), 950.0, 1000.0, 2.0, ThrowSet { c: 0.02, rho: 0.05 }),
         };
         let setup = ThrowSetup { kind, model: th, plant: th, ts: 0.0005, torque_limit_nm: lim, target: st, c, c_hat: ch, tau, substeps: 4 };
         let t0 = std::time::Instant::now();

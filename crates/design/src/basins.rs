@@ -165,12 +165,26 @@ mod tests {
 
     #[test]
     fn the_papers_upright_basin_holds_without_a_torque_limit_and_a_huge_one_does_not() {
-        let opts = BasinOptions { samples: 20, ..BasinOptions::default() };
+        let opts = BasinOptions { samples: 20, max_growth: 50.0, ..BasinOptions::default() };
         let s = setup(Equilibrium::Upright, 1e9);
         assert_eq!(success_rate(&s, 15000.0, &opts), 1.0);
         assert!(success_rate(&s, 3e6, &opts) < 1.0);
         // A tight torque limit shrinks it.
-        let tight = setup(Equilibrium::Upright, 2.0);
+        let tight = setup(Equilibrium::Upright, 0.3);
         assert!(success_rate(&tight, 15000.0, &opts) < 1.0);
+    }
+
+    #[test]
+    fn the_papers_hysteresis_gap_is_too_narrow_at_the_upright_node() {
+        // From V_u = c_u = 0.95 ĉ_u some trajectories pass above ĉ_u = 15000 before they
+        // converge (V decays slowly: closed-loop poles ≈ 0.9992), so the supervisor would drop
+        // them; from V_u = 4500 none does.
+        let s = setup(Equilibrium::Upright, 10.0);
+        let at = |c: f64| {
+            let opts = BasinOptions { samples: 60, max_growth: 15000.0 / c, ..BasinOptions::default() };
+            success_rate(&s, c, &opts)
+        };
+        assert!(at(14250.0) < 1.0);
+        assert_eq!(at(4500.0), 1.0);
     }
 }

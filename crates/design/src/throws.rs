@@ -239,8 +239,8 @@ pub struct Replay {
     pub landed_s: Option<f64>,
     /// The smallest V reached within τ.
     pub min_v: f64,
-    /// After landing, the saturated stabilizer held the state below ĉ and brought V under
-    /// c/20 within `catch_s`.
+    /// After landing, the saturated stabilizer kept V below ĉ for `catch_s` and V ended lower
+    /// than where it landed.
     pub caught: bool,
 }
 
@@ -262,6 +262,7 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
     }
     let mut caught = false;
     if landed.is_some() && catch_s > 0.0 {
+        let v_land = setup.target.v(&x);
         caught = true;
         for _ in 0..(catch_s / setup.ts).round() as usize {
             let uk = saturate(setup.target.u(&x), setup.torque_limit_nm);
@@ -271,7 +272,7 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
                 break;
             }
         }
-        caught = caught && setup.target.v(&x) <= setup.c / 20.0;
+        caught = caught && setup.target.v(&x) < v_land;
     }
     Replay {
         landed_s: landed,
@@ -358,19 +359,22 @@ pub struct Designed {
     pub evaluated: usize,
 }
 
-/// The cost of a schedule over a fixed set of starts: (fraction not landed, worst log10 min V).
+/// The cost of a schedule over a fixed set of starts: (fraction not caught, worst log10 min V).
 fn cost(setup: &ThrowSetup, u: &[f64], starts: &[State]) -> (f64, f64) {
     let mut missed = 0usize;
     let mut worst: f64 = f64::NEG_INFINITY;
     for x0 in starts {
-        let r = replay(setup, u, x0, 0.0);
-        if r.landed_s.is_none() {
+        let r = replay(setup, u, x0, CATCH_CHECK_S);
+        if !r.caught {
             missed += 1;
         }
         worst = worst.max(r.min_v.max(1e-9).log10());
     }
     (missed as f64 / starts.len().max(1) as f64, worst)
 }
+
+/// How long the stabilizer must hold a landed throw in the search's cost, s.
+const CATCH_CHECK_S: f64 = 1.0;
 
 fn better(a: (f64, f64), b: (f64, f64)) -> bool {
     a.0 < b.0 - 1e-12 || ((a.0 - b.0).abs() <= 1e-12 && a.1 < b.1)
@@ -390,26 +394,38 @@ pub fn search(
     let starts: Vec<State> = (0..opts.eval_starts)
         .map(|_| sample_start(&setup.model, setup.kind, set, &mut rng))
         .collect();
-    let jps: Vec<f64> = (1..=30).map(|i| f64::from(i) * 10.0).collect();
-    let jds: Vec<f64> = (1..=20).map(|i| f64::from(i) * 2.0).collect();
-    let templates = setup.kind.templates();
-    let total = jps.len() * jds.len() * templates.len() + opts.refine_top * opts.refine_steps;
-    let mut done = 0;
-    // Coarse: score by how deep the nominal throw gets.
-    let mut coarse: Vec<(f64, Policy)> = Vec::new();
-    for r in &templates {
+    let jps: Vec<f64> = (0..15).map(|i| 10.0 + f64::from(i) * 20.0).collect();
+    let jds: Vec<f64> = (0..10).map(|i| 2.0 + f64::from(i) * 4.0).collect();
+    let mut grid = Vec::new();
+    for r in setup.kind.templates() {
         for &jp in &jps {
             for &jd in &jds {
-                let p = Policy { jp, jd, reference: *r };
-                let rec = record(setup, &p, &node);
-                coarse.push((rec.min_v, p));
-                done += 1;
-                if done % 200 == 0 {
-                    progress(done, total);
-                }
+                grid.push(Policy { jp, jd, reference: r });
             }
         }
     }
+    let total = grid.len() + opts.refine_top * opts.refine_steps;
+    // Coarse: score by how deep the nominal throw gets, on every core.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+    let chunk = grid.len().div_ceil(threads);
+    let mut coarse: Vec<(f64, Policy)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = grid
+            .chunks(chunk.max(1))
+            .map(|part| {
+                scope.spawn(move || {
+                    part.iter()
+                        .map(|p| (record(setup, p, &node).min_v, *p))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    let mut done = grid.len();
+    progress(done, total);
     coarse.sort_by(|a, b| a.0.total_cmp(&b.0));
     // Keep diverse seeds: the best few distinct by more than one grid step.
     let mut seeds: Vec<Policy> = Vec::new();
