@@ -1,1 +1,32 @@
-//! stub
+//! The pendubot's log: what the RT loop records, how it hands records off without ever
+//! blocking, and how they end up in (and come back from) an MCAP file that Foxglove opens.
+//!
+//! * [`records`]: the record types, all `Copy` and of fixed size, so the loop can send them
+//!   through a pre-allocated queue without allocating.
+//! * [`sink`]: the one narrow trait between the loop and the logger, [`LogSink::push`], and its
+//!   channel implementation [`ChannelSink`] (`try_send` on a bounded array queue; a full queue
+//!   drops and counts, and the count is itself logged).
+//! * [`writer`]: the writer thread ([`spawn_writer`]) that turns records into the MCAP topics of
+//!   `architecture.md` (JSON messages with jsonschema schemas, a Foxglove scene, `foxglove.Log`),
+//!   closes a chunk and flushes at least every `flush_interval`, and stores the configuration.
+//! * [`reader`]: [`read_log`] for tools and tests, strict or tolerant of a truncated file.
+//! * [`schema`]: the JSON schemas and the JSON shapes of the messages.
+//!
+//! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
+//! plus the run's start as Unix time, in ns. Only the writer thread and the reader allocate.
+
+pub mod reader;
+pub mod records;
+pub mod schema;
+pub mod sink;
+pub mod writer;
+
+pub use reader::{
+    LogContents, LogLine, ModeRecord, ReadError, ReadOptions, read_log, read_log_with,
+};
+pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot};
+pub use sink::{ChannelSink, Dropped, Envelope, LogSink};
+pub use writer::{
+    Compression, SceneOptions, WriterError, WriterHandle, WriterOptions, WriterProgress,
+    WriterStats, check_dir_writable, log_file_name, spawn_writer,
+};

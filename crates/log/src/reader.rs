@@ -1,0 +1,398 @@
+//! Reading a pendubot MCAP log back: [`read_log`] (strict) and [`read_log_with`].
+//!
+//! The file is scanned linearly (chunks decompressed in order), not through its index, so the
+//! same code reads a finished file and one cut short by a crash. Strict mode requires a complete
+//! file; tolerant mode keeps every record before the first damaged or missing one — for a file
+//! left by SIGKILL, everything up to the last completed chunk, i.e. up to the writer's last
+//! flush — and says where reading stopped in [`LogContents::damage`].
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use mcap::records::Record as McapRecord;
+use serde::Deserialize;
+
+use crate::records::{Level, StateSample, TimingSnapshot};
+use crate::schema::{self, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC_TIMING};
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// A failure to read a log.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReadError {
+    /// The file could not be read.
+    #[error("cannot read log file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file does not start with the MCAP magic.
+    #[error("{path} is not an MCAP file (no MCAP magic at its start)")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Strict mode: the file is truncated or damaged.
+    #[error(
+        "{path} is truncated or damaged after {messages} messages ({source}); read it in tolerant mode to recover what precedes the damage"
+    )]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the damage.
+        messages: u64,
+        /// What the MCAP reader reported.
+        source: mcap::McapError,
+    },
+    /// A topic every pendubot log has is missing.
+    #[error("{path} has no {topic} channel: not a pendubot log")]
+    MissingTopic {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: &'static str,
+    },
+    /// A message could not be decoded.
+    #[error("{path}: message {sequence} on {topic} does not decode: {source}")]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The message's sequence number.
+        sequence: u32,
+        /// Why.
+        source: serde_json::Error,
+    },
+}
+
+/// How to read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReadOptions {
+    /// Recover what precedes damage instead of failing.
+    pub tolerant: bool,
+}
+
+/// A `/pendubot/mode` message.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ModeRecord {
+    /// Time since the run start, s.
+    pub t: f64,
+    /// Mode before.
+    #[serde(rename = "from")]
+    pub from_q: i8,
+    /// Mode after.
+    #[serde(rename = "to")]
+    pub to_q: i8,
+    /// p after.
+    pub p: u8,
+    /// Why.
+    pub reason: String,
+}
+
+/// A `/log` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogLine {
+    /// The message's log time, ns since the Unix epoch.
+    pub log_time_ns: u64,
+    /// Severity.
+    pub level: Level,
+    /// Text.
+    pub message: String,
+    /// Who logged it.
+    pub name: String,
+}
+
+/// Everything in a pendubot log.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LogContents {
+    /// `/pendubot/state`, in file order.
+    pub states: Vec<StateSample>,
+    /// `/pendubot/mode`.
+    pub modes: Vec<ModeRecord>,
+    /// `/pendubot/timing`.
+    pub timings: Vec<TimingSnapshot>,
+    /// `/log`.
+    pub logs: Vec<LogLine>,
+    /// Number of `/pendubot/scene` messages.
+    pub scene_messages: u64,
+    /// The stored configuration (`config.toml` attachment, else the metadata entry).
+    pub config_toml: Option<String>,
+    /// The run start, ns since the Unix epoch, from the metadata.
+    pub start_unix_ns: Option<u64>,
+    /// Whether the file ends with a summary section (it was finished cleanly).
+    pub summary_present: bool,
+    /// Tolerant mode: why reading stopped early, if it did.
+    pub damage: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct FoxgloveTime {
+    sec: u64,
+    nsec: u64,
+}
+
+#[derive(Deserialize)]
+struct FoxgloveLog {
+    timestamp: FoxgloveTime,
+    level: u8,
+    message: String,
+    name: String,
+}
+
+/// Reads a complete log (strict).
+pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, ReadError> {
+    read_log_with(path, ReadOptions::default())
+}
+
+/// Reads a log with `opts`.
+pub fn read_log_with(path: impl AsRef<Path>, opts: ReadOptions) -> Result<LogContents, ReadError> {
+    let path = path.as_ref();
+    let buf = std::fs::read(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&buf, path, opts)
+}
+
+fn decode<'a, T: Deserialize<'a>>(
+    data: &'a [u8],
+    path: &Path,
+    topic: &str,
+    sequence: u32,
+) -> Result<T, ReadError> {
+    serde_json::from_slice(data).map_err(|source| ReadError::Decode {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        sequence,
+        source,
+    })
+}
+
+pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogContents, ReadError> {
+    if !buf.starts_with(MAGIC) {
+        return Err(ReadError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    let reader = if opts.tolerant {
+        // A truncated file has no end magic; everything else is read as usual.
+        mcap::read::ChunkFlattener::new_with_options(
+            buf,
+            mcap::read::Options::IgnoreEndMagic.into(),
+        )
+    } else {
+        mcap::read::ChunkFlattener::new(buf)
+    };
+    let reader = reader.map_err(|source| ReadError::Damaged {
+        path: path.to_path_buf(),
+        messages: 0,
+        source,
+    })?;
+    let mut out = LogContents::default();
+    let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut messages = 0u64;
+    let mut meta_config = None;
+    for rec in reader {
+        let rec = match rec {
+            Ok(r) => r,
+            Err(source) if opts.tolerant => {
+                out.damage = Some(format!(
+                    "reading stopped after {messages} messages: {source}"
+                ));
+                break;
+            }
+            Err(source) => {
+                return Err(ReadError::Damaged {
+                    path: path.to_path_buf(),
+                    messages,
+                    source,
+                });
+            }
+        };
+        match rec {
+            McapRecord::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            McapRecord::Message { header, data } => {
+                messages += 1;
+                let Some(topic) = topics.get(&header.channel_id) else {
+                    continue;
+                };
+                let seq = header.sequence;
+                match topic.as_str() {
+                    TOPIC_STATE => out.states.push(decode(&data, path, topic, seq)?),
+                    TOPIC_MODE => out.modes.push(decode(&data, path, topic, seq)?),
+                    TOPIC_TIMING => out.timings.push(decode(&data, path, topic, seq)?),
+                    TOPIC_SCENE => out.scene_messages += 1,
+                    TOPIC_LOG => {
+                        let l: FoxgloveLog = decode(&data, path, topic, seq)?;
+                        out.logs.push(LogLine {
+                            log_time_ns: l
+                                .timestamp
+                                .sec
+                                .saturating_mul(1_000_000_000)
+                                .saturating_add(l.timestamp.nsec),
+                            level: Level::from_foxglove(l.level).unwrap_or(Level::Error),
+                            message: l.message,
+                            name: l.name,
+                        });
+                    }
+                    _ => {}
+                }
+            }
+            McapRecord::Attachment { header, data, .. }
+                if header.name == schema::CONFIG_ATTACHMENT =>
+            {
+                out.config_toml = Some(String::from_utf8_lossy(&data).into_owned());
+            }
+            McapRecord::Metadata(m) if m.name == schema::RUN_METADATA => {
+                meta_config = m.metadata.get("config.toml").cloned();
+                out.start_unix_ns = m.metadata.get("start_unix_ns").and_then(|s| s.parse().ok());
+            }
+            _ => {}
+        }
+    }
+    if out.config_toml.is_none() {
+        out.config_toml = meta_config;
+    }
+    for topic in schema::TOPICS {
+        if !topics.values().any(|t| t == topic) {
+            return Err(ReadError::MissingTopic {
+                path: path.to_path_buf(),
+                topic,
+            });
+        }
+    }
+    out.summary_present = out.damage.is_none() && matches!(mcap::Summary::read(buf), Ok(Some(_)));
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::RefCell;
+    use std::io::{Cursor, Seek, SeekFrom, Write};
+    use std::rc::Rc;
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicU64;
+
+    use super::*;
+    use crate::records::Record;
+    use crate::sink::Envelope;
+    use crate::writer::{Compression, Core, WriterOptions};
+
+    /// An in-memory file whose bytes the test can copy at any moment, as a crash would leave them.
+    #[derive(Clone, Default)]
+    struct SharedFile(Rc<RefCell<Cursor<Vec<u8>>>>);
+
+    impl Write for SharedFile {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.0.borrow_mut().write(buf)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for SharedFile {
+        fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+            self.0.borrow_mut().seek(pos)
+        }
+    }
+
+    fn state(k: u64) -> Envelope {
+        Envelope {
+            record: Record::State(StateSample {
+                t: k as f64 * 0.0005,
+                x_hat: [k as f64, 0.5, -(k as f64), 0.25],
+                ..StateSample::default()
+            }),
+            dropped_before: 0,
+        }
+    }
+
+    #[test]
+    fn tolerant_reading_of_a_crash_image_recovers_exactly_the_flushed_chunks() {
+        for compression in [Compression::None, Compression::Zstd] {
+            let file = SharedFile::default();
+            let opts = WriterOptions {
+                compression,
+                // Large chunks: only flushes close them here.
+                chunk_size: 64 * 1024 * 1024,
+                config_toml: "a = 1\n".to_string(),
+                ..WriterOptions::default()
+            };
+            let path = Path::new("mem.mcap");
+            let mut core =
+                Core::new(file.clone(), path, &opts, Arc::new(AtomicU64::new(0))).unwrap();
+            for k in 0..1_000 {
+                core.write(&state(k)).unwrap();
+            }
+            core.flush().unwrap();
+            for k in 1_000..1_700 {
+                core.write(&state(k)).unwrap();
+            }
+            core.flush().unwrap();
+            // These sit in the open chunk when the process dies.
+            for k in 1_700..4_000 {
+                core.write(&state(k)).unwrap();
+            }
+            let image = file.0.borrow().get_ref().clone();
+
+            let strict = parse(&image, path, ReadOptions { tolerant: false });
+            assert!(
+                matches!(strict, Err(ReadError::Damaged { .. })),
+                "{compression:?}"
+            );
+
+            let log = parse(&image, path, ReadOptions { tolerant: true }).unwrap();
+            assert_eq!(log.states.len(), 1_700, "{compression:?}");
+            for (k, s) in log.states.iter().enumerate() {
+                assert_eq!(s.x_hat[0], k as f64);
+            }
+            assert!(!log.summary_present);
+            assert_eq!(log.config_toml.as_deref(), Some("a = 1\n"));
+            if compression == Compression::None {
+                // Uncompressed chunk bytes reach the file as they are written: a partial chunk.
+                assert!(log.damage.is_some());
+            }
+
+            // Finishing the same file makes it complete again.
+            core.finish().unwrap();
+            let image = file.0.borrow().get_ref().clone();
+            let log = parse(&image, path, ReadOptions::default()).unwrap();
+            assert_eq!(log.states.len(), 4_000);
+            assert!(log.summary_present);
+        }
+    }
+
+    #[test]
+    fn a_file_cut_inside_the_header_is_damaged_not_a_panic() {
+        let file = SharedFile::default();
+        let path = Path::new("mem.mcap");
+        let core = Core::new(
+            file.clone(),
+            path,
+            &WriterOptions::default(),
+            Arc::new(AtomicU64::new(0)),
+        )
+        .unwrap();
+        drop(core.finish());
+        let image = file.0.borrow().get_ref().clone();
+        for cut in [9, 20, image.len() / 2, image.len() - 1] {
+            let r = parse(&image[..cut], path, ReadOptions::default());
+            assert!(
+                matches!(
+                    r,
+                    Err(ReadError::Damaged { .. }) | Err(ReadError::MissingTopic { .. })
+                ),
+                "cut at {cut}: {r:?}"
+            );
+            // Tolerant mode never panics either; it may or may not find the channels.
+            let _ = parse(&image[..cut], path, ReadOptions { tolerant: true });
+        }
+    }
+}

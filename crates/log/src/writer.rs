@@ -1,0 +1,682 @@
+//! The writer thread: records from the queue → MCAP file.
+//!
+//! [`spawn_writer`] creates the file (an error comes back at once, before the loop starts),
+//! writes the header, the schemas and channels of all five topics, the configuration (as the
+//! attachment `config.toml` and in the `pendubot` metadata record) and flushes; then a thread
+//! named `pendubot-log` takes records from the queue:
+//!
+//! * `StateSample` → `/pendubot/state`, and every `1 / rate_hz` of sample time a
+//!   `foxglove.SceneUpdate` on `/pendubot/scene` drawing both links;
+//! * `ModeChange` → `/pendubot/mode`; `TimingSnapshot` → `/pendubot/timing` (its `drops` raised
+//!   to the sink's shared drop counter); `LogEvent` → `/log` (`foxglove.Log`);
+//! * a record that arrives after drops → first a `/log` warning "N samples dropped".
+//!
+//! At least every `flush_interval` it closes the current chunk, flushes and `fdatasync`s the
+//! file, so a SIGKILL or power loss loses at most that much. When every sink is dropped, or on
+//! [`WriterHandle::stop`], it writes what is still queued and finishes the file (summary and
+//! footer). Any I/O error ends the thread and is returned by `join`/`stop`; the loop notices as
+//! pushes failing with [`Dropped::WriterGone`](crate::Dropped::WriterGone).
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use crossbeam_channel::{Receiver, Sender, select};
+use serde::Serialize;
+
+use crate::records::{Level, Record};
+use crate::schema::{self, TOPICS};
+use crate::sink::{ChannelSink, Envelope};
+
+/// Chunk compression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// zstd (the default).
+    #[default]
+    Zstd,
+    /// No compression.
+    None,
+}
+
+/// How the `/pendubot/scene` topic draws the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneOptions {
+    /// Drawn length of link 1, m.
+    pub link1_m: f64,
+    /// Drawn length of link 2, m.
+    pub link2_m: f64,
+    /// Scene updates per second of sample time (0 disables the scene).
+    pub rate_hz: f64,
+}
+
+impl Default for SceneOptions {
+    fn default() -> Self {
+        Self {
+            link1_m: 0.2,
+            link2_m: 0.2,
+            rate_hz: 50.0,
+        }
+    }
+}
+
+/// Options of [`spawn_writer`].
+#[derive(Debug, Clone)]
+pub struct WriterOptions {
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Longest time between two flushes to disk (default 500 ms).
+    pub flush_interval: Duration,
+    /// Target uncompressed chunk size, bytes (a flush closes a chunk earlier).
+    pub chunk_size: u64,
+    /// Records the queue holds (allocated once, at spawn).
+    pub queue_capacity: usize,
+    /// The resolved configuration, stored in the file.
+    pub config_toml: String,
+    /// The scene drawing.
+    pub scene: SceneOptions,
+    /// The run's start: `log_time = start_time + t`.
+    pub start_time: SystemTime,
+    /// The `name` of `/log` lines.
+    pub node_name: String,
+    /// Test hook: when set, the writer thread first waits until this receiver yields a value
+    /// or disconnects, before it takes anything from the queue (to simulate a stalled disk).
+    pub stall_until: Option<Receiver<()>>,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            compression: Compression::Zstd,
+            flush_interval: Duration::from_millis(500),
+            chunk_size: 1024 * 1024,
+            queue_capacity: 16 * 1024,
+            config_toml: String::new(),
+            scene: SceneOptions::default(),
+            start_time: SystemTime::now(),
+            node_name: "pendubot".to_string(),
+            stall_until: None,
+        }
+    }
+}
+
+/// A failure of the writer.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WriterError {
+    /// The file could not be created.
+    #[error("cannot create log file {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The directory is not writable.
+    #[error("log directory {path} is not writable: {source}")]
+    DirNotWritable {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// Writing MCAP records failed (disk full, I/O error, …).
+    #[error("writing log file {path} failed: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// Syncing the file to disk failed.
+    #[error("syncing log file {path} failed: {source}")]
+    Sync {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// A message could not be encoded as JSON.
+    #[error("encoding a {topic} message failed: {source}")]
+    Encode {
+        /// The topic.
+        topic: &'static str,
+        /// Why.
+        source: serde_json::Error,
+    },
+    /// The writer thread could not be started.
+    #[error("cannot start the log writer thread: {0}")]
+    Spawn(io::Error),
+    /// The writer thread panicked.
+    #[error("the log writer thread panicked")]
+    Panicked,
+}
+
+/// What the writer wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WriterStats {
+    /// Messages on `/pendubot/state`.
+    pub state: u64,
+    /// Messages on `/pendubot/mode`.
+    pub mode: u64,
+    /// Messages on `/pendubot/timing`.
+    pub timing: u64,
+    /// Messages on `/pendubot/scene`.
+    pub scene: u64,
+    /// Messages on `/log` (including drop warnings).
+    pub log: u64,
+    /// Records the sinks reported as dropped before one that got through.
+    pub drops_seen: u64,
+    /// Flushes to disk.
+    pub flushes: u64,
+    /// Size of the finished file, bytes.
+    pub bytes: u64,
+}
+
+impl WriterStats {
+    /// Messages on all topics.
+    pub fn messages(&self) -> u64 {
+        self.state + self.mode + self.timing + self.scene + self.log
+    }
+}
+
+/// Progress of a running writer, readable from any thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WriterProgress {
+    /// State samples written so far (perhaps not yet on disk).
+    pub states_written: u64,
+    /// State samples that were written when the last flush completed: these survive a crash.
+    pub states_flushed: u64,
+    /// Flushes completed.
+    pub flushes: u64,
+}
+
+#[derive(Debug, Default)]
+struct SharedProgress {
+    states_written: AtomicU64,
+    states_flushed: AtomicU64,
+    flushes: AtomicU64,
+    finished: AtomicBool,
+}
+
+/// The ns since the Unix epoch of `t`, 0 before it.
+fn unix_ns(t: SystemTime) -> u64 {
+    t.duration_since(UNIX_EPOCH)
+        .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+        .unwrap_or(0)
+}
+
+/// The MCAP writing, independent of threads and files (tests drive it over a buffer).
+pub(crate) struct Core<W: Write + Seek> {
+    mcap: mcap::Writer<W>,
+    path: PathBuf,
+    channels: [u16; 5],
+    seq: [u32; 5],
+    start_ns: u64,
+    buf: Vec<u8>,
+    scene: SceneOptions,
+    next_scene_t: f64,
+    node_name: String,
+    drops_shared: Arc<AtomicU64>,
+    stats: WriterStats,
+}
+
+const STATE: usize = 0;
+const MODE: usize = 1;
+const TIMING: usize = 2;
+const SCENE: usize = 3;
+const LOG: usize = 4;
+
+impl<W: Write + Seek> Core<W> {
+    pub(crate) fn new(
+        w: W,
+        path: &Path,
+        opts: &WriterOptions,
+        drops_shared: Arc<AtomicU64>,
+    ) -> Result<Self, WriterError> {
+        let werr = |source| WriterError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
+        let compression = match opts.compression {
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::None => None,
+        };
+        let mut mcap = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(Some(opts.chunk_size.max(1024)))
+            .compression_threads(0)
+            .library(concat!("pendubot-log ", env!("CARGO_PKG_VERSION")))
+            .create(w)
+            .map_err(werr)?;
+        let mut channels = [0u16; 5];
+        for (slot, topic) in channels.iter_mut().zip(TOPICS) {
+            let schema = serde_json::to_vec(&schema::schema_json(topic)).map_err(|source| {
+                WriterError::Encode {
+                    topic: "schema",
+                    source,
+                }
+            })?;
+            let sid = mcap
+                .add_schema(schema::schema_name(topic), "jsonschema", &schema)
+                .map_err(werr)?;
+            *slot = mcap
+                .add_channel(sid, topic, "json", &Default::default())
+                .map_err(werr)?;
+        }
+        let start_ns = unix_ns(opts.start_time);
+        mcap.attach(&mcap::Attachment {
+            log_time: start_ns,
+            create_time: start_ns,
+            name: schema::CONFIG_ATTACHMENT.to_string(),
+            media_type: "application/toml".to_string(),
+            data: std::borrow::Cow::Borrowed(opts.config_toml.as_bytes()),
+        })
+        .map_err(werr)?;
+        let mut meta = std::collections::BTreeMap::new();
+        meta.insert("config.toml".to_string(), opts.config_toml.clone());
+        meta.insert("start_unix_ns".to_string(), start_ns.to_string());
+        meta.insert(
+            "writer".to_string(),
+            concat!("pendubot-log ", env!("CARGO_PKG_VERSION")).to_string(),
+        );
+        mcap.write_metadata(&mcap::records::Metadata {
+            name: schema::RUN_METADATA.to_string(),
+            metadata: meta,
+        })
+        .map_err(werr)?;
+        mcap.flush().map_err(werr)?;
+        Ok(Self {
+            mcap,
+            path: path.to_path_buf(),
+            channels,
+            seq: [0; 5],
+            start_ns,
+            buf: Vec::with_capacity(4096),
+            scene: opts.scene,
+            next_scene_t: f64::NEG_INFINITY,
+            node_name: opts.node_name.clone(),
+            drops_shared,
+            stats: WriterStats::default(),
+        })
+    }
+
+    fn log_time(&self, t: f64) -> u64 {
+        // NaN and negative times are clamped to the start.
+        let ns = (t.max(0.0) * 1e9).round();
+        self.start_ns.saturating_add(if ns >= u64::MAX as f64 {
+            u64::MAX
+        } else {
+            ns as u64
+        })
+    }
+
+    fn emit(&mut self, idx: usize, log_time: u64) -> Result<(), WriterError> {
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[idx],
+            sequence: self.seq[idx],
+            log_time,
+            publish_time: log_time,
+        };
+        self.seq[idx] = self.seq[idx].wrapping_add(1);
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| WriterError::Write {
+                path: self.path.clone(),
+                source,
+            })?;
+        match idx {
+            STATE => self.stats.state += 1,
+            MODE => self.stats.mode += 1,
+            TIMING => self.stats.timing += 1,
+            SCENE => self.stats.scene += 1,
+            _ => self.stats.log += 1,
+        }
+        Ok(())
+    }
+
+    fn encode(&mut self, idx: usize, value: &impl Serialize) -> Result<(), WriterError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, value).map_err(|source| WriterError::Encode {
+            topic: TOPICS[idx],
+            source,
+        })
+    }
+
+    fn log_line(&mut self, log_time: u64, level: Level, message: &str) -> Result<(), WriterError> {
+        let v = schema::log_message(log_time, level.foxglove(), message, &self.node_name);
+        self.encode(LOG, &v)?;
+        self.emit(LOG, log_time)
+    }
+
+    pub(crate) fn write(&mut self, env: &Envelope) -> Result<(), WriterError> {
+        let t = env.record.t();
+        let log_time = self.log_time(t);
+        if env.dropped_before > 0 {
+            self.stats.drops_seen += env.dropped_before;
+            let msg = format!("{} samples dropped", env.dropped_before);
+            self.log_line(log_time, Level::Warn, &msg)?;
+        }
+        match &env.record {
+            Record::State(s) => {
+                self.encode(STATE, s)?;
+                self.emit(STATE, log_time)?;
+                if self.scene.rate_hz > 0.0 && t >= self.next_scene_t {
+                    self.next_scene_t = t + 1.0 / self.scene.rate_hz;
+                    let v = schema::scene_update(
+                        log_time,
+                        self.scene.link1_m,
+                        self.scene.link2_m,
+                        s.x_hat[0],
+                        s.x_hat[2],
+                    );
+                    self.encode(SCENE, &v)?;
+                    self.emit(SCENE, log_time)?;
+                }
+            }
+            Record::Mode(m) => {
+                self.encode(MODE, m)?;
+                self.emit(MODE, log_time)?;
+            }
+            Record::Timing(ts) => {
+                let mut ts = *ts;
+                ts.drops = ts.drops.max(self.drops_shared.load(Ordering::Relaxed));
+                self.encode(TIMING, &ts)?;
+                self.emit(TIMING, log_time)?;
+            }
+            Record::Log(l) => {
+                let msg = if l.value.is_nan() {
+                    l.message.to_string()
+                } else {
+                    format!("{} {}", l.message, l.value)
+                };
+                self.log_line(log_time, l.level, &msg)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Closes the current chunk and flushes the underlying writer.
+    pub(crate) fn flush(&mut self) -> Result<(), WriterError> {
+        self.mcap.flush().map_err(|source| WriterError::Write {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.stats.flushes += 1;
+        Ok(())
+    }
+
+    pub(crate) fn stats(&self) -> WriterStats {
+        self.stats
+    }
+
+    /// Writes the summary and footer and returns the underlying writer.
+    pub(crate) fn finish(mut self) -> Result<(W, WriterStats), WriterError> {
+        self.mcap.finish().map_err(|source| WriterError::Write {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok((self.mcap.into_inner(), self.stats))
+    }
+}
+
+/// The running writer thread.
+#[derive(Debug)]
+pub struct WriterHandle {
+    thread: Option<JoinHandle<Result<WriterStats, WriterError>>>,
+    stop_tx: Option<Sender<()>>,
+    progress: Arc<SharedProgress>,
+    path: PathBuf,
+}
+
+impl WriterHandle {
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// What has been written and flushed so far.
+    pub fn progress(&self) -> WriterProgress {
+        WriterProgress {
+            states_written: self.progress.states_written.load(Ordering::Acquire),
+            states_flushed: self.progress.states_flushed.load(Ordering::Acquire),
+            flushes: self.progress.flushes.load(Ordering::Acquire),
+        }
+    }
+
+    /// Whether the thread has ended (finished the file, or failed).
+    pub fn is_finished(&self) -> bool {
+        self.progress.finished.load(Ordering::Acquire)
+    }
+
+    /// Waits until every sink has been dropped and the file is finished.
+    pub fn join(mut self) -> Result<WriterStats, WriterError> {
+        let thread = self.thread.take();
+        let r = match thread {
+            Some(t) => t.join().unwrap_or(Err(WriterError::Panicked)),
+            None => Err(WriterError::Panicked),
+        };
+        drop(self.stop_tx.take());
+        r
+    }
+
+    /// Writes what is queued, finishes the file and returns, even while sinks still exist
+    /// (their later pushes fail with `WriterGone`).
+    pub fn stop(mut self) -> Result<WriterStats, WriterError> {
+        if let Some(tx) = self.stop_tx.take() {
+            let _ = tx.send(());
+        }
+        self.join()
+    }
+}
+
+/// `pendubot-YYYYMMDDTHHMMSSZ.mcap` for the UTC time `t`.
+pub fn log_file_name(t: SystemTime) -> String {
+    let secs = t
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (y, mo, d) = civil_from_days((secs / 86_400) as i64);
+    let s = secs % 86_400;
+    format!(
+        "pendubot-{y:04}{mo:02}{d:02}T{:02}{:02}{:02}Z.mcap",
+        s / 3600,
+        (s / 60) % 60,
+        s % 60
+    )
+}
+
+/// Year, month, day of the proleptic Gregorian calendar for days since 1970-01-01
+/// (H. Hinnant's `civil_from_days`).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+/// Checks that `dir` exists and a file can be created, written and synced in it.
+pub fn check_dir_writable(dir: impl AsRef<Path>) -> Result<(), WriterError> {
+    let dir = dir.as_ref();
+    let err = |source| WriterError::DirNotWritable {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let probe = dir.join(format!(
+        ".pendubot-write-test-{}-{}",
+        std::process::id(),
+        unix_ns(SystemTime::now())
+    ));
+    let mut f = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(err)?;
+    let r = f.write_all(b"ok").and_then(|()| f.sync_all());
+    drop(f);
+    let removed = std::fs::remove_file(&probe);
+    r.map_err(err)?;
+    removed.map_err(err)
+}
+
+/// Creates `path` (never overwriting an existing file), writes the file's head and starts the
+/// writer thread. Returns its handle and the sink for the loop.
+pub fn spawn_writer(
+    path: impl AsRef<Path>,
+    mut opts: WriterOptions,
+) -> Result<(WriterHandle, ChannelSink), WriterError> {
+    let path = path.as_ref().to_path_buf();
+    let file = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&path)
+        .map_err(|source| WriterError::Create {
+            path: path.clone(),
+            source,
+        })?;
+    let sync_file = file.try_clone().map_err(|source| WriterError::Create {
+        path: path.clone(),
+        source,
+    })?;
+    let (tx, rx) = crossbeam_channel::bounded(opts.queue_capacity.max(1));
+    let drops = Arc::new(AtomicU64::new(0));
+    let core = Core::new(BufWriter::new(file), &path, &opts, Arc::clone(&drops))?;
+    let (stop_tx, stop_rx) = crossbeam_channel::bounded(1);
+    let progress = Arc::new(SharedProgress::default());
+    let stall = opts.stall_until.take();
+    let thread = {
+        let progress = Arc::clone(&progress);
+        let path = path.clone();
+        let interval = opts.flush_interval.max(Duration::from_millis(1));
+        std::thread::Builder::new()
+            .name("pendubot-log".to_string())
+            .spawn(move || {
+                let r = writer_loop(
+                    core, &path, sync_file, rx, stop_rx, stall, interval, &progress,
+                );
+                progress.finished.store(true, Ordering::Release);
+                r
+            })
+            .map_err(WriterError::Spawn)?
+    };
+    Ok((
+        WriterHandle {
+            thread: Some(thread),
+            stop_tx: Some(stop_tx),
+            progress,
+            path,
+        },
+        ChannelSink::new(tx, drops),
+    ))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn writer_loop(
+    mut core: Core<BufWriter<File>>,
+    path: &Path,
+    sync_file: File,
+    rx: Receiver<Envelope>,
+    stop_rx: Receiver<()>,
+    stall: Option<Receiver<()>>,
+    interval: Duration,
+    progress: &SharedProgress,
+) -> Result<WriterStats, WriterError> {
+    if let Some(gate) = stall {
+        let _ = gate.recv();
+    }
+    let flush = |core: &mut Core<BufWriter<File>>| -> Result<(), WriterError> {
+        core.flush()?;
+        sync_file.sync_data().map_err(|source| WriterError::Sync {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let s = core.stats();
+        progress.states_flushed.store(s.state, Ordering::Release);
+        progress.flushes.store(s.flushes, Ordering::Release);
+        Ok(())
+    };
+    let mut next_flush = Instant::now() + interval;
+    let mut dirty = false;
+    loop {
+        let timeout = next_flush.saturating_duration_since(Instant::now());
+        let mut stop = false;
+        select! {
+            recv(rx) -> msg => match msg {
+                Ok(env) => {
+                    core.write(&env)?;
+                    dirty = true;
+                    progress.states_written.store(core.stats().state, Ordering::Release);
+                }
+                Err(_) => stop = true,
+            },
+            recv(stop_rx) -> _ => {
+                // An explicit stop, or the handle was dropped: write what is queued, then end.
+                while let Ok(env) = rx.try_recv() {
+                    core.write(&env)?;
+                }
+                stop = true;
+            },
+            default(timeout) => {},
+        }
+        if stop {
+            break;
+        }
+        if Instant::now() >= next_flush {
+            if dirty {
+                flush(&mut core)?;
+                dirty = false;
+            }
+            next_flush = Instant::now() + interval;
+        }
+    }
+    let (mut w, mut stats) = core.finish()?;
+    w.flush().map_err(|source| WriterError::Sync {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    sync_file.sync_all().map_err(|source| WriterError::Sync {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    stats.bytes = sync_file.metadata().map(|m| m.len()).unwrap_or(0);
+    progress
+        .states_written
+        .store(stats.state, Ordering::Release);
+    progress
+        .states_flushed
+        .store(stats.state, Ordering::Release);
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_names_are_utc_start_times() {
+        assert_eq!(log_file_name(UNIX_EPOCH), "pendubot-19700101T000000Z.mcap");
+        // 2024-02-29T23:59:59Z (a leap day) = 1709251199.
+        let t = UNIX_EPOCH + Duration::from_secs(1_709_251_199);
+        assert_eq!(log_file_name(t), "pendubot-20240229T235959Z.mcap");
+        let t = UNIX_EPOCH + Duration::from_secs(4_102_444_800); // 2100-01-01
+        assert_eq!(log_file_name(t), "pendubot-21000101T000000Z.mcap");
+    }
+
+    #[test]
+    fn an_unwritable_or_missing_dir_is_reported() {
+        let missing = std::env::temp_dir().join("pendubot-log-no-such-dir/deeper");
+        let e = check_dir_writable(&missing).unwrap_err();
+        assert!(matches!(e, WriterError::DirNotWritable { .. }), "{e}");
+        assert!(e.to_string().contains("pendubot-log-no-such-dir"));
+        check_dir_writable(std::env::temp_dir()).unwrap();
+    }
+}

@@ -1,0 +1,407 @@
+//! Integration tests of pendubot-log: round trip through a real file, crash recovery, drops
+//! under a stalled writer, allocation-free pushes, and bad files.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use pendubot_log::{
+    Compression, Dropped, Level, LogEvent, LogSink, ModeChange, ReadError, ReadOptions, Record,
+    StateSample, Stats, TimingSnapshot, WriterError, WriterHandle, WriterOptions, read_log,
+    read_log_with, spawn_writer,
+};
+use pendubot_rt::alloc_count::{CountingAllocator, count_allocations};
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
+
+const TS: f64 = 0.0005;
+
+/// A fresh directory for one test, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "pendubot-log-test-{}-{}-{name}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+    fn file(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn sample(k: u64) -> StateSample {
+    let t = k as f64 * TS;
+    StateSample {
+        t,
+        x_hat: [t.sin(), t.cos(), -0.5 * t, 1.0 / (1.0 + t)],
+        phi_meas: [t.sin() + 1e-4, -0.5 * t],
+        u: (k % 200) as f64 * 0.05 - 5.0,
+        q: ((k / 1000) % 7) as i8 - 3,
+        p: (k % 2) as u8,
+        tau: t * 0.1,
+        v_u: 1e-3 * k as f64,
+        v_r: 0.25,
+        w_r: -0.125,
+    }
+}
+
+/// Waits (polling) until `cond` holds; a hang fails the test instead of blocking forever.
+fn wait_for(handle: &WriterHandle, what: &str, cond: impl Fn(&WriterHandle) -> bool) {
+    let give_up = Instant::now() + Duration::from_secs(30);
+    while !cond(handle) {
+        assert!(Instant::now() < give_up, "writer never got to: {what}");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn timing(t: f64, cycles: u64, drops: u64) -> TimingSnapshot {
+    TimingSnapshot {
+        t,
+        cycles,
+        overruns: 1,
+        skipped: 2,
+        drops,
+        latency_ns: Stats {
+            min: 1_000,
+            p50: 5_000,
+            p99: 20_000,
+            max: 45_000,
+        },
+        compute_ns: Stats {
+            min: 10_000,
+            p50: 12_000,
+            p99: 30_000,
+            max: 90_000,
+        },
+    }
+}
+
+#[test]
+fn round_trip_keeps_every_record_the_config_and_the_summary() {
+    let dir = TempDir::new("roundtrip");
+    let path = dir.file("run.mcap");
+    let config = "[rt]\nperiod_us = 500\n[log]\ncompression = \"zstd\"\n".to_string();
+    for compression in [Compression::Zstd, Compression::None] {
+        let _ = std::fs::remove_file(&path);
+        let opts = WriterOptions {
+            compression,
+            config_toml: config.clone(),
+            ..WriterOptions::default()
+        };
+        let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+        let n = 5_000u64;
+        let modes = [
+            ModeChange {
+                t: 0.0,
+                from_q: 0,
+                to_q: 1,
+                p: 1,
+                reason: "start",
+            },
+            ModeChange {
+                t: 1.0,
+                from_q: 1,
+                to_q: -2,
+                p: 1,
+                reason: "throw done",
+            },
+            ModeChange {
+                t: 2.0,
+                from_q: -2,
+                to_q: -3,
+                p: 0,
+                reason: "caught",
+            },
+        ];
+        let mut next_mode = 0;
+        for k in 0..n {
+            let s = sample(k);
+            // The queue holds 16k records, so nothing is dropped here.
+            sink.push(&Record::State(s)).unwrap();
+            if next_mode < modes.len() && s.t >= modes[next_mode].t {
+                sink.push(&Record::Mode(modes[next_mode])).unwrap();
+                next_mode += 1;
+            }
+            if k > 0 && k % 2000 == 0 {
+                sink.push(&Record::Timing(timing(s.t, 2000, 0))).unwrap();
+            }
+        }
+        sink.push(&Record::Log(LogEvent {
+            t: 2.4,
+            level: Level::Warn,
+            message: "torque saturated",
+            value: 10.5,
+        }))
+        .unwrap();
+        drop(sink);
+        let stats = handle.join().unwrap();
+        assert_eq!(
+            (stats.state, stats.mode, stats.timing, stats.log),
+            (n, 3, 2, 1)
+        );
+        // 2.5 s of samples at 50 Hz.
+        assert!(
+            (124..=126).contains(&stats.scene),
+            "{} scene messages",
+            stats.scene
+        );
+        assert_eq!(stats.drops_seen, 0);
+        assert_eq!(stats.bytes, std::fs::metadata(&path).unwrap().len());
+
+        let log = read_log(&path).unwrap();
+        assert!(log.summary_present);
+        assert_eq!(log.damage, None);
+        assert_eq!(log.config_toml.as_deref(), Some(config.as_str()));
+        assert!(log.start_unix_ns.is_some());
+        assert_eq!(log.states.len() as u64, n);
+        for (k, s) in log.states.iter().enumerate() {
+            assert_eq!(*s, sample(k as u64), "sample {k}");
+        }
+        let got: Vec<(i8, i8, u8, &str)> = log
+            .modes
+            .iter()
+            .map(|m| (m.from_q, m.to_q, m.p, m.reason.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (0, 1, 1, "start"),
+                (1, -2, 1, "throw done"),
+                (-2, -3, 0, "caught")
+            ]
+        );
+        assert_eq!(
+            log.timings,
+            vec![timing(2000.0 * TS, 2000, 0), timing(4000.0 * TS, 2000, 0)]
+        );
+        assert_eq!(log.logs.len(), 1);
+        assert_eq!(log.logs[0].level, Level::Warn);
+        assert_eq!(log.logs[0].message, "torque saturated 10.5");
+        assert_eq!(
+            log.logs[0].log_time_ns,
+            log.start_unix_ns.unwrap() + 2_400_000_000
+        );
+        assert_eq!(log.scene_messages, stats.scene);
+    }
+}
+
+#[test]
+fn a_file_cut_as_sigkill_leaves_it_keeps_everything_flushed() {
+    let dir = TempDir::new("killed");
+    let path = dir.file("run.mcap");
+    let opts = WriterOptions {
+        flush_interval: Duration::from_millis(20),
+        ..WriterOptions::default()
+    };
+    let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+    let n1 = 3_000u64;
+    for k in 0..n1 {
+        sink.push(&Record::State(sample(k))).unwrap();
+    }
+    // Once a flush has covered them, these samples are older than the flush interval.
+    wait_for(&handle, "flush the first samples", |h| {
+        h.progress().states_flushed >= n1
+    });
+    // More samples arrive and sit in an open chunk when the "kill" happens.
+    let n2 = 1_500u64;
+    for k in n1..n1 + n2 {
+        sink.push(&Record::State(sample(k))).unwrap();
+    }
+    let cut = std::fs::read(&path).unwrap();
+    let cut_path = dir.file("cut.mcap");
+    std::fs::write(&cut_path, &cut).unwrap();
+
+    // Strict reading refuses the cut file with a clear error …
+    match read_log(&cut_path) {
+        Err(ReadError::Damaged { .. }) => {}
+        other => panic!("expected Damaged, got {other:?}"),
+    }
+    // … tolerant reading recovers every flushed sample, in order and intact.
+    let log = read_log_with(&cut_path, ReadOptions { tolerant: true }).unwrap();
+    assert!(!log.summary_present);
+    assert!(
+        log.states.len() as u64 >= n1,
+        "recovered {} of {n1}",
+        log.states.len()
+    );
+    for (k, s) in log.states.iter().enumerate() {
+        assert_eq!(*s, sample(k as u64));
+    }
+    assert!(log.config_toml.is_some());
+
+    drop(sink);
+    let stats = handle.join().unwrap();
+    assert_eq!(stats.state, n1 + n2);
+    let full = read_log(&path).unwrap();
+    assert!(full.summary_present);
+    assert_eq!(full.states.len() as u64, n1 + n2);
+}
+
+#[test]
+fn a_stalled_writer_makes_pushes_drop_and_count_without_blocking() {
+    let dir = TempDir::new("stalled");
+    let path = dir.file("run.mcap");
+    let (gate_tx, gate_rx) = crossbeam_channel::bounded::<()>(0);
+    let opts = WriterOptions {
+        queue_capacity: 16,
+        stall_until: Some(gate_rx),
+        ..WriterOptions::default()
+    };
+    let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+    let mut results = Vec::new();
+    // The writer takes nothing while stalled: if push blocked, this loop would never end.
+    for k in 0..100 {
+        results.push(sink.push(&Record::State(sample(k))));
+    }
+    assert!(results[..16].iter().all(|r| r.is_ok()));
+    assert!(results[16..].iter().all(|r| *r == Err(Dropped::QueueFull)));
+    assert_eq!(sink.drops_total(), 84);
+
+    drop(gate_tx);
+    wait_for(&handle, "drain the queue", |h| {
+        h.progress().states_written >= 16
+    });
+    sink.push(&Record::State(sample(100))).unwrap();
+    sink.push(&Record::Timing(timing(0.05, 100, 0))).unwrap();
+    drop(sink);
+    let stats = handle.join().unwrap();
+    assert_eq!(stats.drops_seen, 84);
+    assert_eq!(stats.state, 17);
+
+    let log = read_log(&path).unwrap();
+    assert_eq!(log.states.len(), 17);
+    assert_eq!(log.states[16], sample(100));
+    let warn: Vec<_> = log.logs.iter().filter(|l| l.level == Level::Warn).collect();
+    assert_eq!(warn.len(), 1);
+    assert_eq!(warn[0].message, "84 samples dropped");
+    assert_eq!(log.timings[0].drops, 84);
+}
+
+#[test]
+fn push_allocates_nothing_whether_it_succeeds_or_drops() {
+    let (mut sink, rx) = pendubot_log::ChannelSink::with_capacity(256);
+    let n = count_allocations(|| {
+        let mut ok = 0u32;
+        for k in 0..1_000 {
+            let r = if k % 3 == 0 {
+                Record::Mode(ModeChange {
+                    t: 0.0,
+                    from_q: 1,
+                    to_q: 2,
+                    p: 0,
+                    reason: "x",
+                })
+            } else {
+                Record::State(sample(k))
+            };
+            if sink.push(&r).is_ok() {
+                ok += 1;
+            }
+        }
+        ok
+    })
+    .unwrap();
+    assert_eq!(n, 0);
+    assert_eq!(rx.len(), 256);
+    assert_eq!(sink.drops_total(), 1_000 - 256);
+    // The first record after the drops carries the count.
+    let _ = rx.recv().unwrap();
+    let n = count_allocations(|| sink.push(&Record::State(sample(0)))).unwrap();
+    assert_eq!(n, 0);
+    let last = rx.iter().take(256).last().unwrap();
+    assert_eq!(last.dropped_before, 1_000 - 256);
+}
+
+#[test]
+fn stop_finishes_the_file_while_a_sink_is_still_alive() {
+    let dir = TempDir::new("stop");
+    let path = dir.file("run.mcap");
+    let (handle, mut sink) = spawn_writer(&path, WriterOptions::default()).unwrap();
+    for k in 0..100 {
+        sink.push(&Record::State(sample(k))).unwrap();
+    }
+    let stats = handle.stop().unwrap();
+    assert_eq!(stats.state, 100);
+    assert_eq!(
+        sink.push(&Record::State(sample(100))),
+        Err(Dropped::WriterGone)
+    );
+    let log = read_log(&path).unwrap();
+    assert!(log.summary_present);
+    assert_eq!(log.states.len(), 100);
+}
+
+#[test]
+fn bad_files_give_clear_errors() {
+    let dir = TempDir::new("bad");
+    let text = dir.file("notes.mcap");
+    std::fs::write(&text, "this is not mcap\n").unwrap();
+    let e = read_log(&text).unwrap_err();
+    assert!(matches!(e, ReadError::NotMcap { .. }), "{e}");
+    assert!(e.to_string().contains("not an MCAP file"));
+
+    let empty = dir.file("empty.mcap");
+    std::fs::write(&empty, "").unwrap();
+    assert!(matches!(read_log(&empty), Err(ReadError::NotMcap { .. })));
+
+    let e = read_log(dir.file("missing.mcap")).unwrap_err();
+    assert!(matches!(e, ReadError::Io { .. }), "{e}");
+
+    // A valid MCAP without our topics.
+    let other = dir.file("other.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&other).unwrap(),
+        ))
+        .unwrap();
+        let ch = w
+            .add_channel(0, "/camera", "json", &Default::default())
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        };
+        w.write_to_known_channel(&header, b"{}").unwrap();
+        w.finish().unwrap();
+    }
+    let e = read_log(&other).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ReadError::MissingTopic {
+                topic: "/pendubot/state",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("no /pendubot/state channel"));
+}
+
+#[test]
+fn a_file_that_cannot_be_created_is_an_error_at_spawn() {
+    let dir = TempDir::new("create");
+    let e = spawn_writer(dir.file("no/such/dir/run.mcap"), WriterOptions::default()).unwrap_err();
+    assert!(matches!(e, WriterError::Create { .. }), "{e}");
+    // An existing log is never overwritten.
+    let existing = dir.file("run.mcap");
+    std::fs::write(&existing, b"precious").unwrap();
+    let e = spawn_writer(&existing, WriterOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("cannot create log file"), "{e}");
+    assert_eq!(std::fs::read(&existing).unwrap(), b"precious");
+}
