@@ -37,7 +37,8 @@ pub enum ReadError {
     },
     /// Strict mode: the file is truncated or damaged.
     #[error(
-        "{path} is truncated or damaged after {messages} messages ({source}); read it in tolerant mode to recover what precedes the damage"
+        "{path} is truncated or damaged after {messages} messages ({}); read it in tolerant mode to recover what precedes the damage",
+        crate::writer::error_chain(source)
     )]
     Damaged {
         /// The file.

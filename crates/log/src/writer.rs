@@ -124,7 +124,7 @@ pub enum WriterError {
         source: io::Error,
     },
     /// Writing MCAP records failed (disk full, I/O error, …).
-    #[error("writing log file {path} failed: {source}")]
+    #[error("writing log file {path} failed: {}", error_chain(source))]
     Write {
         /// The file.
         path: PathBuf,
@@ -153,6 +153,21 @@ pub enum WriterError {
     /// The writer thread panicked.
     #[error("the log writer thread panicked")]
     Panicked,
+}
+
+/// `e` followed by its sources ("a: b: c"), so an I/O cause inside an MCAP error is not lost.
+pub(crate) fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        let next = c.to_string();
+        if !s.contains(&next) {
+            s.push_str(": ");
+            s.push_str(&next);
+        }
+        cur = c.source();
+    }
+    s
 }
 
 /// What the writer wrote.
@@ -660,6 +675,73 @@ fn writer_loop(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A disk that fills up after `room` bytes.
+    struct FullDisk {
+        inner: std::io::Cursor<Vec<u8>>,
+        room: u64,
+    }
+
+    impl Write for FullDisk {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            if self.inner.position() + buf.len() as u64 > self.room {
+                return Err(io::Error::from_raw_os_error(libc_enospc()));
+            }
+            self.inner.write(buf)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for FullDisk {
+        fn seek(&mut self, pos: io::SeekFrom) -> io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    fn libc_enospc() -> i32 {
+        28 // ENOSPC on Linux
+    }
+
+    #[test]
+    fn a_full_disk_is_an_error_not_a_panic_or_silence() {
+        let disk = FullDisk {
+            inner: std::io::Cursor::new(Vec::new()),
+            room: 64 * 1024,
+        };
+        let opts = WriterOptions {
+            compression: Compression::None,
+            ..WriterOptions::default()
+        };
+        let path = Path::new("full.mcap");
+        let mut core = Core::new(disk, path, &opts, Arc::new(AtomicU64::new(0))).unwrap();
+        let mut failed = None;
+        for k in 0..10_000u64 {
+            let env = Envelope {
+                record: Record::State(crate::records::StateSample {
+                    t: k as f64 * 5e-4,
+                    ..Default::default()
+                }),
+                dropped_before: 0,
+            };
+            let r = core
+                .write(&env)
+                .and_then(|()| if k % 100 == 99 { core.flush() } else { Ok(()) });
+            if let Err(e) = r {
+                failed = Some(e);
+                break;
+            }
+        }
+        let e = failed.expect("a 64 KiB disk must fill up");
+        assert!(matches!(e, WriterError::Write { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("writing log file full.mcap failed"),
+            "{msg}"
+        );
+        assert!(msg.to_lowercase().contains("no space left"), "{msg}");
+    }
 
     #[test]
     fn file_names_are_utc_start_times() {

@@ -435,6 +435,34 @@ mod tests {
     }
 
     #[test]
+    fn the_same_runner_runs_on_the_monotonic_clock() {
+        // No timing assertion: on a loaded machine cycles may overrun, but every deadline is
+        // either run or counted as skipped, and deadlines stay on the grid.
+        let period = 1_000_000;
+        let mut runner = Runner::new(crate::clock::MonotonicClock, RunnerConfig::new(period));
+        let mut cycles = Vec::new();
+        let out = runner.run(|c| {
+            cycles.push(*c);
+            if c.index >= 19 {
+                ControlFlow::Break(c.index)
+            } else {
+                ControlFlow::Continue(())
+            }
+        });
+        let StopReason::Body(last) = out.reason else {
+            panic!("unexpected stop {:?}", out.reason);
+        };
+        let t0 = cycles[0].deadline_ns;
+        for c in &cycles {
+            assert_eq!(c.deadline_ns, t0 + c.index * period);
+            assert!(c.woke_ns >= c.deadline_ns);
+        }
+        let w = out.totals.window;
+        assert_eq!(w.cycles, cycles.len() as u64);
+        assert_eq!(w.cycles + w.skipped, last + 1);
+    }
+
+    #[test]
     fn windows_close_on_their_grid_and_sum_to_the_totals() {
         let clock =
             VirtualClock::new(0).with_wake_latency(|k, _| if k == 5 { 50_000 } else { 2_000 });
