@@ -247,6 +247,57 @@ mod tests {
         );
     }
 
+    static HANDLED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+    extern "C" fn count_signal(_: libc::c_int) {
+        HANDLED.fetch_add(1, Ordering::SeqCst);
+    }
+
+    #[test]
+    fn monotonic_sleep_is_not_cut_short_by_signals() {
+        use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
+        use std::sync::atomic::AtomicBool;
+        // No SA_RESTART: each signal makes clock_nanosleep return EINTR.
+        let action = SigAction::new(
+            SigHandler::Handler(count_signal),
+            SaFlags::empty(),
+            SigSet::empty(),
+        );
+        // SAFETY: the handler only touches an atomic, which is async-signal-safe.
+        unsafe { sigaction(Signal::SIGUSR1, &action) }.unwrap();
+        let done = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let sleeper = {
+            let done = Arc::clone(&done);
+            std::thread::spawn(move || {
+                // SAFETY: pthread_self has no preconditions.
+                tx.send(unsafe { libc::pthread_self() }).unwrap();
+                let clock = MonotonicClock;
+                let deadline = clock.now_ns().unwrap() + 100_000_000;
+                let r = clock.sleep_until(deadline);
+                let woke = clock.now_ns().unwrap();
+                done.store(true, Ordering::SeqCst);
+                (r, deadline, woke)
+            })
+        };
+        let thread = rx.recv().unwrap();
+        while !done.load(Ordering::SeqCst) {
+            // SAFETY: the thread is alive until `done` is set (it is joined below).
+            unsafe { libc::pthread_kill(thread, libc::SIGUSR1) };
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let (r, deadline, woke) = sleeper.join().unwrap();
+        assert_eq!(r, Ok(()));
+        assert!(
+            HANDLED.load(Ordering::SeqCst) > 0,
+            "no signal was delivered"
+        );
+        assert!(
+            woke >= deadline,
+            "woke at {woke}, before the deadline {deadline}"
+        );
+    }
+
     #[test]
     fn timespec_conversion_round_trips() {
         let ns = 12 * NS_PER_S + 345_678_901;
