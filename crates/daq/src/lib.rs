@@ -8,7 +8,17 @@
 //!
 //! Backends are chosen once at start-up and used through generics (no `dyn` in the loop).
 
+pub mod calibration;
+pub mod check;
+pub mod comedi;
+pub mod config;
+mod dynlib;
+pub mod error;
+pub mod quanser;
+pub mod safety;
 pub mod sim;
+
+pub use error::{ConfigError, DaqError};
 
 /// What went wrong, in terms the loop can act on without knowing the backend.
 #[non_exhaustive]
@@ -94,5 +104,9 @@ pub trait Board {
 /// Saturates a torque command at `±limit`; a non-finite command becomes 0.
 #[inline]
 pub fn saturate(tau_nm: f64, limit_nm: f64) -> f64 {
-    if tau_nm.is_finite() { tau_nm.clamp(-limit_nm, limit_nm) } else { 0.0 }
+    if tau_nm.is_finite() {
+        tau_nm.clamp(-limit_nm, limit_nm)
+    } else {
+        0.0
+    }
 }

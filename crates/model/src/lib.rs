@@ -170,19 +170,22 @@ impl Theta {
     /// `U_r(x) = θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) + 1)`: potential energy relative to
     /// `A_r` (section III-A).
     pub fn u_r(&self, x: &State) -> f64 {
-        self.gravity * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+        self.gravity
+            * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
     }
 
     /// `U_ur(x)`: potential energy relative to `A_ur`, `θ4 γ (cos φ1 − 1) + θ5 γ (cos(φ1+φ2) + 1)`
     /// (section III-C.2).
     pub fn u_ur(&self, x: &State) -> f64 {
-        self.gravity * (self.theta4 * (x[0].cos() - 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+        self.gravity
+            * (self.theta4 * (x[0].cos() - 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
     }
 
     /// `U_ru(x)`: potential energy relative to `A_ru`, `θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) − 1)`
     /// (section III-C.2).
     pub fn u_ru(&self, x: &State) -> f64 {
-        self.gravity * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() - 1.0))
+        self.gravity
+            * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() - 1.0))
     }
 
     /// `W_r(x) = K(x) + U_r(x)`: total energy relative to `A_r` (section III-D).
@@ -375,7 +378,10 @@ mod tests {
         let p: f64 = printed.parse().unwrap();
         let decimals = printed.split('.').nth(1).map_or(0, str::len) as i32;
         let tol = 0.5 * 10f64.powi(-decimals) + 1e-12;
-        assert!((actual - p).abs() <= tol, "{what} = {actual} does not round to {printed}");
+        assert!(
+            (actual - p).abs() <= tol,
+            "{what} = {actual} does not round to {printed}"
+        );
     }
 
     fn assert_printed_matrix(f: &Matrix4, printed: [[&str; 4]; 4], name: &str) {
@@ -465,7 +471,11 @@ mod tests {
 
     #[test]
     fn rk4_conserves_energy_without_friction() {
-        let th = Theta { theta6: 0.0, theta7: 0.0, ..TH };
+        let th = Theta {
+            theta6: 0.0,
+            theta7: 0.0,
+            ..TH
+        };
         let h = TS_PAPER / 4.0;
         for x0 in [
             State::new(2.0, 0.0, 1.0, 0.0),
@@ -500,10 +510,16 @@ mod tests {
         for a in [-10.0, -PI, -PI + 1e-12, -1e-17, 0.0, 1.0, PI, 3.0 * PI, 1e6] {
             let w = wrap_angle(a);
             assert!((-PI..PI).contains(&w), "{a} -> {w}");
-            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((a - w) / (2.0 * PI)).fract().abs() < 1e-9
+                    || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
+            );
         }
         assert_eq!(wrap_angle(PI), -PI);
-        let d = delta(&State::new(-PI + 0.1, 0.0, 0.0, 0.0), &Equilibrium::Rest.state());
+        let d = delta(
+            &State::new(-PI + 0.1, 0.0, 0.0, 0.0),
+            &Equilibrium::Rest.state(),
+        );
         assert!((d[0] - 0.1).abs() < 1e-12);
     }
 
