@@ -7,6 +7,12 @@
 //! behind the trait, so the same control path runs on the simulator and on a rig.
 //!
 //! Backends are chosen once at start-up and used through generics (no `dyn` in the loop).
+//!
+//! The hardware backends, [`quanser::QuanserBoard`] and [`comedi::ComediBoard`], load their
+//! vendor C libraries at run time (so nothing here links against an SDK); their configuration
+//! is in [`config`], the counts/volts arithmetic in [`calibration`], the per-period
+//! [`safety::SafetyMonitor`] in [`safety`] and the `board check` / `board calibrate` functions in
+//! [`check`]. Wiring and calibration for users: `docs/hardware.md`.
 
 pub mod calibration;
 pub mod check;

@@ -198,6 +198,7 @@ pub struct QuanserBoard {
     encoders: [u32; 2],
     motor: MotorScale,
     watchdog_running: bool,
+    watchdog_timeout_s: f64,
     fault: Option<DaqError>,
     last_volts: f64,
 }
@@ -253,6 +254,7 @@ impl QuanserBoard {
             encoders: [rig.joint1.encoder_channel, rig.joint2.encoder_channel],
             motor: MotorScale::new(rig.motor.clone()),
             watchdog_running: false,
+            watchdog_timeout_s: 0.0,
             fault: None,
             last_volts: 0.0,
         };
@@ -305,14 +307,15 @@ impl QuanserBoard {
         let r = unsafe { (self.api.wd_start)(self.card, timeout) };
         self.check(r, "hil_watchdog_start")?;
         self.watchdog_running = true;
+        self.watchdog_timeout_s = timeout;
         // Anchor the unwrapping.
         self.read_angles()?;
         Ok(())
     }
 
     /// The hardware watchdog timeout in use, s.
-    pub fn watchdog_timeout_s(&self, period: Duration) -> f64 {
-        period.as_secs_f64() * f64::from(self.cfg.watchdog_periods)
+    pub fn watchdog_timeout_s(&self) -> f64 {
+        self.watchdog_timeout_s
     }
 
     /// The volts last written to the motor channel.

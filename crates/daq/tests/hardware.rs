@@ -304,6 +304,7 @@ fn hil_watchdog_is_armed_at_zero_volts_before_any_torque_and_reloaded_by_heartbe
     assert!(armed && !expired);
     assert!(close(timeout, 10.0 * 0.0005, 1e-12));
     assert_eq!(reloads, 0);
+    assert!(close(b.watchdog_timeout_s(), 0.005, 1e-12));
     let ev = card.events();
     let pos = |p: &str| {
         ev.iter()
