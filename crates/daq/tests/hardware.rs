@@ -764,3 +764,32 @@ fn comedi_missing_library_and_device_errors_are_clear() {
         "{e}"
     );
 }
+
+#[test]
+fn the_configurations_in_docs_hardware_md_parse_and_validate() {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Top {
+        board: pendubot_daq::config::BoardConfig,
+        safety: Option<pendubot_daq::safety::SafetyConfig>,
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/hardware.md");
+    let doc = std::fs::read_to_string(path).unwrap();
+    let blocks: Vec<&str> = doc
+        .split("```toml")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap())
+        .collect();
+    assert_eq!(blocks.len(), 2, "a Q8-USB and a MultiQ-3 example");
+    let mut kinds = Vec::new();
+    for b in blocks {
+        let t: Top = toml::from_str(b).unwrap_or_else(|e| panic!("{e}\n{b}"));
+        t.board.validate().unwrap_or_else(|e| panic!("{e}\n{b}"));
+        if let Some(s) = t.safety {
+            s.validate().unwrap();
+        }
+        kinds.push(t.board.kind);
+    }
+    use pendubot_daq::config::BoardKind;
+    assert_eq!(kinds, [BoardKind::QuanserHil, BoardKind::Comedi]);
+}
