@@ -525,3 +525,17 @@ impl Drop for ComediBoard {
         unsafe { (self.api.close)(self.dev) };
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn comedi_errnos_map_to_kinds() {
+        assert_eq!(comedi_error_kind(110), ErrorKind::Timeout);
+        assert_eq!(comedi_error_kind(19), ErrorKind::Disconnected);
+        assert_eq!(comedi_error_kind(22), ErrorKind::OutOfRange);
+        assert_eq!(comedi_error_kind(13), ErrorKind::Config);
+        assert_eq!(comedi_error_kind(0x1000), ErrorKind::Other);
+    }
+}

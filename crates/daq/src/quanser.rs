@@ -179,7 +179,7 @@ impl HilApi {
 }
 
 /// The [`ErrorKind`] of a HIL error code (`-QERR_*`).
-pub fn hil_error_kind(code: TError) -> ErrorKind {
+pub fn hil_error_kind(code: i32) -> ErrorKind {
     match -code {
         14 => ErrorKind::Timeout,                                  // TIMED_OUT
         25 | 44 | 88 | 108 | 113 | 176 => ErrorKind::Disconnected, // connection, handle, board not found
@@ -525,5 +525,19 @@ impl Drop for QuanserBoard {
             }
             (self.api.close)(self.card);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hil_error_codes_map_to_kinds() {
+        assert_eq!(hil_error_kind(-14), ErrorKind::Timeout);
+        assert_eq!(hil_error_kind(-108), ErrorKind::Disconnected);
+        assert_eq!(hil_error_kind(-133), ErrorKind::OutOfRange);
+        assert_eq!(hil_error_kind(-179), ErrorKind::Config);
+        assert_eq!(hil_error_kind(-1), ErrorKind::Other);
     }
 }
