@@ -4,7 +4,9 @@
 //! What it does with the card:
 //!
 //! * at open, **before any output is written**: validates the configuration (card type known,
-//!   channels within the card's), loads the library, opens the card; then sets 4× quadrature on
+//!   channels within the card type's), loads the library, opens the card, checks the channels
+//!   against the counts the card reports (`hil_get_integer_property`, where the driver has it);
+//!   then sets 4× quadrature on
 //!   both encoders, makes the enable line an output and writes it inactive, writes 0 V, sets the
 //!   watchdog's expiration states (0 V on the motor channel, enable line inactive) and starts the
 //!   watchdog with a timeout of `watchdog_periods` control periods;
@@ -50,8 +52,11 @@ type HilWatchdogAnalogState =
 type HilWatchdogDigitalState =
     unsafe extern "C" fn(TCard, *const c_uint, c_uint, *const c_int) -> TError;
 type HilWatchdogStart = unsafe extern "C" fn(TCard, f64) -> TError;
+type HilGetIntegerProperty = unsafe extern "C" fn(TCard, *const c_int, u32, *mut c_int) -> TError;
 type MsgGetErrorMessage = unsafe extern "C" fn(*const c_char, TError, *mut c_char, usize) -> TError;
 
+/// `PROPERTY_INTEGER_NUMBER_OF_ENCODER_INPUTS`, `…_ANALOG_OUTPUTS`, `…_DIGITAL_OUTPUTS`.
+const PROPERTY_CHANNEL_COUNTS: [c_int; 3] = [17, 20, 22];
 /// `ENCODER_QUADRATURE_4X`.
 const QUADRATURE_4X: c_int = 4;
 /// `DIGITAL_STATE_LOW`, `DIGITAL_STATE_HIGH`.
@@ -87,6 +92,7 @@ struct HilApi {
     wd_reload: HilCard,
     wd_stop: HilCard,
     wd_clear: HilCard,
+    get_integer_property: Option<HilGetIntegerProperty>,
     message: Option<MsgGetErrorMessage>,
     _libs: Vec<Library>,
 }
@@ -145,6 +151,7 @@ impl HilApi {
                 wd_reload: dynlib::symbol(&lib, WHAT, "hil_watchdog_reload")?,
                 wd_stop: dynlib::symbol(&lib, WHAT, "hil_watchdog_stop")?,
                 wd_clear: dynlib::symbol(&lib, WHAT, "hil_watchdog_clear")?,
+                get_integer_property: dynlib::symbol(&lib, WHAT, "hil_get_integer_property").ok(),
                 message: message.as_ref().map(|(f, _)| *f),
                 _libs: {
                     let mut v = vec![lib];
@@ -242,6 +249,11 @@ impl QuanserBoard {
                 r,
                 &msg,
             ));
+        }
+        if let Err(e) = check_channel_counts(&api, card, cfg, rig) {
+            // SAFETY: opened above, closed once; nothing was written.
+            unsafe { (api.close)(card) };
+            return Err(e);
         }
         let mut board = QuanserBoard {
             api,
@@ -389,6 +401,68 @@ impl QuanserBoard {
             )
         })
     }
+}
+
+/// Checks the channels against the counts the card itself reports, where the driver reports
+/// them (`hil_get_integer_property`); a driver that does not is checked against [`HIL_CARDS`]
+/// only (done in validation).
+///
+/// [`HIL_CARDS`]: crate::config::HIL_CARDS
+fn check_channel_counts(
+    api: &HilApi,
+    card: TCard,
+    cfg: &QuanserHilConfig,
+    rig: &RigCalibration,
+) -> Result<(), DaqError> {
+    let Some(get) = api.get_integer_property else {
+        return Ok(());
+    };
+    let mut n = [0 as c_int; 3];
+    // SAFETY: three properties into three slots.
+    let r = unsafe { get(card, PROPERTY_CHANNEL_COUNTS.as_ptr(), 3, n.as_mut_ptr()) };
+    if r < 0 {
+        return Ok(());
+    }
+    let [encoders, analog, digital] = n.map(|v| u32::try_from(v).unwrap_or(0));
+    let out_of_range = |key: &str, what: &str, ch: u32, have: u32| {
+        DaqError::new(
+            ErrorKind::OutOfRange,
+            format!(
+                "{key}: channel {ch} is out of range: the {} \"{}\" reports {have} {what}",
+                cfg.card_type, cfg.card_id
+            ),
+        )
+    };
+    for (name, j) in [("joint1", &rig.joint1), ("joint2", &rig.joint2)] {
+        if j.encoder_channel >= encoders {
+            let key = format!("board.{name}.encoder_channel");
+            return Err(out_of_range(
+                &key,
+                "encoder inputs",
+                j.encoder_channel,
+                encoders,
+            ));
+        }
+    }
+    if cfg.analog_channel >= analog {
+        return Err(out_of_range(
+            "board.quanser_hil.analog_channel",
+            "analog outputs",
+            cfg.analog_channel,
+            analog,
+        ));
+    }
+    if let Some(line) = cfg.enable_line
+        && line.channel >= digital
+    {
+        return Err(out_of_range(
+            "board.quanser_hil.enable_line.channel",
+            "digital outputs",
+            line.channel,
+            digital,
+        ));
+    }
+    Ok(())
 }
 
 fn cstring(s: &str, key: &str) -> Result<CString, DaqError> {

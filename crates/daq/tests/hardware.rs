@@ -500,6 +500,28 @@ fn hil_channel_out_of_range_fails_before_any_output() {
 }
 
 #[test]
+fn hil_channels_are_checked_against_what_the_card_reports_before_any_output() {
+    // a card variant with fewer analog outputs than the type's data sheet says
+    let card = Card::new("reported");
+    let f: unsafe extern "C" fn(*const c_char, u32, u32, u32) =
+        card.s.f("standin_hil_report_channels");
+    unsafe { f(card.id.as_ptr(), 8, 4, 8) };
+    let mut cfg = hil_cfg("reported");
+    cfg.analog_channel = 5;
+    let e = QuanserBoard::open(&cfg, &rig(0, 0), TS).err().unwrap();
+    assert_eq!(e.kind(), ErrorKind::OutOfRange);
+    assert!(
+        e.to_string().contains("board.quanser_hil.analog_channel")
+            && e.to_string().contains("reports 4 analog outputs"),
+        "{e}"
+    );
+    assert_eq!(card.opened(), (1, false), "opened to ask, closed again");
+    assert_eq!(card.output_writes(), 0);
+    cfg.analog_channel = 3;
+    QuanserBoard::open(&cfg, &rig(0, 0), TS).unwrap();
+}
+
+#[test]
 fn board_check_reports_angles_with_the_amplifier_off() {
     let (card, mut b) = open_hil("check", (0, 0));
     card.set_state([PI + 0.1, 0.0, 0.0, 0.0]);

@@ -21,6 +21,7 @@ use std::sync::{Arc, Mutex};
 type TError = c_int;
 type TCard = *mut c_void;
 
+const QERR_NOT_SUPPORTED: TError = 6;
 const QERR_TIMED_OUT: TError = 14;
 const QERR_INVALID_STATE: TError = 63;
 const QERR_INVALID_CARD_HANDLE: TError = 88;
@@ -44,6 +45,8 @@ const TYPES: &[(&str, u32, u32, u32)] = &[
 
 struct Card {
     card_type: String,
+    /// Channel counts reported by hil_get_integer_property instead of the type's.
+    reported: Option<(u32, u32, u32)>,
     is_open: bool,
     open_count: u32,
     plant: Plant,
@@ -70,6 +73,7 @@ impl Default for Card {
     fn default() -> Card {
         Card {
             card_type: "q8_usb".into(),
+            reported: None,
             is_open: false,
             open_count: 0,
             plant: Plant::default(),
@@ -477,7 +481,41 @@ pub unsafe extern "C" fn msg_get_error_messageA(
     0
 }
 
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn hil_get_integer_property(
+    card: TCard,
+    props: *const c_int,
+    n: u32,
+    buf: *mut c_int,
+) -> TError {
+    let props = unsafe { slice(props, n) };
+    with(card, "hil_get_integer_property", |c| {
+        let (e, a, d) = c.reported.unwrap_or_else(|| c.limits());
+        for (i, &p) in props.iter().enumerate() {
+            let v = match p {
+                17 => e,
+                20 => a,
+                22 => d,
+                _ => return -QERR_NOT_SUPPORTED,
+            };
+            unsafe { *buf.add(i) = v as c_int };
+        }
+        0
+    })
+}
+
 // ---- inspection and injection (stand-in only) ----
+
+/// Makes the card report these channel counts (encoders, analog outputs, digital outputs).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn standin_hil_report_channels(
+    id: *const c_char,
+    encoders: u32,
+    analog: u32,
+    digital: u32,
+) {
+    lock(&named(id)).reported = Some((encoders, analog, digital));
+}
 
 fn named(id: *const c_char) -> Arc<Mutex<Card>> {
     CARDS.get(&unsafe { c_str(id) })
