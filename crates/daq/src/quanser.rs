@@ -6,10 +6,10 @@
 //! * at open, **before any output is written**: validates the configuration (card type known,
 //!   channels within the card type's), loads the library, opens the card, checks the channels
 //!   against the counts the card reports (`hil_get_integer_property`, where the driver has it);
-//!   then sets 4× quadrature on
-//!   both encoders, makes the enable line an output and writes it inactive, writes 0 V, sets the
-//!   watchdog's expiration states (0 V on the motor channel, enable line inactive) and starts the
-//!   watchdog with a timeout of `watchdog_periods` control periods;
+//!   then sets 4× quadrature on both encoders, makes the enable line an output and writes it
+//!   inactive, writes 0 V, sets the watchdog's expiration states (0 V on the motor channel,
+//!   enable line inactive) and starts the watchdog with a timeout of `watchdog_periods` control
+//!   periods;
 //! * per period: [`read_angles`](Board::read_angles) (`hil_read_encoder`, unwrapped and scaled,
 //!   see [`crate::calibration`]), [`write_torque`](Board::write_torque) (`hil_write_analog`),
 //!   [`heartbeat`](Board::heartbeat) (`hil_watchdog_reload`);
