@@ -16,10 +16,10 @@
 
 pub mod raw;
 
-use pendubot_model::Matrix4;
 use pendubot_control::supervisor::Schedules;
 use pendubot_control::{Bootstrap, HybridParams, Schedule, Sets, Stabilizer};
 use pendubot_daq::sim::SimSettings;
+use pendubot_model::Matrix4;
 use pendubot_model::{Equilibrium, Theta};
 use serde::de::DeserializeOwned;
 use std::fmt;
@@ -308,7 +308,12 @@ impl Source {
         }
     }
 
-    fn apply(&mut self, key: &[String], value: &toml::Value, text: &str) -> Result<(), ConfigError> {
+    fn apply(
+        &mut self,
+        key: &[String],
+        value: &toml::Value,
+        text: &str,
+    ) -> Result<(), ConfigError> {
         let mut table = &mut self.table;
         for (i, k) in key.iter().enumerate() {
             if i + 1 == key.len() {
@@ -533,11 +538,17 @@ fn validate_theta(src: &Source, at: &[&str], p: &raw::RawPlant) -> Result<Theta,
         ],
         p.gravity,
     );
-    let names = ["theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7"];
+    let names = [
+        "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
+    ];
     for (i, v) in theta.to_array().iter().enumerate() {
         let must_be_positive = i < 5;
         if (must_be_positive && *v <= 0.0) || *v < 0.0 {
-            let what = if must_be_positive { "positive" } else { "non-negative" };
+            let what = if must_be_positive {
+                "positive"
+            } else {
+                "non-negative"
+            };
             let mut k = key(at);
             k.push(names[i].into());
             return Err(src.error(&k, format!("must be {what}, got {v}")));
@@ -610,13 +621,22 @@ fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettin
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["sim", k]), m));
     if settings.angle_noise_rad < 0.0 {
-        return bad("angle_noise_rad", format!("must be >= 0, got {}", settings.angle_noise_rad));
+        return bad(
+            "angle_noise_rad",
+            format!("must be >= 0, got {}", settings.angle_noise_rad),
+        );
     }
     if settings.torque_limit_nm <= 0.0 {
-        return bad("torque_limit_nm", format!("must be positive, got {}", settings.torque_limit_nm));
+        return bad(
+            "torque_limit_nm",
+            format!("must be positive, got {}", settings.torque_limit_nm),
+        );
     }
     if settings.dac_bits > 32 {
-        return bad("dac_bits", format!("must be at most 32, got {}", settings.dac_bits));
+        return bad(
+            "dac_bits",
+            format!("must be at most 32, got {}", settings.dac_bits),
+        );
     }
     if settings.delay_steps > pendubot_daq::sim::MAX_DELAY_STEPS {
         return bad(
@@ -648,10 +668,16 @@ fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
         return bad("period_us", "must be positive, got 0".into());
     }
     if !(1..=99).contains(&rt.priority) {
-        return bad("priority", format!("SCHED_FIFO priority must be 1..=99, got {}", rt.priority));
+        return bad(
+            "priority",
+            format!("SCHED_FIFO priority must be 1..=99, got {}", rt.priority),
+        );
     }
     if rt.max_consecutive_overruns == 0 {
-        return bad("max_consecutive_overruns", "must be at least 1, got 0".into());
+        return bad(
+            "max_consecutive_overruns",
+            "must be at least 1, got 0".into(),
+        );
     }
     Ok(rt)
 }
@@ -680,7 +706,10 @@ fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, 
         );
     }
     if log.queue_capacity < 16 {
-        return bad("queue_capacity", format!("must be at least 16, got {}", log.queue_capacity));
+        return bad(
+            "queue_capacity",
+            format!("must be at least 16, got {}", log.queue_capacity),
+        );
     }
     Ok(log)
 }
@@ -704,10 +733,16 @@ fn validate_p(src: &Source, at: &str, p: &[[f64; 4]; 4]) -> Result<Matrix4, Conf
 
 fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, ConfigError> {
     if g.lqr.q.iter().any(|q| *q < 0.0) {
-        return Err(src.error(&key(&["lqr", "q"]), format!("weights must be >= 0, got {:?}", g.lqr.q)));
+        return Err(src.error(
+            &key(&["lqr", "q"]),
+            format!("weights must be >= 0, got {:?}", g.lqr.q),
+        ));
     }
     if g.lqr.r <= 0.0 {
-        return Err(src.error(&key(&["lqr", "r"]), format!("must be positive, got {}", g.lqr.r)));
+        return Err(src.error(
+            &key(&["lqr", "r"]),
+            format!("must be positive, got {}", g.lqr.r),
+        ));
     }
     if g.bootstrap.lambda <= 0.0 {
         return Err(src.error(
@@ -752,13 +787,19 @@ fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
     if s.c_u >= s.c_hat_u {
         return Err(src.error(
             &key(&["c_u"]),
-            format!("hysteresis needs c_u < c_hat_u, got {} >= {}", s.c_u, s.c_hat_u),
+            format!(
+                "hysteresis needs c_u < c_hat_u, got {} >= {}",
+                s.c_u, s.c_hat_u
+            ),
         ));
     }
     if s.c_r >= s.c_hat_r {
         return Err(src.error(
             &key(&["c_r"]),
-            format!("hysteresis needs c_r < c_hat_r, got {} >= {}", s.c_r, s.c_hat_r),
+            format!(
+                "hysteresis needs c_r < c_hat_r, got {} >= {}",
+                s.c_r, s.c_hat_r
+            ),
         ));
     }
     for (k, v) in [("rho_ur", s.rho_ur), ("rho_ru", s.rho_ru)] {

@@ -30,14 +30,24 @@ impl Fixture {
     }
 
     fn load(&self, overrides: &[&str]) -> Result<Config, ConfigError> {
-        let o: Vec<Override> = overrides.iter().map(|s| Override::parse(s).unwrap()).collect();
-        load(&self.path("pendubot.toml"), &o, ScheduleRequirement::Optional)
+        let o: Vec<Override> = overrides
+            .iter()
+            .map(|s| Override::parse(s).unwrap())
+            .collect();
+        load(
+            &self.path("pendubot.toml"),
+            &o,
+            ScheduleRequirement::Optional,
+        )
     }
 
     fn write_schedule(&self, name: &str, period: f64, u: &[f64]) {
         let body = format!(
             "period_s = {period}\nu = [{}]\n",
-            u.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", ")
+            u.iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         std::fs::write(self.path(&format!("schedules/{name}.toml")), body).unwrap();
     }
@@ -78,7 +88,11 @@ fn the_repository_configuration_loads_with_its_schedules() {
 #[test]
 fn unknown_key_names_key_and_line() {
     let f = Fixture::new();
-    f.edit("pendubot.toml", "theta4 = 0.1803", "theta4 = 0.1803\nthetaa = 1.0");
+    f.edit(
+        "pendubot.toml",
+        "theta4 = 0.1803",
+        "theta4 = 0.1803\nthetaa = 1.0",
+    );
     let e = f.load(&[]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("plant.thetaa"), "{e}");
     assert_eq!(e.line, Some(f.line_of("pendubot.toml", "thetaa")), "{e}");
@@ -106,13 +120,20 @@ fn non_finite_number_names_key_and_line() {
     assert!(e.message.contains("finite"), "{e}");
     let f = Fixture::new();
     f.edit("pendubot.toml", "theta2 = 0.0092", "theta2 = inf");
-    assert_eq!(f.load(&[]).unwrap_err().key.as_deref(), Some("plant.theta2"));
+    assert_eq!(
+        f.load(&[]).unwrap_err().key.as_deref(),
+        Some("plant.theta2")
+    );
 }
 
 #[test]
 fn non_positive_definite_p_names_key() {
     let f = Fixture::new();
-    f.edit("gains.toml", "[1446590.0, 249952.0", "[-1446590.0, 249952.0");
+    f.edit(
+        "gains.toml",
+        "[1446590.0, 249952.0",
+        "[-1446590.0, 249952.0",
+    );
     let e = f.load(&[]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("upright.p"), "{e}");
     assert!(e.message.contains("positive definite"), "{e}");
@@ -164,7 +185,10 @@ fn missing_key_and_missing_file_are_named() {
     let f = Fixture::new();
     std::fs::remove_file(f.path("gains.toml")).unwrap();
     let e = f.load(&[]).unwrap_err();
-    assert!(e.file.ends_with("gains.toml") && e.message.contains("cannot read"), "{e}");
+    assert!(
+        e.file.ends_with("gains.toml") && e.message.contains("cannot read"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -179,10 +203,30 @@ fn syntax_error_gives_the_line() {
 #[test]
 fn out_of_range_values_name_their_key() {
     let cases: [(&str, &str, &str, &str); 6] = [
-        ("pendubot.toml", "kind = \"sim\"", "kind = \"usb\"", "board.kind"),
-        ("pendubot.toml", "priority = 80", "priority = 120", "rt.priority"),
-        ("pendubot.toml", "flush_interval_ms = 500", "flush_interval_ms = 5000", "log.flush_interval_ms"),
-        ("pendubot.toml", "theta5 = 0.0634", "theta5 = -0.0634", "plant.theta5"),
+        (
+            "pendubot.toml",
+            "kind = \"sim\"",
+            "kind = \"usb\"",
+            "board.kind",
+        ),
+        (
+            "pendubot.toml",
+            "priority = 80",
+            "priority = 120",
+            "rt.priority",
+        ),
+        (
+            "pendubot.toml",
+            "flush_interval_ms = 500",
+            "flush_interval_ms = 5000",
+            "log.flush_interval_ms",
+        ),
+        (
+            "pendubot.toml",
+            "theta5 = 0.0634",
+            "theta5 = -0.0634",
+            "plant.theta5",
+        ),
         ("sets.toml", "c_u = 14250.0", "c_u = 16000.0", "c_u"),
         ("gains.toml", "r = 1.0", "r = 0.0", "lqr.r"),
     ];
@@ -199,10 +243,18 @@ fn out_of_range_values_name_their_key() {
 fn overrides_apply_to_every_file_and_bad_ones_say_so() {
     let f = Fixture::new();
     let c = f
-        .load(&["sim.plant.theta4=0.19", "sets.c_hat_u=16000", "gains.bootstrap.lambda=0.3", "board.kind=sim"])
+        .load(&[
+            "sim.plant.theta4=0.19",
+            "sets.c_hat_u=16000",
+            "gains.bootstrap.lambda=0.3",
+            "board.kind=sim",
+        ])
         .unwrap();
     assert_eq!(c.sim.plant.theta4, 0.19);
-    assert_eq!(c.plant.theta4, 0.1803, "the controller's model is unchanged");
+    assert_eq!(
+        c.plant.theta4, 0.1803,
+        "the controller's model is unchanged"
+    );
     assert_eq!(c.sets.c_hat_u, 16000.0);
     assert_eq!(c.gains.kappa0.lambda, 0.3);
     let e = f.load(&["sim.plant.theta4=-1"]).unwrap_err();

@@ -159,7 +159,11 @@ mod tests {
             xp[i] += 1e-6;
             xm[i] -= 1e-6;
             let num = (th.w_r(&xp) - th.w_r(&xm)) / 2e-6;
-            assert!((g[i] - num).abs() < 1e-7, "component {i}: {} vs {num}", g[i]);
+            assert!(
+                (g[i] - num).abs() < 1e-7,
+                "component {i}: {} vs {num}",
+                g[i]
+            );
         }
     }
 
@@ -193,7 +197,11 @@ mod tests {
         let near = State::new(-std::f64::consts::PI + 0.1, 0.0, 0.0, 0.0);
         assert!((k.u(&near) + 0.1).abs() < 1e-12);
         assert!((k.v(&near) - 0.01).abs() < 1e-12);
-        let up = Stabilizer::new(Equilibrium::Upright, [0.0, 0.0, 1.0, 0.0], Matrix4::identity());
+        let up = Stabilizer::new(
+            Equilibrium::Upright,
+            [0.0, 0.0, 1.0, 0.0],
+            Matrix4::identity(),
+        );
         let x = State::new(0.0, 0.0, wrap_angle(2.0 * std::f64::consts::PI - 0.2), 0.0);
         assert!((up.u(&x) - 0.2).abs() < 1e-12);
     }

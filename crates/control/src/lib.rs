@@ -10,7 +10,10 @@
 //!   their update laws (III-F), and the output κ_c of eq. (9).
 //!
 //! State order, units and the angle-wrapping rule are those of `pendubot-model`.
-#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod laws;
 pub mod observer;

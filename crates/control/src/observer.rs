@@ -119,6 +119,10 @@ mod tests {
         // True angle just past −π, estimate just below +π: the error is small, not ≈ 2π.
         let mut obs = Observer::new(Theta::PAPER, L_PAPER, State::new(3.14, 0.0, 0.0, 0.0));
         obs.step(Vector2::new(-3.14, 0.0), 0.0, 0.0005);
-        assert!(obs.x_hat[1].abs() < 1.0, "velocity estimate jumped: {}", obs.x_hat[1]);
+        assert!(
+            obs.x_hat[1].abs() < 1.0,
+            "velocity estimate jumped: {}",
+            obs.x_hat[1]
+        );
     }
 }

@@ -40,7 +40,10 @@ mod tests {
 
     #[test]
     fn plays_back_by_period_and_ends_at_zero() {
-        let s = Schedule { u: vec![1.0, 2.0, 3.0], ts: 0.0005 };
+        let s = Schedule {
+            u: vec![1.0, 2.0, 3.0],
+            ts: 0.0005,
+        };
         assert_eq!(s.at(0.0), 1.0);
         assert_eq!(s.at(0.0005), 2.0);
         // τ accumulated by repeated addition lands just below the period boundary.

@@ -329,7 +329,6 @@ impl Hybrid {
     }
 }
 
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -389,12 +388,21 @@ pub(crate) mod tests {
     fn recovery_catches_upright_before_rest_and_rest_before_throws() {
         let h = Hybrid::new(paper_params());
         let pi = std::f64::consts::PI;
-        assert_eq!(h.jump_from(REC, &x(0.01, 0.0, 0.0, 0.0), 0.0).unwrap().0.q, -3);
+        assert_eq!(
+            h.jump_from(REC, &x(0.01, 0.0, 0.0, 0.0), 0.0).unwrap().0.q,
+            -3
+        );
         // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
         let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
         assert_eq!((to.q, why), (-2, "D_c: V_r <= c_r"));
-        assert_eq!(h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0, Mode { q: 1, p: 1 });
-        assert_eq!(h.jump_from(REC, &x(pi, 0.0, pi, 0.0), 0.0).unwrap().0, Mode { q: 1, p: 2 });
+        assert_eq!(
+            h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0,
+            Mode { q: 1, p: 1 }
+        );
+        assert_eq!(
+            h.jump_from(REC, &x(pi, 0.0, pi, 0.0), 0.0).unwrap().0,
+            Mode { q: 1, p: 2 }
+        );
         // Far from everything: stay in recovery.
         assert_eq!(h.jump_from(REC, &x(1.5, 3.0, -1.0, 2.0), 0.0), None);
     }
@@ -410,7 +418,10 @@ pub(crate) mod tests {
         assert!(h.in_s_ur_to_r(&x(0.05, 0.0, pi - 0.05, 0.0)));
         assert!(!h.in_s_ur_to_r(&x(0.05, 5.0, pi - 0.05, 0.0)), "too fast");
         assert!(h.in_s_ru_to_r(&x(-pi + 0.02, 0.0, pi, 0.0)));
-        assert!(!h.in_s_ru_to_r(&x(pi, 0.0, 0.0, 0.0)), "A_r is not near A_ru");
+        assert!(
+            !h.in_s_ru_to_r(&x(pi, 0.0, 0.0, 0.0)),
+            "A_r is not near A_ru"
+        );
     }
 
     #[test]
@@ -418,7 +429,10 @@ pub(crate) mod tests {
         let h = Hybrid::new(paper_params());
         let k = &h.params().kappa_r;
         let a_r = Equilibrium::Rest.state();
-        assert_eq!(h.jump_from(Q_R, &a_r, 0.0).unwrap(), (THROW_RU, "D_t: W_r <= c_r->u"));
+        assert_eq!(
+            h.jump_from(Q_R, &a_r, 0.0).unwrap(),
+            (THROW_RU, "D_t: W_r <= c_r->u")
+        );
         let dir = x(0.1, 0.3, -0.05, 0.2);
         // Hysteresis: between c_r and ĉ_r nothing happens from either side.
         let mid = at_level(k, dir, 975.0);
@@ -442,7 +456,12 @@ pub(crate) mod tests {
             h.jump_from(Q_U, &at_level(k, dir, 15_001.0), 0.0).unwrap(),
             (REC, "D_r: V_u >= c^_u")
         );
-        assert_eq!(h.jump_from(REC, &at_level(k, dir, 14_200.0), 0.0).unwrap().0, Q_U);
+        assert_eq!(
+            h.jump_from(REC, &at_level(k, dir, 14_200.0), 0.0)
+                .unwrap()
+                .0,
+            Q_U
+        );
     }
 
     #[test]
@@ -450,7 +469,10 @@ pub(crate) mod tests {
         let h = Hybrid::new(paper_params());
         let away = x(2.0, 1.0, 0.5, 0.0);
         assert_eq!(h.jump_from(THROW_RU, &away, 1.49), None);
-        assert_eq!(h.jump_from(THROW_RU, &away, 1.5).unwrap(), (REC, "D_r: tau >= tau_r->u"));
+        assert_eq!(
+            h.jump_from(THROW_RU, &away, 1.5).unwrap(),
+            (REC, "D_r: tau >= tau_r->u")
+        );
         // Landed at the time-out: the catch wins.
         let landed = x(0.01, 0.0, 0.0, 0.0);
         assert_eq!(h.jump_from(THROW_RU, &landed, 1.6).unwrap().0, Q_U);
@@ -459,12 +481,18 @@ pub(crate) mod tests {
         let ur = Mode { q: 1, p: 1 };
         let ru = Mode { q: 1, p: 2 };
         assert_eq!(h.jump_from(ur, &away, 1.9), None);
-        assert_eq!(h.jump_from(ur, &away, 2.0).unwrap(), (REC, "D_r: tau >= tau_ur->r"));
+        assert_eq!(
+            h.jump_from(ur, &away, 2.0).unwrap(),
+            (REC, "D_r: tau >= tau_ur->r")
+        );
         assert_eq!(
             h.jump_from(ru, &away, 2.0).unwrap(),
             (Mode { q: 0, p: 2 }, "D_r: tau >= tau_ru->r")
         );
-        assert_eq!(h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0, Mode { q: -2, p: 2 });
+        assert_eq!(
+            h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0,
+            Mode { q: -2, p: 2 }
+        );
     }
 
     #[test]
@@ -499,7 +527,10 @@ pub(crate) mod tests {
     #[test]
     fn output_is_saturated_and_a_bad_estimate_faults_to_zero() {
         let mut p = paper_params();
-        p.schedules.r_to_u = Schedule { u: vec![50.0; 10], ts: 0.0005 };
+        p.schedules.r_to_u = Schedule {
+            u: vec![50.0; 10],
+            ts: 0.0005,
+        };
         let mut h = Hybrid::new(p);
         let y = Vector2::new(std::f64::consts::PI, 0.0);
         h.step(y);

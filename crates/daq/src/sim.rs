@@ -127,13 +127,18 @@ impl SimBoard {
             )));
         }
         if !(period_s > 0.0 && period_s.is_finite()) {
-            return Err(SimError::Settings(format!("period {period_s} s is not positive")));
+            return Err(SimError::Settings(format!(
+                "period {period_s} s is not positive"
+            )));
         }
         if !x0.iter().all(|v| v.is_finite()) {
             return Err(SimError::Settings("initial state is not finite".into()));
         }
         if let Some(p) = pulses.iter().find(|p| p.joint != 1 && p.joint != 2) {
-            return Err(SimError::Settings(format!("pulse on joint {} (must be 1 or 2)", p.joint)));
+            return Err(SimError::Settings(format!(
+                "pulse on joint {} (must be 1 or 2)",
+                p.joint
+            )));
         }
         let rng = fastrand::Rng::with_seed(settings.seed);
         Ok(SimBoard {
@@ -234,7 +239,11 @@ impl Board for SimBoard {
             self.t += self.period_s;
             // The command written `delay_steps` periods ago takes effect now.
             self.head = (self.head + 1) % (self.settings.delay_steps + 1);
-            self.applied = if self.enabled { self.pending[self.head] } else { 0.0 };
+            self.applied = if self.enabled {
+                self.pending[self.head]
+            } else {
+                0.0
+            };
         }
         self.started = true;
         let (a1, a2) = (self.x[0], self.x[2]);
@@ -251,7 +260,11 @@ impl Board for SimBoard {
         if self.settings.delay_steps == 0 {
             self.applied = if self.enabled { tau } else { 0.0 };
         }
-        if tau_nm.is_finite() { Ok(()) } else { Err(SimError::NonFinite(tau_nm)) }
+        if tau_nm.is_finite() {
+            Ok(())
+        } else {
+            Err(SimError::NonFinite(tau_nm))
+        }
     }
 
     fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
@@ -281,7 +294,10 @@ mod tests {
 
     #[test]
     fn quantizes_angles_to_encoder_counts() {
-        let s = SimSettings { encoder_counts_per_rev: 1000, ..SimSettings::default() };
+        let s = SimSettings {
+            encoder_counts_per_rev: 1000,
+            ..SimSettings::default()
+        };
         let mut b = board(s, State::new(0.0031, 0.0, -0.0094, 0.0));
         let a = b.read_angles().unwrap();
         let q = std::f64::consts::TAU / 1000.0;
@@ -306,7 +322,11 @@ mod tests {
 
     #[test]
     fn holds_the_command_over_a_period_and_integrates_the_true_plant() {
-        let settings = SimSettings { encoder_counts_per_rev: 0, dac_bits: 0, ..SimSettings::default() };
+        let settings = SimSettings {
+            encoder_counts_per_rev: 0,
+            dac_bits: 0,
+            ..SimSettings::default()
+        };
         let x0 = Equilibrium::Rest.state();
         let mut b = board(settings.clone(), x0);
         b.read_angles().unwrap();
@@ -319,7 +339,11 @@ mod tests {
 
     #[test]
     fn delays_the_command_by_whole_periods() {
-        let s = SimSettings { delay_steps: 2, dac_bits: 0, ..SimSettings::default() };
+        let s = SimSettings {
+            delay_steps: 2,
+            dac_bits: 0,
+            ..SimSettings::default()
+        };
         let mut b = board(s, Equilibrium::Rest.state());
         let mut applied = Vec::new();
         for k in 0..5 {
@@ -333,23 +357,45 @@ mod tests {
 
     #[test]
     fn pulses_push_the_chosen_joint() {
-        let s = SimSettings { encoder_counts_per_rev: 0, ..SimSettings::default() };
-        let pulse = Pulse { t_start_s: 0.0, joint: 2, torque_nm: 0.5, duration_s: 0.05 };
+        let s = SimSettings {
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
+        let pulse = Pulse {
+            t_start_s: 0.0,
+            joint: 2,
+            torque_nm: 0.5,
+            duration_s: 0.05,
+        };
         let mut b = SimBoard::new(s, TS, Equilibrium::Rest.state(), vec![pulse]).unwrap();
         for _ in 0..100 {
             b.read_angles().unwrap();
         }
         let x = b.true_state();
         assert!(x[3].abs() > 0.1, "link 2 did not move: {x}");
-        assert!(SimBoard::new(SimSettings::default(), TS, State::zeros(), vec![Pulse { joint: 3, ..pulse }]).is_err());
+        assert!(
+            SimBoard::new(
+                SimSettings::default(),
+                TS,
+                State::zeros(),
+                vec![Pulse { joint: 3, ..pulse }]
+            )
+            .is_err()
+        );
     }
 
     #[test]
     fn noise_is_seeded_and_deterministic() {
-        let s = SimSettings { angle_noise_rad: 0.01, encoder_counts_per_rev: 0, ..SimSettings::default() };
+        let s = SimSettings {
+            angle_noise_rad: 0.01,
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
         let read = |seed| {
             let mut b = board(SimSettings { seed, ..s.clone() }, Equilibrium::Rest.state());
-            (0..10).map(|_| b.read_angles().unwrap().phi2).collect::<Vec<_>>()
+            (0..10)
+                .map(|_| b.read_angles().unwrap().phi2)
+                .collect::<Vec<_>>()
         };
         assert_eq!(read(1), read(1));
         assert_ne!(read(1), read(2));

@@ -74,7 +74,14 @@ pub fn converges(setup: &BasinSetup, x0: &State, opts: &BasinOptions) -> bool {
     let mut x = *x0;
     for _ in 0..(opts.horizon_s / setup.ts).round() as usize {
         let u = saturate(setup.kappa.u(&x), setup.torque_limit_nm);
-        x = integrate(&setup.plant, &x, u, Vector2::zeros(), setup.ts, setup.substeps);
+        x = integrate(
+            &setup.plant,
+            &x,
+            u,
+            Vector2::zeros(),
+            setup.ts,
+            setup.substeps,
+        );
         let v = setup.kappa.v(&x);
         if !v.is_finite() || v > opts.max_growth * v0 {
             return false;
@@ -165,7 +172,11 @@ mod tests {
 
     #[test]
     fn the_papers_upright_basin_holds_without_a_torque_limit_and_a_huge_one_does_not() {
-        let opts = BasinOptions { samples: 20, max_growth: 50.0, ..BasinOptions::default() };
+        let opts = BasinOptions {
+            samples: 20,
+            max_growth: 50.0,
+            ..BasinOptions::default()
+        };
         let s = setup(Equilibrium::Upright, 1e9);
         assert_eq!(success_rate(&s, 15000.0, &opts), 1.0);
         assert!(success_rate(&s, 3e6, &opts) < 1.0);
@@ -181,7 +192,11 @@ mod tests {
         // them; from V_u = 4500 none does.
         let s = setup(Equilibrium::Upright, 10.0);
         let at = |c: f64| {
-            let opts = BasinOptions { samples: 60, max_growth: 15000.0 / c, ..BasinOptions::default() };
+            let opts = BasinOptions {
+                samples: 60,
+                max_growth: 15000.0 / c,
+                ..BasinOptions::default()
+            };
             success_rate(&s, c, &opts)
         };
         assert!(at(14250.0) < 1.0);

@@ -233,7 +233,10 @@ mod tests {
     /// Three significant figures: |a − p| ≤ 0.5 in the third significant digit of p.
     fn assert_3sf(actual: f64, reference: f64, what: &str) {
         let tol = 0.5 * 10f64.powi(reference.abs().log10().floor() as i32 - 2);
-        assert!((actual - reference).abs() <= tol, "{what} = {actual} vs {reference} (3 s.f.)");
+        assert!(
+            (actual - reference).abs() <= tol,
+            "{what} = {actual} vs {reference} (3 s.f.)"
+        );
     }
 
     #[test]
@@ -266,7 +269,11 @@ mod tests {
         ];
         for i in 0..4 {
             for j in 0..4 {
-                assert_printed(d.p[(i, j)] / 1e6, printed[i][j], &format!("P_u[{i}][{j}]/1e6"));
+                assert_printed(
+                    d.p[(i, j)] / 1e6,
+                    printed[i][j],
+                    &format!("P_u[{i}][{j}]/1e6"),
+                );
             }
         }
     }
@@ -298,7 +305,11 @@ mod tests {
         ];
         for i in 0..4 {
             for j in 0..4 {
-                assert_printed(d.p[(i, j)] / 1e4, printed[i][j], &format!("P_r[{i}][{j}]/1e4"));
+                assert_printed(
+                    d.p[(i, j)] / 1e4,
+                    printed[i][j],
+                    &format!("P_r[{i}][{j}]/1e4"),
+                );
             }
         }
     }
@@ -320,8 +331,14 @@ mod tests {
             let d = design(&Theta::PAPER, at, &LqrWeights::PAPER).unwrap();
             assert!(d.spectral_radius() < 1.0, "{at:?}: poles {:?}", d.poles);
             // 20 s of closed loop: converges; with u = +K x it diverges.
-            assert!(simulate_discrete(&d, 1.0, 40_000) < 1e-3, "{at:?} did not converge");
-            assert!(!(simulate_discrete(&d, -1.0, 40_000) <= 1.0), "{at:?}: wrong sign did not diverge");
+            assert!(
+                simulate_discrete(&d, 1.0, 40_000) < 1e-3,
+                "{at:?} did not converge"
+            );
+            assert!(
+                !(simulate_discrete(&d, -1.0, 40_000) <= 1.0),
+                "{at:?}: wrong sign did not diverge"
+            );
             let flipped = d.ad + d.bd * nalgebra::RowVector4::from(d.k);
             let rho = flipped
                 .complex_eigenvalues()
@@ -334,12 +351,18 @@ mod tests {
 
     #[test]
     fn rejects_bad_weights() {
-        let w = LqrWeights { r: 0.0, ..LqrWeights::PAPER };
+        let w = LqrWeights {
+            r: 0.0,
+            ..LqrWeights::PAPER
+        };
         assert!(matches!(
             design(&Theta::PAPER, Equilibrium::Upright, &w),
             Err(LqrError::BadWeights(_))
         ));
-        let w = LqrWeights { ts: f64::NAN, ..LqrWeights::PAPER };
+        let w = LqrWeights {
+            ts: f64::NAN,
+            ..LqrWeights::PAPER
+        };
         assert!(design(&Theta::PAPER, Equilibrium::Upright, &w).is_err());
     }
 }

@@ -70,19 +70,39 @@ impl ThrowKind {
         match self {
             ThrowKind::RToU => {
                 for t in [0.0, 0.2, 0.4] {
-                    out.push(Reference { phi0: PI, delta: -PI, duration_s: t, harmonics: [0.0; 3] });
+                    out.push(Reference {
+                        phi0: PI,
+                        delta: -PI,
+                        duration_s: t,
+                        harmonics: [0.0; 3],
+                    });
                 }
             }
             ThrowKind::UrToR => {
                 for t in [0.0, 0.3, 0.6, 1.0] {
-                    out.push(Reference { phi0: 0.0, delta: PI, duration_s: t, harmonics: [0.0; 3] });
+                    out.push(Reference {
+                        phi0: 0.0,
+                        delta: PI,
+                        duration_s: t,
+                        harmonics: [0.0; 3],
+                    });
                 }
             }
             ThrowKind::RuToR => {
                 for t in [0.4, 0.8, 1.2] {
                     for a in [0.3, 0.6, 1.0, 1.5] {
-                        out.push(Reference { phi0: PI, delta: 0.0, duration_s: t, harmonics: [a, 0.0, 0.0] });
-                        out.push(Reference { phi0: PI, delta: 0.0, duration_s: t, harmonics: [a, -0.5 * a, 0.0] });
+                        out.push(Reference {
+                            phi0: PI,
+                            delta: 0.0,
+                            duration_s: t,
+                            harmonics: [a, 0.0, 0.0],
+                        });
+                        out.push(Reference {
+                            phi0: PI,
+                            delta: 0.0,
+                            duration_s: t,
+                            harmonics: [a, -0.5 * a, 0.0],
+                        });
                     }
                 }
             }
@@ -114,7 +134,11 @@ impl Reference {
         let s = (t / tt).clamp(0.0, 1.0);
         let inside = t < tt;
         let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-        let dm = if inside { 30.0 * s * s * (1.0 - s) * (1.0 - s) / tt } else { 0.0 };
+        let dm = if inside {
+            30.0 * s * s * (1.0 - s) * (1.0 - s) / tt
+        } else {
+            0.0
+        };
         let mut phi = self.phi0 + self.delta * m;
         let mut dphi = self.delta * dm;
         for (i, a) in self.harmonics.iter().enumerate() {
@@ -148,7 +172,15 @@ impl Policy {
 
     fn to_vec(self) -> [f64; 7] {
         let r = self.reference;
-        [self.jp, self.jd, r.duration_s, r.harmonics[0], r.harmonics[1], r.harmonics[2], r.delta]
+        [
+            self.jp,
+            self.jd,
+            r.duration_s,
+            r.harmonics[0],
+            r.harmonics[1],
+            r.harmonics[2],
+            r.delta,
+        ]
     }
 
     fn from_vec(v: [f64; 7], phi0: f64) -> Policy {
@@ -214,7 +246,14 @@ pub fn record(setup: &ThrowSetup, policy: &Policy, x0: &State) -> Recording {
         let t = k as f64 * setup.ts;
         let uk = saturate(pfl.u(&x, policy.v(&x, t)), setup.torque_limit_nm);
         u.push(uk);
-        x = integrate(&setup.plant, &x, uk, Vector2::zeros(), setup.ts, setup.substeps);
+        x = integrate(
+            &setup.plant,
+            &x,
+            uk,
+            Vector2::zeros(),
+            setup.ts,
+            setup.substeps,
+        );
         let v = setup.target.v(&x);
         if v < min_v {
             min_v = v;
@@ -252,7 +291,14 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
     let mut min_v = f64::INFINITY;
     let mut landed = None;
     for (k, uk) in u.iter().take(n).enumerate() {
-        x = integrate(&setup.plant, &x, *uk, Vector2::zeros(), setup.ts, setup.substeps);
+        x = integrate(
+            &setup.plant,
+            &x,
+            *uk,
+            Vector2::zeros(),
+            setup.ts,
+            setup.substeps,
+        );
         let v = setup.target.v(&x);
         min_v = min_v.min(v);
         if v <= setup.c {
@@ -266,7 +312,14 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
         caught = true;
         for _ in 0..(catch_s / setup.ts).round() as usize {
             let uk = saturate(setup.target.u(&x), setup.torque_limit_nm);
-            x = integrate(&setup.plant, &x, uk, Vector2::zeros(), setup.ts, setup.substeps);
+            x = integrate(
+                &setup.plant,
+                &x,
+                uk,
+                Vector2::zeros(),
+                setup.ts,
+                setup.substeps,
+            );
             if !(setup.target.v(&x) < setup.c_hat) {
                 caught = false;
                 break;
@@ -295,20 +348,32 @@ pub fn in_throw_set(theta: &Theta, kind: ThrowKind, set: &ThrowSet, x: &State) -
     let d = delta(x, &kind.start().state());
     match kind {
         ThrowKind::RToU => theta.w_r(x) <= set.c,
-        ThrowKind::UrToR => theta.w_ur(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho,
-        ThrowKind::RuToR => theta.w_ru(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho,
+        ThrowKind::UrToR => {
+            theta.w_ur(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho
+        }
+        ThrowKind::RuToR => {
+            theta.w_ru(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho
+        }
     }
 }
 
 /// Samples a start point in the throw set (measured with the controller's model θ), by
 /// rejection from a box around the node scaled to the set.
-pub fn sample_start(theta: &Theta, kind: ThrowKind, set: &ThrowSet, rng: &mut fastrand::Rng) -> State {
+pub fn sample_start(
+    theta: &Theta,
+    kind: ThrowKind,
+    set: &ThrowSet,
+    rng: &mut fastrand::Rng,
+) -> State {
     let a = kind.start().state();
     // Box half-widths from the quadratic approximation of the energy near the node.
     let (angle, speed) = match kind {
         ThrowKind::RToU => {
             let stiff = theta.gravity * theta.theta5;
-            ((2.0 * set.c / stiff).sqrt(), (2.0 * set.c / theta.theta2).sqrt())
+            (
+                (2.0 * set.c / stiff).sqrt(),
+                (2.0 * set.c / theta.theta2).sqrt(),
+            )
         }
         _ => (set.rho, (2.0 * set.c / theta.theta2).sqrt().min(10.0)),
     };
@@ -400,13 +465,19 @@ pub fn search(
     for r in setup.kind.templates() {
         for &jp in &jps {
             for &jd in &jds {
-                grid.push(Policy { jp, jd, reference: r });
+                grid.push(Policy {
+                    jp,
+                    jd,
+                    reference: r,
+                });
             }
         }
     }
     let total = grid.len() + opts.refine_top * opts.refine_steps;
     // Coarse: score by how deep the nominal throw gets, on every core.
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(8);
     let chunk = grid.len().div_ceil(threads);
     let mut coarse: Vec<(f64, Policy)> = std::thread::scope(|scope| {
         let handles: Vec<_> = grid
@@ -433,7 +504,9 @@ pub fn search(
         if seeds.len() >= opts.refine_top.max(1) * 4 {
             break;
         }
-        if seeds.iter().all(|s| (s.jp - p.jp).abs() > 15.0 || (s.jd - p.jd).abs() > 3.0 || s.reference != p.reference) {
+        if seeds.iter().all(|s| {
+            (s.jp - p.jp).abs() > 15.0 || (s.jd - p.jd).abs() > 3.0 || s.reference != p.reference
+        }) {
             seeds.push(*p);
         }
     }
@@ -456,7 +529,8 @@ pub fn search(
                     6 => 0.0,
                     _ => 0.3,
                 };
-                if i == 6 || (i >= 3 && setup.kind != ThrowKind::RuToR && *vi == 0.0 && rng.bool()) {
+                if i == 6 || (i >= 3 && setup.kind != ThrowKind::RuToR && *vi == 0.0 && rng.bool())
+                {
                     continue;
                 }
                 *vi += (2.0 * rng.f64() - 1.0) * step * scale.abs().max(0.05);
@@ -513,7 +587,13 @@ impl LandingReport {
 }
 
 /// Replays `u` open-loop from `n` starts sampled in S (seeded), with the catch check.
-pub fn landing_check(setup: &ThrowSetup, set: &ThrowSet, u: &[f64], n: usize, seed: u64) -> LandingReport {
+pub fn landing_check(
+    setup: &ThrowSetup,
+    set: &ThrowSet,
+    u: &[f64],
+    n: usize,
+    seed: u64,
+) -> LandingReport {
     let mut rng = fastrand::Rng::with_seed(seed);
     let mut report = LandingReport {
         n,

@@ -8,7 +8,10 @@
 //!
 //! Real-time contract: `period` allocates nothing, does no I/O besides the board, and does not
 //! panic.
-#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod sim;
 
@@ -61,7 +64,11 @@ pub struct ControlLoop<B: Board> {
 impl<B: Board> ControlLoop<B> {
     /// Wires a board and a controller.
     pub fn new(board: B, hybrid: Hybrid) -> ControlLoop<B> {
-        ControlLoop { board, hybrid, k: 0 }
+        ControlLoop {
+            board,
+            hybrid,
+            k: 0,
+        }
     }
 
     /// One control period: read, estimate, decide, write, heartbeat.

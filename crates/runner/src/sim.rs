@@ -129,9 +129,8 @@ pub fn simulate(
     let x = lp.board.true_state();
     let mode = lp.hybrid.mode();
     let end = steps as f64 * ts;
-    let upright = mode.q == -3
-        && upright_since.is_some_and(|t| end - t >= 1.0)
-        && kappa_u.v(&x) <= c_hat_u;
+    let upright =
+        mode.q == -3 && upright_since.is_some_and(|t| end - t >= 1.0) && kappa_u.v(&x) <= c_hat_u;
     let w = wrap_state(&x);
     Ok(Summary {
         duration_s: run.duration_s,
