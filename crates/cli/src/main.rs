@@ -1,0 +1,58 @@
+//! `pendubot`: the command line around the controller. The binary is glue: it parses, loads
+//! and validates the configuration, calls the library crates, prints, and maps errors to an
+//! exit code (0 success, 1 failure, 2 bad usage or configuration).
+
+mod common;
+mod design_cmd;
+mod model_cmd;
+mod sim_cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pendubot",
+    version,
+    about = "Simulate, design, identify and inspect the hybrid pendubot controller"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the hybrid controller (or the identification excitation) on the simulated board.
+    Sim(sim_cmd::SimArgs),
+    /// The plant model: linearizations at the equilibria.
+    Model {
+        #[command(subcommand)]
+        command: model_cmd::ModelCommand,
+    },
+    /// Design tools: LQR gains, throws, basin estimates.
+    Design {
+        #[command(subcommand)]
+        command: design_cmd::DesignCommand,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Sim(a) => sim_cmd::run(a),
+        Command::Model { command } => model_cmd::run(command),
+        Command::Design { command } => design_cmd::run(command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<pendubot_config::ConfigError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
