@@ -4,7 +4,12 @@ use crate::common::ConfigArgs;
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
+use pendubot_config::Config;
+use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
+use pendubot_design::throws::{
+    LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check, search,
+};
 use pendubot_model::Equilibrium;
 
 #[derive(Subcommand, Debug)]
@@ -20,6 +25,296 @@ pub enum DesignCommand {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Search, record and check the throws α_r→u, α_ur→r, α_ru→r on the simulated plant.
+    Throws {
+        /// Write the schedule files and the chosen time-outs τ into the sets file.
+        #[arg(long)]
+        write: bool,
+        /// Design only these throws (r_to_u, ur_to_r, ru_to_r); default all three.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Fresh starts sampled in S for the landing check.
+        #[arg(long, default_value_t = 500)]
+        samples: usize,
+        /// Random local-search steps per refined candidate.
+        #[arg(long, default_value_t = 60)]
+        refine_steps: usize,
+        /// Seed of the search and of the check.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print landing rates for smaller throw sets S too (c and ρ scaled by 1/2, 1/4, 1/10).
+        #[arg(long)]
+        sweep: bool,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Estimate ĉ and the catch level c of κ_u and κ_r by simulation, with the torque limit.
+    Basins {
+        /// Boundary states sampled per level.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write the estimated catch levels c_u and c_r into the sets file.
+        #[arg(long)]
+        write: bool,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+}
+
+/// The setup of one throw from the configuration: PFL on the controller's model, motion on the
+/// simulated board's true plant, the target's stabilizer and catch levels, the time budget.
+fn throw_setup(c: &Config, kind: ThrowKind) -> (ThrowSetup, ThrowSet) {
+    let s = &c.sets;
+    let (target, cc, ch, tau, set) = match kind {
+        ThrowKind::RToU => (&c.gains.kappa_u, s.c_u, s.c_hat_u, s.tau_r_to_u, ThrowSet { c: s.c_r_to_u, rho: 0.0 }),
+        ThrowKind::UrToR => (&c.gains.kappa_r, s.c_r, s.c_hat_r, s.tau_ur_to_r, ThrowSet { c: s.c_ur_to_r, rho: s.rho_ur }),
+        ThrowKind::RuToR => (&c.gains.kappa_r, s.c_r, s.c_hat_r, s.tau_ru_to_r, ThrowSet { c: s.c_ru_to_r, rho: s.rho_ru }),
+    };
+    let setup = ThrowSetup {
+        kind,
+        model: c.plant,
+        plant: c.sim.plant,
+        ts: c.ts(),
+        torque_limit_nm: c.torque_limit_nm(),
+        target: target.clone(),
+        c: cc,
+        c_hat: ch,
+        tau,
+        substeps: c.sim.substeps,
+    };
+    (setup, set)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn describe(r: &LandingReport) -> String {
+    format!(
+        "{}/{} landed, {}/{} caught ({:.1} %), landing time p50 {:.3} s, p95 {:.3} s, max {:.3} s",
+        r.landed,
+        r.n,
+        r.caught,
+        r.n,
+        100.0 * r.rate(),
+        percentile(&r.landing_times_s, 0.5),
+        percentile(&r.landing_times_s, 0.95),
+        r.max_landing_s()
+    )
+}
+
+fn run_throws(
+    write: bool,
+    only: &[String],
+    samples: usize,
+    refine_steps: usize,
+    seed: u64,
+    sweep: bool,
+    config: &ConfigArgs,
+) -> Result<()> {
+    let c = config.load(ScheduleRequirement::Ignored)?;
+    let kinds: Vec<ThrowKind> = if only.is_empty() {
+        ThrowKind::ALL.to_vec()
+    } else {
+        only.iter()
+            .map(|n| {
+                ThrowKind::ALL
+                    .into_iter()
+                    .find(|k| k.name() == n)
+                    .ok_or_else(|| anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"))
+            })
+            .collect::<Result<_>>()?
+    };
+    let mut sets_updates = Vec::new();
+    for kind in kinds {
+        let (setup, set) = throw_setup(&c, kind);
+        eprintln!(
+            "designing α_{} on the simulated plant (torque limit {} N·m, catch at V <= {}, τ = {} s)",
+            kind.name(),
+            setup.torque_limit_nm,
+            setup.c,
+            setup.tau
+        );
+        let opts = SearchOptions { refine_steps, seed, ..SearchOptions::default() };
+        let pb = crate::common::progress_bar(1, "search");
+        let designed = search(&setup, &set, &opts, |done, total| {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        });
+        pb.finish_and_clear();
+        let rec = &designed.recording;
+        let p = designed.policy;
+        println!(
+            "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
+            kind.name(), p.jp, p.jd, p.reference.duration_s, p.reference.delta,
+            p.reference.harmonics[0], p.reference.harmonics[1], p.reference.harmonics[2],
+            rec.min_v, rec.t_min_s, rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        );
+        let report = landing_check(&setup, &set, &rec.u, samples, seed ^ 0x5eed);
+        println!("  open-loop replay from {} starts in S (c = {}, ρ = {}): {}", samples, set.c, set.rho, describe(&report));
+        if sweep {
+            for f in [0.5, 0.25, 0.1] {
+                let smaller = ThrowSet { c: set.c * f, rho: set.rho * f.sqrt() };
+                let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
+                println!("    with c = {:.3e}, ρ = {:.3}: {}", smaller.c, smaller.rho, describe(&r));
+            }
+        }
+        // The time-out: the slowest landing seen plus a quarter second, within the budget.
+        let tau = ((report.max_landing_s() + 0.25) / 0.05).ceil() * 0.05;
+        let tau = tau.min(setup.tau);
+        println!("  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)", kind.name(), tau, report.max_landing_s());
+        if write {
+            let path = match kind {
+                ThrowKind::RToU => &c.files.schedule_r_to_u,
+                ThrowKind::UrToR => &c.files.schedule_ur_to_r,
+                ThrowKind::RuToR => &c.files.schedule_ru_to_r,
+            };
+            // Keep the samples the supervisor can reach: up to the time-out.
+            let n = ((tau / setup.ts).round() as usize).min(rec.u.len());
+            write_schedule(path, &c, kind, &setup, &set, &designed, &report, &rec.u[..n])?;
+            eprintln!("wrote {}", path.display());
+            sets_updates.push((format!("tau_{}", kind.name()), tau));
+        }
+    }
+    if write && !sets_updates.is_empty() {
+        let items: Vec<(&str, toml_edit::Item)> = sets_updates
+            .iter()
+            .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
+            .collect();
+        update_file(&c.files.sets, &items)?;
+        eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    }
+    Ok(())
+}
+
+/// `u = [...]`, eight samples a line.
+fn u_array(u: &[f64]) -> String {
+    let mut text = String::from("u = [\n");
+    for chunk in u.chunks(8) {
+        text.push_str("  ");
+        text.push_str(&chunk.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", "));
+        text.push_str(",\n");
+    }
+    text.push(']');
+    text
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_schedule(
+    path: &std::path::Path,
+    c: &Config,
+    kind: ThrowKind,
+    setup: &ThrowSetup,
+    set: &ThrowSet,
+    d: &pendubot_design::throws::Designed,
+    report: &LandingReport,
+    u: &[f64],
+) -> Result<()> {
+    let p = d.policy;
+    let th = setup.plant.to_array();
+    let text = format!(
+        "# α_{name}: the open-loop schedule of the {name} throw, written by `pendubot design throws --write`.\n\
+         # Recorded from a PFL + PD throw (eq. 8) run on the simulated plant below, one sample per T_s.\n\
+         period_s = {ts:?}\n\
+         {u_array}\n\
+         [design]\n\
+         jp = {jp:?}\njd = {jd:?}\nreference_phi0 = {phi0:?}\nreference_delta = {delta:?}\n\
+         reference_duration_s = {tt:?}\nreference_harmonics = [{a1:?}, {a2:?}, {a3:?}]\n\
+         torque_limit_nm = {lim:?}\nplant_theta = [{t1:?}, {t2:?}, {t3:?}, {t4:?}, {t5:?}, {t6:?}, {t7:?}]\n\
+         throw_set_c = {sc:?}\nthrow_set_rho = {sr:?}\ncatch_level = {cc:?}\n\
+         landing_check_starts = {n}\nlanding_check_caught = {caught}\n\n",
+        name = kind.name(),
+        ts = c.ts(),
+        jp = p.jp,
+        jd = p.jd,
+        phi0 = p.reference.phi0,
+        delta = p.reference.delta,
+        tt = p.reference.duration_s,
+        a1 = p.reference.harmonics[0],
+        a2 = p.reference.harmonics[1],
+        a3 = p.reference.harmonics[2],
+        lim = setup.torque_limit_nm,
+        t1 = th[0], t2 = th[1], t3 = th[2], t4 = th[3], t5 = th[4], t6 = th[5], t7 = th[6],
+        sc = set.c,
+        sr = set.rho,
+        cc = setup.c,
+        n = report.n,
+        caught = report.caught,
+        u_array = u_array(u),
+    );
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    pendubot_config::write_atomically(path, text.as_bytes())?;
+    Ok(())
+}
+
+fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
+    let c = config.load(ScheduleRequirement::Ignored)?;
+    let mut out = serde_json::Map::new();
+    let mut updates = Vec::new();
+    for (name, kappa, c_hat_paper, c_hat, key) in [
+        ("upright", &c.gains.kappa_u, 15000.0, c.sets.c_hat_u, "c_u"),
+        ("rest", &c.gains.kappa_r, 1000.0, c.sets.c_hat_r, "c_r"),
+    ] {
+        let setup = BasinSetup {
+            kappa: kappa.clone(),
+            plant: c.sim.plant,
+            ts: c.ts(),
+            torque_limit_nm: c.torque_limit_nm(),
+            substeps: c.sim.substeps.min(2),
+        };
+        let pb = crate::common::progress_bar(24, name);
+        // ĉ: convergence from the boundary (V may grow on the way, up to 50×).
+        let conv = BasinOptions { samples, max_growth: 50.0, ..BasinOptions::default() };
+        let est_hat = pendubot_design::basins::estimate(&setup, c_hat / 20.0, c_hat * 100.0, 14, &conv, |i, _| pb.set_position(i as u64));
+        // c: for the configured ĉ, from V = c the catch never passes above ĉ.
+        let mut lo = c_hat / 20.0;
+        let mut hi = 0.95 * c_hat;
+        let rate = |level: f64| {
+            let o = BasinOptions { samples, max_growth: c_hat / level, ..BasinOptions::default() };
+            pendubot_design::basins::success_rate(&setup, level, &o)
+        };
+        let catch_level = if rate(hi) >= 1.0 {
+            hi
+        } else {
+            for i in 0..12 {
+                pb.set_position(12 + i);
+                let mid = 0.5 * (lo + hi);
+                if rate(mid) >= 1.0 { lo = mid } else { hi = mid }
+            }
+            lo
+        };
+        pb.finish_and_clear();
+        let c_round = (catch_level / 50.0).floor() * 50.0;
+        if !json {
+            println!(
+                "{name}: ĉ estimate {}{:.0} (paper {c_hat_paper}); with ĉ = {c_hat} the catch level c that never passes above ĉ is {:.0} ({:.0} % of ĉ; paper 95 %), torque limit {} N·m, {samples} samples per level",
+                if est_hat.c_hat >= c_hat * 100.0 { "at least " } else { "" },
+                est_hat.c_hat, c_round, 100.0 * c_round / c_hat, setup.torque_limit_nm
+            );
+        }
+        out.insert(
+            name.to_string(),
+            serde_json::json!({ "c_hat_estimate": est_hat.c_hat, "c_hat_paper": c_hat_paper, "c_hat": c_hat, "c": c_round, "samples": samples, "torque_limit_nm": setup.torque_limit_nm }),
+        );
+        updates.push((key, c_round));
+    }
+    if json {
+        println!("{}", serde_json::Value::Object(out));
+    }
+    if write {
+        let items: Vec<(&str, toml_edit::Item)> = updates.iter().map(|(k, v)| (*k, toml_edit::value(*v))).collect();
+        update_file(&c.files.sets, &items)?;
+        eprintln!("wrote c_u and c_r to {}", c.files.sets.display());
+    }
+    Ok(())
 }
 
 fn matrix_rows(d: &LqrDesign) -> [[f64; 4]; 4] {
@@ -34,12 +329,16 @@ fn matrix_rows(d: &LqrDesign) -> [[f64; 4]; 4] {
 
 pub fn run(cmd: &DesignCommand) -> Result<()> {
     match cmd {
+        DesignCommand::Throws { write, only, samples, refine_steps, seed, sweep, config } => {
+            run_throws(*write, only, *samples, *refine_steps, *seed, *sweep, config)
+        }
+        DesignCommand::Basins { samples, json, write, config } => run_basins(*samples, *json, *write, config),
         DesignCommand::Lqr {
             json,
             write,
             config,
         } => {
-            let c = config.load(ScheduleRequirement::Optional)?;
+            let c = config.load(ScheduleRequirement::Ignored)?;
             let w = LqrWeights {
                 q_diag: c.gains.lqr_q,
                 r: c.gains.lqr_r,

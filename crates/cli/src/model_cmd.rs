@@ -27,7 +27,7 @@ pub fn run(cmd: &ModelCommand) -> Result<()> {
             let eq = Equilibrium::from_name(at).ok_or_else(|| {
                 anyhow!("unknown equilibrium `{at}` (expected upright, rest, ur or ru)")
             })?;
-            let c = config.load(ScheduleRequirement::Optional)?;
+            let c = config.load(ScheduleRequirement::Ignored)?;
             let (f, g) = c.plant.linearize(eq);
             let a: Vec<Vec<f64>> = (0..4)
                 .map(|i| (0..4).map(|j| f[(i, j)]).collect())

@@ -1,15 +1,397 @@
-//! `pendubot sim`: the hybrid controller on the simulated board (see docs/cli.md).
+//! `pendubot sim`: the hybrid controller (or the identification excitation) on the simulated
+//! board, in virtual time or paced to the wall clock (`--realtime`). See docs/cli.md.
 
 use crate::common::ConfigArgs;
-use anyhow::Result;
-use clap::Args;
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, ValueEnum};
+use nalgebra::Vector2;
+use pendubot_config::{Config, ScheduleRequirement};
+use pendubot_control::Observer;
+use pendubot_daq::Board;
+use pendubot_daq::sim::{Pulse, SimBoard};
+use pendubot_identify::excitation::{Excitation, ExcitationConfig};
+use pendubot_log::{ChannelSink, LogSink, Record, StateSample, WriterHandle};
+use pendubot_model::{Equilibrium, State};
+use pendubot_runner::sim::{SimRun, Summary, random_state, simulate};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SimMode {
+    /// The hybrid throw-and-catch controller.
+    Hybrid,
+    /// The open-loop identification excitation (u uniform in [−1, 1] N·m for 15 s).
+    Excite,
+}
 
 #[derive(Args, Debug)]
 pub struct SimArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
+    /// Simulated duration, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub duration: f64,
+    /// Where the true plant starts: rest, upright, ur, ru or random (angles uniform on the
+    /// circle, velocities uniform in ±5 rad/s, from --seed).
+    #[arg(long, default_value = "rest", conflicts_with = "x0")]
+    pub start: String,
+    /// The initial state φ1,φ̇1,φ2,φ̇2 (rad, rad/s).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub x0: Option<Vec<f64>>,
+    /// Seed of the random start and of the board's noise (overrides sim.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// A torque pulse T:JOINT:TORQUE:DURATION (s, 1|2, N·m, s); may be repeated.
+    #[arg(long, value_name = "T:JOINT:TORQUE:DURATION", allow_hyphen_values = true)]
+    pub disturb: Vec<String>,
+    /// Write the run to an MCAP file (or CSV when the name ends in .csv).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Write the JSON summary to a file, or to stdout with `-`.
+    #[arg(long)]
+    pub summary: Option<String>,
+    /// Pace the simulation to the wall clock.
+    #[arg(long)]
+    pub realtime: bool,
+    /// hybrid (default) or excite.
+    #[arg(long, value_enum, default_value_t = SimMode::Hybrid)]
+    pub mode: SimMode,
 }
 
-pub fn run(_args: &SimArgs) -> Result<()> {
-    anyhow::bail!("pendubot sim is not wired yet")
+/// Parses `T:JOINT:TORQUE:DURATION`.
+pub fn parse_pulse(s: &str) -> Result<Pulse> {
+    let parts: Vec<&str> = s.split(':').collect();
+    if parts.len() != 4 {
+        bail!("--disturb `{s}`: expected T:JOINT:TORQUE:DURATION, e.g. 12:1:2.0:0.05");
+    }
+    let num = |i: usize, what: &str| -> Result<f64> {
+        let v: f64 = parts[i]
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("--disturb `{s}`: {what} `{}` is not a number", parts[i]))?;
+        if !v.is_finite() {
+            bail!("--disturb `{s}`: {what} must be finite");
+        }
+        Ok(v)
+    };
+    let joint = match parts[1].trim() {
+        "1" => 1,
+        "2" => 2,
+        j => bail!("--disturb `{s}`: joint `{j}` must be 1 or 2"),
+    };
+    let (t, torque, duration) = (num(0, "time")?, num(2, "torque")?, num(3, "duration")?);
+    if t < 0.0 || duration <= 0.0 {
+        bail!("--disturb `{s}`: time must be >= 0 and duration > 0");
+    }
+    Ok(Pulse {
+        t_start_s: t,
+        joint,
+        torque_nm: torque,
+        duration_s: duration,
+    })
+}
+
+/// The initial state from --start / --x0.
+pub fn initial_state(args: &SimArgs, seed: u64) -> Result<State> {
+    if let Some(v) = &args.x0 {
+        if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+            bail!("--x0 needs four finite numbers φ1,φ̇1,φ2,φ̇2");
+        }
+        return Ok(State::new(v[0], v[1], v[2], v[3]));
+    }
+    if args.start == "random" {
+        let mut rng = fastrand::Rng::with_seed(seed);
+        return Ok(random_state(&mut rng, 5.0));
+    }
+    Equilibrium::from_name(&args.start)
+        .map(Equilibrium::state)
+        .ok_or_else(|| anyhow!("--start `{}`: expected rest, upright, ur, ru or random", args.start))
+}
+
+/// Where records go: an MCAP writer, a CSV file, or nowhere.
+enum LogOut {
+    None,
+    Mcap {
+        sink: ChannelSink,
+        handle: WriterHandle,
+    },
+    Csv(std::io::BufWriter<std::fs::File>),
+}
+
+impl LogOut {
+    fn open(path: Option<&Path>, config: &Config) -> Result<LogOut> {
+        let Some(path) = path else {
+            return Ok(LogOut::None);
+        };
+        if path.extension().is_some_and(|e| e == "csv") {
+            let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "t,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,phi1,phi2,u,q,p,tau,v_u,v_r,w_r")?;
+            return Ok(LogOut::Csv(w));
+        }
+        if path.exists() {
+            bail!("{} exists; not overwriting a log", path.display());
+        }
+        let options = pendubot_log::WriterOptions {
+            compression: if config.log.compression == "none" {
+                pendubot_log::Compression::None
+            } else {
+                pendubot_log::Compression::Zstd
+            },
+            flush_interval: Duration::from_millis(config.log.flush_interval_ms),
+            queue_capacity: config.log.queue_capacity,
+            config_toml: config.resolved_toml.clone(),
+            node_name: "pendubot sim".into(),
+            ..pendubot_log::WriterOptions::default()
+        };
+        let (handle, sink) = pendubot_log::spawn_writer(path, options)
+            .with_context(|| format!("opening log {}", path.display()))?;
+        Ok(LogOut::Mcap { sink, handle })
+    }
+
+    /// Hands a record over; off-line, a full queue waits for the writer rather than dropping.
+    fn push(&mut self, r: Record) -> Result<()> {
+        match self {
+            LogOut::None => Ok(()),
+            LogOut::Mcap { sink, .. } => loop {
+                match sink.push(&r) {
+                    Ok(()) => return Ok(()),
+                    Err(pendubot_log::Dropped::QueueFull) => std::thread::yield_now(),
+                    Err(_) => bail!("the log writer stopped"),
+                }
+            },
+            LogOut::Csv(w) => {
+                if let Record::State(s) = r {
+                    writeln!(
+                        w,
+                        "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                        s.t, s.x_hat[0], s.x_hat[1], s.x_hat[2], s.x_hat[3], s.phi_meas[0], s.phi_meas[1],
+                        s.u, s.q, s.p, s.tau, s.v_u, s.v_r, s.w_r
+                    )?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn finish(self) -> Result<()> {
+        match self {
+            LogOut::None => Ok(()),
+            LogOut::Csv(mut w) => Ok(w.flush()?),
+            LogOut::Mcap { sink, handle } => {
+                drop(sink);
+                let stats = handle.join().context("finishing the MCAP log")?;
+                eprintln!(
+                    "log: {} state, {} mode, {} timing messages, {} bytes",
+                    stats.state, stats.mode, stats.timing, stats.bytes
+                );
+                Ok(())
+            }
+        }
+    }
+}
+
+fn timing_record(t: f64, cycles: u64) -> Record {
+    let zero = pendubot_log::Stats {
+        min: 0,
+        p50: 0,
+        p99: 0,
+        max: 0,
+    };
+    Record::Timing(pendubot_log::TimingSnapshot {
+        t,
+        cycles,
+        overruns: 0,
+        skipped: 0,
+        drops: 0,
+        latency_ns: zero,
+        compute_ns: zero,
+    })
+}
+
+/// Sleeps so that simulated time `t` is not ahead of the wall clock.
+fn pace(start: Instant, t: f64) {
+    let target = start + Duration::from_secs_f64(t);
+    let now = Instant::now();
+    if target > now {
+        std::thread::sleep(target - now);
+    }
+}
+
+pub fn run(args: &SimArgs) -> Result<()> {
+    if !(args.duration > 0.0 && args.duration.is_finite()) {
+        bail!("--duration must be a positive number of seconds");
+    }
+    let required = match args.mode {
+        SimMode::Hybrid => ScheduleRequirement::Required,
+        SimMode::Excite => ScheduleRequirement::Optional,
+    };
+    let config = args.config.load(required)?;
+    let seed = args.seed.unwrap_or(config.sim.seed);
+    let x0 = initial_state(args, seed)?;
+    let pulses = args.disturb.iter().map(|s| parse_pulse(s)).collect::<Result<Vec<_>>>()?;
+    let mut settings = config.sim.clone();
+    settings.seed = seed;
+    let mut log = LogOut::open(args.log.as_deref(), &config)?;
+    match args.mode {
+        SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &mut log)?,
+        SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &mut log)?,
+    }
+    log.finish()
+}
+
+fn run_hybrid(
+    args: &SimArgs,
+    config: &Config,
+    settings: pendubot_daq::sim::SimSettings,
+    x0: State,
+    pulses: Vec<Pulse>,
+    log: &mut LogOut,
+) -> Result<()> {
+    let params = config.hybrid_params()?;
+    let ts = params.ts;
+    let run = SimRun {
+        x0,
+        duration_s: args.duration,
+        pulses,
+    };
+    let quiet = args.summary.as_deref() == Some("-");
+    let start = Instant::now();
+    let mut log_error = None;
+    let summary = simulate(params, settings, &run, |period, _board| {
+        let t = period.k as f64 * ts;
+        if args.realtime && period.k % 20 == 0 {
+            pace(start, t);
+        }
+        let (state, mode) = pendubot_runner::log_records(t, period);
+        if let Some(m) = mode
+            && !quiet
+        {
+            let to = pendubot_control::Mode { q: m.to_q, p: m.p };
+            println!("{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})", m.to_q, m.p, to.name(), m.reason);
+        }
+        let mut push = |r| {
+            if log_error.is_none()
+                && let Err(e) = log.push(r)
+            {
+                log_error = Some(e);
+            }
+        };
+        push(Record::State(state));
+        if let Some(m) = mode {
+            push(Record::Mode(m));
+        }
+        if period.k % (1.0 / ts).round() as u64 == 0 {
+            push(timing_record(t, period.k));
+        }
+    })?;
+    if let Some(e) = log_error {
+        return Err(e);
+    }
+    report(args, &summary, quiet)
+}
+
+fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
+    if !quiet {
+        println!(
+            "end at {:.1} s: {} (q = {}, p = {}){}; throws attempted {}, timed out {}; max |u| = {:.2} N·m",
+            summary.duration_s,
+            if summary.upright { "UPRIGHT" } else { "not upright" },
+            summary.final_mode.q,
+            summary.final_mode.p,
+            summary.upright_since_s.map_or(String::new(), |t| format!(" since {t:.3} s")),
+            summary.throws.attempted,
+            summary.throws.timed_out,
+            summary.max_abs_u
+        );
+    }
+    if let Some(dest) = &args.summary {
+        let json = serde_json::to_string_pretty(summary)?;
+        if dest == "-" {
+            println!("{json}");
+        } else {
+            std::fs::write(dest, json + "\n").with_context(|| format!("writing {dest}"))?;
+        }
+    }
+    Ok(())
+}
+
+fn run_excite(
+    args: &SimArgs,
+    config: &Config,
+    settings: pendubot_daq::sim::SimSettings,
+    x0: State,
+    pulses: Vec<Pulse>,
+    log: &mut LogOut,
+) -> Result<()> {
+    let ts = config.ts();
+    let excitation_config = ExcitationConfig {
+        ts,
+        duration_s: args.duration.min(ExcitationConfig::PAPER.duration_s),
+        ..ExcitationConfig::PAPER
+    };
+    let mut excitation = Excitation::new(&excitation_config, settings.seed)
+        .map_err(|e| anyhow!("excitation: {e}"))?;
+    let mut board = SimBoard::new(settings, ts, x0, pulses)?;
+    let mut observer = Observer::new(config.plant, config.gains.l, x0);
+    let steps = (args.duration / ts).round() as u64;
+    let start = Instant::now();
+    let mut u_prev = 0.0;
+    let mut max_abs_u: f64 = 0.0;
+    for k in 0..steps {
+        let t = k as f64 * ts;
+        if args.realtime && k % 20 == 0 {
+            pace(start, t);
+        }
+        let y = board.read_angles()?;
+        let yv = Vector2::new(y.phi1, y.phi2);
+        let x_hat = if k == 0 {
+            observer.reset(yv);
+            observer.x_hat
+        } else {
+            observer.step(yv, u_prev, ts)
+        };
+        let u = pendubot_model::saturate(excitation.sample(), board.torque_limit_nm());
+        board.write_torque(u)?;
+        u_prev = u;
+        max_abs_u = max_abs_u.max(u.abs());
+        log.push(Record::State(StateSample {
+            t,
+            x_hat: [x_hat[0], x_hat[1], x_hat[2], x_hat[3]],
+            phi_meas: [y.phi1, y.phi2],
+            u,
+            q: 0,
+            p: 1,
+            tau: t,
+            v_u: config.gains.kappa_u.v(&x_hat),
+            v_r: config.gains.kappa_r.v(&x_hat),
+            w_r: config.plant.w_r(&x_hat),
+        }))?;
+        if k % (1.0 / ts).round() as u64 == 0 {
+            log.push(timing_record(t, k))?;
+        }
+    }
+    board.safe_stop()?;
+    println!(
+        "excitation: {:.1} s of u uniform in [{}, {}] N·m held {} s, max |u| = {max_abs_u:.3} N·m",
+        excitation_config.duration_s, excitation_config.u_min, excitation_config.u_max, excitation_config.hold_s
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pulses_parse_and_bad_ones_say_why() {
+        let p = parse_pulse("12:1:2.5:0.05").unwrap();
+        assert_eq!((p.t_start_s, p.joint, p.torque_nm, p.duration_s), (12.0, 1, 2.5, 0.05));
+        assert_eq!(parse_pulse("1:2:-3:0.1").unwrap().torque_nm, -3.0);
+        for bad in ["1:3:1:1", "1:1:1", "x:1:1:1", "1:1:1:0", "1:1:nan:1"] {
+            let e = parse_pulse(bad).unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+    }
 }

@@ -208,8 +208,10 @@ pub struct Config {
 pub enum ScheduleRequirement {
     /// The controller will run: missing schedules are an error.
     Required,
-    /// A design tool: missing schedules are fine.
+    /// Missing schedules are fine (bad ones are still errors).
     Optional,
+    /// A design tool that rewrites them: the schedule files are not read at all.
+    Ignored,
 }
 
 impl Config {
@@ -485,7 +487,9 @@ pub fn load(
     };
     let mut schedule_tables = toml::Table::new();
     let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Schedule>, ConfigError> {
-        if schedules == ScheduleRequirement::Optional && !p.exists() {
+        if schedules == ScheduleRequirement::Ignored
+            || (schedules == ScheduleRequirement::Optional && !p.exists())
+        {
             return Ok(None);
         }
         let src = Source::read(p)?;

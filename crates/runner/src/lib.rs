@@ -99,3 +99,33 @@ impl<B: Board> ControlLoop<B> {
         f
     }
 }
+
+/// The log records of one period: its `/pendubot/state` sample and, on a jump, its
+/// `/pendubot/mode` change. `t` is the period's time from the run start, s.
+#[inline]
+pub fn log_records(
+    t: f64,
+    p: &Period,
+) -> (pendubot_log::StateSample, Option<pendubot_log::ModeChange>) {
+    let o = &p.out;
+    let state = pendubot_log::StateSample {
+        t,
+        x_hat: [o.x_hat[0], o.x_hat[1], o.x_hat[2], o.x_hat[3]],
+        phi_meas: [p.y.phi1, p.y.phi2],
+        u: o.u,
+        q: o.mode.q,
+        p: o.mode.p,
+        tau: o.tau,
+        v_u: o.v_u,
+        v_r: o.v_r,
+        w_r: o.w_r,
+    };
+    let mode = o.jump.map(|j| pendubot_log::ModeChange {
+        t,
+        from_q: j.from.q,
+        to_q: j.to.q,
+        p: j.to.p,
+        reason: j.reason,
+    });
+    (state, mode)
+}
