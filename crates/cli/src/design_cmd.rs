@@ -3,8 +3,8 @@
 use crate::common::ConfigArgs;
 use anyhow::{Context, Result};
 use clap::Subcommand;
-use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
 use pendubot_config::Config;
+use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
 use pendubot_design::throws::{
@@ -69,9 +69,36 @@ pub enum DesignCommand {
 fn throw_setup(c: &Config, kind: ThrowKind) -> (ThrowSetup, ThrowSet) {
     let s = &c.sets;
     let (target, cc, ch, tau, set) = match kind {
-        ThrowKind::RToU => (&c.gains.kappa_u, s.c_u, s.c_hat_u, s.tau_r_to_u, ThrowSet { c: s.c_r_to_u, rho: 0.0 }),
-        ThrowKind::UrToR => (&c.gains.kappa_r, s.c_r, s.c_hat_r, s.tau_ur_to_r, ThrowSet { c: s.c_ur_to_r, rho: s.rho_ur }),
-        ThrowKind::RuToR => (&c.gains.kappa_r, s.c_r, s.c_hat_r, s.tau_ru_to_r, ThrowSet { c: s.c_ru_to_r, rho: s.rho_ru }),
+        ThrowKind::RToU => (
+            &c.gains.kappa_u,
+            s.c_u,
+            s.c_hat_u,
+            s.tau_r_to_u,
+            ThrowSet {
+                c: s.c_r_to_u,
+                rho: 0.0,
+            },
+        ),
+        ThrowKind::UrToR => (
+            &c.gains.kappa_r,
+            s.c_r,
+            s.c_hat_r,
+            s.tau_ur_to_r,
+            ThrowSet {
+                c: s.c_ur_to_r,
+                rho: s.rho_ur,
+            },
+        ),
+        ThrowKind::RuToR => (
+            &c.gains.kappa_r,
+            s.c_r,
+            s.c_hat_r,
+            s.tau_ru_to_r,
+            ThrowSet {
+                c: s.c_ru_to_r,
+                rho: s.rho_ru,
+            },
+        ),
     };
     let setup = ThrowSetup {
         kind,
@@ -127,7 +154,9 @@ fn run_throws(
                 ThrowKind::ALL
                     .into_iter()
                     .find(|k| k.name() == n)
-                    .ok_or_else(|| anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"))
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r")
+                    })
             })
             .collect::<Result<_>>()?
     };
@@ -141,7 +170,11 @@ fn run_throws(
             setup.c,
             setup.tau
         );
-        let opts = SearchOptions { refine_steps, seed, ..SearchOptions::default() };
+        let opts = SearchOptions {
+            refine_steps,
+            seed,
+            ..SearchOptions::default()
+        };
         let pb = crate::common::progress_bar(1, "search");
         let designed = search(&setup, &set, &opts, |done, total| {
             pb.set_length(total as u64);
@@ -152,23 +185,50 @@ fn run_throws(
         let p = designed.policy;
         println!(
             "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
-            kind.name(), p.jp, p.jd, p.reference.duration_s, p.reference.delta,
-            p.reference.harmonics[0], p.reference.harmonics[1], p.reference.harmonics[2],
-            rec.min_v, rec.t_min_s, rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+            kind.name(),
+            p.jp,
+            p.jd,
+            p.reference.duration_s,
+            p.reference.delta,
+            p.reference.harmonics[0],
+            p.reference.harmonics[1],
+            p.reference.harmonics[2],
+            rec.min_v,
+            rec.t_min_s,
+            rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
         );
         let report = landing_check(&setup, &set, &rec.u, samples, seed ^ 0x5eed);
-        println!("  open-loop replay from {} starts in S (c = {}, ρ = {}): {}", samples, set.c, set.rho, describe(&report));
+        println!(
+            "  open-loop replay from {} starts in S (c = {}, ρ = {}): {}",
+            samples,
+            set.c,
+            set.rho,
+            describe(&report)
+        );
         if sweep {
             for f in [0.5, 0.25, 0.1] {
-                let smaller = ThrowSet { c: set.c * f, rho: set.rho * f.sqrt() };
+                let smaller = ThrowSet {
+                    c: set.c * f,
+                    rho: set.rho * f.sqrt(),
+                };
                 let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
-                println!("    with c = {:.3e}, ρ = {:.3}: {}", smaller.c, smaller.rho, describe(&r));
+                println!(
+                    "    with c = {:.3e}, ρ = {:.3}: {}",
+                    smaller.c,
+                    smaller.rho,
+                    describe(&r)
+                );
             }
         }
         // The time-out: the slowest landing seen plus a quarter second, within the budget.
         let tau = ((report.max_landing_s() + 0.25) / 0.05).ceil() * 0.05;
         let tau = tau.min(setup.tau);
-        println!("  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)", kind.name(), tau, report.max_landing_s());
+        println!(
+            "  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)",
+            kind.name(),
+            tau,
+            report.max_landing_s()
+        );
         if write {
             let path = match kind {
                 ThrowKind::RToU => &c.files.schedule_r_to_u,
@@ -177,7 +237,16 @@ fn run_throws(
             };
             // Keep the samples the supervisor can reach: up to the time-out.
             let n = ((tau / setup.ts).round() as usize).min(rec.u.len());
-            write_schedule(path, &c, kind, &setup, &set, &designed, &report, &rec.u[..n])?;
+            write_schedule(
+                path,
+                &c,
+                kind,
+                &setup,
+                &set,
+                &designed,
+                &report,
+                &rec.u[..n],
+            )?;
             eprintln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
@@ -198,7 +267,13 @@ fn u_array(u: &[f64]) -> String {
     let mut text = String::from("u = [\n");
     for chunk in u.chunks(8) {
         text.push_str("  ");
-        text.push_str(&chunk.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", "));
+        text.push_str(
+            &chunk
+                .iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        );
         text.push_str(",\n");
     }
     text.push(']');
@@ -240,7 +315,13 @@ fn write_schedule(
         a2 = p.reference.harmonics[1],
         a3 = p.reference.harmonics[2],
         lim = setup.torque_limit_nm,
-        t1 = th[0], t2 = th[1], t3 = th[2], t4 = th[3], t5 = th[4], t6 = th[5], t7 = th[6],
+        t1 = th[0],
+        t2 = th[1],
+        t3 = th[2],
+        t4 = th[3],
+        t5 = th[4],
+        t6 = th[5],
+        t7 = th[6],
         sc = set.c,
         sr = set.rho,
         cc = setup.c,
@@ -272,13 +353,28 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         };
         let pb = crate::common::progress_bar(24, name);
         // ĉ: convergence from the boundary (V may grow on the way, up to 50×).
-        let conv = BasinOptions { samples, max_growth: 50.0, ..BasinOptions::default() };
-        let est_hat = pendubot_design::basins::estimate(&setup, c_hat / 20.0, c_hat * 100.0, 14, &conv, |i, _| pb.set_position(i as u64));
+        let conv = BasinOptions {
+            samples,
+            max_growth: 50.0,
+            ..BasinOptions::default()
+        };
+        let est_hat = pendubot_design::basins::estimate(
+            &setup,
+            c_hat / 20.0,
+            c_hat * 100.0,
+            14,
+            &conv,
+            |i, _| pb.set_position(i as u64),
+        );
         // c: for the configured ĉ, from V = c the catch never passes above ĉ.
         let mut lo = c_hat / 20.0;
         let mut hi = 0.95 * c_hat;
         let rate = |level: f64| {
-            let o = BasinOptions { samples, max_growth: c_hat / level, ..BasinOptions::default() };
+            let o = BasinOptions {
+                samples,
+                max_growth: c_hat / level,
+                ..BasinOptions::default()
+            };
             pendubot_design::basins::success_rate(&setup, level, &o)
         };
         let catch_level = if rate(hi) >= 1.0 {
@@ -296,8 +392,15 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         if !json {
             println!(
                 "{name}: ĉ estimate {}{:.0} (paper {c_hat_paper}); with ĉ = {c_hat} the catch level c that never passes above ĉ is {:.0} ({:.0} % of ĉ; paper 95 %), torque limit {} N·m, {samples} samples per level",
-                if est_hat.c_hat >= c_hat * 100.0 { "at least " } else { "" },
-                est_hat.c_hat, c_round, 100.0 * c_round / c_hat, setup.torque_limit_nm
+                if est_hat.c_hat >= c_hat * 100.0 {
+                    "at least "
+                } else {
+                    ""
+                },
+                est_hat.c_hat,
+                c_round,
+                100.0 * c_round / c_hat,
+                setup.torque_limit_nm
             );
         }
         out.insert(
@@ -310,7 +413,10 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         println!("{}", serde_json::Value::Object(out));
     }
     if write {
-        let items: Vec<(&str, toml_edit::Item)> = updates.iter().map(|(k, v)| (*k, toml_edit::value(*v))).collect();
+        let items: Vec<(&str, toml_edit::Item)> = updates
+            .iter()
+            .map(|(k, v)| (*k, toml_edit::value(*v)))
+            .collect();
         update_file(&c.files.sets, &items)?;
         eprintln!("wrote c_u and c_r to {}", c.files.sets.display());
     }
@@ -329,10 +435,21 @@ fn matrix_rows(d: &LqrDesign) -> [[f64; 4]; 4] {
 
 pub fn run(cmd: &DesignCommand) -> Result<()> {
     match cmd {
-        DesignCommand::Throws { write, only, samples, refine_steps, seed, sweep, config } => {
-            run_throws(*write, only, *samples, *refine_steps, *seed, *sweep, config)
-        }
-        DesignCommand::Basins { samples, json, write, config } => run_basins(*samples, *json, *write, config),
+        DesignCommand::Throws {
+            write,
+            only,
+            samples,
+            refine_steps,
+            seed,
+            sweep,
+            config,
+        } => run_throws(*write, only, *samples, *refine_steps, *seed, *sweep, config),
+        DesignCommand::Basins {
+            samples,
+            json,
+            write,
+            config,
+        } => run_basins(*samples, *json, *write, config),
         DesignCommand::Lqr {
             json,
             write,

@@ -43,7 +43,11 @@ pub struct SimArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// A torque pulse T:JOINT:TORQUE:DURATION (s, 1|2, N·m, s); may be repeated.
-    #[arg(long, value_name = "T:JOINT:TORQUE:DURATION", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "T:JOINT:TORQUE:DURATION",
+        allow_hyphen_values = true
+    )]
     pub disturb: Vec<String>,
     /// Write the run to an MCAP file (or CSV when the name ends in .csv).
     #[arg(long)]
@@ -106,7 +110,12 @@ pub fn initial_state(args: &SimArgs, seed: u64) -> Result<State> {
     }
     Equilibrium::from_name(&args.start)
         .map(Equilibrium::state)
-        .ok_or_else(|| anyhow!("--start `{}`: expected rest, upright, ur, ru or random", args.start))
+        .ok_or_else(|| {
+            anyhow!(
+                "--start `{}`: expected rest, upright, ur, ru or random",
+                args.start
+            )
+        })
 }
 
 /// Where records go: an MCAP writer, a CSV file, or nowhere.
@@ -125,9 +134,13 @@ impl LogOut {
             return Ok(LogOut::None);
         };
         if path.extension().is_some_and(|e| e == "csv") {
-            let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let f = std::fs::File::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "t,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,phi1,phi2,u,q,p,tau,v_u,v_r,w_r")?;
+            writeln!(
+                w,
+                "t,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,phi1,phi2,u,q,p,tau,v_u,v_r,w_r"
+            )?;
             return Ok(LogOut::Csv(w));
         }
         if path.exists() {
@@ -166,8 +179,20 @@ impl LogOut {
                     writeln!(
                         w,
                         "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                        s.t, s.x_hat[0], s.x_hat[1], s.x_hat[2], s.x_hat[3], s.phi_meas[0], s.phi_meas[1],
-                        s.u, s.q, s.p, s.tau, s.v_u, s.v_r, s.w_r
+                        s.t,
+                        s.x_hat[0],
+                        s.x_hat[1],
+                        s.x_hat[2],
+                        s.x_hat[3],
+                        s.phi_meas[0],
+                        s.phi_meas[1],
+                        s.u,
+                        s.q,
+                        s.p,
+                        s.tau,
+                        s.v_u,
+                        s.v_r,
+                        s.w_r
                     )?;
                 }
                 Ok(())
@@ -230,7 +255,11 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let config = args.config.load(required)?;
     let seed = args.seed.unwrap_or(config.sim.seed);
     let x0 = initial_state(args, seed)?;
-    let pulses = args.disturb.iter().map(|s| parse_pulse(s)).collect::<Result<Vec<_>>>()?;
+    let pulses = args
+        .disturb
+        .iter()
+        .map(|s| parse_pulse(s))
+        .collect::<Result<Vec<_>>>()?;
     let mut settings = config.sim.clone();
     settings.seed = seed;
     let mut log = LogOut::open(args.log.as_deref(), &config)?;
@@ -269,7 +298,13 @@ fn run_hybrid(
             && !quiet
         {
             let to = pendubot_control::Mode { q: m.to_q, p: m.p };
-            println!("{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})", m.to_q, m.p, to.name(), m.reason);
+            println!(
+                "{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})",
+                m.to_q,
+                m.p,
+                to.name(),
+                m.reason
+            );
         }
         let mut push = |r| {
             if log_error.is_none()
@@ -297,10 +332,16 @@ fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
         println!(
             "end at {:.1} s: {} (q = {}, p = {}){}; throws attempted {}, timed out {}; max |u| = {:.2} N·m",
             summary.duration_s,
-            if summary.upright { "UPRIGHT" } else { "not upright" },
+            if summary.upright {
+                "UPRIGHT"
+            } else {
+                "not upright"
+            },
             summary.final_mode.q,
             summary.final_mode.p,
-            summary.upright_since_s.map_or(String::new(), |t| format!(" since {t:.3} s")),
+            summary
+                .upright_since_s
+                .map_or(String::new(), |t| format!(" since {t:.3} s")),
             summary.throws.attempted,
             summary.throws.timed_out,
             summary.max_abs_u
@@ -375,7 +416,10 @@ fn run_excite(
     board.safe_stop()?;
     println!(
         "excitation: {:.1} s of u uniform in [{}, {}] N·m held {} s, max |u| = {max_abs_u:.3} N·m",
-        excitation_config.duration_s, excitation_config.u_min, excitation_config.u_max, excitation_config.hold_s
+        excitation_config.duration_s,
+        excitation_config.u_min,
+        excitation_config.u_max,
+        excitation_config.hold_s
     );
     Ok(())
 }
@@ -387,7 +431,10 @@ mod tests {
     #[test]
     fn pulses_parse_and_bad_ones_say_why() {
         let p = parse_pulse("12:1:2.5:0.05").unwrap();
-        assert_eq!((p.t_start_s, p.joint, p.torque_nm, p.duration_s), (12.0, 1, 2.5, 0.05));
+        assert_eq!(
+            (p.t_start_s, p.joint, p.torque_nm, p.duration_s),
+            (12.0, 1, 2.5, 0.05)
+        );
         assert_eq!(parse_pulse("1:2:-3:0.1").unwrap().torque_nm, -3.0);
         for bad in ["1:3:1:1", "1:1:1", "x:1:1:1", "1:1:1:0", "1:1:nan:1"] {
             let e = parse_pulse(bad).unwrap_err().to_string();

@@ -278,6 +278,8 @@ impl Hybrid {
             self.tau += ts;
             self.observer.step(y, self.u_prev, ts)
         } else {
+            // The first period starts the observer at the measured angles and reports the
+            // start; the jump sets are evaluated from the next period on.
             self.started = true;
             self.observer.reset(y);
             jump = Some(Jump {
@@ -287,6 +289,7 @@ impl Hybrid {
             });
             self.observer.x_hat
         };
+        let first = jump.is_some();
         if !x_hat.iter().all(|v| v.is_finite()) {
             self.u_prev = 0.0;
             return Output {
@@ -301,7 +304,10 @@ impl Hybrid {
                 fault: true,
             };
         }
-        if let Some((to, reason)) = self.jump_from(self.mode, &x_hat, self.tau) {
+        if let Some((to, reason)) = self
+            .jump_from(self.mode, &x_hat, self.tau)
+            .filter(|_| !first)
+        {
             jump = Some(Jump {
                 from: self.mode,
                 to,
@@ -511,6 +517,9 @@ pub(crate) mod tests {
     fn step_reports_start_then_jumps_with_reasons_and_resets_tau() {
         let mut h = Hybrid::new(paper_params());
         let y = Vector2::new(std::f64::consts::PI, 0.0);
+        let start = h.step(y);
+        assert_eq!(start.jump.unwrap().reason, "start");
+        assert_eq!(start.mode, REC);
         let first = h.step(y);
         assert_eq!(first.jump.unwrap().reason, "D_c: V_r <= c_r");
         assert_eq!(first.jump.unwrap().from, REC);
@@ -533,6 +542,7 @@ pub(crate) mod tests {
         };
         let mut h = Hybrid::new(p);
         let y = Vector2::new(std::f64::consts::PI, 0.0);
+        h.step(y);
         h.step(y);
         assert_eq!(h.step(y).u, 10.0);
         let bad = h.step(Vector2::new(f64::NAN, 0.0));
