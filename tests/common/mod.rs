@@ -1,0 +1,127 @@
+//! Shared set-up of the system tests: the repository's configuration, loaded as a user would.
+
+use pendubot_config::{Config, Override, ScheduleRequirement, load};
+use pendubot_daq::sim::Pulse;
+use pendubot_model::State;
+use pendubot_runner::sim::{SimRun, Summary, simulate};
+use std::path::Path;
+
+/// The repository's `config/pendubot.toml` with `overrides` applied.
+pub fn config(overrides: &[&str]) -> Config {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/pendubot.toml");
+    let o: Vec<Override> = overrides
+        .iter()
+        .map(|s| Override::parse(s).unwrap())
+        .collect();
+    load(&path, &o, ScheduleRequirement::Required).unwrap()
+}
+
+/// A pulse of `torque` N·m on `joint` at `t` for `duration` s.
+pub fn pulse(t: f64, joint: u8, torque: f64, duration: f64) -> Pulse {
+    Pulse {
+        t_start_s: t,
+        joint,
+        torque_nm: torque,
+        duration_s: duration,
+    }
+}
+
+/// Runs the hybrid controller of `config` on its simulated board.
+pub fn run(config: &Config, x0: State, duration_s: f64, pulses: Vec<Pulse>) -> Summary {
+    let run = SimRun {
+        x0,
+        duration_s,
+        pulses,
+    };
+    simulate(
+        config.hybrid_params().unwrap(),
+        config.sim.clone(),
+        &run,
+        |_, _| {},
+    )
+    .unwrap()
+}
+
+/// The sequence of q values the summary went through (consecutive repeats collapsed).
+pub fn q_sequence(s: &Summary) -> Vec<i8> {
+    let mut out: Vec<i8> = Vec::new();
+    for t in &s.transitions {
+        if out.last() != Some(&t.q) {
+            out.push(t.q);
+        }
+    }
+    out
+}
+
+/// A readable account of the run for failure messages.
+pub fn story(s: &Summary) -> String {
+    s.transitions
+        .iter()
+        .map(|t| format!("{:.3}s q={} p={} ({})", t.t, t.q, t.p, t.reason))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Runs `n` seeded random starts (angles uniform on the circle, velocities uniform in ±5 rad/s)
+/// for `duration_s` each on every core; the board's noise seed differs per run.
+pub fn monte_carlo(config: &Config, n: usize, seed: u64, duration_s: f64) -> Vec<(State, Summary)> {
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let params = config.hybrid_params().unwrap();
+    let starts: Vec<(u64, State)> = {
+        let mut rng = fastrand::Rng::with_seed(seed);
+        (0..n as u64)
+            .map(|i| {
+                (
+                    seed.wrapping_mul(1000).wrapping_add(i),
+                    pendubot_runner::sim::random_state(&mut rng, 5.0),
+                )
+            })
+            .collect()
+    };
+    let chunk = n.div_ceil(threads).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = starts
+            .chunks(chunk)
+            .map(|part| {
+                let params = params.clone();
+                let sim = config.sim.clone();
+                scope.spawn(move || {
+                    part.iter()
+                        .map(|(s, x0)| {
+                            let mut settings = sim.clone();
+                            settings.seed = *s;
+                            let run = SimRun {
+                                x0: *x0,
+                                duration_s,
+                                pulses: Vec::new(),
+                            };
+                            (
+                                *x0,
+                                simulate(params.clone(), settings, &run, |_, _| {}).unwrap(),
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    })
+}
+
+/// Median, 95th percentile and maximum of the `upright_since_s` of the successful runs.
+pub fn upright_stats(results: &[(State, Summary)]) -> (f64, f64, f64) {
+    let mut t: Vec<f64> = results
+        .iter()
+        .filter(|(_, s)| s.upright)
+        .filter_map(|(_, s)| s.upright_since_s)
+        .collect();
+    t.sort_by(f64::total_cmp);
+    if t.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let q = |p: f64| t[((t.len() - 1) as f64 * p).round() as usize];
+    (q(0.5), q(0.95), t[t.len() - 1])
+}
