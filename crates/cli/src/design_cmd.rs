@@ -7,9 +7,8 @@ use pendubot_config::Config;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
-use pendubot_design::throws::{
-    LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check, search,
-};
+use pendubot_design::configured::{design_throw, throw_setup};
+use pendubot_design::throws::{LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check};
 use pendubot_model::Equilibrium;
 
 #[derive(Subcommand, Debug)]
@@ -48,6 +47,23 @@ pub enum DesignCommand {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// The observer gain L as a steady-state Kalman gain of the linearization at A_u (III-E).
+    Observer {
+        /// Process noise intensity on the joint accelerations.
+        #[arg(long, default_value_t = 1.0)]
+        q_vel: f64,
+        /// Measurement noise on the angles (smaller: a faster observer).
+        #[arg(long, default_value_t = 0.2)]
+        r: f64,
+        /// Print {"L": [[4x2]], "poles": {...}} as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write L into the gains file.
+        #[arg(long)]
+        write: bool,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
     /// Estimate ĉ and the catch level c of κ_u and κ_r by simulation, with the torque limit.
     Basins {
         /// Boundary states sampled per level.
@@ -62,57 +78,6 @@ pub enum DesignCommand {
         #[command(flatten)]
         config: ConfigArgs,
     },
-}
-
-/// The setup of one throw from the configuration: PFL on the controller's model, motion on the
-/// simulated board's true plant, the target's stabilizer and catch levels, the time budget.
-fn throw_setup(c: &Config, kind: ThrowKind) -> (ThrowSetup, ThrowSet) {
-    let s = &c.sets;
-    let (target, cc, ch, tau, set) = match kind {
-        ThrowKind::RToU => (
-            &c.gains.kappa_u,
-            s.c_u,
-            s.c_hat_u,
-            s.tau_r_to_u,
-            ThrowSet {
-                c: s.c_r_to_u,
-                rho: 0.0,
-            },
-        ),
-        ThrowKind::UrToR => (
-            &c.gains.kappa_r,
-            s.c_r,
-            s.c_hat_r,
-            s.tau_ur_to_r,
-            ThrowSet {
-                c: s.c_ur_to_r,
-                rho: s.rho_ur,
-            },
-        ),
-        ThrowKind::RuToR => (
-            &c.gains.kappa_r,
-            s.c_r,
-            s.c_hat_r,
-            s.tau_ru_to_r,
-            ThrowSet {
-                c: s.c_ru_to_r,
-                rho: s.rho_ru,
-            },
-        ),
-    };
-    let setup = ThrowSetup {
-        kind,
-        model: c.plant,
-        plant: c.sim.plant,
-        ts: c.ts(),
-        torque_limit_nm: c.torque_limit_nm(),
-        target: target.clone(),
-        c: cc,
-        c_hat: ch,
-        tau,
-        substeps: c.sim.substeps,
-    };
-    (setup, set)
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -154,15 +119,13 @@ fn run_throws(
                 ThrowKind::ALL
                     .into_iter()
                     .find(|k| k.name() == n)
-                    .ok_or_else(|| {
-                        anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r")
-                    })
+                    .ok_or_else(|| anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"))
             })
             .collect::<Result<_>>()?
     };
     let mut sets_updates = Vec::new();
     for kind in kinds {
-        let (setup, set) = throw_setup(&c, kind);
+        let (setup, set): (ThrowSetup, ThrowSet) = throw_setup(&c, kind);
         eprintln!(
             "designing α_{} on the simulated plant (torque limit {} N·m, catch at V <= {}, τ = {} s)",
             kind.name(),
@@ -170,83 +133,40 @@ fn run_throws(
             setup.c,
             setup.tau
         );
-        let opts = SearchOptions {
-            refine_steps,
-            seed,
-            ..SearchOptions::default()
-        };
+        let opts = SearchOptions { refine_steps, seed, ..SearchOptions::default() };
         let pb = crate::common::progress_bar(1, "search");
-        let designed = search(&setup, &set, &opts, |done, total| {
+        let dt = design_throw(&c, kind, &opts, samples, |done, total| {
             pb.set_length(total as u64);
             pb.set_position(done as u64);
         });
         pb.finish_and_clear();
+        let designed = &dt.designed;
         let rec = &designed.recording;
         let p = designed.policy;
         println!(
             "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
-            kind.name(),
-            p.jp,
-            p.jd,
-            p.reference.duration_s,
-            p.reference.delta,
-            p.reference.harmonics[0],
-            p.reference.harmonics[1],
-            p.reference.harmonics[2],
-            rec.min_v,
-            rec.t_min_s,
-            rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+            kind.name(), p.jp, p.jd, p.reference.duration_s, p.reference.delta,
+            p.reference.harmonics[0], p.reference.harmonics[1], p.reference.harmonics[2],
+            rec.min_v, rec.t_min_s, rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
         );
-        let report = landing_check(&setup, &set, &rec.u, samples, seed ^ 0x5eed);
-        println!(
-            "  open-loop replay from {} starts in S (c = {}, ρ = {}): {}",
-            samples,
-            set.c,
-            set.rho,
-            describe(&report)
-        );
+        let report = &dt.report;
+        println!("  open-loop replay from {} starts in S (c = {}, ρ = {}): {}", samples, set.c, set.rho, describe(report));
         if sweep {
             for f in [0.5, 0.25, 0.1] {
-                let smaller = ThrowSet {
-                    c: set.c * f,
-                    rho: set.rho * f.sqrt(),
-                };
+                let smaller = ThrowSet { c: set.c * f, rho: set.rho * f.sqrt() };
                 let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
-                println!(
-                    "    with c = {:.3e}, ρ = {:.3}: {}",
-                    smaller.c,
-                    smaller.rho,
-                    describe(&r)
-                );
+                println!("    with c = {:.3e}, ρ = {:.3}: {}", smaller.c, smaller.rho, describe(&r));
             }
         }
-        // The time-out: the slowest landing seen plus a quarter second, within the budget.
-        let tau = ((report.max_landing_s() + 0.25) / 0.05).ceil() * 0.05;
-        let tau = tau.min(setup.tau);
-        println!(
-            "  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)",
-            kind.name(),
-            tau,
-            report.max_landing_s()
-        );
+        let tau = dt.tau;
+        println!("  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)", kind.name(), tau, report.max_landing_s());
         if write {
             let path = match kind {
                 ThrowKind::RToU => &c.files.schedule_r_to_u,
                 ThrowKind::UrToR => &c.files.schedule_ur_to_r,
                 ThrowKind::RuToR => &c.files.schedule_ru_to_r,
             };
-            // Keep the samples the supervisor can reach: up to the time-out.
-            let n = ((tau / setup.ts).round() as usize).min(rec.u.len());
-            write_schedule(
-                path,
-                &c,
-                kind,
-                &setup,
-                &set,
-                &designed,
-                &report,
-                &rec.u[..n],
-            )?;
+            write_schedule(path, &c, kind, &setup, &set, designed, report, &dt.schedule.u)?;
             eprintln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
@@ -444,6 +364,9 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             sweep,
             config,
         } => run_throws(*write, only, *samples, *refine_steps, *seed, *sweep, config),
+        DesignCommand::Observer { q_vel, r, json, write, config } => {
+            run_observer(*q_vel, *r, *json, *write, config)
+        }
         DesignCommand::Basins {
             samples,
             json,
@@ -518,4 +441,32 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
+    use pendubot_design::observer::{design_l, error_poles};
+    let c = config.load(ScheduleRequirement::Ignored)?;
+    let l = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, r).context("designing L")?;
+    let mut poles = serde_json::Map::new();
+    for e in Equilibrium::ALL {
+        let p = error_poles(&c.plant, e, &l);
+        let slowest = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
+        if !(slowest < 0.0) {
+            anyhow::bail!("L does not stabilize the error dynamics at A_{} (slowest real part {slowest})", e.name());
+        }
+        poles.insert(e.name().to_string(), serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()));
+        if !json {
+            println!("error poles at A_{}: {}", e.name(), p.iter().map(|z| format!("{:.1}{:+.1}i", z.re, z.im)).collect::<Vec<_>>().join(", "));
+        }
+    }
+    if json {
+        println!("{}", serde_json::json!({ "L": l, "poles": poles }));
+    } else {
+        println!("L = {l:?}");
+    }
+    if write {
+        update_file(&c.files.gains, &[("observer.l", float_matrix(&l))])?;
+        eprintln!("wrote L to {}", c.files.gains.display());
+    }
+    Ok(())
 }

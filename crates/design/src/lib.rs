@@ -6,5 +6,7 @@
 //! configuration and loaded by the controller.
 
 pub mod basins;
+pub mod configured;
 pub mod lqr;
+pub mod observer;
 pub mod throws;
