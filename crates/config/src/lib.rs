@@ -5,7 +5,7 @@
 //! self-contained variant):
 //!
 //! * the main file (`config/pendubot.toml`): `[files]`, `[plant]`, `[board]`, `[sim]`, `[rt]`,
-//!   `[log]`;
+//!   `[log]`, and the optional `[safety]` (the daemon's monitor) and `[excite]` (`--mode excite`);
 //! * the gains file named by `files.gains`: LQR weights, K and P of κ_u and κ_r, the observer's
 //!   L and κ0's λ — addressed as `gains.*` in overrides;
 //! * the sets file named by `files.sets`: c, ĉ, c', ρ and τ of the jump sets — `sets.*`;
@@ -143,6 +143,22 @@ pub struct LogConfig {
     pub queue_capacity: usize,
 }
 
+/// `[excite]`: the open-loop identification excitation of section III-A (`--mode excite`);
+/// the defaults are the paper's: u uniform in [−1, 1] N·m for 15 s, each draw held 0.1 s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExciteConfig {
+    /// `excite.u_min`, N·m (default −1).
+    pub u_min: f64,
+    /// `excite.u_max`, N·m (default 1).
+    pub u_max: f64,
+    /// `excite.hold_s`: how long each draw is held, s (default 0.1).
+    pub hold_s: f64,
+    /// `excite.duration_s`: length of the excitation, s; zero torque afterwards (default 15).
+    pub duration_s: f64,
+    /// `excite.seed` (default 0).
+    pub seed: u64,
+}
+
 /// The gains file, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gains {
@@ -192,6 +208,10 @@ pub struct Config {
     pub rt: RtConfig,
     /// `[log]`.
     pub log: LogConfig,
+    /// `[safety]`: the limits of the daemon's safety monitor, when given.
+    pub safety: Option<pendubot_daq::safety::SafetyConfig>,
+    /// `[excite]`, with defaults.
+    pub excite: ExciteConfig,
     /// The gains file.
     pub gains: Gains,
     /// The sets file.
@@ -463,6 +483,13 @@ pub fn load(
     let sim = validate_sim(&main, &raw.sim, plant)?;
     let rt = validate_rt(&main, &raw.rt)?;
     let log = validate_log(&main, &raw.log, &dir)?;
+    if let Some(s) = &raw.safety {
+        s.validate().map_err(|e| {
+            let k: Vec<String> = e.key.split('.').map(str::to_string).collect();
+            main.error(&k, e.message.clone())
+        })?;
+    }
+    let excite = validate_excite(&main, &raw.excite)?;
 
     let mut gains_src = Source::read(&files.gains)?;
     for o in gains_overrides {
@@ -520,6 +547,8 @@ pub fn load(
         sim,
         rt,
         log,
+        safety: raw.safety,
+        excite,
         gains,
         sets,
         schedules,
@@ -680,6 +709,33 @@ fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
         );
     }
     Ok(rt)
+}
+
+fn validate_excite(src: &Source, e: &raw::RawExcite) -> Result<ExciteConfig, ConfigError> {
+    let x = ExciteConfig {
+        u_min: e.u_min.unwrap_or(-1.0),
+        u_max: e.u_max.unwrap_or(1.0),
+        hold_s: e.hold_s.unwrap_or(0.1),
+        duration_s: e.duration_s.unwrap_or(15.0),
+        seed: e.seed.unwrap_or(0),
+    };
+    let bad = |k: &str, m: String| Err(src.error(&key(&["excite", k]), m));
+    if x.u_max < x.u_min {
+        return bad(
+            "u_max",
+            format!("{} is below excite.u_min = {}", x.u_max, x.u_min),
+        );
+    }
+    if x.hold_s < 0.0 {
+        return bad("hold_s", format!("must be non-negative, got {}", x.hold_s));
+    }
+    if x.duration_s < 0.0 {
+        return bad(
+            "duration_s",
+            format!("must be non-negative, got {}", x.duration_s),
+        );
+    }
+    Ok(x)
 }
 
 fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, ConfigError> {

@@ -16,6 +16,12 @@ pub struct RawMain {
     pub rt: RawRt,
     #[serde(default)]
     pub log: RawLog,
+    /// `[safety]`: the daemon's per-period safety monitor (optional).
+    #[serde(default)]
+    pub safety: Option<pendubot_daq::safety::SafetyConfig>,
+    /// `[excite]`: the identification excitation (`--mode excite`).
+    #[serde(default)]
+    pub excite: RawExcite,
 }
 
 /// `[files]`: the other files of the configuration, relative to the main file.
@@ -110,6 +116,17 @@ pub struct RawLog {
     pub compression: Option<String>,
     pub flush_interval_ms: Option<u64>,
     pub queue_capacity: Option<usize>,
+}
+
+/// `[excite]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawExcite {
+    pub u_min: Option<f64>,
+    pub u_max: Option<f64>,
+    pub hold_s: Option<f64>,
+    pub duration_s: Option<f64>,
+    pub seed: Option<u64>,
 }
 
 /// The gains file (`config/gains.toml`).

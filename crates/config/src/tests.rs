@@ -287,3 +287,54 @@ fn update_file_keeps_everything_else() {
     let c = f.load(&[]).unwrap();
     assert_eq!(c.gains.kappa_u.k[2], -3.0);
 }
+
+#[test]
+fn safety_and_excite_tables_are_optional_with_the_papers_excitation_by_default() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.safety, None);
+    assert_eq!(
+        c.excite,
+        ExciteConfig {
+            u_min: -1.0,
+            u_max: 1.0,
+            hold_s: 0.1,
+            duration_s: 15.0,
+            seed: 0
+        }
+    );
+    let c = f
+        .load(&[
+            "safety.max_joint_speed_rad_s=60.0",
+            "safety.speed_limit_rad_s=40.0",
+            "excite.u_max=0.5",
+            "excite.seed=3",
+        ])
+        .unwrap();
+    let s = c.safety.unwrap();
+    assert_eq!(s.speed_limit_rad_s, 40.0);
+    assert_eq!(c.excite.u_max, 0.5);
+    assert_eq!(c.excite.seed, 3);
+}
+
+#[test]
+fn bad_safety_and_excite_values_name_their_keys() {
+    let f = Fixture::new();
+    f.edit(
+        "pendubot.toml",
+        "[sim.plant]",
+        "[safety]\nmax_joint_speed_rad_s = 60.0\nspeed_limit_rad_s = 80.0\n\n[sim.plant]",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("safety.speed_limit_rad_s"), "{e}");
+    assert_eq!(
+        e.line,
+        Some(f.line_of("pendubot.toml", "speed_limit_rad_s = 80")),
+        "{e}"
+    );
+    let f = Fixture::new();
+    let e = f.load(&["excite.u_min=2.0"]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("excite.u_max"), "{e}");
+    let e = f.load(&["excite.bogus=1"]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("excite.bogus"), "{e}");
+}
