@@ -1,0 +1,573 @@
+//! `pendubotd`: the pendubot's real-time daemon. Glue only — the control path is
+//! `pendubot_runner::ControlLoop`, the timing is `pendubot_rt::Runner`, the logging is
+//! `pendubot_log`; this crate wires them and owns the life cycle:
+//!
+//! 1. load and validate the configuration (an error names file, key and line: exit 2, nothing
+//!    starts); check `log.dir` is writable (else exit 3);
+//! 2. build the controller (hybrid, or the identification excitation with `--mode excite`) and
+//!    open the board named by `board.kind` (sim: `SimBoard`, its true plant stepped once per
+//!    period of the daemon's own real-time loop; quanser-hil, comedi: the daq backends);
+//! 3. start the loop thread `pendubot-rt`, which applies the real-time settings itself
+//!    (`apply_rt_settings`: with `rt.require_realtime = false` refusals are warnings, with
+//!    `true` the first refusal is the error and the daemon exits 3 before any log file exists);
+//! 4. start the MCAP writer (file named by the start time in `log.dir`, the resolved
+//!    configuration stored) and hand its sink to the loop, which then runs ([`rtloop`]);
+//! 5. supervise from the main thread: systemd notify ([`notify`]), STATUS about once a second
+//!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;
+//! 6. on SIGTERM/SIGINT ([`signals`]) the loop writes zero torque and disables the amplifier
+//!    within one period and stops; the daemon then sends STOPPING=1, lets the writer drain the
+//!    queue and finish the file, and exits 0. A fault (board error, non-finite estimate, safety
+//!    monitor trip, too many consecutive overruns, a panic in the loop) zeroes the output first,
+//!    is logged with its cause, and exits 1.
+//!
+//! Exit codes: 0 clean stop, 1 fault while running, 2 configuration error, 3 could not start
+//! (log directory, board, real-time setup, log file).
+
+pub mod controller;
+pub mod notify;
+pub mod rtloop;
+pub mod signals;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant, SystemTime};
+
+use anyhow::{Context, anyhow};
+use clap::{Parser, ValueEnum};
+use pendubot_config::{BoardKind, Config, ConfigError, Override, ScheduleRequirement};
+use pendubot_control::Hybrid;
+use pendubot_daq::Board;
+use pendubot_daq::comedi::ComediBoard;
+use pendubot_daq::config::BoardConfig;
+use pendubot_daq::quanser::QuanserBoard;
+use pendubot_daq::safety::SafetyMonitor;
+use pendubot_daq::sim::SimBoard;
+use pendubot_identify::excitation::{Excitation, ExcitationConfig, ExcitationError};
+use pendubot_log::{ChannelSink, Compression, Level, WriterOptions, spawn_writer};
+use pendubot_model::Equilibrium;
+use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
+
+use crate::controller::{Controller, ExciteMode, HybridMode};
+use crate::notify::Notifier;
+use crate::rtloop::{LoopCore, RunResult, Shared, Stop};
+
+/// Exit code of a clean stop.
+pub const EXIT_OK: i32 = 0;
+/// Exit code of a fault while running.
+pub const EXIT_FAULT: i32 = 1;
+/// Exit code of a configuration error.
+pub const EXIT_CONFIG: i32 = 2;
+/// Exit code of a start-up failure (log directory, board, real-time setup, log file).
+pub const EXIT_START: i32 = 3;
+
+/// What the loop runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunMode {
+    /// The hybrid swing-up controller.
+    Hybrid,
+    /// The open-loop identification excitation (`[excite]`).
+    Excite,
+}
+
+/// The command line.
+#[derive(Debug, Clone, Parser)]
+#[command(
+    name = "pendubotd",
+    version,
+    about = "The pendubot's real-time controller daemon"
+)]
+pub struct Args {
+    /// The main configuration file.
+    #[arg(long, value_name = "PATH")]
+    pub config: PathBuf,
+    /// Override a configuration key (VALUE is a TOML value), e.g. `rt.require_realtime=false`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Stop cleanly after this many seconds (default: run until SIGTERM/SIGINT).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// What the loop runs.
+    #[arg(long, value_enum, default_value = "hybrid")]
+    pub mode: RunMode,
+    /// Write the MCAP log here instead of `log.dir`.
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Benchmark: run for S seconds, then print the loop's wake-up latency and compute time
+    /// (and the log's size per sample) as one JSON object on stdout.
+    #[arg(long, value_name = "S")]
+    pub bench_latency: Option<f64>,
+}
+
+/// A failure with the exit code it maps to.
+#[derive(Debug)]
+pub struct Failure {
+    /// The exit code.
+    pub code: i32,
+    /// What went wrong.
+    pub error: anyhow::Error,
+}
+
+impl Failure {
+    fn config(e: impl Into<anyhow::Error>) -> Failure {
+        Failure {
+            code: EXIT_CONFIG,
+            error: e.into().context("configuration error, nothing started"),
+        }
+    }
+
+    fn start(e: anyhow::Error) -> Failure {
+        Failure {
+            code: EXIT_START,
+            error: e,
+        }
+    }
+}
+
+/// Runs the daemon; returns the process exit code. Errors are printed on stderr.
+pub fn main_with(args: Args) -> i32 {
+    match run(args) {
+        Ok(code) => code,
+        Err(f) => {
+            tracing::error!("{:#}", f.error);
+            eprintln!("pendubotd: {:#}", f.error);
+            f.code
+        }
+    }
+}
+
+/// Runs the daemon to its end; see the crate docs for the life cycle and exit codes.
+pub fn run(args: Args) -> Result<i32, Failure> {
+    let overrides = args
+        .set
+        .iter()
+        .map(|s| Override::parse(s))
+        .collect::<Result<Vec<_>, ConfigError>>()
+        .map_err(Failure::config)?;
+    let requirement = match args.mode {
+        RunMode::Hybrid => ScheduleRequirement::Required,
+        RunMode::Excite => ScheduleRequirement::Optional,
+    };
+    let mut cfg =
+        pendubot_config::load(&args.config, &overrides, requirement).map_err(Failure::config)?;
+    if let Some(dir) = &args.log_dir {
+        cfg.log.dir = dir.clone();
+    }
+    let duration = args.bench_latency.or(args.duration);
+    if let Some(d) = duration
+        && !(d.is_finite() && d >= 0.0)
+    {
+        return Err(Failure::config(anyhow!(
+            "--duration must be a non-negative number of seconds, got {d}"
+        )));
+    }
+    pendubot_log::check_dir_writable(&cfg.log.dir)
+        .map_err(|e| Failure::start(anyhow!("refusing to start: {e}")))?;
+    let ts = cfg.ts();
+    let safety = cfg
+        .safety
+        .map(|s| SafetyMonitor::new(&s, ts))
+        .transpose()
+        .map_err(|e| {
+            Failure::config(anyhow!(
+                "{}: key `{}`: {}",
+                main_file(&cfg),
+                e.key,
+                e.message
+            ))
+        })?;
+    let ctx = Ctx {
+        cfg: &cfg,
+        safety,
+        duration,
+        bench: args.bench_latency.is_some(),
+    };
+    match cfg.board.kind {
+        BoardKind::Sim => {
+            let x0 = Equilibrium::Rest.state();
+            let board = SimBoard::new(cfg.sim.clone(), ts, x0, Vec::new())
+                .map_err(|e| Failure::start(anyhow!("cannot set up the simulated board: {e}")))?;
+            with_controller(board, args.mode, ctx)
+        }
+        BoardKind::QuanserHil => {
+            let (bc, rig) = board_config(&cfg)?;
+            let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
+                Failure::config(anyhow!(
+                    "{}: key `board.quanser_hil`: missing",
+                    main_file(&cfg)
+                ))
+            })?;
+            let board = QuanserBoard::open(
+                hil,
+                &rig,
+                Duration::from_micros(u64::from(cfg.rt.period_us)),
+            )
+            .map_err(|e| Failure::start(anyhow!("cannot open the Quanser board: {e}")))?;
+            with_controller(board, args.mode, ctx)
+        }
+        BoardKind::Comedi => {
+            let (bc, rig) = board_config(&cfg)?;
+            let c = bc.comedi.as_ref().ok_or_else(|| {
+                Failure::config(anyhow!("{}: key `board.comedi`: missing", main_file(&cfg)))
+            })?;
+            let board = ComediBoard::open(c, &rig)
+                .map_err(|e| Failure::start(anyhow!("cannot open the comedi board: {e}")))?;
+            with_controller(board, args.mode, ctx)
+        }
+    }
+}
+
+fn main_file(cfg: &Config) -> String {
+    cfg.files.main.display().to_string()
+}
+
+/// The `[board]` table parsed and validated by the daq crate.
+fn board_config(
+    cfg: &Config,
+) -> Result<(BoardConfig, pendubot_daq::config::RigCalibration), Failure> {
+    let file = main_file(cfg);
+    let bc: BoardConfig = toml::Value::Table(cfg.board.table.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| {
+            Failure::config(anyhow!("{file}: table `[board]`: {}", e.message()))
+        })?;
+    let named = |e: pendubot_daq::ConfigError| {
+        Failure::config(anyhow!("{file}: key `{}`: {}", e.key, e.message))
+    };
+    bc.validate().map_err(named)?;
+    let rig = bc.rig().map_err(named)?;
+    Ok((bc, rig))
+}
+
+struct Ctx<'a> {
+    cfg: &'a Config,
+    safety: Option<SafetyMonitor>,
+    duration: Option<f64>,
+    bench: bool,
+}
+
+fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
+    let e = &cfg.excite;
+    let ec = ExcitationConfig {
+        u_min: e.u_min,
+        u_max: e.u_max,
+        hold_s: e.hold_s,
+        duration_s: e.duration_s,
+        ts: cfg.ts(),
+    };
+    Excitation::new(&ec, e.seed).map_err(|err| {
+        let key = match &err {
+            ExcitationError::Invalid { field: "ts", .. } => "rt.period_us".to_string(),
+            ExcitationError::Invalid { field, .. } => format!("excite.{field}"),
+            _ => "excite".to_string(),
+        };
+        Failure::config(anyhow!("{}: key `{key}`: {err}", main_file(cfg)))
+    })
+}
+
+fn with_controller<B: Board + Send + 'static>(
+    board: B,
+    mode: RunMode,
+    ctx: Ctx<'_>,
+) -> Result<i32, Failure> {
+    let cfg = ctx.cfg;
+    match mode {
+        RunMode::Hybrid => {
+            let params = cfg.hybrid_params().map_err(Failure::config)?;
+            launch(HybridMode::new(board, Hybrid::new(params)), ctx)
+        }
+        RunMode::Excite => {
+            let ex = excitation(cfg)?;
+            let g = &cfg.gains;
+            let ctrl = ExciteMode::new(
+                board,
+                ex,
+                cfg.plant,
+                g.l,
+                g.kappa_u.clone(),
+                g.kappa_r.clone(),
+                cfg.ts(),
+            );
+            launch(ctrl, ctx)
+        }
+    }
+}
+
+/// A free log file name in `dir` for a run started at `t` (a suffix if two runs share a second).
+fn log_path(dir: &std::path::Path, t: SystemTime) -> PathBuf {
+    let name = pendubot_log::log_file_name(t);
+    let first = dir.join(&name);
+    if !first.exists() {
+        return first;
+    }
+    let stem = name.trim_end_matches(".mcap");
+    (1..)
+        .map(|i| dir.join(format!("{stem}-{i}.mcap")))
+        .find(|p| !p.exists())
+        .unwrap_or(first)
+}
+
+type SinkHandOff = (ChannelSink, Arc<AtomicU64>);
+
+fn launch<K: Controller + Send + 'static>(ctrl: K, ctx: Ctx<'_>) -> Result<i32, Failure>
+where
+    K::Board: Send,
+{
+    let cfg = ctx.cfg;
+    let period_ns = u64::from(cfg.rt.period_us) * 1_000;
+    let settings = RtSettings {
+        cpu: cfg.rt.cpu,
+        priority: cfg.rt.priority,
+        lock_memory: cfg.rt.lock_memory,
+        require_realtime: cfg.rt.require_realtime,
+        ..RtSettings::default()
+    };
+    let runner_cfg = RunnerConfig {
+        max_consecutive_overruns: cfg.rt.max_consecutive_overruns,
+        ..RunnerConfig::new(period_ns)
+    };
+    signals::install()
+        .map_err(|e| Failure::start(anyhow!("cannot install signal handlers: {e}")))?;
+    let shared = Shared::new();
+    let (setup_tx, setup_rx) = std::sync::mpsc::channel();
+    let (sink_tx, sink_rx) = std::sync::mpsc::channel::<SinkHandOff>();
+    let safety = ctx.safety;
+    let duration = ctx.duration;
+    let loop_shared = Arc::clone(&shared);
+    let rt = std::thread::Builder::new()
+        .name("pendubot-rt".into())
+        .stack_size(8 << 20)
+        .spawn(move || -> Option<RunResult> {
+            let report = apply_rt_settings(&settings);
+            let ok = report.is_ok();
+            let degraded = report.as_ref().map(|r| r.degraded.len()).unwrap_or(0);
+            let _ = setup_tx.send(report);
+            if !ok {
+                return None;
+            }
+            let (sink, drops) = sink_rx.recv().ok()?;
+            let mut runner = Runner::new(MonotonicClock, runner_cfg);
+            let mut core = LoopCore::new(
+                ctrl,
+                sink,
+                safety,
+                loop_shared,
+                period_ns,
+                duration,
+                Some(drops),
+            );
+            if degraded > 0 {
+                core.log_event(
+                    0.0,
+                    Level::Warn,
+                    "real-time setup degraded (rt.require_realtime = false); refusals:",
+                    degraded as f64,
+                );
+            }
+            Some(rtloop::run(&mut runner, &mut core))
+        })
+        .map_err(|e| Failure::start(anyhow!("cannot start the loop thread: {e}")))?;
+
+    match setup_rx.recv() {
+        Ok(Ok(report)) => {
+            for d in &report.degraded {
+                tracing::warn!("real-time setup degraded (rt.require_realtime = false): {d}");
+            }
+            tracing::info!(
+                memory_locked = report.memory_locked,
+                pinned_cpu = ?report.pinned_cpu,
+                fifo_priority = ?report.fifo_priority,
+                "real-time setup"
+            );
+        }
+        Ok(Err(e)) => {
+            let _ = rt.join();
+            return Err(Failure::start(anyhow!(
+                "real-time setup refused (rt.require_realtime = true): {e}"
+            )));
+        }
+        Err(_) => {
+            let _ = rt.join();
+            return Err(Failure::start(anyhow!(
+                "the loop thread ended during set-up"
+            )));
+        }
+    }
+
+    let start_time = SystemTime::now();
+    let path = log_path(&cfg.log.dir, start_time);
+    let opts = WriterOptions {
+        compression: if cfg.log.compression == "none" {
+            Compression::None
+        } else {
+            Compression::Zstd
+        },
+        flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
+        queue_capacity: cfg.log.queue_capacity,
+        config_toml: cfg.resolved_toml.clone(),
+        start_time,
+        node_name: "pendubotd".into(),
+        ..WriterOptions::default()
+    };
+    let (writer, sink) = match spawn_writer(&path, opts) {
+        Ok(w) => w,
+        Err(e) => {
+            drop(sink_tx);
+            let _ = rt.join();
+            return Err(Failure::start(anyhow!("cannot start the log writer: {e}")));
+        }
+    };
+    let drops = sink.drops();
+    tracing::info!(log = %path.display(), "logging");
+    if sink_tx.send((sink, Arc::clone(&drops))).is_err() {
+        return Err(Failure::start(anyhow!(
+            "the loop thread ended during set-up"
+        )));
+    }
+
+    supervise(&shared, &rt, &writer, &drops);
+
+    let result = rt
+        .join()
+        .map_err(|_| anyhow!("the loop thread panicked outside its guard"))
+        .and_then(|r| r.ok_or_else(|| anyhow!("the loop thread did not run")));
+    let written = writer.join().context("the log file is incomplete");
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            return Err(Failure {
+                code: EXIT_FAULT,
+                error: e,
+            });
+        }
+    };
+    let t = result.totals.window;
+    tracing::info!(
+        periods = result.periods,
+        cycles = t.cycles,
+        overruns = t.overruns,
+        skipped = t.skipped,
+        drops = drops.load(Ordering::Relaxed),
+        latency_p99_ns = t.latency.p99,
+        latency_max_ns = t.latency.max,
+        "loop stopped: {:?}",
+        result.stop
+    );
+    let stats = match written {
+        Ok(s) => s,
+        Err(e) => {
+            return Err(Failure {
+                code: EXIT_FAULT,
+                error: e,
+            });
+        }
+    };
+    tracing::info!(file = %path.display(), states = stats.state, bytes = stats.bytes, "log finished");
+    if ctx.bench {
+        println!(
+            "{}",
+            bench_json(&result, &stats, drops.load(Ordering::Relaxed))
+        );
+    }
+    match &result.stop {
+        Stop::Fault(f) => Err(Failure {
+            code: EXIT_FAULT,
+            error: anyhow!("stopped on a fault, output zeroed and amplifier disabled: {f}"),
+        }),
+        _ => Ok(EXIT_OK),
+    }
+}
+
+fn stats_json(s: &Stats) -> serde_json::Value {
+    serde_json::json!({
+        "min": s.min, "p50": s.p50, "p99": s.p99, "p999": s.p999, "max": s.max, "mean": s.mean,
+    })
+}
+
+fn bench_json(r: &RunResult, w: &pendubot_log::WriterStats, drops: u64) -> serde_json::Value {
+    let t = r.totals.window;
+    serde_json::json!({
+        "cycles": t.cycles,
+        "overruns": t.overruns,
+        "skipped": t.skipped,
+        "latency_ns": stats_json(&t.latency),
+        "compute_ns": stats_json(&t.compute),
+        "log": {
+            "states": w.state,
+            "messages": w.messages(),
+            "bytes": w.bytes,
+            "bytes_per_state": if w.state > 0 { w.bytes as f64 / w.state as f64 } else { 0.0 },
+            "drops": drops,
+        },
+    })
+}
+
+/// The main thread while the loop runs: notify systemd, keep STATUS current, feed the
+/// watchdog only while the heartbeat advances.
+fn supervise(
+    shared: &Shared,
+    rt: &std::thread::JoinHandle<Option<RunResult>>,
+    writer: &pendubot_log::WriterHandle,
+    drops: &AtomicU64,
+) {
+    let notifier = Notifier::from_env().unwrap_or_else(|e| {
+        tracing::warn!("NOTIFY_SOCKET unusable, not notifying systemd: {e}");
+        Notifier::disabled()
+    });
+    let send = |s: &str| {
+        if let Err(e) = notifier.send(s) {
+            tracing::warn!("sd_notify {s:?} failed: {e}");
+        }
+    };
+    let wd_every = notifier.watchdog_interval().map(|w| w / 2);
+    let mut ready = false;
+    let mut stopping = false;
+    let mut writer_gone = false;
+    let mut last_status = Instant::now();
+    let mut last_wd = Instant::now();
+    let mut wd_beat = 0;
+    let status = |hb: u64| {
+        let (q, p) = shared.mode();
+        format!(
+            "STATUS=mode q={q} p={p}; periods {hb}; overruns {}; skipped {}; log drops {}",
+            shared.overruns.load(Ordering::Relaxed),
+            shared.skipped.load(Ordering::Relaxed),
+            drops.load(Ordering::Relaxed)
+        )
+    };
+    while !rt.is_finished() {
+        std::thread::sleep(Duration::from_millis(20));
+        let hb = shared.heartbeat.load(Ordering::Relaxed);
+        if !ready && hb > 0 {
+            ready = true;
+            send(&status(hb));
+            send("READY=1");
+            tracing::info!("control loop running");
+        }
+        if ready && last_status.elapsed() >= Duration::from_secs(1) {
+            last_status = Instant::now();
+            send(&status(hb));
+        }
+        if let Some(every) = wd_every
+            && last_wd.elapsed() >= every
+        {
+            last_wd = Instant::now();
+            if hb != wd_beat {
+                wd_beat = hb;
+                send("WATCHDOG=1");
+            }
+        }
+        if !stopping && (signals::received() != 0 || shared.finished.load(Ordering::Acquire)) {
+            stopping = true;
+            send("STOPPING=1");
+            tracing::info!(signal = signals::received(), "stopping");
+        }
+        if !writer_gone && writer.is_finished() {
+            writer_gone = true;
+            tracing::error!("the log writer stopped early; records are being dropped");
+        }
+    }
+    if !stopping {
+        send("STOPPING=1");
+    }
+}

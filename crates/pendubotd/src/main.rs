@@ -1,0 +1,15 @@
+//! `pendubotd`: parse the command line, set up tracing to stderr (the journal), run.
+
+use clap::Parser;
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let args = pendubotd::Args::parse();
+    std::process::exit(pendubotd::main_with(args));
+}

@@ -1,0 +1,365 @@
+//! The daemon's real-time loop body and the run around it.
+//!
+//! Each cycle of the `pendubot_rt::Runner` ([`LoopCore::cycle`]):
+//!
+//! 1. if a timing window closed, push a `TimingSnapshot` (with the sink's drop counter);
+//! 2. if a stop was asked for (signal) or the `--duration` is reached: zero torque, amplifier off,
+//!    stop — so a SIGTERM takes effect within one period;
+//! 3. one control period ([`Controller::period`]), then the optional `SafetyMonitor` on the
+//!    measurement and estimate (a trip zeroes the output in the same cycle, microseconds after
+//!    the write);
+//! 4. push a `StateSample`, and a `ModeChange` on a jump;
+//! 5. publish the heartbeat, mode and counters in [`Shared`] atomics for the notifier thread.
+//!
+//! [`run`] wraps the runner in `catch_unwind`: a panic anywhere in the loop drives the output
+//! to zero and disables the amplifier before the panic is turned into a fault. On every exit
+//! path the board is safe-stopped, a final partial timing window and a `/log` line saying why
+//! the loop stopped are pushed, and the sink is returned to be dropped (which lets the writer
+//! finish the file).
+//!
+//! Real-time contract: after [`LoopCore::new`], a cycle does not allocate, lock, log through
+//! `tracing` or do I/O other than the board, the clock and the lock-free `LogSink::push`
+//! (proved by the counting-allocator test). Faults allocate their message once.
+
+use std::ops::ControlFlow;
+use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
+
+use pendubot_daq::Board;
+use pendubot_daq::safety::SafetyMonitor;
+use pendubot_log::{
+    ChannelSink, Level, LogEvent, LogSink, ModeChange, Record, StateSample, Stats, TimingSnapshot,
+};
+use pendubot_rt::{Clock, Cycle, Runner, StopReason, TimingTotals, TimingWindow};
+
+use crate::controller::{Controller, PeriodFault};
+
+/// Counters the loop publishes for the non-real-time threads (notifier, status), all updated
+/// with relaxed atomic stores: no locks between the loop and its observers.
+#[derive(Debug, Default)]
+pub struct Shared {
+    /// Set by the signal handler (or a test) to ask the loop to stop.
+    pub stop: AtomicBool,
+    /// Control periods completed: the heartbeat the watchdog follows.
+    pub heartbeat: AtomicU64,
+    /// The supervisor's mode, `q` in the low byte (as i8) and `p` in the next.
+    pub mode: AtomicI32,
+    /// Overruns so far (updated each closed timing window).
+    pub overruns: AtomicU64,
+    /// Deadlines skipped so far (updated each closed timing window).
+    pub skipped: AtomicU64,
+    /// Set when the loop has returned.
+    pub finished: AtomicBool,
+}
+
+impl Shared {
+    /// A new set of counters, shared.
+    pub fn new() -> Arc<Shared> {
+        Arc::new(Shared::default())
+    }
+
+    /// The mode `(q, p)` last published.
+    pub fn mode(&self) -> (i8, u8) {
+        let v = self.mode.load(Ordering::Relaxed);
+        ((v & 0xff) as u8 as i8, ((v >> 8) & 0xff) as u8)
+    }
+
+    fn set_mode(&self, q: i8, p: u8) {
+        self.mode
+            .store(i32::from(q as u8) | (i32::from(p) << 8), Ordering::Relaxed);
+    }
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stop {
+    /// SIGTERM/SIGINT (or [`Shared::stop`] set otherwise).
+    Signal,
+    /// `--duration` reached.
+    Duration,
+    /// A fault; the output is zero and the amplifier off.
+    Fault(Fault),
+}
+
+impl Stop {
+    /// Whether this stop is a clean one (exit 0).
+    pub fn is_clean(&self) -> bool {
+        matches!(self, Stop::Signal | Stop::Duration)
+    }
+}
+
+/// A fault that stopped the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fault {
+    /// The control period failed (board error or non-finite estimate).
+    Period(PeriodFault),
+    /// The safety monitor tripped.
+    Safety(String),
+    /// Too many consecutive overruns.
+    Overruns {
+        /// Overruns in a row.
+        count: u32,
+    },
+    /// The clock failed.
+    Clock(String),
+    /// The loop panicked.
+    Panic(String),
+}
+
+impl Fault {
+    /// The fixed `/log` message of this fault.
+    pub fn log_message(&self) -> &'static str {
+        match self {
+            Fault::Period(PeriodFault::Board(_)) => "fault: board error; output zeroed",
+            Fault::Period(PeriodFault::Estimate) => "fault: non-finite estimate; output zeroed",
+            Fault::Safety(_) => "fault: safety monitor tripped; output zeroed",
+            Fault::Overruns { .. } => "fault: too many consecutive overruns; output zeroed",
+            Fault::Clock(_) => "fault: clock failed; output zeroed",
+            Fault::Panic(_) => "fault: the loop panicked; output zeroed",
+        }
+    }
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fault::Period(p) => write!(f, "{p}"),
+            Fault::Safety(m) => write!(f, "safety monitor tripped: {m}"),
+            Fault::Overruns { count } => {
+                write!(
+                    f,
+                    "{count} consecutive overruns (rt.max_consecutive_overruns)"
+                )
+            }
+            Fault::Clock(m) => write!(f, "clock failed: {m}"),
+            Fault::Panic(m) => write!(f, "the control loop panicked: {m}"),
+        }
+    }
+}
+
+/// The `/log` message of the final line, followed by the number of control periods run.
+pub const STOPPED_MESSAGE: &str = "loop stopped; control periods run:";
+
+/// The loop body's state: controller (with its board), sink, monitor and counters.
+pub struct LoopCore<K: Controller, S: LogSink = ChannelSink> {
+    /// The controller and its board.
+    pub ctrl: K,
+    /// Where records go.
+    pub sink: S,
+    /// The optional safety monitor.
+    pub safety: Option<SafetyMonitor>,
+    /// Counters for the notifier.
+    pub shared: Arc<Shared>,
+    ts: f64,
+    period_ns: u64,
+    window_ns: u64,
+    end_index: Option<u64>,
+    drops: Option<Arc<AtomicU64>>,
+    periods: u64,
+    overruns: u64,
+    skipped: u64,
+}
+
+impl<K: Controller, S: LogSink> LoopCore<K, S> {
+    /// A loop body for period `period_ns`, stopping after `duration_s` if given. `drops` is the
+    /// sink's shared drop counter, reported in every timing snapshot.
+    pub fn new(
+        ctrl: K,
+        sink: S,
+        safety: Option<SafetyMonitor>,
+        shared: Arc<Shared>,
+        period_ns: u64,
+        duration_s: Option<f64>,
+        drops: Option<Arc<AtomicU64>>,
+    ) -> Self {
+        let period_ns = period_ns.max(1);
+        let ts = period_ns as f64 * 1e-9;
+        let end_index = duration_s.map(|d| (d.max(0.0) / ts).round() as u64);
+        shared.set_mode(ctrl.mode().q, ctrl.mode().p);
+        Self {
+            ctrl,
+            sink,
+            safety,
+            shared,
+            ts,
+            period_ns,
+            window_ns: 1_000_000_000,
+            end_index,
+            drops,
+            periods: 0,
+            overruns: 0,
+            skipped: 0,
+        }
+    }
+
+    /// Control periods run so far (one state sample each).
+    pub fn periods(&self) -> u64 {
+        self.periods
+    }
+
+    fn drops(&self) -> u64 {
+        self.drops.as_ref().map_or(0, |d| d.load(Ordering::Relaxed))
+    }
+
+    fn push(&mut self, r: Record) {
+        // A full queue is counted by the sink; the loop never waits for the logger.
+        let _ = self.sink.push(&r);
+    }
+
+    fn push_window(&mut self, w: &TimingWindow, end_t: f64) {
+        let stats = |s: &pendubot_rt::Stats| Stats {
+            min: s.min,
+            p50: s.p50,
+            p99: s.p99,
+            max: s.max,
+        };
+        let snap = TimingSnapshot {
+            t: end_t,
+            cycles: w.cycles,
+            overruns: w.overruns,
+            skipped: w.skipped,
+            drops: self.drops(),
+            latency_ns: stats(&w.latency),
+            compute_ns: stats(&w.compute),
+        };
+        self.overruns += w.overruns;
+        self.skipped += w.skipped;
+        self.shared.overruns.store(self.overruns, Ordering::Relaxed);
+        self.shared.skipped.store(self.skipped, Ordering::Relaxed);
+        self.push(Record::Timing(snap));
+    }
+
+    /// Pushes a `/log` line (`message` then `value` unless NaN).
+    pub fn log_event(&mut self, t: f64, level: Level, message: &'static str, value: f64) {
+        self.push(Record::Log(LogEvent {
+            t,
+            level,
+            message,
+            value,
+        }));
+    }
+
+    fn safe_stop(&mut self) {
+        let _ = self.ctrl.board().safe_stop();
+    }
+
+    /// One cycle of the loop (see the module docs).
+    #[inline]
+    pub fn cycle(&mut self, c: &Cycle) -> ControlFlow<Stop> {
+        let t = c.index as f64 * self.ts;
+        if let Some(w) = c.window {
+            // t0 is the first deadline; the window ends window_ns after its start.
+            let t0 = c
+                .deadline_ns
+                .saturating_sub(c.index.saturating_mul(self.period_ns));
+            let end_ns = w.start_ns.saturating_add(self.window_ns).saturating_sub(t0);
+            self.push_window(&w, end_ns as f64 * 1e-9);
+        }
+        if self.shared.stop.load(Ordering::Relaxed) || crate::signals::received() != 0 {
+            self.safe_stop();
+            return ControlFlow::Break(Stop::Signal);
+        }
+        if self.end_index.is_some_and(|end| c.index >= end) {
+            self.safe_stop();
+            return ControlFlow::Break(Stop::Duration);
+        }
+        let step = match self.ctrl.period() {
+            Ok(s) => s,
+            Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
+        };
+        if let Some(mon) = self.safety.as_mut()
+            && let Err(fault) = mon.check(&step.y, &step.x_hat)
+        {
+            let msg = fault.to_string();
+            self.safe_stop();
+            return ControlFlow::Break(Stop::Fault(Fault::Safety(msg)));
+        }
+        self.periods += 1;
+        self.push(Record::State(StateSample {
+            t,
+            x_hat: [step.x_hat[0], step.x_hat[1], step.x_hat[2], step.x_hat[3]],
+            phi_meas: [step.y.phi1, step.y.phi2],
+            u: step.u,
+            q: step.mode.q,
+            p: step.mode.p,
+            tau: step.tau,
+            v_u: step.v_u,
+            v_r: step.v_r,
+            w_r: step.w_r,
+        }));
+        if let Some(j) = step.jump {
+            self.push(Record::Mode(ModeChange {
+                t,
+                from_q: j.from.q,
+                to_q: j.to.q,
+                p: j.to.p,
+                reason: j.reason,
+            }));
+        }
+        self.shared.set_mode(step.mode.q, step.mode.p);
+        self.shared.heartbeat.store(self.periods, Ordering::Relaxed);
+        ControlFlow::Continue(())
+    }
+}
+
+/// What [`run`] hands back.
+#[derive(Debug)]
+pub struct RunResult {
+    /// Why the loop stopped.
+    pub stop: Stop,
+    /// Control periods run (state samples pushed).
+    pub periods: u64,
+    /// Timing of the whole run.
+    pub totals: TimingTotals,
+}
+
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "non-string panic payload".to_string()
+    }
+}
+
+/// Runs `core` on `runner` until it stops (see the module docs); the board is safe-stopped on
+/// every exit path, the last partial timing window and the reason are logged.
+pub fn run<C: Clock, K: Controller, S: LogSink>(
+    runner: &mut Runner<C>,
+    core: &mut LoopCore<K, S>,
+) -> RunResult {
+    let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| runner.run(|c| core.cycle(c))));
+    // Whatever happened, the output is zero and the amplifier off before anything else.
+    core.safe_stop();
+    let stop = match outcome {
+        Ok(out) => match out.reason {
+            StopReason::Body(s) => s,
+            StopReason::ConsecutiveOverruns { count, .. } => Stop::Fault(Fault::Overruns { count }),
+            StopReason::Clock(e) => Stop::Fault(Fault::Clock(e.to_string())),
+        },
+        Err(payload) => Stop::Fault(Fault::Panic(panic_message(payload.as_ref()))),
+    };
+    let totals = runner.totals();
+    let start = totals.window.start_ns;
+    let now = runner.clock().now_ns().unwrap_or(start);
+    let end_t = now.saturating_sub(start) as f64 * 1e-9;
+    let last = runner.take_window(now);
+    if last.cycles > 0 {
+        core.push_window(&last, end_t);
+    }
+    match &stop {
+        Stop::Fault(f) => core.log_event(end_t, Level::Error, f.log_message(), f64::NAN),
+        Stop::Signal => core.log_event(end_t, Level::Info, "stop requested by signal", f64::NAN),
+        Stop::Duration => core.log_event(end_t, Level::Info, "--duration reached", f64::NAN),
+    }
+    let periods = core.periods;
+    core.log_event(end_t, Level::Info, STOPPED_MESSAGE, periods as f64);
+    core.shared.finished.store(true, Ordering::Release);
+    RunResult {
+        stop,
+        periods,
+        totals,
+    }
+}
