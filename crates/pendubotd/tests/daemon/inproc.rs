@@ -1,0 +1,481 @@
+//! The daemon's loop body in-process, on a virtual clock: deterministic, no sleeping, no timed
+//! assertions. Same `LoopCore` and `rtloop::run` as the daemon; only the clock differs.
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use pendubot_control::Hybrid;
+use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
+use pendubot_daq::sim::{SimBoard, SimError};
+use pendubot_daq::{Angles, Board};
+use pendubot_identify::excitation::{Excitation, ExcitationConfig};
+use pendubot_log::{ChannelSink, LogSink, Record, WriterOptions, read_log, spawn_writer};
+use pendubot_model::Equilibrium;
+use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
+use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
+use pendubotd::controller::{Controller, ExciteMode, HybridMode};
+use pendubotd::rtloop::{self, Fault, LoopCore, Shared, Stop};
+
+use super::{Fixture, TS};
+
+const PERIOD_NS: u64 = 500_000;
+
+fn sim_board(cfg: &pendubot_config::Config) -> SimBoard {
+    SimBoard::new(cfg.sim.clone(), TS, Equilibrium::Rest.state(), Vec::new()).unwrap()
+}
+
+fn hybrid(cfg: &pendubot_config::Config) -> Hybrid {
+    Hybrid::new(cfg.hybrid_params().unwrap())
+}
+
+fn generous_safety() -> SafetyMonitor {
+    let c = SafetyConfig {
+        max_joint_speed_rad_s: 200.0,
+        speed_limit_rad_s: 150.0,
+    };
+    SafetyMonitor::new(&c, TS).unwrap()
+}
+
+fn excite<B: Board>(board: B, cfg: &pendubot_config::Config, u: (f64, f64)) -> ExciteMode<B> {
+    let ec = ExcitationConfig {
+        u_min: u.0,
+        u_max: u.1,
+        ts: TS,
+        ..ExcitationConfig::PAPER
+    };
+    ExciteMode::new(
+        board,
+        Excitation::new(&ec, 1).unwrap(),
+        cfg.plant,
+        cfg.gains.l,
+        cfg.gains.kappa_u.clone(),
+        cfg.gains.kappa_r.clone(),
+        TS,
+    )
+}
+
+/// What a [`ProbeBoard`] was last told.
+#[derive(Debug)]
+struct Probe {
+    last_u_bits: AtomicU64,
+    amplifier_on: AtomicBool,
+    reads: AtomicU64,
+}
+
+impl Probe {
+    fn new() -> Arc<Probe> {
+        Arc::new(Probe {
+            last_u_bits: AtomicU64::new(0),
+            amplifier_on: AtomicBool::new(true),
+            reads: AtomicU64::new(0),
+        })
+    }
+
+    fn last_u(&self) -> f64 {
+        f64::from_bits(self.last_u_bits.load(Ordering::SeqCst))
+    }
+}
+
+/// The simulated board, recording the last command and amplifier state, with injected
+/// failures: a panic or an error on the n-th read.
+struct ProbeBoard {
+    inner: SimBoard,
+    probe: Arc<Probe>,
+    panic_at: Option<u64>,
+    fail_at: Option<u64>,
+}
+
+impl ProbeBoard {
+    fn new(inner: SimBoard, probe: &Arc<Probe>) -> ProbeBoard {
+        ProbeBoard {
+            inner,
+            probe: Arc::clone(probe),
+            panic_at: None,
+            fail_at: None,
+        }
+    }
+}
+
+impl Board for ProbeBoard {
+    type Error = SimError;
+
+    fn read_angles(&mut self) -> Result<Angles, SimError> {
+        let n = self.probe.reads.fetch_add(1, Ordering::SeqCst);
+        if Some(n) == self.panic_at {
+            panic!("injected panic in read_angles");
+        }
+        if Some(n) == self.fail_at {
+            return Err(SimError::Settings("injected read failure".into()));
+        }
+        self.inner.read_angles()
+    }
+
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+        self.inner.write_torque(tau_nm)?;
+        self.probe
+            .last_u_bits
+            .store(tau_nm.to_bits(), Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+        self.inner.set_amplifier(enabled)?;
+        self.probe.amplifier_on.store(enabled, Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn torque_limit_nm(&self) -> f64 {
+        self.inner.torque_limit_nm()
+    }
+}
+
+fn core<K: Controller, S: LogSink>(ctrl: K, sink: S) -> LoopCore<K, S> {
+    LoopCore::new(ctrl, sink, None, Shared::new(), PERIOD_NS, None, None)
+}
+
+/// Runs `core` for `warm` cycles, then counts this thread's allocations over `measured` more.
+fn allocations_in_steady_state<K: Controller>(
+    core: &mut LoopCore<K, ChannelSink>,
+    warm: u64,
+    measured: u64,
+) -> u64 {
+    assert!(is_installed(), "the counting allocator is not installed");
+    let mut runner = Runner::new(VirtualClock::new(1_000), RunnerConfig::new(PERIOD_NS));
+    let mut n = 0u64;
+    let mut at_warm = 0;
+    let mut at_end = 0;
+    let out = runner.run(|c| {
+        if n == warm {
+            at_warm = allocations_on_this_thread();
+        }
+        let flow = core.cycle(c);
+        n += 1;
+        if n == warm + measured {
+            at_end = allocations_on_this_thread();
+            return ControlFlow::Break(None);
+        }
+        flow.map_break(Some)
+    });
+    assert_eq!(
+        out.reason,
+        pendubot_rt::StopReason::Body(None),
+        "the loop stopped early"
+    );
+    at_end - at_warm
+}
+
+#[test]
+fn the_steady_state_loop_allocates_nothing() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    // Hybrid controller with the safety monitor; queue large enough never to fill.
+    let (sink, rx) = ChannelSink::with_capacity(1 << 15);
+    let drops = sink.drops();
+    let mut c = LoopCore::new(
+        HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+        sink,
+        Some(generous_safety()),
+        Shared::new(),
+        PERIOD_NS,
+        None,
+        Some(drops),
+    );
+    let (warm, measured) = (2_000, 8_000);
+    assert_eq!(allocations_in_steady_state(&mut c, warm, measured), 0);
+    // The measured stretch did the whole job: samples, timing windows and jumps.
+    let records: Vec<Record> = rx.try_iter().map(|e| e.record).collect();
+    let t_warm = warm as f64 * TS;
+    let after = |r: &&Record| r.t() >= t_warm;
+    let count =
+        |pred: fn(&Record) -> bool| records.iter().filter(after).filter(|r| pred(r)).count();
+    assert_eq!(count(|r| matches!(r, Record::State(_))), measured as usize);
+    assert!(count(|r| matches!(r, Record::Timing(_))) >= 3);
+    assert!(
+        count(|r| matches!(r, Record::Mode(_))) >= 1,
+        "no jump in the measured stretch: {:?}",
+        records
+            .iter()
+            .filter(|r| matches!(r, Record::Mode(_)))
+            .collect::<Vec<_>>()
+    );
+
+    // The excitation too.
+    let (sink, _rx) = ChannelSink::with_capacity(1 << 15);
+    let mut c = core(excite(sim_board(&cfg), &cfg, (-1.0, 1.0)), sink);
+    assert_eq!(allocations_in_steady_state(&mut c, warm, measured), 0);
+}
+
+#[test]
+fn a_stalled_logger_makes_the_loop_drop_and_count_never_wait() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let (gate_tx, gate_rx) = crossbeam_channel::bounded::<()>(0);
+    let path = f.logs().join("stall.mcap");
+    let capacity = 64;
+    let (writer, sink) = spawn_writer(
+        &path,
+        WriterOptions {
+            queue_capacity: capacity,
+            stall_until: Some(gate_rx),
+            flush_interval: Duration::from_millis(50),
+            ..WriterOptions::default()
+        },
+    )
+    .unwrap();
+    let drops = sink.drops();
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let loop_drops = Arc::clone(&drops);
+    // The loop runs on its own thread; a push that blocked would hang it, which the
+    // receive below turns into a failure instead of a hung test.
+    std::thread::spawn(move || {
+        let mut c = LoopCore::new(
+            HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+            sink,
+            None,
+            Shared::new(),
+            PERIOD_NS,
+            None,
+            Some(loop_drops),
+        );
+        let clock = VirtualClock::new(0);
+        let body_clock = clock.clone();
+        let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
+        let mut run = |cycles: u64| {
+            let mut n = 0;
+            runner.run(|cy| {
+                // 100 µs of compute per period, in virtual time.
+                body_clock.advance(100_000);
+                let flow = c.cycle(cy);
+                n += 1;
+                if n == cycles {
+                    ControlFlow::Break(())
+                } else {
+                    flow.map_break(|_| ())
+                }
+            })
+        };
+        let stalled = run(4_000);
+        done_tx.send(stalled).unwrap();
+        // A second stretch once the writer runs again, so the file records the loss: on the
+        // real clock at 2 kHz, which the writer keeps up with, so its records (and the timing
+        // window that closes after 2000 cycles) get through.
+        if go_rx.recv().is_ok() {
+            let mut real = Runner::new(pendubot_rt::MonotonicClock, RunnerConfig::new(PERIOD_NS));
+            let mut n = 0;
+            let out = real.run(|cy| {
+                let flow = c.cycle(cy);
+                n += 1;
+                if n == 3_000 {
+                    ControlFlow::Break(())
+                } else {
+                    flow.map_break(|_| ())
+                }
+            });
+            done_tx.send(out).unwrap();
+        }
+        // Dropping the loop (and its sink) lets the writer finish the file.
+    });
+    let stalled = done_rx
+        .recv_timeout(Duration::from_secs(120))
+        .expect("the loop blocked on the stalled logger");
+    assert_eq!(stalled.totals.window.cycles, 4_000);
+    assert_eq!(stalled.totals.window.overruns, 0);
+    assert_eq!(stalled.totals.window.skipped, 0);
+    let dropped = drops.load(Ordering::SeqCst);
+    assert!(
+        dropped >= 4_000 - capacity as u64,
+        "{dropped} records dropped with a {capacity}-record queue and a stalled writer"
+    );
+    // Release the writer; wait (hang guard only) until it has started draining the queue.
+    drop(gate_tx);
+    for _ in 0..12_000 {
+        if writer.progress().states_written > 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    go_tx.send(()).unwrap();
+    let after = done_rx
+        .recv_timeout(Duration::from_secs(120))
+        .expect("the loop did not finish");
+    assert_eq!(after.totals.window.cycles, 3_000);
+    let stats = writer.join().unwrap();
+    let total_drops = drops.load(Ordering::SeqCst);
+    // The first record through after the stall carries the count of the stalled stretch.
+    assert!(
+        stats.drops_seen >= dropped && stats.drops_seen <= total_drops,
+        "seen {} of {total_drops} drops, {dropped} while stalled",
+        stats.drops_seen
+    );
+    let log = read_log(&path).unwrap();
+    let warned: u64 = log
+        .logs
+        .iter()
+        .filter(|l| l.message.contains("dropped"))
+        .filter_map(|l| l.message.split_whitespace().next()?.parse::<u64>().ok())
+        .sum();
+    assert_eq!(warned, stats.drops_seen, "{:?}", log.logs);
+    assert!(
+        log.timings.iter().any(|t| t.drops >= dropped),
+        "{:?}",
+        log.timings
+    );
+}
+
+#[test]
+fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let probe = Probe::new();
+    let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
+    board.panic_at = Some(300);
+    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
+    let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
+    let before = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let r = rtloop::run(&mut runner, &mut c);
+    std::panic::set_hook(before);
+    assert!(
+        matches!(&r.stop, Stop::Fault(Fault::Panic(m)) if m.contains("injected panic")),
+        "{:?}",
+        r.stop
+    );
+    assert_eq!(r.periods, 300);
+    assert_eq!(probe.last_u(), 0.0);
+    assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+}
+
+#[test]
+fn a_board_error_stops_with_zero_output_and_the_cause() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let probe = Probe::new();
+    let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
+    board.fail_at = Some(200);
+    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
+    let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
+    let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
+    let r = rtloop::run(&mut runner, &mut c);
+    match &r.stop {
+        Stop::Fault(f @ Fault::Period(_)) => {
+            assert!(f.to_string().contains("injected read failure"), "{f}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(!r.stop.is_clean());
+    assert_eq!(probe.last_u(), 0.0);
+    assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+    let logged: Vec<&str> = rx
+        .try_iter()
+        .filter_map(|e| match e.record {
+            Record::Log(l) => Some(l.message),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        logged.contains(&"fault: board error; output zeroed"),
+        "{logged:?}"
+    );
+}
+
+#[test]
+fn a_safety_trip_stops_with_zero_output() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let probe = Probe::new();
+    let board = ProbeBoard::new(sim_board(&cfg), &probe);
+    let (sink, _rx) = ChannelSink::with_capacity(1 << 14);
+    // The excitation swings the links faster than 0.5 rad/s within a second or so.
+    let strict = SafetyConfig {
+        max_joint_speed_rad_s: 100.0,
+        speed_limit_rad_s: 0.5,
+    };
+    let mut c = LoopCore::new(
+        excite(board, &cfg, (0.5, 1.0)),
+        sink,
+        Some(SafetyMonitor::new(&strict, TS).unwrap()),
+        Shared::new(),
+        PERIOD_NS,
+        Some(10.0),
+        None,
+    );
+    let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
+    let r = rtloop::run(&mut runner, &mut c);
+    assert!(
+        matches!(&r.stop, Stop::Fault(Fault::Safety(m)) if m.contains("0.5")),
+        "{:?}",
+        r.stop
+    );
+    assert_eq!(probe.last_u(), 0.0);
+    assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+}
+
+#[test]
+fn consecutive_overruns_stop_with_zero_output() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let probe = Probe::new();
+    let board = ProbeBoard::new(sim_board(&cfg), &probe);
+    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
+    // From the 100th sleep on, every wake-up is 1.5 periods late: every cycle overruns.
+    let clock = VirtualClock::new(0).with_wake_latency(|k, _| if k >= 100 { 750_000 } else { 0 });
+    let mut runner = Runner::new(
+        clock,
+        RunnerConfig {
+            max_consecutive_overruns: 10,
+            ..RunnerConfig::new(PERIOD_NS)
+        },
+    );
+    let r = rtloop::run(&mut runner, &mut c);
+    assert_eq!(r.stop, Stop::Fault(Fault::Overruns { count: 10 }));
+    assert_eq!(probe.last_u(), 0.0);
+    assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+}
+
+#[test]
+fn a_stop_request_zeroes_the_output_at_the_next_period() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let probe = Probe::new();
+    let board = ProbeBoard::new(sim_board(&cfg), &probe);
+    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let shared = Shared::new();
+    let mut c = LoopCore::new(
+        excite(board, &cfg, (0.5, 1.0)),
+        sink,
+        None,
+        Arc::clone(&shared),
+        PERIOD_NS,
+        None,
+        None,
+    );
+    // The request arrives while the loop sleeps towards deadline 100.
+    let clock = VirtualClock::new(0).with_wake_latency(move |k, _| {
+        if k == 100 {
+            shared.stop.store(true, Ordering::SeqCst);
+        }
+        0
+    });
+    let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
+    let r = rtloop::run(&mut runner, &mut c);
+    assert_eq!(r.stop, Stop::Signal);
+    assert!(r.stop.is_clean());
+    assert_eq!(
+        r.periods, 100,
+        "stopped at the first deadline after the request"
+    );
+    assert_eq!(probe.last_u(), 0.0);
+    assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+}
