@@ -349,3 +349,20 @@ fn an_unwritable_log_directory_refuses_to_start() {
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
     assert!(f.log_files().is_empty());
 }
+
+#[test]
+fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() {
+    let _turn = turn();
+    let f = Fixture::new();
+    // No machine has cpu 4095 in its affinity mask: the pinning step is refused.
+    let mut d = Daemon::start(
+        &f,
+        &["--set", "rt.require_realtime=true", "--set", "rt.cpu=4095"],
+    );
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(stderr.contains("rt.require_realtime = true"), "{stderr}");
+    assert!(stderr.contains("cannot pin to cpu 4095"), "{stderr}");
+    assert!(f.log_files().is_empty(), "no log file before the loop can run");
+    assert!(!d.seen.iter().any(|m| m == "READY=1"));
+}

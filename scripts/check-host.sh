@@ -1,0 +1,152 @@
+#!/usr/bin/env bash
+# Checks this host for running pendubotd in real time. Prints PASS/WARN/FAIL per item and exits
+# 1 if any item FAILs (0 otherwise).
+#   scripts/check-host.sh [--config /etc/pendubot/pendubot.toml] [--cpu N] [--priority P]
+# The core and priority default to rt.cpu / rt.priority of the configuration (1 and 80).
+# Limits are checked for the user pendubot (as systemd would apply them, see the unit) when the
+# unit is installed, else for the calling shell.
+set -uo pipefail
+
+CONFIG=/etc/pendubot/pendubot.toml
+CPU=""
+PRIO=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --config) CONFIG="$2"; shift 2 ;;
+    --cpu) CPU="$2"; shift 2 ;;
+    --priority) PRIO="$2"; shift 2 ;;
+    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    *) echo "check-host.sh: unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+
+# rt.cpu / rt.priority from the [rt] table of the configuration, if readable.
+toml_rt() {
+  [ -r "$CONFIG" ] || return 0
+  awk -v key="$1" '
+    /^\[/ { in_rt = ($0 ~ /^\[rt\][[:space:]]*(#.*)?$/) ; next }
+    in_rt && $1 == key && $2 == "=" { v = $3; sub(/#.*/, "", v); print v; exit }
+  ' "$CONFIG"
+}
+[ -n "$CPU" ] || CPU="$(toml_rt cpu)"
+[ -n "$PRIO" ] || PRIO="$(toml_rt priority)"
+CPU="${CPU:-1}"
+PRIO="${PRIO:-80}"
+
+FAILS=0
+pass() { printf 'PASS  %-28s %s\n' "$1" "$2"; }
+warn() { printf 'WARN  %-28s %s\n' "$1" "$2"; }
+fail() { printf 'FAIL  %-28s %s\n' "$1" "$2"; FAILS=$((FAILS + 1)); }
+
+# Whether CPU is in a kernel cpu list such as "1-3,5".
+in_list() {
+  local cpu="$1" list="$2" part lo hi
+  IFS=',' read -ra parts <<<"$list"
+  for part in "${parts[@]}"; do
+    part="${part##*[!0-9-]}"      # drop flags such as "managed_irq,domain," prefixes
+    [ -n "$part" ] || continue
+    lo="${part%-*}"; hi="${part#*-}"
+    if [ "$cpu" -ge "$lo" ] 2>/dev/null && [ "$cpu" -le "$hi" ] 2>/dev/null; then return 0; fi
+  done
+  return 1
+}
+
+echo "pendubotd host check: cpu $CPU, SCHED_FIFO priority $PRIO (config: $CONFIG)"
+echo "kernel $(uname -r); $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //')"
+
+# 1. PREEMPT_RT
+if [ "$(cat /sys/kernel/realtime 2>/dev/null)" = 1 ] || uname -v | grep -q 'PREEMPT_RT'; then
+  pass "PREEMPT_RT kernel" "$(uname -v)"
+else
+  fail "PREEMPT_RT kernel" "not PREEMPT_RT: $(uname -v)"
+fi
+
+# 2. The configured core exists and is online.
+if [ -d "/sys/devices/system/cpu/cpu$CPU" ]; then
+  online="$(cat "/sys/devices/system/cpu/cpu$CPU/online" 2>/dev/null || echo 1)"
+  if [ "$online" = 1 ]; then pass "cpu $CPU present" "online"; else fail "cpu $CPU present" "offline"; fi
+else
+  fail "cpu $CPU present" "no such cpu (rt.cpu)"
+fi
+
+# 3-5. Isolation of the core on the kernel command line.
+CMDLINE="$(cat /proc/cmdline)"
+for param in isolcpus nohz_full rcu_nocbs; do
+  val="$(tr ' ' '\n' <<<"$CMDLINE" | sed -n "s/^$param=//p" | tail -n1)"
+  if [ -z "$val" ]; then
+    if [ "$param" = isolcpus ]; then
+      fail "$param" "not set: add $param=$CPU to the kernel command line"
+    else
+      warn "$param" "not set: add $param=$CPU to the kernel command line"
+    fi
+  elif in_list "$CPU" "$val"; then
+    pass "$param" "$val contains cpu $CPU"
+  else
+    fail "$param" "$val does not contain cpu $CPU"
+  fi
+done
+
+# 6. RT throttling: -1 (off) is best for a pinned loop; the default 950000 leaves 5 % to others.
+rt_runtime="$(cat /proc/sys/kernel/sched_rt_runtime_us 2>/dev/null || echo unknown)"
+case "$rt_runtime" in
+  -1) pass "RT throttling" "sched_rt_runtime_us = -1 (off)" ;;
+  unknown) warn "RT throttling" "cannot read /proc/sys/kernel/sched_rt_runtime_us" ;;
+  *) warn "RT throttling" "sched_rt_runtime_us = $rt_runtime: a runaway loop is throttled, not fatal; -1 disables" ;;
+esac
+
+# 7. CPU frequency governor of the core.
+gov_file="/sys/devices/system/cpu/cpu$CPU/cpufreq/scaling_governor"
+if [ -r "$gov_file" ]; then
+  gov="$(cat "$gov_file")"
+  if [ "$gov" = performance ]; then pass "cpu $CPU governor" "performance"
+  else fail "cpu $CPU governor" "$gov: set 'performance' (cpupower frequency-set -g performance)"; fi
+else
+  warn "cpu $CPU governor" "no cpufreq (virtual machine or fixed clock)"
+fi
+
+# 8-9. Limits: RLIMIT_RTPRIO and RLIMIT_MEMLOCK.
+UNIT=/etc/systemd/system/pendubotd.service
+if [ -r "$UNIT" ]; then
+  unit_rtprio="$(sed -n 's/^LimitRTPRIO=//p' "$UNIT" | tail -n1)"
+  unit_memlock="$(sed -n 's/^LimitMEMLOCK=//p' "$UNIT" | tail -n1)"
+  if [ -n "$unit_rtprio" ] && { [ "$unit_rtprio" = infinity ] || [ "$unit_rtprio" -ge "$PRIO" ]; }; then
+    pass "rtprio limit (unit)" "LimitRTPRIO=$unit_rtprio >= $PRIO"
+  else
+    fail "rtprio limit (unit)" "LimitRTPRIO=${unit_rtprio:-unset} in $UNIT, need >= $PRIO"
+  fi
+  if [ "$unit_memlock" = infinity ]; then pass "memlock limit (unit)" "LimitMEMLOCK=infinity"
+  else fail "memlock limit (unit)" "LimitMEMLOCK=${unit_memlock:-unset}, need infinity"; fi
+  grep -q '^AmbientCapabilities=.*CAP_SYS_NICE' "$UNIT" && grep -q '^AmbientCapabilities=.*CAP_IPC_LOCK' "$UNIT" \
+    && pass "capabilities (unit)" "CAP_SYS_NICE CAP_IPC_LOCK" \
+    || fail "capabilities (unit)" "AmbientCapabilities needs CAP_SYS_NICE CAP_IPC_LOCK"
+  if grep -q '^RestrictRealtime=yes' "$UNIT"; then fail "RestrictRealtime (unit)" "must not be set"; fi
+  aff="$(sed -n 's/^CPUAffinity=//p' "$UNIT" | tail -n1 | tr ' ' ',')"
+  if [ -z "$aff" ] || in_list "$CPU" "$aff"; then pass "CPUAffinity (unit)" "${aff:-unset} allows cpu $CPU"
+  else fail "CPUAffinity (unit)" "$aff excludes rt.cpu = $CPU"; fi
+else
+  rtprio="$(ulimit -r)"; memlock="$(ulimit -l)"
+  if [ "$(id -u)" = 0 ] || [ "$rtprio" = unlimited ] || [ "$rtprio" -ge "$PRIO" ]; then
+    pass "rtprio limit (shell)" "ulimit -r = $rtprio$( [ "$(id -u)" = 0 ] && echo ', root')"
+  else
+    fail "rtprio limit (shell)" "ulimit -r = $rtprio < $PRIO (unit not installed)"
+  fi
+  if [ "$memlock" = unlimited ] || [ "$(id -u)" = 0 ]; then
+    pass "memlock limit (shell)" "ulimit -l = $memlock$( [ "$(id -u)" = 0 ] && echo ', root')"
+  else
+    warn "memlock limit (shell)" "ulimit -l = $memlock KiB (unit not installed; the unit sets infinity)"
+  fi
+fi
+
+# 10. Nothing else pinned at a higher SCHED_FIFO priority on the core (best effort).
+if command -v ps >/dev/null; then
+  others="$(ps -eLo pid=,rtprio=,psr=,comm= 2>/dev/null | awk -v c="$CPU" -v p="$PRIO" '$2 != "-" && $2 >= p && $3 == c && $4 !~ /^(migration|watchdog|ksoftirqd|irq\/|rcu|cpuhp|pendubot)/' | head -n 5)"
+  if [ -z "$others" ]; then pass "competing RT threads" "none at priority >= $PRIO on cpu $CPU"
+  else warn "competing RT threads" "$(echo "$others" | tr '\n' ';')"; fi
+fi
+
+echo
+if [ "$FAILS" -gt 0 ]; then
+  echo "$FAILS item(s) FAIL: this host is not ready for the rig (sim runs still work)."
+  exit 1
+fi
+echo "no FAIL: ready (check the WARN items)."
