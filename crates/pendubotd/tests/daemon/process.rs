@@ -363,6 +363,9 @@ fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() 
     assert_eq!(code, Some(3), "{stderr}");
     assert!(stderr.contains("rt.require_realtime = true"), "{stderr}");
     assert!(stderr.contains("cannot pin to cpu 4095"), "{stderr}");
-    assert!(f.log_files().is_empty(), "no log file before the loop can run");
+    assert!(
+        f.log_files().is_empty(),
+        "no log file before the loop can run"
+    );
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
 }
