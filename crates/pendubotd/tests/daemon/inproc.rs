@@ -183,7 +183,10 @@ fn the_steady_state_loop_allocates_nothing() {
         None,
         Some(drops),
     );
-    let (warm, measured) = (2_000, 8_000);
+    // A short warm-up (50 ms: the start and the first jumps), so the measured stretch still
+    // holds the throw's catch (at about 0.35 s from rest with the recorded schedules, later
+    // with the stand-in ones) and the first timing windows.
+    let (warm, measured) = (100, 8_000);
     assert_eq!(allocations_in_steady_state(&mut c, warm, measured), 0);
     // The measured stretch did the whole job: samples, timing windows and jumps.
     let records: Vec<Record> = rx.try_iter().map(|e| e.record).collect();
