@@ -562,7 +562,9 @@ fn supervise(
             send("STOPPING=1");
             tracing::info!(signal = signals::received(), "stopping");
         }
-        if !writer_gone && writer.is_finished() {
+        // The writer ends by itself once the loop has stopped and dropped its sink; before
+        // that, an ended writer is a failure (disk full, I/O error).
+        if !writer_gone && !shared.finished.load(Ordering::Acquire) && writer.is_finished() {
             writer_gone = true;
             tracing::error!("the log writer stopped early; records are being dropped");
         }
