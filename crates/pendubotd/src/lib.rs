@@ -181,6 +181,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         safety,
         duration,
         bench: args.bench_latency.is_some(),
+        mode: args.mode,
     };
     match cfg.board.kind {
         BoardKind::Sim => {
@@ -244,6 +245,7 @@ struct Ctx<'a> {
     safety: Option<SafetyMonitor>,
     duration: Option<f64>,
     bench: bool,
+    mode: RunMode,
 }
 
 fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
@@ -425,7 +427,7 @@ where
         )));
     }
 
-    supervise(&shared, &rt, &writer, &drops);
+    supervise(&shared, &rt, &writer, &drops, ctx.mode);
 
     let result = rt
         .join()
@@ -509,6 +511,7 @@ fn supervise(
     rt: &std::thread::JoinHandle<Option<RunResult>>,
     writer: &pendubot_log::WriterHandle,
     drops: &AtomicU64,
+    mode: RunMode,
 ) {
     let notifier = Notifier::from_env().unwrap_or_else(|e| {
         tracing::warn!("NOTIFY_SOCKET unusable, not notifying systemd: {e}");
@@ -528,8 +531,12 @@ fn supervise(
     let mut wd_beat = 0;
     let status = |hb: u64| {
         let (q, p) = shared.mode();
+        let name = match mode {
+            RunMode::Hybrid => pendubot_control::Mode { q, p }.name(),
+            RunMode::Excite => "identification excitation",
+        };
         format!(
-            "STATUS=mode q={q} p={p}; periods {hb}; overruns {}; skipped {}; log drops {}",
+            "STATUS=mode q={q} p={p} ({name}); periods {hb}; overruns {}; skipped {}; log drops {}",
             shared.overruns.load(Ordering::Relaxed),
             shared.skipped.load(Ordering::Relaxed),
             drops.load(Ordering::Relaxed)
