@@ -126,6 +126,7 @@ impl Failure {
 
 /// Runs the daemon; returns the process exit code. Errors are printed on stderr.
 pub fn main_with(args: Args) -> i32 {
+    rtloop::install_panic_hook();
     match run(args) {
         Ok(code) => code,
         Err(f) => {
@@ -337,7 +338,7 @@ where
     let duration = ctx.duration;
     let loop_shared = Arc::clone(&shared);
     let rt = std::thread::Builder::new()
-        .name("pendubot-rt".into())
+        .name(rtloop::RT_THREAD.into())
         .stack_size(8 << 20)
         .spawn(move || -> Option<RunResult> {
             let report = apply_rt_settings(&settings);

@@ -12,7 +12,10 @@
 //! 5. publish the heartbeat, mode and counters in [`Shared`] atomics for the notifier thread.
 //!
 //! [`run`] wraps the runner in `catch_unwind`: a panic anywhere in the loop drives the output
-//! to zero and disables the amplifier before the panic is turned into a fault. On every exit
+//! to zero and disables the amplifier before the panic is turned into a fault. The daemon's
+//! panic hook ([`install_panic_hook`]) prints nothing for the loop thread (it only notes where
+//! the panic happened), so no terminal or journal I/O comes between the panic and the zero;
+//! the message and location are logged once the output is safe. On every exit
 //! path the board is safe-stopped, a final partial timing window and a `/log` line saying why
 //! the loop stopped are pushed, and the sink is returned to be dropped (which lets the writer
 //! finish the file).
@@ -314,13 +317,39 @@ pub struct RunResult {
     pub totals: TimingTotals,
 }
 
+/// The name of the loop thread (the panic hook recognizes it by name).
+pub const RT_THREAD: &str = "pendubot-rt";
+
+static RT_PANIC_AT: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+/// Installs a panic hook that stays silent on the loop thread (noting only the location, for
+/// the fault message) and keeps the default behaviour on every other thread.
+pub fn install_panic_hook() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current().name() == Some(RT_THREAD) {
+            if let Some(l) = info.location() {
+                let mut at = RT_PANIC_AT.lock().unwrap_or_else(|p| p.into_inner());
+                *at = Some(format!("{}:{}", l.file(), l.line()));
+            }
+        } else {
+            default(info);
+        }
+    }));
+}
+
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
+    let msg = if let Some(s) = p.downcast_ref::<&str>() {
         (*s).to_string()
     } else if let Some(s) = p.downcast_ref::<String>() {
         s.clone()
     } else {
         "non-string panic payload".to_string()
+    };
+    let at = RT_PANIC_AT.lock().unwrap_or_else(|p| p.into_inner()).take();
+    match at {
+        Some(at) => format!("{msg} (at {at})"),
+        None => msg,
     }
 }
 

@@ -340,13 +340,21 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
     board.panic_at = Some(300);
     let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
-    let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
-    let before = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let r = rtloop::run(&mut runner, &mut c);
-    std::panic::set_hook(before);
+    // As in the daemon: the loop thread by its name, with the daemon's panic hook (silent on
+    // that thread, default elsewhere).
+    rtloop::install_panic_hook();
+    let r = std::thread::Builder::new()
+        .name(rtloop::RT_THREAD.into())
+        .spawn(move || {
+            let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
+            rtloop::run(&mut runner, &mut c)
+        })
+        .unwrap()
+        .join()
+        .expect("the panic was caught inside the loop thread");
     assert!(
-        matches!(&r.stop, Stop::Fault(Fault::Panic(m)) if m.contains("injected panic")),
+        matches!(&r.stop, Stop::Fault(Fault::Panic(m))
+            if m.contains("injected panic") && m.contains("inproc.rs")),
         "{:?}",
         r.stop
     );
