@@ -22,6 +22,10 @@
 //!
 //! Exit codes: 0 clean stop, 1 fault while running, 2 configuration error, 3 could not start
 //! (log directory, board, real-time setup, log file).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod controller;
 pub mod notify;

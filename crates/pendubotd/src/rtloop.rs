@@ -231,6 +231,14 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         self.shared.overruns.store(self.overruns, Ordering::Relaxed);
         self.shared.skipped.store(self.skipped, Ordering::Relaxed);
         self.push(Record::Timing(snap));
+        if w.overruns > 0 {
+            self.log_event(
+                end_t,
+                Level::Warn,
+                "deadlines missed in the last timing window; overruns:",
+                w.overruns as f64,
+            );
+        }
     }
 
     /// Pushes a `/log` line (`message` then `value` unless NaN).

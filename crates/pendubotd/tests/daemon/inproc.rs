@@ -437,7 +437,7 @@ fn consecutive_overruns_stop_with_zero_output() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // From the 100th sleep on, every wake-up is 1.5 periods late: every cycle overruns.
     let clock = VirtualClock::new(0).with_wake_latency(|k, _| if k >= 100 { 750_000 } else { 0 });
@@ -452,6 +452,27 @@ fn consecutive_overruns_stop_with_zero_output() {
     assert_eq!(r.stop, Stop::Fault(Fault::Overruns { count: 10 }));
     assert_eq!(probe.last_u(), 0.0);
     assert!(!probe.amplifier_on.load(Ordering::SeqCst));
+    let logs: Vec<_> = rx
+        .try_iter()
+        .filter_map(|e| match e.record {
+            Record::Log(l) => Some((l.message, l.value)),
+            Record::Timing(t) => Some(("timing", t.overruns as f64)),
+            _ => None,
+        })
+        .collect();
+    assert!(logs.contains(&("timing", 10.0)), "{logs:?}");
+    assert!(
+        logs.contains(&(
+            "deadlines missed in the last timing window; overruns:",
+            10.0
+        )),
+        "{logs:?}"
+    );
+    assert!(
+        logs.iter()
+            .any(|(m, _)| *m == "fault: too many consecutive overruns; output zeroed"),
+        "{logs:?}"
+    );
 }
 
 #[test]
