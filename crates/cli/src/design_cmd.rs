@@ -52,8 +52,10 @@ pub enum DesignCommand {
         /// Process noise intensity on the joint accelerations.
         #[arg(long, default_value_t = 1.0)]
         q_vel: f64,
-        /// Measurement noise on the angles (smaller: a faster observer).
-        #[arg(long, default_value_t = 0.2)]
+        /// Measurement noise on the angles (smaller: a faster observer; 1 gives error poles near
+        /// −32 rad/s, fast enough to follow a throw on a plant 5 % off the model, slow enough
+        /// not to lose slow motions between encoder counts).
+        #[arg(long, default_value_t = 1.0)]
         r: f64,
         /// Print {"L": [[4x2]], "poles": {...}} as JSON.
         #[arg(long)]
@@ -451,7 +453,7 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
     for e in Equilibrium::ALL {
         let p = error_poles(&c.plant, e, &l);
         let slowest = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-        if !(slowest < 0.0) {
+        if slowest.is_nan() || slowest >= 0.0 {
             anyhow::bail!("L does not stabilize the error dynamics at A_{} (slowest real part {slowest})", e.name());
         }
         poles.insert(e.name().to_string(), serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()));

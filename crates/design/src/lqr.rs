@@ -175,7 +175,8 @@ pub fn design(theta: &Theta, at: Equilibrium, w: &LqrWeights) -> Result<LqrDesig
     if !(w.ts > 0.0 && w.ts.is_finite()) {
         return Err(LqrError::BadWeights("period must be positive"));
     }
-    if !(w.r > 0.0) || w.q_diag.iter().any(|q| !(*q >= 0.0)) {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(w.r) || w.q_diag.iter().any(|q| !q.is_finite() || *q < 0.0) {
         return Err(LqrError::BadWeights("Q must be >= 0 and R > 0"));
     }
     let (f, g) = theta.linearize(at);

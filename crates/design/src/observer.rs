@@ -49,7 +49,7 @@ mod tests {
     #[test]
     fn the_kalman_gain_is_stable_at_all_equilibria_and_faster_than_the_papers() {
         let th = Theta::PAPER;
-        let l = design_l(&th, Equilibrium::Upright, 0.0005, 1.0, 0.2).unwrap();
+        let l = design_l(&th, Equilibrium::Upright, 0.0005, 1.0, 1.0).unwrap();
         let slowest = |l: &[[f64; 2]; 4]| {
             Equilibrium::ALL
                 .iter()

@@ -320,7 +320,8 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
                 setup.ts,
                 setup.substeps,
             );
-            if !(setup.target.v(&x) < setup.c_hat) {
+            let v = setup.target.v(&x);
+            if v.is_nan() || v >= setup.c_hat {
                 caught = false;
                 break;
             }
@@ -398,6 +399,9 @@ pub struct SearchOptions {
     pub refine_steps: usize,
     /// Seed.
     pub seed: u64,
+    /// The evaluation starts are drawn from S enlarged by this factor (c × margin, ρ × √margin),
+    /// so the chosen throw also lands from starts the observer misjudges as inside S.
+    pub start_margin: f64,
 }
 
 impl Default for SearchOptions {
@@ -407,6 +411,7 @@ impl Default for SearchOptions {
             refine_top: 4,
             refine_steps: 60,
             seed: 1,
+            start_margin: 3.0,
         }
     }
 }
@@ -456,8 +461,12 @@ pub fn search(
 ) -> Designed {
     let node = setup.kind.start().state();
     let mut rng = fastrand::Rng::with_seed(opts.seed);
+    let wide = ThrowSet {
+        c: set.c * opts.start_margin,
+        rho: set.rho * opts.start_margin.sqrt(),
+    };
     let starts: Vec<State> = (0..opts.eval_starts)
-        .map(|_| sample_start(&setup.model, setup.kind, set, &mut rng))
+        .map(|_| sample_start(&setup.model, setup.kind, &wide, &mut rng))
         .collect();
     let jps: Vec<f64> = (0..15).map(|i| 10.0 + f64::from(i) * 20.0).collect();
     let jds: Vec<f64> = (0..10).map(|i| 2.0 + f64::from(i) * 4.0).collect();

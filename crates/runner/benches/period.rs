@@ -1,0 +1,43 @@
+//! Benchmarks of issue 3: one controller period (observer + supervisor + law, `Hybrid::step`),
+//! one whole control period on the simulated board (plus the true plant's four RK4 steps), and a
+//! 30 s swing-up simulated in virtual time. Figures go to docs/performance.md.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector2;
+use pendubot_config::{ScheduleRequirement, load};
+use pendubot_control::Hybrid;
+use pendubot_daq::sim::SimBoard;
+use pendubot_model::{Equilibrium, State};
+use pendubot_runner::ControlLoop;
+use pendubot_runner::sim::{SimRun, simulate};
+use std::hint::black_box;
+use std::path::Path;
+
+fn bench(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+    let config = load(&path, &[], ScheduleRequirement::Required).expect("the repository configuration");
+    let params = config.hybrid_params().expect("schedules");
+
+    // The controller alone, caught at A_u (the state it spends most periods in).
+    let mut h = Hybrid::new(params.clone());
+    let y = Vector2::new(0.01, -0.01);
+    for _ in 0..10 {
+        h.step(y);
+    }
+    c.bench_function("controller period (Hybrid::step)", |b| b.iter(|| black_box(h.step(black_box(y)))));
+
+    let board = SimBoard::new(config.sim.clone(), params.ts, Equilibrium::Rest.state(), Vec::new()).expect("board");
+    let mut lp = ControlLoop::new(board, Hybrid::new(params.clone()));
+    c.bench_function("control period on the simulated board", |b| b.iter(|| black_box(lp.period().ok())));
+
+    let mut g = c.benchmark_group("swing-up");
+    g.sample_size(20);
+    let run = SimRun { x0: State::new(1.8, 2.0, -1.0, -3.0), duration_s: 30.0, pulses: Vec::new() };
+    g.bench_function("30 s simulated from a far start", |b| {
+        b.iter(|| simulate(params.clone(), config.sim.clone(), &run, |_, _| {}).expect("sim").upright)
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
