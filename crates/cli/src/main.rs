@@ -4,7 +4,10 @@
 
 mod common;
 mod design_cmd;
+mod identify_cmd;
+mod log_cmd;
 mod model_cmd;
+mod plot_cmd;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +38,15 @@ enum Command {
         #[command(subcommand)]
         command: design_cmd::DesignCommand,
     },
+    /// Identify θ1..θ7 from the log of an excitation run (section III-A).
+    Identify(identify_cmd::IdentifyArgs),
+    /// Plot φ1, φ2 and q over time to a PNG, like the paper's Figure 4.
+    Plot(plot_cmd::PlotArgs),
+    /// Inspect a log: info, export.
+    Log {
+        #[command(subcommand)]
+        command: log_cmd::LogCommand,
+    },
 }
 
 fn main() -> ExitCode {
@@ -43,6 +55,9 @@ fn main() -> ExitCode {
         Command::Sim(a) => sim_cmd::run(a),
         Command::Model { command } => model_cmd::run(command),
         Command::Design { command } => design_cmd::run(command),
+        Command::Identify(a) => identify_cmd::run(a),
+        Command::Plot(a) => plot_cmd::run(a),
+        Command::Log { command } => log_cmd::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,200 @@
+//! `pendubot identify LOG.mcap`: θ1..θ7 from the log of an excitation run (section III-A,
+//! eq. 3), via `pendubot_identify::identify`.
+//!
+//! The recording is the logged time, the *measured* angles `phi_meas` and the command `u`;
+//! velocities come from smoothing those angles, never from the logged estimate `x_hat`,
+//! whose observer runs on the nominal model and is biased exactly when the plant differs
+//! from it (docs/identification.md, "Identifying from a log"). γ is the stored
+//! configuration's `plant.gravity` (9.81 m/s² if absent).
+
+use crate::log_cmd::open_log;
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use pendubot_identify::{Identified, IdentifyOptions, Recording, VelocitySource, identify};
+use pendubot_log::LogContents;
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    /// The MCAP log of an excitation run (`pendubot sim --mode excite --log …` or the daemon).
+    pub log: PathBuf,
+    /// Print {"theta": {...}, "fit": {...}} as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Put θ1..θ7 into the [plant] table of this TOML file, keeping the rest of it.
+    #[arg(long, value_name = "PATH")]
+    pub write: Option<PathBuf>,
+    /// Read what precedes damage in a truncated file instead of failing.
+    #[arg(long)]
+    pub tolerant: bool,
+}
+
+const NAMES: [&str; 7] = [
+    "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
+];
+
+/// γ from the stored configuration, if it has one.
+fn stored_gravity(log: &LogContents) -> Option<f64> {
+    let table: toml::Table = log.config_toml.as_deref()?.parse().ok()?;
+    let g = table.get("plant")?.get("gravity")?;
+    g.as_float().or_else(|| g.as_integer().map(|i| i as f64))
+}
+
+/// The recording of eq. (3) from a log: t, measured φ1 φ2, u; no logged velocities.
+pub fn recording(log: &LogContents) -> Recording {
+    Recording {
+        t: log.states.iter().map(|s| s.t).collect(),
+        phi1: log.states.iter().map(|s| s.phi_meas[0]).collect(),
+        phi2: log.states.iter().map(|s| s.phi_meas[1]).collect(),
+        u: log.states.iter().map(|s| s.u).collect(),
+        velocities: None,
+    }
+}
+
+/// The options used: the library's defaults, smoothed velocities, γ from the log.
+pub fn options(log: &LogContents) -> IdentifyOptions {
+    IdentifyOptions {
+        gravity: stored_gravity(log).unwrap_or(9.81),
+        velocity: VelocitySource::Smoothed,
+        ..IdentifyOptions::default()
+    }
+}
+
+fn to_json(id: &Identified, samples: usize, duration_s: f64) -> serde_json::Value {
+    let theta = id.theta.to_array();
+    let by_name = |v: &[f64; 7]| -> serde_json::Map<String, serde_json::Value> {
+        NAMES
+            .iter()
+            .zip(v)
+            .map(|(n, x)| (n.to_string(), serde_json::json!(x)))
+            .collect()
+    };
+    let at_bound: Vec<&str> = NAMES
+        .iter()
+        .zip(id.fit.at_bound)
+        .filter(|(_, b)| *b)
+        .map(|(n, _)| *n)
+        .collect();
+    serde_json::json!({
+        "theta": by_name(&theta),
+        "gravity": id.theta.gravity,
+        "fit": {
+            "relative_residual": id.fit.relative_residual,
+            "r_squared": id.fit.r_squared,
+            "condition_number": id.fit.condition_number,
+            "relative_std_error": by_name(&id.fit.relative_std_error),
+            "at_bound": at_bound,
+            "rows": id.rows,
+        },
+        "samples": samples,
+        "duration_s": duration_s,
+    })
+}
+
+pub fn run(args: &IdentifyArgs) -> Result<()> {
+    let log = open_log(&args.log, args.tolerant)?;
+    let data = recording(&log);
+    let opts = options(&log);
+    let samples = data.t.len();
+    let duration_s = data.t.last().copied().unwrap_or(0.0) - data.t.first().copied().unwrap_or(0.0);
+    if !args.json {
+        eprintln!(
+            "identifying from {} states ({duration_s:.2} s) of {}…",
+            samples,
+            args.log.display()
+        );
+    }
+    let id = identify(&data, &opts)
+        .with_context(|| format!("identifying θ from {}", args.log.display()))?;
+    if id.theta.to_array().iter().any(|x| !x.is_finite()) {
+        bail!("identification gave a non-finite θ: {:?}", id.theta);
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&to_json(&id, samples, duration_s))?
+        );
+    } else {
+        print_text(&id, &args.log);
+    }
+    if let Some(path) = &args.write {
+        write_plant(path, &id)?;
+        eprintln!("wrote θ1..θ7 into [plant] of {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_text(id: &Identified, path: &Path) {
+    println!(
+        "θ identified from {} ({} windows):",
+        path.display(),
+        id.rows
+    );
+    for ((name, x), se) in NAMES
+        .iter()
+        .zip(id.theta.to_array())
+        .zip(id.fit.relative_std_error)
+    {
+        println!(
+            "  {name} = {x:.6}   (relative std. error {:.2} %)",
+            se * 100.0
+        );
+    }
+    println!("  gravity = {} (given, not identified)", id.theta.gravity);
+    println!(
+        "fit: relative residual {:.3e}, R² {:.6}, condition number {:.1}",
+        id.fit.relative_residual, id.fit.r_squared, id.fit.condition_number
+    );
+    let bound: Vec<&str> = NAMES
+        .iter()
+        .zip(id.fit.at_bound)
+        .filter(|(_, b)| *b)
+        .map(|(n, _)| *n)
+        .collect();
+    if !bound.is_empty() {
+        println!(
+            "warning: held at zero by the non-negativity constraint: {} (too little excitation or a wrong model?)",
+            bound.join(", ")
+        );
+    }
+}
+
+/// Sets `plant.theta1..theta7` in a TOML file (the rest of it untouched).
+fn write_plant(path: &Path, id: &Identified) -> Result<()> {
+    let keys: Vec<String> = NAMES.iter().map(|n| format!("plant.{n}")).collect();
+    let items: Vec<(&str, toml_edit::Item)> = keys
+        .iter()
+        .zip(id.theta.to_array())
+        .map(|(k, x)| (k.as_str(), toml_edit::value(x)))
+        .collect();
+    pendubot_config::update_file(path, &items)
+        .with_context(|| format!("writing θ into {}", path.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pendubot_log::StateSample;
+
+    #[test]
+    fn recording_takes_the_measured_angles_not_the_estimate() {
+        let s = StateSample {
+            t: 0.5,
+            x_hat: [9.0, 9.0, 9.0, 9.0],
+            phi_meas: [0.1, 0.2],
+            u: 0.3,
+            ..StateSample::default()
+        };
+        let log = LogContents {
+            states: vec![s],
+            config_toml: Some("[plant]\ngravity = 9.8\n".into()),
+            ..LogContents::default()
+        };
+        let r = recording(&log);
+        assert_eq!((r.t[0], r.phi1[0], r.phi2[0], r.u[0]), (0.5, 0.1, 0.2, 0.3));
+        assert!(r.velocities.is_none());
+        assert_eq!(options(&log).gravity, 9.8);
+        assert_eq!(options(&LogContents::default()).gravity, 9.81);
+    }
+}
