@@ -1,0 +1,523 @@
+//! Integration tests of `pendubot identify`, `plot`, `log` and the Foxglove layout: they run
+//! the built binary on logs that `pendubot sim` writes with the daemon's MCAP writer.
+
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn config() -> String {
+    root().join("config/pendubot.toml").display().to_string()
+}
+
+fn pendubot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pendubot"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the pendubot binary runs")
+}
+
+/// Runs and requires success; returns stdout.
+fn ok(args: &[&str]) -> String {
+    let out = pendubot(args);
+    assert!(
+        out.status.success(),
+        "pendubot {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8 output")
+}
+
+/// θ1..θ7 of config/pendubot.toml [plant] (the paper's).
+const NOMINAL: [f64; 7] = [0.0266, 0.0092, 0.0074, 0.1803, 0.0634, 0.0130, 0.0042];
+
+/// The true plant: the nominal θ changed by `percent`, as `--set sim.plant.thetaN=…`.
+fn true_plant(percent: [f64; 7]) -> ([f64; 7], Vec<String>) {
+    let mut theta = [0.0; 7];
+    let mut sets = Vec::new();
+    for i in 0..7 {
+        theta[i] = NOMINAL[i] * (1.0 + percent[i] / 100.0);
+        sets.push("--set".to_string());
+        sets.push(format!("sim.plant.theta{}={}", i + 1, theta[i]));
+    }
+    (theta, sets)
+}
+
+fn excite(log: &Path, sets: &[String], seed: u64) {
+    let mut args: Vec<String> = ["sim", "--config", &config(), "--mode", "excite"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.extend(["--duration", "15", "--seed"].map(String::from));
+    args.push(seed.to_string());
+    args.push("--log".into());
+    args.push(log.display().to_string());
+    args.extend(sets.iter().cloned());
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+}
+
+fn identified(log: &Path) -> [f64; 7] {
+    let v: Value = serde_json::from_str(&ok(&["identify", log.to_str().unwrap(), "--json"]))
+        .expect("identify --json prints JSON");
+    assert!(
+        v["fit"]["relative_residual"].as_f64().unwrap() < 0.05,
+        "{v}"
+    );
+    std::array::from_fn(|i| {
+        v["theta"][format!("theta{}", i + 1)]
+            .as_f64()
+            .expect("theta1..theta7 in the JSON")
+    })
+}
+
+#[test]
+fn identification_recovers_theta_of_two_mismatched_plants_from_quantized_angles() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ([20.0, -20.0, 20.0, -20.0, 20.0, -20.0, 20.0], 3),
+        ([-15.0, 10.0, -20.0, 20.0, -5.0, 20.0, -20.0], 11),
+    ];
+    for (k, (percent, seed)) in cases.iter().enumerate() {
+        let (truth, sets) = true_plant(*percent);
+        let log = dir.path().join(format!("excite{k}.mcap"));
+        excite(&log, &sets, *seed);
+        let theta = identified(&log);
+        for i in 0..7 {
+            let err = (theta[i] / truth[i] - 1.0).abs();
+            let tol = if i < 5 { 0.02 } else { 0.10 };
+            eprintln!("case {k}: theta{} error {:.3} %", i + 1, err * 100.0);
+            assert!(
+                err < tol,
+                "case {k}: theta{} = {} but the plant has {} ({:.2} % off, allowed {} %)",
+                i + 1,
+                theta[i],
+                truth[i],
+                err * 100.0,
+                tol * 100.0
+            );
+        }
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dest = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &dest);
+        } else {
+            std::fs::copy(e.path(), dest).unwrap();
+        }
+    }
+}
+
+/// Identify → design → run, on a plant the shipped gains and throws do not swing up
+/// (checked first). The throw search takes about a minute in release, much longer in a debug
+/// build, so this runs with `cargo test --release` only.
+#[test]
+fn identify_then_design_then_run_ends_upright_on_a_mismatched_plant() {
+    if cfg!(debug_assertions) {
+        eprintln!("skipped in a debug build: run `cargo test --workspace --release`");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("config");
+    copy_dir(&root().join("config"), &copy);
+    let main = copy.join("pendubot.toml");
+    let main_s = main.to_str().unwrap();
+    let (truth, sets) = true_plant([10.0, -10.0, 15.0, -8.0, 12.0, 20.0, -15.0]);
+    let with_sets = |args: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        v.extend(sets.iter().cloned());
+        v
+    };
+    let run = |args: Vec<String>| -> String {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        ok(&a)
+    };
+    let upright = |summary: &str| -> bool {
+        let v: Value = serde_json::from_str(summary).expect("summary JSON");
+        v["upright"].as_bool().expect("upright in the summary")
+    };
+    let sim = [
+        "sim",
+        "--config",
+        main_s,
+        "--duration",
+        "20",
+        "--summary",
+        "-",
+    ];
+    assert!(
+        !upright(&run(with_sets(&sim))),
+        "the nominal design already swings this plant up: the test would prove nothing"
+    );
+
+    let log = dir.path().join("excite.mcap");
+    excite(&log, &sets, 5);
+    let before = std::fs::read_to_string(&main).unwrap();
+    ok(&["identify", log.to_str().unwrap(), "--write", main_s]);
+    let after = std::fs::read_to_string(&main).unwrap();
+    let table: toml::Table = after.parse().unwrap();
+    for (i, t) in truth.iter().enumerate() {
+        let got = table["plant"][&format!("theta{}", i + 1)]
+            .as_float()
+            .unwrap();
+        assert!((got / t - 1.0).abs() < 0.1, "theta{} = {got}", i + 1);
+    }
+    // Everything but [plant] is kept.
+    let strip = |s: &str| -> Vec<String> {
+        s.lines()
+            .filter(|l| !l.trim_start().starts_with("theta"))
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(strip(&before), strip(&after));
+
+    run(with_sets(&["design", "--config", main_s, "lqr", "--write"]));
+    run(with_sets(&[
+        "design", "--config", main_s, "throws", "--write",
+    ]));
+    let summary = run(with_sets(&sim));
+    assert!(
+        upright(&summary),
+        "not upright after the redesign: {summary}"
+    );
+}
+
+/// The `value` / `topicPath` message paths and 3D topics a layout uses.
+fn layout_paths(layout: &Value) -> Vec<String> {
+    let mut out = Vec::new();
+    for (id, cfg) in layout["configById"].as_object().unwrap() {
+        if let Some(paths) = cfg.get("paths").and_then(Value::as_array) {
+            for p in paths {
+                out.push(p["value"].as_str().unwrap().to_string());
+            }
+        }
+        if let Some(t) = cfg.get("topicPath").and_then(Value::as_str) {
+            out.push(t.to_string());
+        }
+        if id.starts_with("3D!") {
+            for t in cfg["topics"].as_object().unwrap().keys() {
+                out.push(t.clone());
+            }
+        }
+    }
+    out
+}
+
+/// Resolves `.a.b[2].c` against a JSON value.
+fn resolve<'a>(mut v: &'a Value, path: &str) -> Option<&'a Value> {
+    for part in path.split('.').filter(|p| !p.is_empty()) {
+        let (name, index) = match part.find('[') {
+            Some(i) => (&part[..i], Some(&part[i..])),
+            None => (part, None),
+        };
+        if !name.is_empty() {
+            v = v.get(name)?;
+        }
+        if let Some(mut idx) = index {
+            while let Some(rest) = idx.strip_prefix('[') {
+                let close = rest.find(']')?;
+                v = v.get(rest[..close].parse::<usize>().ok()?)?;
+                idx = &rest[close + 1..];
+            }
+        }
+    }
+    Some(v)
+}
+
+/// The leaves (panel ids) of a layout tree.
+fn leaves(node: &Value, out: &mut Vec<String>) {
+    match node {
+        Value::String(s) => out.push(s.clone()),
+        Value::Object(o) => {
+            leaves(&o["first"], out);
+            leaves(&o["second"], out);
+        }
+        _ => panic!("bad layout node {node}"),
+    }
+}
+
+#[test]
+fn every_topic_and_field_the_foxglove_layout_uses_is_in_a_log() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("docs/foxglove/pendubot.json")).unwrap(),
+    )
+    .unwrap();
+    // The tree and the panel configurations name the same panels, of known types.
+    let mut ids = leaves_of(&layout);
+    ids.sort();
+    let mut configured: Vec<String> = layout["configById"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    configured.sort();
+    assert_eq!(ids, configured);
+    for id in &ids {
+        let kind = id.split('!').next().unwrap();
+        assert!(
+            ["Plot", "StateTransitions", "3D", "RawMessages"].contains(&kind),
+            "{id}"
+        );
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("run.mcap");
+    let cfg = config();
+    ok(&[
+        "sim",
+        "--config",
+        &cfg,
+        "--duration",
+        "3",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let bytes = std::fs::read(&log).unwrap();
+    let mut first: HashMap<String, (String, Value)> = HashMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        first.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map_or(String::new(), |s| s.name.clone());
+            (schema, serde_json::from_slice(&m.data).unwrap())
+        });
+    }
+    let paths = layout_paths(&layout);
+    assert!(paths.len() >= 15, "{paths:?}");
+    for p in &paths {
+        let (topic, field) = match p.find('.') {
+            Some(i) => (&p[..i], &p[i..]),
+            None => (p.as_str(), ""),
+        };
+        let (_, msg) = first
+            .get(topic)
+            .unwrap_or_else(|| panic!("layout topic {topic} ({p}) has no message in the log"));
+        let v = resolve(msg, field)
+            .unwrap_or_else(|| panic!("layout path {p} does not resolve in {msg}"));
+        if !field.is_empty() {
+            assert!(v.is_number(), "{p} is not a number: {v}");
+        }
+    }
+    // The 3D panel follows the frame the scene is drawn in, with Foxglove's schema.
+    let three_d = &layout["configById"]["3D!arm"];
+    let (schema, scene) = &first["/pendubot/scene"];
+    assert_eq!(schema, "foxglove.SceneUpdate");
+    assert_eq!(scene["entities"][0]["frame_id"], three_d["followTfFrame"]);
+    assert_eq!(scene["entities"][0]["lines"].as_array().unwrap().len(), 2);
+}
+
+fn leaves_of(layout: &Value) -> Vec<String> {
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    ids
+}
+
+/// Experiment 1 of the paper: a random start far from the equilibria, three small pulses
+/// on joint 1 that κ_u rejects, one large one that forces a recovery.
+const EXPERIMENT_1: [&str; 14] = [
+    "--start",
+    "random",
+    "--seed",
+    "4",
+    "--duration",
+    "30",
+    "--disturb",
+    "11:1:0.5:0.05",
+    "--disturb",
+    "13:1:-0.5:0.05",
+    "--disturb",
+    "15:1:0.5:0.05",
+    "--disturb",
+    "18:1:2.0:0.2",
+];
+
+#[test]
+fn plot_of_experiment_1_marks_every_mode_change() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("exp1.mcap");
+    let png = dir.path().join("exp1.png");
+    let cfg = config();
+    let mut args = vec!["sim", "--config", &cfg, "--log", log.to_str().unwrap()];
+    args.extend(EXPERIMENT_1);
+    args.extend(["--summary", "-"]);
+    let summary: Value = serde_json::from_str(&ok(&args)).unwrap();
+    let q: Vec<i64> = summary["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["q"].as_i64().unwrap())
+        .collect();
+    // Catch at rest, throw, catch upright; the small pulses are rejected; the large one
+    // forces recovery, then the same sequence again.
+    assert_eq!(q, [0, -2, 2, -3, 0, -2, 2, -3], "{summary}");
+    assert_eq!(summary["upright"], true);
+
+    ok(&["plot", log.to_str().unwrap(), "-o", png.to_str().unwrap()]);
+    let img = image::open(&png).expect("the PNG decodes").to_rgb8();
+    assert_eq!(img.dimensions(), (1200, 900));
+    // The φ1 curve is red, the φ2 curve blue.
+    let count = |f: &dyn Fn([u8; 3]) -> bool| img.pixels().filter(|p| f(p.0)).count();
+    assert!(count(&|[r, g, b]| r > 180 && g < 60 && b < 60) > 1000);
+    assert!(count(&|[r, g, b]| b > 180 && r < 60 && g < 80) > 1000);
+    // One vertical mark per jump (7, the start is not a jump): columns with a tall run of
+    // the mark colour, grouped into clusters of adjacent columns.
+    let (w, h) = img.dimensions();
+    let marked: Vec<bool> = (0..w)
+        .map(|x| {
+            (0..h)
+                .filter(|&y| img.get_pixel(x, y).0 == [150, 150, 150])
+                .count()
+                > 300
+        })
+        .collect();
+    let clusters = marked.windows(2).filter(|p| p[1] && !p[0]).count() + usize::from(marked[0]);
+    assert_eq!(clusters, 7);
+}
+
+#[test]
+fn log_info_and_export_describe_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("exp1.mcap");
+    let csv = dir.path().join("exp1.csv");
+    let cfg = config();
+    let mut args = vec!["sim", "--config", &cfg, "--log", log.to_str().unwrap()];
+    args.extend(EXPERIMENT_1);
+    let d = args.iter().position(|a| *a == "--duration").unwrap();
+    args[d + 1] = "10";
+    ok(&args);
+    let info = ok(&["log", "info", log.to_str().unwrap()]);
+    assert!(info.contains("/pendubot/state    20000"), "{info}");
+    assert!(info.contains("(0.000 s .. 9.99"), "{info}");
+    assert!(info.contains("mode changes: 4"), "{info}");
+    assert!(info.contains("q  0 -> -2"), "{info}");
+    assert!(info.contains("theta4 = 0.1803"), "{info}");
+    ok(&[
+        "log",
+        "export",
+        log.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,phi1,phi2,u,q,p,tau,v_u,v_r,w_r"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 20000);
+    let last: Vec<f64> = rows[19999].split(',').map(|x| x.parse().unwrap()).collect();
+    assert!((last[0] - 9.9995).abs() < 1e-9, "{}", rows[19999]);
+}
+
+/// Every log command on `path` fails with exit code 1 and an error message, no panic.
+fn assert_clear_error(path: &Path, what: &str, expect: &str) {
+    let p = path.to_str().unwrap();
+    let png = path.with_extension("png");
+    let csv = path.with_extension("csv");
+    for args in [
+        vec!["identify", p],
+        vec!["identify", p, "--json"],
+        vec!["plot", p, "-o", png.to_str().unwrap()],
+        vec!["log", "info", p],
+        vec!["log", "export", p, "--csv", csv.to_str().unwrap()],
+    ] {
+        if what == "too short" && args[0] != "identify" {
+            continue; // a short log is fine to plot and inspect
+        }
+        let out = pendubot(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{what}: {args:?}: {err}");
+        assert!(!err.contains("panicked"), "{what}: {args:?}: {err}");
+        assert!(
+            err.lines().any(|l| l.starts_with("error: ")),
+            "{what}: {args:?}: {err}"
+        );
+        assert!(
+            err.to_lowercase().contains(expect),
+            "{what}: {args:?}: `{err}` does not say `{expect}`"
+        );
+    }
+}
+
+#[test]
+fn bad_logs_give_a_clear_error_and_exit_code_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config();
+
+    let not_mcap = dir.path().join("notes.mcap");
+    std::fs::write(&not_mcap, "just some text\n").unwrap();
+    assert_clear_error(&not_mcap, "not an MCAP", "not an mcap file");
+
+    let missing = dir.path().join("missing.mcap");
+    assert_clear_error(&missing, "missing", "cannot read");
+
+    let good = dir.path().join("good.mcap");
+    ok(&[
+        "sim",
+        "--config",
+        &cfg,
+        "--mode",
+        "excite",
+        "--duration",
+        "2",
+        "--log",
+        good.to_str().unwrap(),
+    ]);
+    let bytes = std::fs::read(&good).unwrap();
+    let truncated = dir.path().join("truncated.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    assert_clear_error(&truncated, "truncated", "truncated");
+    // --tolerant reads what precedes the damage.
+    let info = ok(&["log", "info", truncated.to_str().unwrap(), "--tolerant"]);
+    assert!(info.contains("damaged"), "{info}");
+
+    let short = dir.path().join("short.mcap");
+    ok(&[
+        "sim",
+        "--config",
+        &cfg,
+        "--mode",
+        "excite",
+        "--duration",
+        "0.3",
+        "--log",
+        short.to_str().unwrap(),
+    ]);
+    assert_clear_error(&short, "too short", "too short");
+
+    // A valid MCAP file with other topics.
+    let other = dir.path().join("other.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&other).unwrap());
+        let mut w = mcap::Writer::new(f).unwrap();
+        let ch = w
+            .add_channel(0, "/camera/image", "json", &Default::default())
+            .unwrap();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: 0,
+                log_time: 1,
+                publish_time: 1,
+            },
+            b"{}",
+        )
+        .unwrap();
+        w.finish().unwrap();
+    }
+    assert_clear_error(&other, "wrong topics", "no /pendubot/state");
+}
