@@ -180,9 +180,9 @@ fn identify_then_design_then_run_ends_upright_on_a_mismatched_plant() {
     };
     assert_eq!(strip(&before), strip(&after));
 
-    run(with_sets(&["design", "--config", main_s, "lqr", "--write"]));
+    run(with_sets(&["design", "lqr", "--config", main_s, "--write"]));
     run(with_sets(&[
-        "design", "--config", main_s, "throws", "--write",
+        "design", "throws", "--config", main_s, "--write",
     ]));
     let summary = run(with_sets(&sim));
     assert!(
