@@ -346,8 +346,9 @@ mod tests {
     fn plotters_is_built_without_system_font_lookup() {
         // With plotters' `ttf` feature font-kit would be linked and look for system fonts;
         // the bundled font must be the only one.
-        let lock = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
-            .unwrap();
+        let lock =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
+                .unwrap();
         assert!(lock.contains("name = \"ab_glyph\""));
         assert!(!lock.contains("name = \"font-kit\""));
     }

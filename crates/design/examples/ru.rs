@@ -22,11 +22,7 @@ fn main() {
                         let mut tl = None;
                         for k in 0..12000 {
                             let t = k as f64 * 0.0005;
-                            let target = if start == Equilibrium::RestUp {
-                                std::f64::consts::PI
-                            } else {
-                                std::f64::consts::PI
-                            };
+                            let target = std::f64::consts::PI;
                             let kickr = if t < 0.1 { kick } else { 0.0 };
                             let v = jd * (0.0 - x[1]) + jp * (target + kickr - x[0]) + j2 * x[3];
                             let u = saturate(pfl.u(&x, v), 10.0);

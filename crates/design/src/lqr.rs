@@ -175,7 +175,8 @@ pub fn design(theta: &Theta, at: Equilibrium, w: &LqrWeights) -> Result<LqrDesig
     if !(w.ts > 0.0 && w.ts.is_finite()) {
         return Err(LqrError::BadWeights("period must be positive"));
     }
-    if !(w.r > 0.0) || w.q_diag.iter().any(|q| !(*q >= 0.0)) {
+    // Written so that NaN fails too.
+    if w.r.is_nan() || w.r <= 0.0 || w.q_diag.iter().any(|q| q.is_nan() || *q < 0.0) {
         return Err(LqrError::BadWeights("Q must be >= 0 and R > 0"));
     }
     let (f, g) = theta.linearize(at);

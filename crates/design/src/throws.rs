@@ -320,7 +320,8 @@ pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay
                 setup.ts,
                 setup.substeps,
             );
-            if !(setup.target.v(&x) < setup.c_hat) {
+            // Not caught unless V < ĉ (a NaN V is not caught either).
+            if setup.target.v(&x).partial_cmp(&setup.c_hat) != Some(std::cmp::Ordering::Less) {
                 caught = false;
                 break;
             }
