@@ -11,7 +11,7 @@ use crate::log_cmd::open_log;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use pendubot_identify::{Identified, IdentifyOptions, Recording, VelocitySource, identify};
-use pendubot_log::LogContents;
+use pendubot_log::{LogContents, StateSample};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -40,13 +40,34 @@ fn stored_gravity(log: &LogContents) -> Option<f64> {
     g.as_float().or_else(|| g.as_integer().map(|i| i as f64))
 }
 
-/// The recording of eq. (3) from a log: t, measured φ1 φ2, u; no logged velocities.
-pub fn recording(log: &LogContents) -> Recording {
+/// The longest run of states whose time steps are within 1 % of the median step: a log with
+/// dropped samples is identified on its longest gap-free stretch, not refused.
+pub fn longest_uniform_run(states: &[StateSample]) -> std::ops::Range<usize> {
+    if states.len() < 3 {
+        return 0..states.len();
+    }
+    let dts: Vec<f64> = states.windows(2).map(|w| w[1].t - w[0].t).collect();
+    let mut sorted = dts.clone();
+    sorted.sort_by(f64::total_cmp);
+    let step = sorted[sorted.len() / 2];
+    let (mut best, mut start) = (0..1, 0);
+    for (i, dt) in dts.iter().enumerate() {
+        if dt.is_nan() || (dt - step).abs() > 0.01 * step.abs() {
+            start = i + 1;
+        } else if i + 2 - start > best.len() {
+            best = start..i + 2;
+        }
+    }
+    best
+}
+
+/// The recording of eq. (3) from states: t, measured φ1 φ2, u; no logged velocities.
+pub fn recording(states: &[StateSample]) -> Recording {
     Recording {
-        t: log.states.iter().map(|s| s.t).collect(),
-        phi1: log.states.iter().map(|s| s.phi_meas[0]).collect(),
-        phi2: log.states.iter().map(|s| s.phi_meas[1]).collect(),
-        u: log.states.iter().map(|s| s.u).collect(),
+        t: states.iter().map(|s| s.t).collect(),
+        phi1: states.iter().map(|s| s.phi_meas[0]).collect(),
+        phi2: states.iter().map(|s| s.phi_meas[1]).collect(),
+        u: states.iter().map(|s| s.u).collect(),
         velocities: None,
     }
 }
@@ -93,7 +114,17 @@ fn to_json(id: &Identified, samples: usize, duration_s: f64) -> serde_json::Valu
 
 pub fn run(args: &IdentifyArgs) -> Result<()> {
     let log = open_log(&args.log, args.tolerant)?;
-    let data = recording(&log);
+    let run = longest_uniform_run(&log.states);
+    if run.len() < log.states.len() {
+        eprintln!(
+            "warning: the state stream has gaps (dropped samples); using its longest gap-free stretch, {:.3} s .. {:.3} s ({} of {} states)",
+            log.states[run.start].t,
+            log.states[run.end - 1].t,
+            run.len(),
+            log.states.len()
+        );
+    }
+    let data = recording(&log.states[run]);
     let opts = options(&log);
     let samples = data.t.len();
     let duration_s = data.t.last().copied().unwrap_or(0.0) - data.t.first().copied().unwrap_or(0.0);
@@ -175,7 +206,6 @@ fn write_plant(path: &Path, id: &Identified) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pendubot_log::StateSample;
 
     #[test]
     fn recording_takes_the_measured_angles_not_the_estimate() {
@@ -191,10 +221,25 @@ mod tests {
             config_toml: Some("[plant]\ngravity = 9.8\n".into()),
             ..LogContents::default()
         };
-        let r = recording(&log);
+        let r = recording(&log.states);
         assert_eq!((r.t[0], r.phi1[0], r.phi2[0], r.u[0]), (0.5, 0.1, 0.2, 0.3));
         assert!(r.velocities.is_none());
         assert_eq!(options(&log).gravity, 9.8);
         assert_eq!(options(&LogContents::default()).gravity, 9.81);
+    }
+
+    #[test]
+    fn the_longest_gap_free_stretch_is_used() {
+        let at = |t: f64| StateSample {
+            t: t * 5e-4,
+            ..StateSample::default()
+        };
+        // 0..=3, a gap, 10..=16, a gap, 20..=21.
+        let ts = [0, 1, 2, 3, 10, 11, 12, 13, 14, 15, 16, 20, 21];
+        let s: Vec<_> = ts.iter().map(|&t| at(f64::from(t))).collect();
+        assert_eq!(longest_uniform_run(&s), 4..11);
+        let uniform: Vec<_> = (0..50).map(|t| at(f64::from(t))).collect();
+        assert_eq!(longest_uniform_run(&uniform), 0..50);
+        assert_eq!(longest_uniform_run(&uniform[..2]), 0..2);
     }
 }
