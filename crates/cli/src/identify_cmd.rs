@@ -135,8 +135,12 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             args.log.display()
         );
     }
-    let id = identify(&data, &opts)
-        .with_context(|| format!("identifying θ from {}", args.log.display()))?;
+    let id = identify(&data, &opts).with_context(|| {
+        format!(
+            "identifying θ from {} (it needs the log of an excitation run: `pendubot sim --mode excite` or the daemon's excitation mode, 15 s)",
+            args.log.display()
+        )
+    })?;
     if id.theta.to_array().iter().any(|x| !x.is_finite()) {
         bail!("identification gave a non-finite θ: {:?}", id.theta);
     }

@@ -40,8 +40,14 @@ pub fn run(cmd: &LogCommand) -> Result<()> {
 
 /// Reads a pendubot log; a file with no state message is an error (nothing to work on).
 pub fn open_log(path: &Path, tolerant: bool) -> Result<LogContents> {
-    let log = read_log_with(path, ReadOptions { tolerant })
-        .with_context(|| format!("reading log {}", path.display()))?;
+    let log = read_log_with(path, ReadOptions { tolerant }).map_err(|e| {
+        let hint = if matches!(e, pendubot_log::ReadError::Damaged { .. }) {
+            " (pass --tolerant to use what precedes the damage)"
+        } else {
+            ""
+        };
+        anyhow::Error::new(e).context(format!("reading log {}{hint}", path.display()))
+    })?;
     if let Some(d) = &log.damage {
         eprintln!(
             "warning: {} is damaged ({d}); using the {} state messages before the damage",
