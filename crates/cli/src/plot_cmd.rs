@@ -37,6 +37,10 @@ pub struct PlotArgs {
     /// Read what precedes damage in a truncated file instead of failing.
     #[arg(long)]
     pub tolerant: bool,
+    /// Also draw, in a right-hand column, the arm (tip trace, the pose at each mode change
+    /// and at the end) and V_u, V_r, W_r: a still of the Foxglove layout.
+    #[arg(long)]
+    pub dashboard: bool,
 }
 
 static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
@@ -117,8 +121,13 @@ pub fn run(args: &PlotArgs) -> Result<()> {
     }
     let log = open_log(&args.log, args.tolerant)?;
     register_font()?;
-    draw(&log, &args.output, (args.width, args.height))
-        .map_err(|e| anyhow!("drawing {}: {e}", args.output.display()))?;
+    draw(
+        &log,
+        &args.output,
+        (args.width, args.height),
+        args.dashboard,
+    )
+    .map_err(|e| anyhow!("drawing {}: {e}", args.output.display()))?;
     eprintln!(
         "wrote {} ({} states, {} mode changes)",
         args.output.display(),
@@ -131,7 +140,7 @@ pub fn run(args: &PlotArgs) -> Result<()> {
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
-fn draw(log: &LogContents, out: &Path, size: (u32, u32)) -> DrawResult {
+fn draw(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool) -> DrawResult {
     let idx = decimated(log.states.len(), 4 * size.0 as usize);
     let s: Vec<_> = idx.iter().map(|&i| log.states[i]).collect();
     let t: Vec<f64> = s.iter().map(|s| s.t).collect();
@@ -151,7 +160,13 @@ fn draw(log: &LogContents, out: &Path, size: (u32, u32)) -> DrawResult {
         (12, 8),
         (FAMILY, 20).into_font().color(&BLACK),
     ))?;
-    let panels = body.split_evenly((3, 1));
+    let (left, right) = if dashboard {
+        let (l, r) = body.split_horizontally((62).percent_width());
+        (l, Some(r))
+    } else {
+        (body, None)
+    };
+    let panels = left.split_evenly((if dashboard { 4 } else { 3 }, 1));
     let angle = |area: &Area, name: &str, est: Vec<f64>, meas: Vec<f64>, c: RGBColor, light| {
         angle_panel(area, (t0, t1), &log.modes, name, &t, &est, &meas, c, light)
     };
@@ -178,6 +193,28 @@ fn draw(log: &LogContents, out: &Path, size: (u32, u32)) -> DrawResult {
         &t,
         &col(&|s| f64::from(s.q)),
     )?;
+    if let Some(right) = right {
+        signal_panel(
+            &panels[3],
+            (t0, t1),
+            &log.modes,
+            "u [N·m]",
+            &[(t.as_slice(), col(&|s| s.u), BLACK, "u")],
+        )?;
+        let (arm_area, v_area) = right.split_vertically((50).percent_height());
+        arm_panel(&arm_area, log)?;
+        lyapunov_panel(
+            &v_area,
+            (t0, t1),
+            &log.modes,
+            &t,
+            &[
+                (col(&|s| s.v_u), PHI1, "V_u"),
+                (col(&|s| s.v_r), PHI2, "V_r"),
+                (col(&|s| s.w_r), RGBColor(30, 140, 30), "W_r"),
+            ],
+        )?;
+    }
     root.present()?;
     Ok(())
 }
@@ -312,6 +349,163 @@ fn mode_panel(
             font.clone(),
         )
     }))?;
+    Ok(())
+}
+
+/// A plain signal over time (the u panel of the dashboard).
+fn signal_panel(
+    area: &Area,
+    (t0, t1): (f64, f64),
+    modes: &[ModeRecord],
+    name: &str,
+    series: &[(&[f64], Vec<f64>, RGBColor, &str)],
+) -> DrawResult {
+    let finite = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .filter(|v| v.is_finite());
+    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo < hi { (lo, hi) } else { (-1.0, 1.0) };
+    let pad = 0.05 * (hi - lo);
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(10)
+        .margin_right(20)
+        .margin_top(6)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(name)
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .draw()?;
+    mode_lines(&mut chart, modes, (lo - pad, hi + pad))?;
+    for (t, v, c, _) in series {
+        chart.draw_series(LineSeries::new(
+            t.iter().copied().zip(v.iter().copied()),
+            c.stroke_width(1),
+        ))?;
+    }
+    Ok(())
+}
+
+/// V_u, V_r, W_r on a log scale (they span many decades), floored at 1e-4.
+fn lyapunov_panel(
+    area: &Area,
+    (t0, t1): (f64, f64),
+    modes: &[ModeRecord],
+    t: &[f64],
+    series: &[(Vec<f64>, RGBColor, &str)],
+) -> DrawResult {
+    const FLOOR: f64 = 1e-4;
+    let hi = series
+        .iter()
+        .flat_map(|s| s.0.iter())
+        .filter(|v| v.is_finite())
+        .fold(1.0_f64, |a, &v| a.max(v));
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(10)
+        .margin_right(20)
+        .margin_top(6)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(t0..t1, (FLOOR..hi * 2.0).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("V_u, V_r, W_r")
+        .y_label_formatter(&|y| format!("{y:.0e}"))
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .draw()?;
+    chart.draw_series(
+        modes
+            .iter()
+            .filter(|m| m.reason != "start")
+            .map(|m| PathElement::new(vec![(m.t, FLOOR), (m.t, hi * 2.0)], MARK.stroke_width(1))),
+    )?;
+    for (v, c, name) in series {
+        let c = *c;
+        chart
+            .draw_series(LineSeries::new(
+                t.iter().copied().zip(
+                    v.iter()
+                        .map(|v| if v.is_finite() { v.max(FLOOR) } else { FLOOR }),
+                ),
+                c.stroke_width(2),
+            ))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FAMILY, 13))
+        .draw()?;
+    Ok(())
+}
+
+/// The arm in the x–z plane as the 3D panel draws it (`pendubot_log::schema::link_points`,
+/// the writer's default link lengths): the tip's trace, the pose at each mode change (thin)
+/// and at the end (bold).
+fn arm_panel(area: &Area, log: &LogContents) -> DrawResult {
+    let scene = pendubot_log::SceneOptions::default();
+    let (l1, l2) = (scene.link1_m, scene.link2_m);
+    let r = 1.1 * (l1 + l2);
+    let (w, h) = area.dim_in_pixel();
+    // Equal scales on both axes.
+    let aspect = f64::from(w.saturating_sub(60).max(1)) / f64::from(h.saturating_sub(40).max(1));
+    let mut chart = ChartBuilder::on(area)
+        .caption("arm (x–z plane, as in the 3D panel)", (FAMILY, 16))
+        .margin(8)
+        .x_label_area_size(24)
+        .y_label_area_size(36)
+        .build_cartesian_2d(-r * aspect..r * aspect, -r..r)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FAMILY, 12))
+        .draw()?;
+    let pose = |s: &pendubot_log::StateSample| {
+        let (e, tip) = pendubot_log::schema::link_points(l1, l2, s.x_hat[0], s.x_hat[2]);
+        ((e[0], e[2]), (tip[0], tip[2]))
+    };
+    let idx = decimated(log.states.len(), 3000);
+    chart.draw_series(std::iter::once(PathElement::new(
+        idx.iter()
+            .map(|&i| pose(&log.states[i]).1)
+            .collect::<Vec<_>>(),
+        BLACK.mix(0.15).stroke_width(1),
+    )))?;
+    let arm = |s: &pendubot_log::StateSample, width: u32, alpha: f64| {
+        let (e, tip) = pose(s);
+        [
+            PathElement::new(
+                vec![(0.0, 0.0), e],
+                RGBColor(50, 100, 230).mix(alpha).stroke_width(width),
+            ),
+            PathElement::new(
+                vec![e, tip],
+                RGBColor(230, 100, 50).mix(alpha).stroke_width(width),
+            ),
+        ]
+    };
+    for m in &log.modes {
+        if let Some(s) = log.states.iter().find(|s| s.t >= m.t) {
+            chart.draw_series(arm(s, 2, 0.35))?;
+        }
+    }
+    if let Some(last) = log.states.last() {
+        chart.draw_series(arm(last, 5, 1.0))?;
+    }
     Ok(())
 }
 

@@ -385,6 +385,24 @@ fn plot_of_experiment_1_marks_every_mode_change() {
         .collect();
     let clusters = marked.windows(2).filter(|p| p[1] && !p[0]).count() + usize::from(marked[0]);
     assert_eq!(clusters, 7);
+
+    // The dashboard (a still of the Foxglove layout) at a chosen size.
+    let dash = dir.path().join("dash.png");
+    ok(&[
+        "plot",
+        log.to_str().unwrap(),
+        "-o",
+        dash.to_str().unwrap(),
+        "--dashboard",
+        "--width",
+        "1600",
+        "--height",
+        "1000",
+    ]);
+    let img = image::open(&dash).expect("the PNG decodes").to_rgb8();
+    assert_eq!(img.dimensions(), (1600, 1000));
+    // W_r's green is only in the dashboard.
+    assert!(img.pixels().any(|p| p.0 == [30, 140, 30]));
 }
 
 #[test]
