@@ -6,9 +6,11 @@ use clap::Subcommand;
 use pendubot_config::Config;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
 use pendubot_design::basins::{BasinOptions, BasinSetup};
-use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
 use pendubot_design::configured::{design_throw, throw_setup};
-use pendubot_design::throws::{LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check};
+use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
+use pendubot_design::throws::{
+    LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check,
+};
 use pendubot_model::Equilibrium;
 
 #[derive(Subcommand, Debug)]
@@ -119,7 +121,9 @@ fn run_throws(
                 ThrowKind::ALL
                     .into_iter()
                     .find(|k| k.name() == n)
-                    .ok_or_else(|| anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"))
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r")
+                    })
             })
             .collect::<Result<_>>()?
     };
@@ -133,7 +137,11 @@ fn run_throws(
             setup.c,
             setup.tau
         );
-        let opts = SearchOptions { refine_steps, seed, ..SearchOptions::default() };
+        let opts = SearchOptions {
+            refine_steps,
+            seed,
+            ..SearchOptions::default()
+        };
         let pb = crate::common::progress_bar(1, "search");
         let dt = design_throw(&c, kind, &opts, samples, |done, total| {
             pb.set_length(total as u64);
@@ -145,28 +153,64 @@ fn run_throws(
         let p = designed.policy;
         println!(
             "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
-            kind.name(), p.jp, p.jd, p.reference.duration_s, p.reference.delta,
-            p.reference.harmonics[0], p.reference.harmonics[1], p.reference.harmonics[2],
-            rec.min_v, rec.t_min_s, rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+            kind.name(),
+            p.jp,
+            p.jd,
+            p.reference.duration_s,
+            p.reference.delta,
+            p.reference.harmonics[0],
+            p.reference.harmonics[1],
+            p.reference.harmonics[2],
+            rec.min_v,
+            rec.t_min_s,
+            rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
         );
         let report = &dt.report;
-        println!("  open-loop replay from {} starts in S (c = {}, ρ = {}): {}", samples, set.c, set.rho, describe(report));
+        println!(
+            "  open-loop replay from {} starts in S (c = {}, ρ = {}): {}",
+            samples,
+            set.c,
+            set.rho,
+            describe(report)
+        );
         if sweep {
             for f in [0.5, 0.25, 0.1] {
-                let smaller = ThrowSet { c: set.c * f, rho: set.rho * f.sqrt() };
+                let smaller = ThrowSet {
+                    c: set.c * f,
+                    rho: set.rho * f.sqrt(),
+                };
                 let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
-                println!("    with c = {:.3e}, ρ = {:.3}: {}", smaller.c, smaller.rho, describe(&r));
+                println!(
+                    "    with c = {:.3e}, ρ = {:.3}: {}",
+                    smaller.c,
+                    smaller.rho,
+                    describe(&r)
+                );
             }
         }
         let tau = dt.tau;
-        println!("  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)", kind.name(), tau, report.max_landing_s());
+        println!(
+            "  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)",
+            kind.name(),
+            tau,
+            report.max_landing_s()
+        );
         if write {
             let path = match kind {
                 ThrowKind::RToU => &c.files.schedule_r_to_u,
                 ThrowKind::UrToR => &c.files.schedule_ur_to_r,
                 ThrowKind::RuToR => &c.files.schedule_ru_to_r,
             };
-            write_schedule(path, &c, kind, &setup, &set, designed, report, &dt.schedule.u)?;
+            write_schedule(
+                path,
+                &c,
+                kind,
+                &setup,
+                &set,
+                designed,
+                report,
+                &dt.schedule.u,
+            )?;
             eprintln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
@@ -364,9 +408,13 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             sweep,
             config,
         } => run_throws(*write, only, *samples, *refine_steps, *seed, *sweep, config),
-        DesignCommand::Observer { q_vel, r, json, write, config } => {
-            run_observer(*q_vel, *r, *json, *write, config)
-        }
+        DesignCommand::Observer {
+            q_vel,
+            r,
+            json,
+            write,
+            config,
+        } => run_observer(*q_vel, *r, *json, *write, config),
         DesignCommand::Basins {
             samples,
             json,
@@ -452,11 +500,24 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
         let p = error_poles(&c.plant, e, &l);
         let slowest = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
         if !(slowest < 0.0) {
-            anyhow::bail!("L does not stabilize the error dynamics at A_{} (slowest real part {slowest})", e.name());
+            anyhow::bail!(
+                "L does not stabilize the error dynamics at A_{} (slowest real part {slowest})",
+                e.name()
+            );
         }
-        poles.insert(e.name().to_string(), serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()));
+        poles.insert(
+            e.name().to_string(),
+            serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()),
+        );
         if !json {
-            println!("error poles at A_{}: {}", e.name(), p.iter().map(|z| format!("{:.1}{:+.1}i", z.re, z.im)).collect::<Vec<_>>().join(", "));
+            println!(
+                "error poles at A_{}: {}",
+                e.name(),
+                p.iter()
+                    .map(|z| format!("{:.1}{:+.1}i", z.re, z.im))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
         }
     }
     if json {

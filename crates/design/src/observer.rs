@@ -20,7 +20,13 @@ fn c_matrix() -> SMatrix<f64, 2, 4> {
 }
 
 /// L (rows as in the configuration) from the linearization at `at`.
-pub fn design_l(theta: &Theta, at: Equilibrium, ts: f64, q_vel: f64, r: f64) -> Result<[[f64; 2]; 4], LqrError> {
+pub fn design_l(
+    theta: &Theta,
+    at: Equilibrium,
+    ts: f64,
+    q_vel: f64,
+    r: f64,
+) -> Result<[[f64; 2]; 4], LqrError> {
     if !(q_vel > 0.0 && r > 0.0) {
         return Err(LqrError::BadWeights("q_vel and r must be positive"));
     }
@@ -30,14 +36,23 @@ pub fn design_l(theta: &Theta, at: Equilibrium, ts: f64, q_vel: f64, r: f64) -> 
     let rr = Matrix2::identity() * r;
     let (k, _) = dlqr(&ad.transpose(), &c_matrix().transpose(), &q, &rr)?;
     let l = k.transpose() / ts;
-    Ok([[l[(0, 0)], l[(0, 1)]], [l[(1, 0)], l[(1, 1)]], [l[(2, 0)], l[(2, 1)]], [l[(3, 0)], l[(3, 1)]]])
+    Ok([
+        [l[(0, 0)], l[(0, 1)]],
+        [l[(1, 0)], l[(1, 1)]],
+        [l[(2, 0)], l[(2, 1)]],
+        [l[(3, 0)], l[(3, 1)]],
+    ])
 }
 
 /// The eigenvalues of the error dynamics `F − L C` at an equilibrium.
 pub fn error_poles(theta: &Theta, at: Equilibrium, l: &[[f64; 2]; 4]) -> Vec<Complex<f64>> {
     let (f, _) = theta.linearize(at);
     let lm = SMatrix::<f64, 4, 2>::from_fn(|i, j| l[i][j]);
-    (f - lm * c_matrix()).complex_eigenvalues().iter().copied().collect()
+    (f - lm * c_matrix())
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .collect()
 }
 
 #[cfg(test)]
