@@ -499,7 +499,7 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
     for e in Equilibrium::ALL {
         let p = error_poles(&c.plant, e, &l);
         let slowest = p.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-        if !(slowest < 0.0) {
+        if slowest.is_nan() || slowest >= 0.0 {
             anyhow::bail!(
                 "L does not stabilize the error dynamics at A_{} (slowest real part {slowest})",
                 e.name()

@@ -115,6 +115,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::approx_constant)] // 3.14: an angle just below π, not π
     fn wraps_the_output_error() {
         // True angle just past −π, estimate just below +π: the error is small, not ≈ 2π.
         let mut obs = Observer::new(Theta::PAPER, L_PAPER, State::new(3.14, 0.0, 0.0, 0.0));

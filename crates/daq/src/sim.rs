@@ -317,7 +317,7 @@ mod tests {
         let step = 20.0 / 4095.0;
         assert!((b.applied_torque() - 1.2345).abs() <= step / 2.0 + 1e-12);
         assert!(b.write_torque(f64::NAN).is_err());
-        assert_eq!(b.applied_torque().abs() <= step, true);
+        assert!(b.applied_torque().abs() <= step);
     }
 
     #[test]

@@ -197,6 +197,7 @@ pub fn design(theta: &Theta, at: Equilibrium, w: &LqrWeights) -> Result<LqrDesig
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // matrices compared entry by entry, as printed
 mod tests {
     use super::*;
     use nalgebra::{Matrix2, Vector2};
@@ -336,8 +337,9 @@ mod tests {
                 simulate_discrete(&d, 1.0, 40_000) < 1e-3,
                 "{at:?} did not converge"
             );
+            let wrong = simulate_discrete(&d, -1.0, 40_000);
             assert!(
-                !(simulate_discrete(&d, -1.0, 40_000) <= 1.0),
+                wrong.is_nan() || wrong > 1.0,
                 "{at:?}: wrong sign did not diverge"
             );
             let flipped = d.ad + d.bd * nalgebra::RowVector4::from(d.k);
