@@ -31,7 +31,11 @@ fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
     let s = simulate(
         params,
         c.sim.clone(),
-        &SimRun { x0: far_start(), duration_s: 40.0, pulses: pulses.clone() },
+        &SimRun {
+            x0: far_start(),
+            duration_s: 40.0,
+            pulses: pulses.clone(),
+        },
         |p, _| {
             let t = p.k as f64 * ts;
             for (i, pl) in pulses.iter().enumerate() {
@@ -49,9 +53,21 @@ fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
     // κ0 → catch at A_r → throw → catch at A_u; the large knock → recovery → rest → throw → up.
     assert_eq!(q_sequence(&s), vec![0, -2, 2, -3, 0, -2, 2, -3], "{story}");
     let up = s.transitions.iter().find(|t| t.q == -3).unwrap();
-    assert!(up.t < 11.0, "first upright catch at {} s, after the first knock\n{story}", up.t);
-    let leave = s.transitions.iter().find(|t| t.reason == "D_r: V_u >= c^_u").unwrap();
-    assert!(leave.t >= 18.0 && leave.t < 19.0, "left κ_u at {} s\n{story}", leave.t);
+    assert!(
+        up.t < 11.0,
+        "first upright catch at {} s, after the first knock\n{story}",
+        up.t
+    );
+    let leave = s
+        .transitions
+        .iter()
+        .find(|t| t.reason == "D_r: V_u >= c^_u")
+        .unwrap();
+    assert!(
+        leave.t >= 18.0 && leave.t < 19.0,
+        "left κ_u at {} s\n{story}",
+        leave.t
+    );
     for i in 0..3 {
         assert!(
             peak_v_u[i] > 10.0 * v_u_before[i].max(1.0),
@@ -74,8 +90,15 @@ fn experiment_2_a_knock_during_the_throw_is_detected_by_the_time_out() {
     let story = story(&s);
     assert_eq!(q_sequence(&s), vec![0, -2, 2, 0, -2, 2, -3], "{story}");
     let r = reasons(&s);
-    let i = r.iter().position(|r| *r == "D_r: tau >= tau_r->u").expect(&story);
-    assert_eq!(s.transitions[i - 1].q, 2, "the time-out must end the throw\n{story}");
+    let i = r
+        .iter()
+        .position(|r| *r == "D_r: tau >= tau_r->u")
+        .expect(&story);
+    assert_eq!(
+        s.transitions[i - 1].q,
+        2,
+        "the time-out must end the throw\n{story}"
+    );
     assert_eq!(s.throws.attempted, 2);
     assert_eq!(s.throws.timed_out, 1);
     assert!(s.upright, "{story}");
@@ -93,8 +116,15 @@ fn experiment_3_from_near_a_ur_and_near_a_ru() {
     ] {
         let s = run(&c, x0, 20.0, Vec::new());
         let story = story(&s);
-        assert_eq!(q_sequence(&s), vec![0, 1, -2, 2, -3], "from {x0:?}\n{story}");
-        assert!(s.transitions.iter().skip(1).all(|t| t.p == p), "path p = {p} expected\n{story}");
+        assert_eq!(
+            q_sequence(&s),
+            vec![0, 1, -2, 2, -3],
+            "from {x0:?}\n{story}"
+        );
+        assert!(
+            s.transitions.iter().skip(1).all(|t| t.p == p),
+            "path p = {p} expected\n{story}"
+        );
         assert_eq!(s.throws.timed_out, 0, "{story}");
         assert!(s.upright, "{story}");
     }

@@ -26,7 +26,11 @@ fn perturbed_plants_with_throws_designed_on_them() {
             .collect();
         let refs: Vec<&str> = overrides.iter().map(String::as_str).collect();
         let base = config(&refs);
-        let opts = SearchOptions { eval_starts: 12, refine_steps: 15, ..SearchOptions::default() };
+        let opts = SearchOptions {
+            eval_starts: 12,
+            refine_steps: 15,
+            ..SearchOptions::default()
+        };
         let (c, throws) = redesign_throws(&base, &opts, 100);
         for t in &throws {
             println!(
@@ -41,7 +45,9 @@ fn perturbed_plants_with_throws_designed_on_them() {
         let results = monte_carlo(&c, runs_per_plant, 7000 + i as u64, 30.0);
         let ok = results.iter().filter(|(_, s)| s.upright).count();
         let (p50, p95, max) = upright_stats(&results);
-        println!("plant {i} {pattern:?}: {ok}/{runs_per_plant} upright; median {p50:.2} s, p95 {p95:.2} s, max {max:.2} s");
+        println!(
+            "plant {i} {pattern:?}: {ok}/{runs_per_plant} upright; median {p50:.2} s, p95 {p95:.2} s, max {max:.2} s"
+        );
         for (x0, s) in results.iter().filter(|(_, s)| !s.upright).take(2) {
             eprintln!("plant {i} failed from {x0:?}:\n{}", story(s));
         }
@@ -49,7 +55,10 @@ fn perturbed_plants_with_throws_designed_on_them() {
         total += runs_per_plant;
     }
     let rate = total_ok as f64 / total as f64;
-    println!("perturbed plants: {total_ok}/{total} upright ({:.1} %)", 100.0 * rate);
+    println!(
+        "perturbed plants: {total_ok}/{total} upright ({:.1} %)",
+        100.0 * rate
+    );
     assert!(rate >= 0.98, "only {:.1} % upright", 100.0 * rate);
 }
 
@@ -61,7 +70,9 @@ fn one_encoder_count_of_angle_noise() {
     let results = monte_carlo(&c, n, 4242, 30.0);
     let ok = results.iter().filter(|(_, s)| s.upright).count();
     let (p50, p95, max) = upright_stats(&results);
-    println!("noise of one count: {ok}/{n} upright; median {p50:.2} s, p95 {p95:.2} s, max {max:.2} s");
+    println!(
+        "noise of one count: {ok}/{n} upright; median {p50:.2} s, p95 {p95:.2} s, max {max:.2} s"
+    );
     for (x0, s) in results.iter().filter(|(_, s)| !s.upright).take(3) {
         eprintln!("failed from {x0:?}:\n{}", story(s));
     }
