@@ -16,7 +16,13 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 fn a_swing_up_allocates_nothing_in_the_loop() {
     let c = config(&[]);
     let params = c.hybrid_params().unwrap();
-    let board = SimBoard::new(c.sim.clone(), params.ts, Equilibrium::Rest.state(), Vec::new()).unwrap();
+    let board = SimBoard::new(
+        c.sim.clone(),
+        params.ts,
+        Equilibrium::Rest.state(),
+        Vec::new(),
+    )
+    .unwrap();
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     let mut modes = Vec::with_capacity(64);
     let mut qs = [0i8; 8];
@@ -35,8 +41,15 @@ fn a_swing_up_allocates_nothing_in_the_loop() {
     .unwrap();
     modes.extend_from_slice(&qs[..n_jumps]);
     // The counted stretch did go through every kind of period.
-    assert_eq!(modes, vec![0, -2, 2, -3], "the swing-up did not happen as expected");
-    assert_eq!(allocations, 0, "the control loop allocated {allocations} times");
+    assert_eq!(
+        modes,
+        vec![0, -2, 2, -3],
+        "the swing-up did not happen as expected"
+    );
+    assert_eq!(
+        allocations, 0,
+        "the control loop allocated {allocations} times"
+    );
 }
 
 #[test]

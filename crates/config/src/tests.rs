@@ -34,11 +34,20 @@ impl Fixture {
         let p = self.path(name);
         let text = std::fs::read_to_string(&p).unwrap();
         let prefix = format!("{key} =");
-        let i = text.lines().position(|l| l.starts_with(&prefix)).unwrap_or_else(|| panic!("{name} has no {key}"));
+        let i = text
+            .lines()
+            .position(|l| l.starts_with(&prefix))
+            .unwrap_or_else(|| panic!("{name} has no {key}"));
         let out: Vec<String> = text
             .lines()
             .enumerate()
-            .map(|(j, l)| if j == i { format!("{key} = {value}") } else { l.to_string() })
+            .map(|(j, l)| {
+                if j == i {
+                    format!("{key} = {value}")
+                } else {
+                    l.to_string()
+                }
+            })
             .collect();
         std::fs::write(&p, out.join("\n") + "\n").unwrap();
     }
@@ -48,8 +57,14 @@ impl Fixture {
         let p = self.path(name);
         let text = std::fs::read_to_string(&p).unwrap();
         let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
-        let t = lines.iter().position(|l| l.trim() == format!("[{table}]")).unwrap();
-        let start = t + lines[t..].iter().position(|l| l.starts_with("p = [")).unwrap();
+        let t = lines
+            .iter()
+            .position(|l| l.trim() == format!("[{table}]"))
+            .unwrap();
+        let start = t + lines[t..]
+            .iter()
+            .position(|l| l.starts_with("p = ["))
+            .unwrap();
         let line = &mut lines[start + 1 + row];
         let open = line.find('[').unwrap() + 1;
         let comma = open + line[open..].find(',').unwrap();
@@ -231,7 +246,12 @@ fn out_of_range_values_name_their_key() {
     let cases: [(&str, &str, &str, &str); 6] = [
         ("pendubot.toml", "kind", "\"usb\"", "board.kind"),
         ("pendubot.toml", "priority", "120", "rt.priority"),
-        ("pendubot.toml", "flush_interval_ms", "5000", "log.flush_interval_ms"),
+        (
+            "pendubot.toml",
+            "flush_interval_ms",
+            "5000",
+            "log.flush_interval_ms",
+        ),
         ("pendubot.toml", "theta5", "-0.0634", "plant.theta5"),
         ("sets.toml", "c_u", "16000.0", "c_u"),
         ("gains.toml", "r", "0.0", "lqr.r"),
@@ -241,7 +261,11 @@ fn out_of_range_values_name_their_key() {
         f.set_key(file, key, value);
         let e = f.load(&[]).unwrap_err();
         assert_eq!(e.key.as_deref(), Some(full), "{e}");
-        assert_eq!(e.line, Some(f.line_of(file, &format!("{key} = {value}"))), "{e}");
+        assert_eq!(
+            e.line,
+            Some(f.line_of(file, &format!("{key} = {value}"))),
+            "{e}"
+        );
     }
 }
 

@@ -15,7 +15,8 @@ use std::path::Path;
 
 fn bench(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
-    let config = load(&path, &[], ScheduleRequirement::Required).expect("the repository configuration");
+    let config =
+        load(&path, &[], ScheduleRequirement::Required).expect("the repository configuration");
     let params = config.hybrid_params().expect("schedules");
 
     // The controller alone, caught at A_u (the state it spends most periods in).
@@ -24,17 +25,35 @@ fn bench(c: &mut Criterion) {
     for _ in 0..10 {
         h.step(y);
     }
-    c.bench_function("controller period (Hybrid::step)", |b| b.iter(|| black_box(h.step(black_box(y)))));
+    c.bench_function("controller period (Hybrid::step)", |b| {
+        b.iter(|| black_box(h.step(black_box(y))))
+    });
 
-    let board = SimBoard::new(config.sim.clone(), params.ts, Equilibrium::Rest.state(), Vec::new()).expect("board");
+    let board = SimBoard::new(
+        config.sim.clone(),
+        params.ts,
+        Equilibrium::Rest.state(),
+        Vec::new(),
+    )
+    .expect("board");
     let mut lp = ControlLoop::new(board, Hybrid::new(params.clone()));
-    c.bench_function("control period on the simulated board", |b| b.iter(|| black_box(lp.period().ok())));
+    c.bench_function("control period on the simulated board", |b| {
+        b.iter(|| black_box(lp.period().ok()))
+    });
 
     let mut g = c.benchmark_group("swing-up");
     g.sample_size(20);
-    let run = SimRun { x0: State::new(1.8, 2.0, -1.0, -3.0), duration_s: 30.0, pulses: Vec::new() };
+    let run = SimRun {
+        x0: State::new(1.8, 2.0, -1.0, -3.0),
+        duration_s: 30.0,
+        pulses: Vec::new(),
+    };
     g.bench_function("30 s simulated from a far start", |b| {
-        b.iter(|| simulate(params.clone(), config.sim.clone(), &run, |_, _| {}).expect("sim").upright)
+        b.iter(|| {
+            simulate(params.clone(), config.sim.clone(), &run, |_, _| {})
+                .expect("sim")
+                .upright
+        })
     });
     g.finish();
 }
