@@ -10,7 +10,7 @@ use pendubot_control::Observer;
 use pendubot_daq::Board;
 use pendubot_daq::sim::{Pulse, SimBoard};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
-use pendubot_log::{ChannelSink, LogSink, Record, StateSample, WriterHandle};
+use pendubot_log::{ChannelSink, Record, StateSample, WriterHandle};
 use pendubot_model::{Equilibrium, State};
 use pendubot_runner::sim::{SimRun, Summary, random_state, simulate};
 use std::io::Write;
@@ -167,13 +167,9 @@ impl LogOut {
     fn push(&mut self, r: Record) -> Result<()> {
         match self {
             LogOut::None => Ok(()),
-            LogOut::Mcap { sink, .. } => loop {
-                match sink.push(&r) {
-                    Ok(()) => return Ok(()),
-                    Err(pendubot_log::Dropped::QueueFull) => std::thread::yield_now(),
-                    Err(_) => bail!("the log writer stopped"),
-                }
-            },
+            LogOut::Mcap { sink, .. } => sink
+                .push_blocking(&r)
+                .map_err(|_| anyhow!("the log writer stopped")),
             LogOut::Csv(w) => {
                 if let Record::State(s) = r {
                     writeln!(

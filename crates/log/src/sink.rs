@@ -82,6 +82,26 @@ impl ChannelSink {
         self.drops.load(Ordering::Relaxed)
     }
 
+    /// Hands a record over, waiting while the queue is full: for off-line producers (the
+    /// simulator, tools) that must not lose a record and have no deadline. Never call it from
+    /// the real-time loop. Fails only when the writer is gone (counted as a drop).
+    pub fn push_blocking(&mut self, r: &Record) -> Result<(), Dropped> {
+        let env = Envelope {
+            record: *r,
+            dropped_before: self.pending,
+        };
+        match self.tx.send(env) {
+            Ok(()) => {
+                self.pending = 0;
+                Ok(())
+            }
+            Err(_) => {
+                self.count_drop();
+                Err(Dropped::WriterGone)
+            }
+        }
+    }
+
     fn count_drop(&mut self) {
         self.pending = self.pending.saturating_add(1);
         self.drops.fetch_add(1, Ordering::Relaxed);
@@ -115,6 +135,19 @@ impl LogSink for ChannelSink {
 mod tests {
     use super::*;
     use crate::records::StateSample;
+
+    #[test]
+    fn push_blocking_waits_instead_of_dropping() {
+        let (mut sink, rx) = ChannelSink::with_capacity(2);
+        let reader = std::thread::spawn(move || rx.iter().count());
+        for i in 0..1000 {
+            sink.push_blocking(&state(f64::from(i))).unwrap();
+        }
+        let drops = sink.drops_total();
+        drop(sink);
+        assert_eq!(reader.join().unwrap(), 1000);
+        assert_eq!(drops, 0);
+    }
 
     fn state(t: f64) -> Record {
         Record::State(StateSample {
