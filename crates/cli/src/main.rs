@@ -2,6 +2,7 @@
 //! and validates the configuration, calls the library crates, prints, and maps errors to an
 //! exit code (0 success, 1 failure, 2 bad usage or configuration).
 
+mod board_cmd;
 mod common;
 mod design_cmd;
 mod identify_cmd;
@@ -42,6 +43,12 @@ enum Command {
     Identify(identify_cmd::IdentifyArgs),
     /// Plot φ1, φ2 and q over time to a PNG, like the paper's Figure 4.
     Plot(plot_cmd::PlotArgs),
+    /// The configured DAQ board: what is wired (`board check`), the encoder zero offsets
+    /// (`board calibrate-zero`).
+    Board {
+        #[command(subcommand)]
+        command: board_cmd::BoardCommand,
+    },
     /// Inspect a log: info, export.
     Log {
         #[command(subcommand)]
@@ -58,6 +65,7 @@ fn main() -> ExitCode {
         Command::Identify(a) => identify_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Log { command } => log_cmd::run(command),
+        Command::Board { command } => board_cmd::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -255,6 +255,35 @@ impl Config {
         }
     }
 
+    /// The hardware backends' `[board]` tables (`quanser_hil`, `comedi`, `joint1`, `joint2`,
+    /// `motor`), parsed and validated by the daq crate; errors name the main file and the key.
+    pub fn hardware(
+        &self,
+    ) -> Result<
+        (
+            pendubot_daq::config::BoardConfig,
+            pendubot_daq::config::RigCalibration,
+        ),
+        ConfigError,
+    > {
+        let file = self.files.main.display().to_string();
+        let named = |key: String, message: String| ConfigError {
+            file: file.clone(),
+            key: Some(key),
+            line: None,
+            message,
+        };
+        let bc: pendubot_daq::config::BoardConfig = toml::Value::Table(self.board.table.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| named("board".into(), e.message().to_string()))?;
+        bc.validate()
+            .map_err(|e| named(e.key.clone(), e.message.clone()))?;
+        let rig = bc
+            .rig()
+            .map_err(|e| named(e.key.clone(), e.message.clone()))?;
+        Ok((bc, rig))
+    }
+
     /// The hybrid controller's parameters; an error if a schedule is missing.
     pub fn hybrid_params(&self) -> Result<HybridParams, ConfigError> {
         let schedules = self.schedules.clone().ok_or_else(|| ConfigError {

@@ -415,3 +415,4 @@ mod tests {
         assert_eq!(b.applied_torque(), 0.0);
     }
 }
+impl crate::check::Describe for SimBoard {}

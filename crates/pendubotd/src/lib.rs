@@ -231,18 +231,7 @@ fn main_file(cfg: &Config) -> String {
 fn board_config(
     cfg: &Config,
 ) -> Result<(BoardConfig, pendubot_daq::config::RigCalibration), Failure> {
-    let file = main_file(cfg);
-    let bc: BoardConfig = toml::Value::Table(cfg.board.table.clone())
-        .try_into()
-        .map_err(|e: toml::de::Error| {
-            Failure::config(anyhow!("{file}: table `[board]`: {}", e.message()))
-        })?;
-    let named = |e: pendubot_daq::ConfigError| {
-        Failure::config(anyhow!("{file}: key `{}`: {}", e.key, e.message))
-    };
-    bc.validate().map_err(named)?;
-    let rig = bc.rig().map_err(named)?;
-    Ok((bc, rig))
+    cfg.hardware().map_err(|e| Failure::config(anyhow!("{e}")))
 }
 
 struct Ctx<'a> {

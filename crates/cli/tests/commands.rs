@@ -1,0 +1,131 @@
+//! The command-line contract of `pendubot sim`, `model`, `design lqr` and `board` (docs/cli.md),
+//! run through the built binary as a user would.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pendubot"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the pendubot binary runs")
+}
+
+fn stdout_of(args: &[&str]) -> String {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "pendubot {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn the_readme_main_command_swings_up_and_prints_the_transitions() {
+    let text = stdout_of(&["sim"]);
+    for needle in [
+        "(start)",
+        "catch rest",
+        "throw r->u",
+        "catch upright",
+        "UPRIGHT",
+    ] {
+        assert!(text.contains(needle), "missing {needle:?} in:\n{text}");
+    }
+}
+
+#[test]
+fn sim_summary_has_the_documented_shape() {
+    let s: Value = serde_json::from_str(&stdout_of(&[
+        "sim",
+        "--start",
+        "random",
+        "--seed",
+        "11",
+        "--summary",
+        "-",
+    ]))
+    .unwrap();
+    for key in [
+        "duration_s",
+        "seed",
+        "x0",
+        "final_state",
+        "final_mode",
+        "upright",
+        "upright_since_s",
+        "transitions",
+        "throws",
+        "max_abs_u",
+        "steps",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}: {s}");
+    }
+    assert_eq!(s["seed"], 11);
+    assert_eq!(s["steps"], 60000);
+    assert_eq!(s["transitions"][0]["reason"], "start");
+    assert_eq!(s["upright"], true, "{s}");
+    assert!(s["max_abs_u"].as_f64().unwrap() <= 10.0 + 1e-9);
+}
+
+#[test]
+fn design_lqr_json_reproduces_the_papers_gains() {
+    let v: Value = serde_json::from_str(&stdout_of(&["design", "lqr", "--json"])).unwrap();
+    let k = |node: &str, i: usize| v[node]["K"][i].as_f64().unwrap();
+    for (i, p) in ["-91.7", "-15.2", "-89.1", "-10.6"].iter().enumerate() {
+        assert!(
+            pendubot_model::matches_printed(k("upright", i), p),
+            "K_u[{i}] = {}",
+            k("upright", i)
+        );
+    }
+    for (i, p) in ["-6.68", "1.95", "-9.3", "-0.96"].iter().enumerate() {
+        assert!(
+            pendubot_model::matches_printed(k("rest", i), p),
+            "K_r[{i}] = {}",
+            k("rest", i)
+        );
+    }
+    assert_eq!(v["upright"]["P"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn model_linearize_json_has_a_and_b() {
+    let v: Value = serde_json::from_str(&stdout_of(&[
+        "model",
+        "linearize",
+        "--at",
+        "rest",
+        "--json",
+    ]))
+    .unwrap();
+    assert!((v["A"][1][0].as_f64().unwrap() + 61.43).abs() < 0.01, "{v}");
+    assert_eq!(v["B"].as_array().unwrap().len(), 4);
+    let bad = run(&["model", "linearize", "--at", "sideways"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("sideways"));
+}
+
+#[test]
+fn a_bad_override_exits_2_naming_the_key() {
+    let out = run(&["sim", "--set", "sim.torque_limit_nm=-3"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("sim.torque_limit_nm"), "{err}");
+}
+
+#[test]
+fn board_check_runs_on_the_simulated_board_and_calibration_refuses_it() {
+    let text = stdout_of(&["board", "check", "--seconds", "0.2"]);
+    assert!(text.contains("encoder reads"), "{text}");
+    let out = run(&["board", "calibrate-zero"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs no calibration"));
+}

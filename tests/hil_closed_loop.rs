@@ -1,0 +1,110 @@
+//! Issue 5: the hybrid controller runs through the Quanser HIL backend — loaded at run time
+//! exactly as on a rig — against the stand-in `libhil.so` (whose card simulates the pendubot),
+//! and ends upright as on the simulated board.
+//!
+//! The stand-in is built like the daq crate's hardware tests build it: with its own target
+//! directory (so it cannot wait on the lock the outer `cargo test` holds), or taken from
+//! `PENDUBOT_STANDIN_DIR`.
+
+use pendubot_control::Hybrid;
+use pendubot_daq::config::{
+    CounterEncoding, EnableLine, JointCalibration, MotorConfig, QuanserHilConfig, RigCalibration,
+};
+use pendubot_daq::quanser::QuanserBoard;
+use pendubot_runner::ControlLoop;
+use std::ffi::{CString, c_char};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use system_tests::config;
+
+fn standin_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("PENDUBOT_STANDIN_DIR") {
+        return PathBuf::from(d);
+    }
+    let ws = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let target = ws.join("target/standin");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = std::process::Command::new(cargo)
+        .args([
+            "build",
+            "--quiet",
+            "-p",
+            "pendubot-standin-hil",
+            "--target-dir",
+        ])
+        .arg(&target)
+        .current_dir(ws)
+        .status()
+        .expect("run cargo to build the stand-in library");
+    assert!(status.success(), "building the stand-in library failed");
+    target.join("debug")
+}
+
+fn joint(channel: u32) -> JointCalibration {
+    JointCalibration {
+        encoder_channel: channel,
+        counts_per_rev: 4096,
+        sign: 1,
+        zero_offset_counts: 0,
+        counter_bits: 32,
+        counter_encoding: CounterEncoding::TwosComplement,
+    }
+}
+
+#[test]
+fn the_hybrid_controller_swings_up_through_the_hil_backend() {
+    let lib_path = standin_dir().join("libhil.so");
+    let c = config(&[]);
+    let params = c.hybrid_params().unwrap();
+    // The stand-in's motor gives 1 N·m per volt; the same 10 N·m limit as the simulated board.
+    let rig = RigCalibration {
+        joint1: joint(0),
+        joint2: joint(1),
+        motor: MotorConfig {
+            torque_to_volts: 1.0,
+            dac_range_v: 10.0,
+            torque_limit_nm: c.sim.torque_limit_nm,
+        },
+    };
+    let hil = QuanserHilConfig {
+        library: Some(lib_path.to_string_lossy().into_owned()),
+        message_library: None,
+        card_type: "q8_usb".into(),
+        card_id: "closed-loop".into(),
+        watchdog_periods: 10,
+        analog_channel: 0,
+        enable_line: Some(EnableLine {
+            channel: 0,
+            active_high: true,
+        }),
+        zero_encoders_at_open: false,
+    };
+    let mut board =
+        QuanserBoard::open(&hil, &rig, Duration::from_micros(u64::from(c.rt.period_us))).unwrap();
+    pendubot_daq::Board::set_amplifier(&mut board, true).unwrap();
+    let mut lp = ControlLoop::new(board, Hybrid::new(params.clone()));
+    let mut qs: Vec<i8> = Vec::new();
+    for _ in 0..(20.0 / params.ts) as usize {
+        let p = lp.period().unwrap();
+        if let Some(j) = p.out.jump
+            && qs.last() != Some(&j.to.q)
+        {
+            qs.push(j.to.q);
+        }
+    }
+    assert_eq!(qs, vec![0, -2, 2, -3], "modes through the HIL backend");
+    assert_eq!(lp.hybrid.mode().q, -3);
+    // The stand-in card's own plant state is upright.
+    let lib = unsafe { libloading::Library::new(&lib_path) }.unwrap();
+    let state: libloading::Symbol<unsafe extern "C" fn(*const c_char, *mut f64)> =
+        unsafe { lib.get(b"standin_hil_state") }.unwrap();
+    let id = CString::new("closed-loop").unwrap();
+    let mut x = [0.0f64; 4];
+    unsafe { state(id.as_ptr(), x.as_mut_ptr()) };
+    let x = pendubot_model::State::from(x);
+    let v_u = params.kappa_u.v(&x);
+    assert!(
+        v_u < params.sets.c_u,
+        "true V_u = {v_u} at the end, state {x:?}"
+    );
+}
