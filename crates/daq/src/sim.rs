@@ -281,6 +281,9 @@ impl Board for SimBoard {
     }
 }
 
+/// `pendubot board check` describes the simulated board with the default text.
+impl crate::check::Describe for SimBoard {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -415,4 +418,3 @@ mod tests {
         assert_eq!(b.applied_torque(), 0.0);
     }
 }
-impl crate::check::Describe for SimBoard {}
