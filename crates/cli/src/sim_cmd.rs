@@ -137,10 +137,7 @@ impl LogOut {
             let f = std::fs::File::create(path)
                 .with_context(|| format!("creating {}", path.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(
-                w,
-                "t,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,phi1,phi2,u,q,p,tau,v_u,v_r,w_r"
-            )?;
+            writeln!(w, "{}", crate::log_cmd::CSV_HEADER)?;
             return Ok(LogOut::Csv(w));
         }
         if path.exists() {
@@ -172,24 +169,7 @@ impl LogOut {
                 .map_err(|_| anyhow!("the log writer stopped")),
             LogOut::Csv(w) => {
                 if let Record::State(s) = r {
-                    writeln!(
-                        w,
-                        "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                        s.t,
-                        s.x_hat[0],
-                        s.x_hat[1],
-                        s.x_hat[2],
-                        s.x_hat[3],
-                        s.phi_meas[0],
-                        s.phi_meas[1],
-                        s.u,
-                        s.q,
-                        s.p,
-                        s.tau,
-                        s.v_u,
-                        s.v_r,
-                        s.w_r
-                    )?;
+                    writeln!(w, "{}", crate::log_cmd::csv_line(&s))?;
                 }
                 Ok(())
             }
