@@ -21,7 +21,8 @@ use std::time::{Duration, Instant};
 pub enum SimMode {
     /// The hybrid throw-and-catch controller.
     Hybrid,
-    /// The open-loop identification excitation (u uniform in [−1, 1] N·m for 15 s).
+    /// The open-loop identification excitation of `[excite]` (default: u uniform in
+    /// [−1, 1] N·m, each draw held 0.1 s, for 15 s).
     Excite,
 }
 
@@ -343,10 +344,14 @@ fn run_excite(
     log: &mut LogOut,
 ) -> Result<()> {
     let ts = config.ts();
+    // `[excite]` of the configuration (the daemon's `--mode excite` reads the same table).
+    let e = &config.excite;
     let excitation_config = ExcitationConfig {
+        u_min: e.u_min,
+        u_max: e.u_max,
+        hold_s: e.hold_s,
+        duration_s: args.duration.min(e.duration_s),
         ts,
-        duration_s: args.duration.min(ExcitationConfig::PAPER.duration_s),
-        ..ExcitationConfig::PAPER
     };
     let mut excitation = Excitation::new(&excitation_config, settings.seed)
         .map_err(|e| anyhow!("excitation: {e}"))?;
