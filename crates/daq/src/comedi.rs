@@ -19,6 +19,7 @@ use crate::check::Describe;
 use crate::config::{ComediConfig, RigCalibration};
 use crate::dynlib;
 use crate::error::DaqError;
+use crate::latch::Latched;
 use crate::{Angles, Board, ErrorKind};
 use libloading::Library;
 use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
@@ -423,6 +424,24 @@ fn check_device(
     Ok((range, maxdata))
 }
 
+impl Latched for ComediBoard {
+    fn latched_fault(&self) -> Option<DaqError> {
+        self.faulted_error()
+    }
+    fn output_volts(&mut self, volts: f64) -> Result<(), DaqError> {
+        self.write_volts(volts)
+    }
+    fn output_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
+        self.write_enable(enabled)
+    }
+    fn trip_latch(&mut self, e: DaqError) -> DaqError {
+        self.trip(e)
+    }
+    fn motor_scale(&self) -> &MotorScale {
+        &self.motor
+    }
+}
+
 impl Board for ComediBoard {
     type Error = DaqError;
 
@@ -437,31 +456,11 @@ impl Board for ComediBoard {
     }
 
     fn write_torque(&mut self, tau_nm: f64) -> Result<(), DaqError> {
-        if let Some(e) = self.faulted_error() {
-            let _ = self.write_volts(0.0);
-            return Err(e);
-        }
-        let v = self.motor.volts(tau_nm);
-        if let Err(e) = self.write_volts(v) {
-            return Err(self.trip(e));
-        }
-        if !tau_nm.is_finite() {
-            return Err(DaqError::new(
-                ErrorKind::OutOfRange,
-                format!("torque command {tau_nm} is not finite; wrote 0 V"),
-            ));
-        }
-        Ok(())
+        self.latched_write_torque(tau_nm)
     }
 
     fn set_amplifier(&mut self, enabled: bool) -> Result<(), DaqError> {
-        if enabled && let Some(e) = self.faulted_error() {
-            return Err(e);
-        }
-        match self.write_enable(enabled) {
-            Ok(()) => Ok(()),
-            Err(e) => Err(self.trip(e)),
-        }
+        self.latched_set_amplifier(enabled)
     }
 
     fn torque_limit_nm(&self) -> f64 {

@@ -20,6 +20,7 @@ pub mod comedi;
 pub mod config;
 mod dynlib;
 pub mod error;
+mod latch;
 pub mod quanser;
 pub mod safety;
 pub mod sim;
