@@ -47,8 +47,27 @@ fn check<B: pendubot_daq::Board + Describe>(board: &mut B, seconds: f64) -> Resu
     }
 }
 
-fn open_hardware_period(c: &Config) -> Duration {
-    Duration::from_micros(u64::from(c.rt.period_us))
+/// Opens the Quanser board of `[board.quanser_hil]`.
+fn open_quanser(c: &Config) -> Result<QuanserBoard> {
+    let (bc, rig) = c.hardware()?;
+    let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
+        anyhow!(
+            "{}: key `board.quanser_hil`: missing",
+            c.files.main.display()
+        )
+    })?;
+    let period = Duration::from_micros(u64::from(c.rt.period_us));
+    QuanserBoard::open(hil, &rig, period).context("opening the Quanser board")
+}
+
+/// Opens the comedi board of `[board.comedi]`.
+fn open_comedi(c: &Config) -> Result<ComediBoard> {
+    let (bc, rig) = c.hardware()?;
+    let cc = bc
+        .comedi
+        .as_ref()
+        .ok_or_else(|| anyhow!("{}: key `board.comedi`: missing", c.files.main.display()))?;
+    ComediBoard::open(cc, &rig).context("opening the comedi board")
 }
 
 pub fn run(cmd: &BoardCommand) -> Result<()> {
@@ -69,23 +88,11 @@ pub fn run(cmd: &BoardCommand) -> Result<()> {
                     check(&mut b, *seconds)
                 }
                 BoardKind::QuanserHil => {
-                    let (bc, rig) = c.hardware()?;
-                    let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
-                        anyhow!(
-                            "{}: key `board.quanser_hil`: missing",
-                            c.files.main.display()
-                        )
-                    })?;
-                    let mut b = QuanserBoard::open(hil, &rig, open_hardware_period(&c))
-                        .context("opening the Quanser board")?;
+                    let mut b = open_quanser(&c)?;
                     check(&mut b, *seconds)
                 }
                 BoardKind::Comedi => {
-                    let (bc, rig) = c.hardware()?;
-                    let cc = bc.comedi.as_ref().ok_or_else(|| {
-                        anyhow!("{}: key `board.comedi`: missing", c.files.main.display())
-                    })?;
-                    let mut b = ComediBoard::open(cc, &rig).context("opening the comedi board")?;
+                    let mut b = open_comedi(&c)?;
                     check(&mut b, *seconds)
                 }
             }
@@ -97,23 +104,11 @@ pub fn run(cmd: &BoardCommand) -> Result<()> {
                     bail!("board.kind = \"sim\": the simulated board needs no calibration")
                 }
                 BoardKind::QuanserHil => {
-                    let (bc, rig) = c.hardware()?;
-                    let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
-                        anyhow!(
-                            "{}: key `board.quanser_hil`: missing",
-                            c.files.main.display()
-                        )
-                    })?;
-                    let mut b = QuanserBoard::open(hil, &rig, open_hardware_period(&c))
-                        .context("opening the Quanser board")?;
+                    let mut b = open_quanser(&c)?;
                     calibrate_zero(&mut b).map_err(|e| anyhow!("{e}"))?
                 }
                 BoardKind::Comedi => {
-                    let (bc, rig) = c.hardware()?;
-                    let cc = bc.comedi.as_ref().ok_or_else(|| {
-                        anyhow!("{}: key `board.comedi`: missing", c.files.main.display())
-                    })?;
-                    let mut b = ComediBoard::open(cc, &rig).context("opening the comedi board")?;
+                    let mut b = open_comedi(&c)?;
                     calibrate_zero(&mut b).map_err(|e| anyhow!("{e}"))?
                 }
             };

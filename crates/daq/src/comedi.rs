@@ -243,49 +243,6 @@ impl ComediBoard {
         self.fault.as_ref()
     }
 
-    fn trip(&mut self, e: DaqError) -> DaqError {
-        let _ = self.write_volts(0.0);
-        let _ = self.write_enable(false);
-        if self.fault.is_none() {
-            self.fault = Some(e.clone());
-        }
-        e
-    }
-
-    fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
-        let mut rng = self.dac_range;
-        // SAFETY: a valid range struct (our copy) and the channel's maxdata.
-        let code = unsafe { (self.api.from_phys)(v, &mut rng, self.dac_maxdata) };
-        let c = &self.cfg;
-        let r = unsafe {
-            (self.api.data_write)(
-                self.dev,
-                c.dac_subdevice,
-                c.dac_channel,
-                c.dac_range_index,
-                c.aref,
-                code,
-            )
-        };
-        if r < 0 {
-            return Err(self.api.error("comedi_data_write"));
-        }
-        self.last_volts = unsafe { (self.api.to_phys)(code, &mut rng, self.dac_maxdata) };
-        Ok(())
-    }
-
-    fn write_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
-        let (Some(sub), Some(line)) = (self.cfg.dio_subdevice, self.cfg.enable_line) else {
-            return Ok(());
-        };
-        let bit = c_uint::from(enabled == line.active_high);
-        // SAFETY: a valid handle; checked subdevice and channel.
-        if unsafe { (self.api.dio_write)(self.dev, sub, line.channel, bit) } < 0 {
-            return Err(self.api.error("comedi_dio_write"));
-        }
-        Ok(())
-    }
-
     fn read_raw(&mut self) -> Result<[u32; 2], DaqError> {
         let mut out = [0u32; 2];
         for (i, ch) in self.encoders.into_iter().enumerate() {
@@ -298,15 +255,6 @@ impl ComediBoard {
             }
         }
         Ok(out)
-    }
-
-    fn faulted_error(&self) -> Option<DaqError> {
-        self.fault.as_ref().map(|f| {
-            DaqError::new(
-                ErrorKind::Fault,
-                format!("the board is stopped after a fault ({f}); restart to clear it"),
-            )
-        })
     }
 }
 
@@ -425,18 +373,58 @@ fn check_device(
 }
 
 impl Latched for ComediBoard {
-    fn latched_fault(&self) -> Option<DaqError> {
-        self.faulted_error()
+    fn trip(&mut self, e: DaqError) -> DaqError {
+        let _ = self.write_volts(0.0);
+        let _ = self.write_enable(false);
+        if self.fault.is_none() {
+            self.fault = Some(e.clone());
+        }
+        e
     }
-    fn output_volts(&mut self, volts: f64) -> Result<(), DaqError> {
-        self.write_volts(volts)
+
+    fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
+        let mut rng = self.dac_range;
+        // SAFETY: a valid range struct (our copy) and the channel's maxdata.
+        let code = unsafe { (self.api.from_phys)(v, &mut rng, self.dac_maxdata) };
+        let c = &self.cfg;
+        let r = unsafe {
+            (self.api.data_write)(
+                self.dev,
+                c.dac_subdevice,
+                c.dac_channel,
+                c.dac_range_index,
+                c.aref,
+                code,
+            )
+        };
+        if r < 0 {
+            return Err(self.api.error("comedi_data_write"));
+        }
+        self.last_volts = unsafe { (self.api.to_phys)(code, &mut rng, self.dac_maxdata) };
+        Ok(())
     }
-    fn output_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
-        self.write_enable(enabled)
+
+    fn write_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
+        let (Some(sub), Some(line)) = (self.cfg.dio_subdevice, self.cfg.enable_line) else {
+            return Ok(());
+        };
+        let bit = c_uint::from(enabled == line.active_high);
+        // SAFETY: a valid handle; checked subdevice and channel.
+        if unsafe { (self.api.dio_write)(self.dev, sub, line.channel, bit) } < 0 {
+            return Err(self.api.error("comedi_dio_write"));
+        }
+        Ok(())
     }
-    fn trip_latch(&mut self, e: DaqError) -> DaqError {
-        self.trip(e)
+
+    fn faulted_error(&self) -> Option<DaqError> {
+        self.fault.as_ref().map(|f| {
+            DaqError::new(
+                ErrorKind::Fault,
+                format!("the board is stopped after a fault ({f}); restart to clear it"),
+            )
+        })
     }
+
     fn motor_scale(&self) -> &MotorScale {
         &self.motor
     }

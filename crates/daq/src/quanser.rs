@@ -353,37 +353,6 @@ impl QuanserBoard {
         }
     }
 
-    /// Latches `e` as the board's fault, drives the output to 0 V and disables the amplifier.
-    fn trip(&mut self, e: DaqError) -> DaqError {
-        let _ = self.write_volts(0.0);
-        let _ = self.write_enable(false);
-        if self.fault.is_none() {
-            self.fault = Some(e.clone());
-        }
-        e
-    }
-
-    fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
-        let ch = [self.cfg.analog_channel];
-        let buf = [v];
-        // SAFETY: one channel, one value.
-        let r = unsafe { (self.api.write_analog)(self.card, ch.as_ptr(), 1, buf.as_ptr()) };
-        self.check(r, "hil_write_analog")?;
-        self.last_volts = v;
-        Ok(())
-    }
-
-    fn write_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
-        let Some(line) = self.cfg.enable_line else {
-            return Ok(());
-        };
-        let lines = [line.channel];
-        let level = [(enabled == line.active_high) as c_char];
-        // SAFETY: one line, one value.
-        let r = unsafe { (self.api.write_digital)(self.card, lines.as_ptr(), 1, level.as_ptr()) };
-        self.check(r, "hil_write_digital")
-    }
-
     fn read_raw(&mut self) -> Result<[i32; 2], DaqError> {
         let mut buf = [0i32; 2];
         // SAFETY: two channels into two slots.
@@ -392,15 +361,6 @@ impl QuanserBoard {
         };
         self.check(r, "hil_read_encoder")?;
         Ok(buf)
-    }
-
-    fn faulted_error(&self) -> Option<DaqError> {
-        self.fault.as_ref().map(|f| {
-            DaqError::new(
-                ErrorKind::Fault,
-                format!("the board is stopped after a fault ({f}); restart to clear it"),
-            )
-        })
     }
 }
 
@@ -476,18 +436,46 @@ fn cstring(s: &str, key: &str) -> Result<CString, DaqError> {
 }
 
 impl Latched for QuanserBoard {
-    fn latched_fault(&self) -> Option<DaqError> {
-        self.faulted_error()
+    /// Latches `e` as the board's fault, drives the output to 0 V and disables the amplifier.
+    fn trip(&mut self, e: DaqError) -> DaqError {
+        let _ = self.write_volts(0.0);
+        let _ = self.write_enable(false);
+        if self.fault.is_none() {
+            self.fault = Some(e.clone());
+        }
+        e
     }
-    fn output_volts(&mut self, volts: f64) -> Result<(), DaqError> {
-        self.write_volts(volts)
+
+    fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
+        let ch = [self.cfg.analog_channel];
+        let buf = [v];
+        // SAFETY: one channel, one value.
+        let r = unsafe { (self.api.write_analog)(self.card, ch.as_ptr(), 1, buf.as_ptr()) };
+        self.check(r, "hil_write_analog")?;
+        self.last_volts = v;
+        Ok(())
     }
-    fn output_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
-        self.write_enable(enabled)
+
+    fn write_enable(&mut self, enabled: bool) -> Result<(), DaqError> {
+        let Some(line) = self.cfg.enable_line else {
+            return Ok(());
+        };
+        let lines = [line.channel];
+        let level = [(enabled == line.active_high) as c_char];
+        // SAFETY: one line, one value.
+        let r = unsafe { (self.api.write_digital)(self.card, lines.as_ptr(), 1, level.as_ptr()) };
+        self.check(r, "hil_write_digital")
     }
-    fn trip_latch(&mut self, e: DaqError) -> DaqError {
-        self.trip(e)
+
+    fn faulted_error(&self) -> Option<DaqError> {
+        self.fault.as_ref().map(|f| {
+            DaqError::new(
+                ErrorKind::Fault,
+                format!("the board is stopped after a fault ({f}); restart to clear it"),
+            )
+        })
     }
+
     fn motor_scale(&self) -> &MotorScale {
         &self.motor
     }
