@@ -15,6 +15,7 @@
 //! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
 //! plus the run's start as Unix time, in ns. Only the writer thread and the reader allocate.
 
+pub mod proto;
 pub mod reader;
 pub mod records;
 pub mod schema;
@@ -27,6 +28,6 @@ pub use reader::{
 pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot};
 pub use sink::{ChannelSink, Dropped, Envelope, LogSink};
 pub use writer::{
-    Compression, SceneOptions, WriterError, WriterHandle, WriterOptions, WriterProgress,
-    WriterStats, check_dir_writable, log_file_name, spawn_writer,
+    Compression, SceneOptions, Tap, WriterError, WriterHandle, WriterOptions, WriterProgress,
+    WriterStats, check_dir_writable, log_file_name, prepare_log_dir, spawn_writer,
 };

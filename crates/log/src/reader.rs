@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use mcap::records::Record as McapRecord;
 use serde::Deserialize;
 
+use crate::proto::{ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, StateSample, TimingSnapshot};
 use crate::schema::{self, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC_TIMING};
 
@@ -66,7 +67,7 @@ pub enum ReadError {
         /// The message's sequence number.
         sequence: u32,
         /// Why.
-        source: serde_json::Error,
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -128,6 +129,18 @@ pub struct LogContents {
     pub summary_present: bool,
     /// Tolerant mode: why reading stopped early, if it did.
     pub damage: Option<String>,
+    /// The message encoding of `/pendubot/state`: `"protobuf"`, or `"json"` in logs written
+    /// before the protobuf encoding.
+    pub state_encoding: String,
+    /// Size of the file, bytes.
+    pub file_bytes: u64,
+}
+
+impl LogContents {
+    /// Bytes of file per state sample (all topics included), if there are samples.
+    pub fn bytes_per_state(&self) -> Option<f64> {
+        (!self.states.is_empty()).then(|| self.file_bytes as f64 / self.states.len() as f64)
+    }
 }
 
 #[derive(Deserialize)]
@@ -159,18 +172,50 @@ pub fn read_log_with(path: impl AsRef<Path>, opts: ReadOptions) -> Result<LogCon
     parse(&buf, path, opts)
 }
 
-fn decode<'a, T: Deserialize<'a>>(
+/// A channel: its topic and whether its messages are JSON (logs before protobuf).
+struct Chan {
+    topic: String,
+    json: bool,
+}
+
+/// Decodes one message as `J` from JSON or as `P` from protobuf, then maps it to `T`.
+fn decode<'a, J: Deserialize<'a>, P: prost::Message + Default, T>(
     data: &'a [u8],
+    chan: &Chan,
     path: &Path,
-    topic: &str,
     sequence: u32,
+    from_json: impl FnOnce(J) -> T,
+    from_pb: impl FnOnce(P) -> T,
 ) -> Result<T, ReadError> {
-    serde_json::from_slice(data).map_err(|source| ReadError::Decode {
+    let err = |source: Box<dyn std::error::Error + Send + Sync>| ReadError::Decode {
         path: path.to_path_buf(),
-        topic: topic.to_string(),
+        topic: chan.topic.clone(),
         sequence,
         source,
-    })
+    };
+    if chan.json {
+        serde_json::from_slice(data)
+            .map(from_json)
+            .map_err(|e| err(e.into()))
+    } else {
+        P::decode(data).map(from_pb).map_err(|e| err(e.into()))
+    }
+}
+
+fn id<T>(t: T) -> T {
+    t
+}
+
+fn log_line(log_time_ns: u64, level: i64, message: String, name: String) -> LogLine {
+    LogLine {
+        log_time_ns,
+        level: u8::try_from(level)
+            .ok()
+            .and_then(Level::from_foxglove)
+            .unwrap_or(Level::Error),
+        message,
+        name,
+    }
 }
 
 pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogContents, ReadError> {
@@ -193,8 +238,11 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
         messages: 0,
         source,
     })?;
-    let mut out = LogContents::default();
-    let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut out = LogContents {
+        file_bytes: buf.len() as u64,
+        ..LogContents::default()
+    };
+    let mut topics: HashMap<u16, Chan> = HashMap::new();
     let mut messages = 0u64;
     let mut meta_config = None;
     for rec in reader {
@@ -216,32 +264,64 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
         };
         match rec {
             McapRecord::Channel(c) => {
-                topics.insert(c.id, c.topic);
+                if c.topic == TOPIC_STATE {
+                    out.state_encoding = c.message_encoding.clone();
+                }
+                let json = c.message_encoding == "json";
+                topics.insert(
+                    c.id,
+                    Chan {
+                        topic: c.topic,
+                        json,
+                    },
+                );
             }
             McapRecord::Message { header, data } => {
                 messages += 1;
-                let Some(topic) = topics.get(&header.channel_id) else {
+                let Some(ch) = topics.get(&header.channel_id) else {
                     continue;
                 };
                 let seq = header.sequence;
-                match topic.as_str() {
-                    TOPIC_STATE => out.states.push(decode(&data, path, topic, seq)?),
-                    TOPIC_MODE => out.modes.push(decode(&data, path, topic, seq)?),
-                    TOPIC_TIMING => out.timings.push(decode(&data, path, topic, seq)?),
+                let d = &data[..];
+                match ch.topic.as_str() {
+                    TOPIC_STATE => out
+                        .states
+                        .push(decode(d, ch, path, seq, id, |p: StatePb| p.sample())?),
+                    TOPIC_MODE => {
+                        out.modes
+                            .push(decode(d, ch, path, seq, id, |p: ModeChangePb| {
+                                ModeRecord {
+                                    t: p.t,
+                                    from_q: i8::try_from(p.from).unwrap_or(i8::MIN),
+                                    to_q: i8::try_from(p.to).unwrap_or(i8::MIN),
+                                    p: u8::try_from(p.p).unwrap_or(u8::MAX),
+                                    reason: p.reason,
+                                }
+                            })?)
+                    }
+                    TOPIC_TIMING => {
+                        out.timings
+                            .push(decode(d, ch, path, seq, id, |p: TimingPb| p.record())?)
+                    }
                     TOPIC_SCENE => out.scene_messages += 1,
-                    TOPIC_LOG => {
-                        let l: FoxgloveLog = decode(&data, path, topic, seq)?;
-                        out.logs.push(LogLine {
-                            log_time_ns: l
+                    TOPIC_LOG => out.logs.push(decode(
+                        d,
+                        ch,
+                        path,
+                        seq,
+                        |l: FoxgloveLog| {
+                            let ns = l
                                 .timestamp
                                 .sec
                                 .saturating_mul(1_000_000_000)
-                                .saturating_add(l.timestamp.nsec),
-                            level: Level::from_foxglove(l.level).unwrap_or(Level::Error),
-                            message: l.message,
-                            name: l.name,
-                        });
-                    }
+                                .saturating_add(l.timestamp.nsec);
+                            log_line(ns, i64::from(l.level), l.message, l.name)
+                        },
+                        |l: foxglove::messages::Log| {
+                            let ns = l.timestamp.map_or(0, |t| t.total_nanos());
+                            log_line(ns, i64::from(l.level), l.message, l.name)
+                        },
+                    )?),
                     _ => {}
                 }
             }
@@ -261,7 +341,7 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
         out.config_toml = meta_config;
     }
     for topic in schema::TOPICS {
-        if !topics.values().any(|t| t == topic) {
+        if !topics.values().any(|c| c.topic == topic) {
             return Err(ReadError::MissingTopic {
                 path: path.to_path_buf(),
                 topic,

@@ -25,9 +25,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use crossbeam_channel::{Receiver, Sender, select};
-use serde::Serialize;
+use crossbeam_channel::{Receiver, Sender, TrySendError, select};
+use prost::Message;
 
+use crate::proto::{ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, Record};
 use crate::schema::{self, TOPICS};
 use crate::sink::{ChannelSink, Envelope};
@@ -82,6 +83,8 @@ pub struct WriterOptions {
     pub start_time: SystemTime,
     /// The `name` of `/log` lines.
     pub node_name: String,
+    /// Where the writer also offers each record after writing it (the live view), if anywhere.
+    pub tap: Option<Tap>,
     /// Test hook: when set, the writer thread first waits until this receiver yields a value
     /// or disconnects, before it takes anything from the queue (to simulate a stalled disk).
     pub stall_until: Option<Receiver<()>>,
@@ -98,6 +101,7 @@ impl Default for WriterOptions {
             scene: SceneOptions::default(),
             start_time: SystemTime::now(),
             node_name: "pendubot".to_string(),
+            tap: None,
             stall_until: None,
         }
     }
@@ -111,6 +115,14 @@ pub enum WriterError {
     #[error("cannot create log file {path}: {source}")]
     Create {
         /// The file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The directory is missing and cannot be created.
+    #[error("log directory {path} cannot be created: {source}")]
+    DirCreate {
+        /// The directory.
         path: PathBuf,
         /// Why.
         source: io::Error,
@@ -139,13 +151,13 @@ pub enum WriterError {
         /// Why.
         source: io::Error,
     },
-    /// A message could not be encoded as JSON.
+    /// A message could not be encoded.
     #[error("encoding a {topic} message failed: {source}")]
     Encode {
         /// The topic.
         topic: &'static str,
         /// Why.
-        source: serde_json::Error,
+        source: prost::EncodeError,
     },
     /// The writer thread could not be started.
     #[error("cannot start the log writer thread: {0}")]
@@ -215,6 +227,68 @@ struct SharedProgress {
     states_flushed: AtomicU64,
     flushes: AtomicU64,
     finished: AtomicBool,
+    /// Records taken from the queue after writing failed (not in the file).
+    lost: AtomicU64,
+    /// Why writing stopped, once it has.
+    failure: std::sync::Mutex<Option<String>>,
+}
+
+/// The writer's side of the live view: after writing a record, the writer offers it here.
+///
+/// `offer` never blocks: state samples are decimated to `state_rate_hz` of sample time, every
+/// other record is offered as it is, and a full queue drops and counts ([`Tap::drops`]).
+#[derive(Debug, Clone)]
+pub struct Tap {
+    tx: Sender<Record>,
+    drops: Arc<AtomicU64>,
+    state_period: f64,
+    next_state_t: f64,
+}
+
+impl Tap {
+    /// A tap with a queue of `capacity` records passing states at `state_rate_hz` (> 0);
+    /// returns the receiving end for the live view.
+    pub fn new(capacity: usize, state_rate_hz: f64) -> (Self, Receiver<Record>) {
+        let (tx, rx) = crossbeam_channel::bounded(capacity.max(1));
+        let tap = Self {
+            tx,
+            drops: Arc::new(AtomicU64::new(0)),
+            state_period: if state_rate_hz > 0.0 {
+                1.0 / state_rate_hz
+            } else {
+                f64::INFINITY
+            },
+            next_state_t: f64::NEG_INFINITY,
+        };
+        (tap, rx)
+    }
+
+    /// Records the live view's queue could not take.
+    pub fn drops(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.drops)
+    }
+
+    /// Offers `r` (see the type's docs).
+    pub fn offer(&mut self, r: &Record) {
+        if let Record::State(s) = r {
+            if s.t < self.next_state_t {
+                return;
+            }
+            // Keep the phase: the next one is due a period after this one was due.
+            self.next_state_t =
+                if self.next_state_t.is_finite() && s.t - self.next_state_t < self.state_period {
+                    self.next_state_t + self.state_period
+                } else {
+                    s.t + self.state_period
+                };
+        }
+        match self.tx.try_send(*r) {
+            Ok(()) | Err(TrySendError::Disconnected(_)) => {}
+            Err(TrySendError::Full(_)) => {
+                self.drops.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
 }
 
 /// The ns since the Unix epoch of `t`, 0 before it.
@@ -232,6 +306,7 @@ pub(crate) struct Core<W: Write + Seek> {
     seq: [u32; 5],
     start_ns: u64,
     buf: Vec<u8>,
+    state_pb: StatePb,
     scene: SceneOptions,
     next_scene_t: f64,
     node_name: String,
@@ -269,17 +344,12 @@ impl<W: Write + Seek> Core<W> {
             .map_err(werr)?;
         let mut channels = [0u16; 5];
         for (slot, topic) in channels.iter_mut().zip(TOPICS) {
-            let schema = serde_json::to_vec(&schema::schema_json(topic)).map_err(|source| {
-                WriterError::Encode {
-                    topic: "schema",
-                    source,
-                }
-            })?;
+            let (schema_encoding, schema, message_encoding) = schema::channel_schema(topic);
             let sid = mcap
-                .add_schema(schema::schema_name(topic), "jsonschema", &schema)
+                .add_schema(schema::schema_name(topic), schema_encoding, &schema)
                 .map_err(werr)?;
             *slot = mcap
-                .add_channel(sid, topic, "json", &Default::default())
+                .add_channel(sid, topic, message_encoding, &Default::default())
                 .map_err(werr)?;
         }
         let start_ns = unix_ns(opts.start_time);
@@ -311,6 +381,7 @@ impl<W: Write + Seek> Core<W> {
             seq: [0; 5],
             start_ns,
             buf: Vec::with_capacity(4096),
+            state_pb: StatePb::default(),
             scene: opts.scene,
             next_scene_t: f64::NEG_INFINITY,
             node_name: opts.node_name.clone(),
@@ -353,12 +424,14 @@ impl<W: Write + Seek> Core<W> {
         Ok(())
     }
 
-    fn encode(&mut self, idx: usize, value: &impl Serialize) -> Result<(), WriterError> {
+    fn encode(&mut self, idx: usize, value: &impl Message) -> Result<(), WriterError> {
         self.buf.clear();
-        serde_json::to_writer(&mut self.buf, value).map_err(|source| WriterError::Encode {
-            topic: TOPICS[idx],
-            source,
-        })
+        value
+            .encode(&mut self.buf)
+            .map_err(|source| WriterError::Encode {
+                topic: TOPICS[idx],
+                source,
+            })
     }
 
     fn log_line(&mut self, log_time: u64, level: Level, message: &str) -> Result<(), WriterError> {
@@ -377,7 +450,11 @@ impl<W: Write + Seek> Core<W> {
         }
         match &env.record {
             Record::State(s) => {
-                self.encode(STATE, s)?;
+                let mut pb = std::mem::take(&mut self.state_pb);
+                pb.fill(s);
+                let r = self.encode(STATE, &pb);
+                self.state_pb = pb;
+                r?;
                 self.emit(STATE, log_time)?;
                 if self.scene.rate_hz > 0.0 && t >= self.next_scene_t {
                     self.next_scene_t = t + 1.0 / self.scene.rate_hz;
@@ -393,13 +470,13 @@ impl<W: Write + Seek> Core<W> {
                 }
             }
             Record::Mode(m) => {
-                self.encode(MODE, m)?;
+                self.encode(MODE, &ModeChangePb::from_record(m))?;
                 self.emit(MODE, log_time)?;
             }
             Record::Timing(ts) => {
                 let mut ts = *ts;
                 ts.drops = ts.drops.max(self.drops_shared.load(Ordering::Relaxed));
-                self.encode(TIMING, &ts)?;
+                self.encode(TIMING, &TimingPb::from_record(&ts))?;
                 self.emit(TIMING, log_time)?;
             }
             Record::Log(l) => {
@@ -467,6 +544,23 @@ impl WriterHandle {
         self.progress.finished.load(Ordering::Acquire)
     }
 
+    /// Why logging stopped (disk full, I/O error), once it has. The thread then goes on taking
+    /// records from the queue, so the loop never sees it back up, and still feeds the live view;
+    /// the file keeps what was flushed before (and, where the disk allowed it, a `/log` fault
+    /// line "logging stopped: …").
+    pub fn failure(&self) -> Option<String> {
+        self.progress
+            .failure
+            .lock()
+            .map(|f| f.clone())
+            .unwrap_or_else(|p| p.into_inner().clone())
+    }
+
+    /// Records taken from the queue after logging stopped (not in the file).
+    pub fn lost_after_failure(&self) -> u64 {
+        self.progress.lost.load(Ordering::Relaxed)
+    }
+
     /// Waits until every sink has been dropped and the file is finished.
     pub fn join(mut self) -> Result<WriterStats, WriterError> {
         let thread = self.thread.take();
@@ -519,6 +613,24 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (y, m, d)
 }
 
+/// Creates `dir` if it is missing (with its parents; the new folders get mode 0750), then
+/// checks that a file can be created, written and synced in it.
+pub fn prepare_log_dir(dir: impl AsRef<Path>) -> Result<(), WriterError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = dir.as_ref();
+    if !dir.is_dir() {
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o750)
+            .create(dir)
+            .map_err(|source| WriterError::DirCreate {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+    }
+    check_dir_writable(dir)
+}
+
 /// Checks that `dir` exists and a file can be created, written and synced in it.
 pub fn check_dir_writable(dir: impl AsRef<Path>) -> Result<(), WriterError> {
     let dir = dir.as_ref();
@@ -568,6 +680,7 @@ pub fn spawn_writer(
     let (stop_tx, stop_rx) = crossbeam_channel::bounded(1);
     let progress = Arc::new(SharedProgress::default());
     let stall = opts.stall_until.take();
+    let tap = opts.tap.take();
     let thread = {
         let progress = Arc::clone(&progress);
         let path = path.clone();
@@ -576,7 +689,7 @@ pub fn spawn_writer(
             .name("pendubot-log".to_string())
             .spawn(move || {
                 let r = writer_loop(
-                    core, &path, sync_file, rx, stop_rx, stall, interval, &progress,
+                    core, &path, sync_file, rx, stop_rx, stall, tap, interval, &progress,
                 );
                 progress.finished.store(true, Ordering::Release);
                 r
@@ -594,6 +707,31 @@ pub fn spawn_writer(
     ))
 }
 
+/// Writes one record, or after a failure counts it as lost; then feeds the live view.
+fn take(
+    core: &mut Core<BufWriter<File>>,
+    failed: &mut Option<WriterError>,
+    env: &Envelope,
+    progress: &SharedProgress,
+    tap: &mut Option<Tap>,
+    last_t: &mut f64,
+) {
+    if failed.is_none() {
+        *last_t = env.record.t();
+        match core.write(env) {
+            Ok(()) => progress
+                .states_written
+                .store(core.stats().state, Ordering::Release),
+            Err(e) => *failed = Some(e),
+        }
+    } else {
+        progress.lost.fetch_add(1, Ordering::Relaxed);
+    }
+    if let Some(tap) = tap.as_mut() {
+        tap.offer(&env.record);
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn writer_loop(
     mut core: Core<BufWriter<File>>,
@@ -602,6 +740,7 @@ fn writer_loop(
     rx: Receiver<Envelope>,
     stop_rx: Receiver<()>,
     stall: Option<Receiver<()>>,
+    mut tap: Option<Tap>,
     interval: Duration,
     progress: &SharedProgress,
 ) -> Result<WriterStats, WriterError> {
@@ -619,6 +758,9 @@ fn writer_loop(
         progress.flushes.store(s.flushes, Ordering::Release);
         Ok(())
     };
+    let mut failed: Option<WriterError> = None;
+    let mut last_t = 0.0;
+    let mut announced = false;
     let mut next_flush = Instant::now() + interval;
     let mut dirty = false;
     loop {
@@ -627,31 +769,47 @@ fn writer_loop(
         select! {
             recv(rx) -> msg => match msg {
                 Ok(env) => {
-                    core.write(&env)?;
+                    take(&mut core, &mut failed, &env, progress, &mut tap, &mut last_t);
                     dirty = true;
-                    progress.states_written.store(core.stats().state, Ordering::Release);
                 }
                 Err(_) => stop = true,
             },
             recv(stop_rx) -> _ => {
                 // An explicit stop, or the handle was dropped: write what is queued, then end.
                 while let Ok(env) = rx.try_recv() {
-                    core.write(&env)?;
+                    take(&mut core, &mut failed, &env, progress, &mut tap, &mut last_t);
                 }
                 stop = true;
             },
             default(timeout) => {},
         }
+        if failed.is_none() && Instant::now() >= next_flush {
+            if dirty && let Err(e) = flush(&mut core) {
+                failed = Some(e);
+            }
+            dirty = false;
+            next_flush = Instant::now() + interval;
+        }
+        if !announced && let Some(e) = &failed {
+            announced = true;
+            let msg = format!("logging stopped: {e}");
+            if let Ok(mut f) = progress.failure.lock() {
+                *f = Some(msg.clone());
+            }
+            // Where the disk still takes a few bytes, the file says so itself.
+            let lt = core.log_time(last_t);
+            let _ = core
+                .log_line(lt, Level::Error, &msg)
+                .and_then(|()| flush(&mut core));
+        }
         if stop {
             break;
         }
-        if Instant::now() >= next_flush {
-            if dirty {
-                flush(&mut core)?;
-                dirty = false;
-            }
-            next_flush = Instant::now() + interval;
-        }
+    }
+    if let Some(e) = failed {
+        // What was flushed stays readable (tolerantly); a full disk rarely takes a summary.
+        let _ = core.finish();
+        return Err(e);
     }
     let (mut w, mut stats) = core.finish()?;
     w.flush().map_err(|source| WriterError::Sync {

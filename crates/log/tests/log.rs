@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
+use pendubot_log::proto::quantize_state;
 use pendubot_log::{
     Compression, Dropped, Level, LogEvent, LogSink, ModeChange, ReadError, ReadOptions, Record,
     StateSample, Stats, TimingSnapshot, WriterError, WriterHandle, WriterOptions, read_log,
@@ -55,6 +56,40 @@ fn sample(k: u64) -> StateSample {
         v_u: 1e-3 * k as f64,
         v_r: 0.25,
         w_r: -0.125,
+    }
+}
+
+/// Checks a decoded sample against the one pushed, field by field, with the resolutions that
+/// `pendubot_log::proto` documents (half a grid step, plus the `f32` rounding of the value).
+fn assert_within_resolution(got: &StateSample, pushed: &StateSample) {
+    let near = |what: &str, g: f64, p: f64, step: f64| {
+        let tol = step / 2.0 + p.abs() * f64::from(f32::EPSILON);
+        assert!(
+            (g - p).abs() <= tol,
+            "{what}: got {g}, pushed {p} (resolution {step})"
+        );
+    };
+    let angle = (-18f64).exp2();
+    let rate = (-12f64).exp2();
+    assert_eq!(got.t, pushed.t, "t is exact");
+    near("x_hat[0]", got.x_hat[0], pushed.x_hat[0], angle);
+    near("x_hat[1]", got.x_hat[1], pushed.x_hat[1], rate);
+    near("x_hat[2]", got.x_hat[2], pushed.x_hat[2], angle);
+    near("x_hat[3]", got.x_hat[3], pushed.x_hat[3], rate);
+    near("phi_meas[0]", got.phi_meas[0], pushed.phi_meas[0], angle);
+    near("phi_meas[1]", got.phi_meas[1], pushed.phi_meas[1], angle);
+    near("u", got.u, pushed.u, (-14f64).exp2());
+    near("tau", got.tau, pushed.tau, (-14f64).exp2());
+    assert_eq!((got.q, got.p), (pushed.q, pushed.p), "q and p are exact");
+    for (what, g, p) in [
+        ("v_u", got.v_u, pushed.v_u),
+        ("v_r", got.v_r, pushed.v_r),
+        ("w_r", got.w_r, pushed.w_r),
+    ] {
+        assert!(
+            (g - p).abs() <= p.abs() * (-13f64).exp2(),
+            "{what}: got {g}, pushed {p}"
+        );
     }
 }
 
@@ -168,7 +203,9 @@ fn round_trip_keeps_every_record_the_config_and_the_summary() {
         assert!(log.start_unix_ns.is_some());
         assert_eq!(log.states.len() as u64, n);
         for (k, s) in log.states.iter().enumerate() {
-            assert_eq!(*s, sample(k as u64), "sample {k}");
+            let pushed = sample(k as u64);
+            assert_eq!(*s, quantize_state(&pushed), "sample {k}");
+            assert_within_resolution(s, &pushed);
         }
         let got: Vec<(i8, i8, u8, &str)> = log
             .modes
@@ -238,7 +275,7 @@ fn a_file_cut_as_sigkill_leaves_it_keeps_everything_flushed() {
         log.states.len()
     );
     for (k, s) in log.states.iter().enumerate() {
-        assert_eq!(*s, sample(k as u64));
+        assert_eq!(*s, quantize_state(&sample(k as u64)));
     }
     assert!(log.config_toml.is_some());
 
@@ -283,7 +320,7 @@ fn a_stalled_writer_makes_pushes_drop_and_count_without_blocking() {
 
     let log = read_log(&path).unwrap();
     assert_eq!(log.states.len(), 17);
-    assert_eq!(log.states[16], sample(100));
+    assert_eq!(log.states[16], quantize_state(&sample(100)));
     let warn: Vec<_> = log.logs.iter().filter(|l| l.level == Level::Warn).collect();
     assert_eq!(warn.len(), 1);
     assert_eq!(warn[0].message, "84 samples dropped");
