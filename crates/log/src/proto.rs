@@ -10,17 +10,17 @@
 //!
 //! A state sample is written every 500 µs, so its size is the size of the log. Its values are
 //! stored as `float` on fixed binary grids, far finer than what the rig can resolve (a 4096
-//! count encoder resolves 1.5 mrad), so the low mantissa bits that carry only rounding noise are
+//! count encoder resolves 1.5 mrad, a 16-bit DAC over ±10 N·m 0.3 mN·m), so the low mantissa bits that carry only rounding noise are
 //! zero and compress away (see `docs/rt-and-logging.md` for the figures):
 //!
 //! | field | stored as | resolution |
 //! | --- | --- | --- |
 //! | `t` | `double` | exact |
-//! | `x_hat[0]`, `x_hat[2]`, `phi_meas` (angles) | `float` | 2⁻¹⁸ rad ≈ 3.8 µrad |
-//! | `x_hat[1]`, `x_hat[3]` (rates) | `float` | 2⁻¹² rad/s ≈ 0.24 mrad/s |
-//! | `u` | `float` | 2⁻¹⁴ N·m ≈ 61 µN·m |
+//! | `x_hat[0]`, `x_hat[2]`, `phi_meas` (angles) | `float` | 2⁻¹⁶ rad ≈ 15 µrad |
+//! | `x_hat[1]`, `x_hat[3]` (rates) | `float` | 2⁻¹⁰ rad/s ≈ 1 mrad/s |
+//! | `u` | `float` | 2⁻¹² N·m ≈ 0.24 mN·m |
 //! | `tau` | `float` | 2⁻¹⁴ s ≈ 61 µs |
-//! | `v_u`, `v_r`, `w_r` | `float` | 12 mantissa bits (relative error ≤ 2⁻¹³ ≈ 1.2·10⁻⁴) |
+//! | `v_u`, `v_r`, `w_r` | `float` | 10 mantissa bits (relative error ≤ 2⁻¹¹ ≈ 4.9·10⁻⁴) |
 //! | `q`, `p` | `sint32`, `uint32` | exact |
 //!
 //! [`quantize_state`] is exactly what a reader gets back; mode and timing messages are exact.
@@ -31,16 +31,16 @@ use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, Fi
 
 use crate::records::{ModeChange, StateSample, Stats, TimingSnapshot};
 
-/// Grid of the stored angles: 2^-18 rad.
-pub const ANGLE_BITS: i32 = 18;
-/// Grid of the stored rates: 2^-12 rad/s.
-pub const RATE_BITS: i32 = 12;
-/// Grid of the stored torque: 2^-14 N·m.
-pub const TORQUE_BITS: i32 = 14;
+/// Grid of the stored angles: 2^-16 rad.
+pub const ANGLE_BITS: i32 = 16;
+/// Grid of the stored rates: 2^-10 rad/s.
+pub const RATE_BITS: i32 = 10;
+/// Grid of the stored torque: 2^-12 N·m.
+pub const TORQUE_BITS: i32 = 12;
 /// Grid of the stored timer τ: 2^-14 s.
 pub const TIMER_BITS: i32 = 14;
 /// Mantissa (fraction) bits kept of V_u, V_r, W_r.
-pub const ENERGY_BITS: u32 = 12;
+pub const ENERGY_BITS: u32 = 10;
 
 /// `v` rounded to a multiple of 2^-bits, as `f32` (NaN and ±∞ pass through).
 pub fn on_grid(v: f64, bits: i32) -> f32 {

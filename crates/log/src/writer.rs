@@ -2,7 +2,7 @@
 //!
 //! [`spawn_writer`] creates the file (an error comes back at once, before the loop starts),
 //! writes the header, the schemas and channels of all five topics, the configuration (as the
-//! attachment `config.toml` and in the `pendubot` metadata record) and flushes; then a thread
+//! attachment `config.toml`; the `pendubot` metadata record holds the start time) and flushes; then a thread
 //! named `pendubot-log` takes records from the queue:
 //!
 //! * `StateSample` → `/pendubot/state`, and every `1 / rate_hz` of sample time a
@@ -43,6 +43,9 @@ pub enum Compression {
     None,
 }
 
+/// The zstd level of the chunks (3 is zstd's default; see `docs/performance.md`).
+pub const ZSTD_LEVEL: u32 = 3;
+
 /// How the `/pendubot/scene` topic draws the arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneOptions {
@@ -59,7 +62,7 @@ impl Default for SceneOptions {
         Self {
             link1_m: 0.2,
             link2_m: 0.2,
-            rate_hz: 50.0,
+            rate_hz: 30.0,
         }
     }
 }
@@ -292,7 +295,7 @@ impl Tap {
 }
 
 /// The ns since the Unix epoch of `t`, 0 before it.
-fn unix_ns(t: SystemTime) -> u64 {
+pub(crate) fn unix_ns(t: SystemTime) -> u64 {
     t.duration_since(UNIX_EPOCH)
         .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
         .unwrap_or(0)
@@ -339,6 +342,7 @@ impl<W: Write + Seek> Core<W> {
             .compression(compression)
             .chunk_size(Some(opts.chunk_size.max(1024)))
             .compression_threads(0)
+            .compression_level(ZSTD_LEVEL)
             .library(concat!("pendubot-log ", env!("CARGO_PKG_VERSION")))
             .create(w)
             .map_err(werr)?;
@@ -362,7 +366,6 @@ impl<W: Write + Seek> Core<W> {
         })
         .map_err(werr)?;
         let mut meta = std::collections::BTreeMap::new();
-        meta.insert("config.toml".to_string(), opts.config_toml.clone());
         meta.insert("start_unix_ns".to_string(), start_ns.to_string());
         meta.insert(
             "writer".to_string(),
@@ -403,7 +406,9 @@ impl<W: Write + Seek> Core<W> {
     fn emit(&mut self, idx: usize, log_time: u64) -> Result<(), WriterError> {
         let header = mcap::records::MessageHeader {
             channel_id: self.channels[idx],
-            sequence: self.seq[idx],
+            // State messages carry no sequence number (0, "not used" in MCAP): `t` orders
+            // and dates them, and a counter that changes in every message costs ~3 bytes each.
+            sequence: if idx == STATE { 0 } else { self.seq[idx] },
             log_time,
             publish_time: log_time,
         };

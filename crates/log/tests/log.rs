@@ -69,8 +69,8 @@ fn assert_within_resolution(got: &StateSample, pushed: &StateSample) {
             "{what}: got {g}, pushed {p} (resolution {step})"
         );
     };
-    let angle = (-18f64).exp2();
-    let rate = (-12f64).exp2();
+    let angle = (-16f64).exp2();
+    let rate = (-10f64).exp2();
     assert_eq!(got.t, pushed.t, "t is exact");
     near("x_hat[0]", got.x_hat[0], pushed.x_hat[0], angle);
     near("x_hat[1]", got.x_hat[1], pushed.x_hat[1], rate);
@@ -78,7 +78,7 @@ fn assert_within_resolution(got: &StateSample, pushed: &StateSample) {
     near("x_hat[3]", got.x_hat[3], pushed.x_hat[3], rate);
     near("phi_meas[0]", got.phi_meas[0], pushed.phi_meas[0], angle);
     near("phi_meas[1]", got.phi_meas[1], pushed.phi_meas[1], angle);
-    near("u", got.u, pushed.u, (-14f64).exp2());
+    near("u", got.u, pushed.u, (-12f64).exp2());
     near("tau", got.tau, pushed.tau, (-14f64).exp2());
     assert_eq!((got.q, got.p), (pushed.q, pushed.p), "q and p are exact");
     for (what, g, p) in [
@@ -87,7 +87,7 @@ fn assert_within_resolution(got: &StateSample, pushed: &StateSample) {
         ("w_r", got.w_r, pushed.w_r),
     ] {
         assert!(
-            (g - p).abs() <= p.abs() * (-13f64).exp2(),
+            (g - p).abs() <= p.abs() * (-11f64).exp2(),
             "{what}: got {g}, pushed {p}"
         );
     }
@@ -187,9 +187,9 @@ fn round_trip_keeps_every_record_the_config_and_the_summary() {
             (stats.state, stats.mode, stats.timing, stats.log),
             (n, 3, 2, 1)
         );
-        // 2.5 s of samples at 50 Hz.
+        // 2.5 s of samples at 30 Hz.
         assert!(
-            (124..=126).contains(&stats.scene),
+            (74..=76).contains(&stats.scene),
             "{} scene messages",
             stats.scene
         );
