@@ -141,6 +141,29 @@ pub struct LogConfig {
     pub flush_interval_ms: u64,
     /// `log.queue_capacity`: records the loop can hand over before it drops.
     pub queue_capacity: usize,
+    /// `log.on_failure`: what the daemon does when writing the log fails (disk full).
+    pub on_failure: OnLogFailure,
+}
+
+/// `log.on_failure`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnLogFailure {
+    /// `"continue"` (default): logging stops, the loop keeps controlling.
+    #[default]
+    Continue,
+    /// `"stop"`: a safe stop with zero torque.
+    Stop,
+}
+
+/// `[live]`: the Foxglove WebSocket live view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveConfig {
+    /// `live.enabled` (default true).
+    pub enabled: bool,
+    /// `live.bind` (default `127.0.0.1:8765`).
+    pub bind: std::net::SocketAddr,
+    /// `live.state_rate_hz`: state messages per second sent (default 100).
+    pub state_rate_hz: f64,
 }
 
 /// `[excite]`: the open-loop identification excitation of section III-A (`--mode excite`);
@@ -208,6 +231,8 @@ pub struct Config {
     pub rt: RtConfig,
     /// `[log]`.
     pub log: LogConfig,
+    /// `[live]`.
+    pub live: LiveConfig,
     /// `[safety]`: the limits of the daemon's safety monitor, when given.
     pub safety: Option<pendubot_daq::safety::SafetyConfig>,
     /// `[excite]`, with defaults.
@@ -514,6 +539,7 @@ pub fn load(
     let sim = validate_sim(&main, &raw.sim, plant)?;
     let rt = validate_rt(&main, &raw.rt)?;
     let log = validate_log(&main, &raw.log, &dir)?;
+    let live = validate_live(&main, &raw.live)?;
     if let Some(s) = &raw.safety {
         s.validate().map_err(|e| {
             let k: Vec<String> = e.key.split('.').map(str::to_string).collect();
@@ -580,6 +606,7 @@ pub fn load(
         sim,
         rt,
         log,
+        live,
         safety: raw.safety,
         excite,
         gains,
@@ -771,14 +798,48 @@ fn validate_excite(src: &Source, e: &raw::RawExcite) -> Result<ExciteConfig, Con
     Ok(x)
 }
 
+fn validate_live(src: &Source, l: &raw::RawLive) -> Result<LiveConfig, ConfigError> {
+    let bad = |k: &str, m: String| Err(src.error(&key(&["live", k]), m));
+    let bind = l.bind.as_deref().unwrap_or("127.0.0.1:8765");
+    let Ok(bind) = bind.parse::<std::net::SocketAddr>() else {
+        return bad(
+            "bind",
+            format!("must be an address and port such as \"127.0.0.1:8765\", got \"{bind}\""),
+        );
+    };
+    let state_rate_hz = l.state_rate_hz.unwrap_or(100.0);
+    if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 2000.0) {
+        return bad(
+            "state_rate_hz",
+            format!("must be in (0, 2000], got {state_rate_hz}"),
+        );
+    }
+    Ok(LiveConfig {
+        enabled: l.enabled.unwrap_or(true),
+        bind,
+        state_rate_hz,
+    })
+}
+
 fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, ConfigError> {
+    let bad = |k: &str, m: String| Err(src.error(&key(&["log", k]), m));
+    let on_failure = match l.on_failure.as_deref() {
+        None | Some("continue") => OnLogFailure::Continue,
+        Some("stop") => OnLogFailure::Stop,
+        Some(other) => {
+            return bad(
+                "on_failure",
+                format!("must be \"continue\" or \"stop\", got \"{other}\""),
+            );
+        }
+    };
     let log = LogConfig {
         dir: dir.join(l.dir.as_deref().unwrap_or("../logs")),
         compression: l.compression.clone().unwrap_or_else(|| "zstd".into()),
         flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
         queue_capacity: l.queue_capacity.unwrap_or(8192),
+        on_failure,
     };
-    let bad = |k: &str, m: String| Err(src.error(&key(&["log", k]), m));
     if log.compression != "zstd" && log.compression != "none" {
         return bad(
             "compression",

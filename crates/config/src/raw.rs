@@ -16,6 +16,8 @@ pub struct RawMain {
     pub rt: RawRt,
     #[serde(default)]
     pub log: RawLog,
+    #[serde(default)]
+    pub live: RawLive,
     /// `[safety]`: the daemon's per-period safety monitor (optional).
     #[serde(default)]
     pub safety: Option<pendubot_daq::safety::SafetyConfig>,
@@ -116,6 +118,16 @@ pub struct RawLog {
     pub compression: Option<String>,
     pub flush_interval_ms: Option<u64>,
     pub queue_capacity: Option<usize>,
+    pub on_failure: Option<String>,
+}
+
+/// `[live]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawLive {
+    pub enabled: Option<bool>,
+    pub bind: Option<String>,
+    pub state_rate_hz: Option<f64>,
 }
 
 /// `[excite]`.

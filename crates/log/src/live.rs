@@ -98,6 +98,7 @@ pub struct LiveCounters {
 
 /// The running live server; dropping it stops it.
 pub struct LiveServer {
+    _ctx: Arc<Context>,
     server: Option<WebSocketServerHandle>,
     thread: Option<JoinHandle<()>>,
     stop_tx: Option<Sender<()>>,
@@ -168,6 +169,7 @@ impl LiveServer {
         };
         Ok((
             Self {
+                _ctx: ctx,
                 server: Some(server),
                 thread: Some(thread),
                 stop_tx: Some(stop_tx),
@@ -264,6 +266,10 @@ impl Publisher {
     }
 
     fn send(&mut self, idx: usize, log_time: u64, msg: &impl Message) {
+        if !self.chans[idx].has_sinks() {
+            // No client subscribed: nothing to encode.
+            return;
+        }
         self.buf.clear();
         if msg.encode(&mut self.buf).is_ok() {
             self.chans[idx].log_with_meta(
@@ -288,7 +294,12 @@ impl Publisher {
                 self.send(0, ns, &pb);
                 self.state_pb = pb;
                 if t >= self.next_scene_t {
-                    self.next_scene_t = t + self.scene_period;
+                    // Keep the phase, so 30 Hz out of 100 Hz states is 30 Hz on average.
+                    self.next_scene_t = if t - self.next_scene_t < self.scene_period {
+                        self.next_scene_t + self.scene_period
+                    } else {
+                        t + self.scene_period
+                    };
                     let v = schema::scene_update(
                         ns,
                         self.scene.link1_m,

@@ -39,7 +39,9 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, anyhow};
 use clap::{Parser, ValueEnum};
-use pendubot_config::{BoardKind, Config, ConfigError, Override, ScheduleRequirement};
+use pendubot_config::{
+    BoardKind, Config, ConfigError, OnLogFailure, Override, ScheduleRequirement,
+};
 use pendubot_control::Hybrid;
 use pendubot_daq::Board;
 use pendubot_daq::comedi::ComediBoard;
@@ -48,6 +50,7 @@ use pendubot_daq::quanser::QuanserBoard;
 use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::sim::SimBoard;
 use pendubot_identify::excitation::{Excitation, ExcitationConfig, ExcitationError};
+use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{ChannelSink, Compression, Level, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
@@ -64,6 +67,9 @@ pub const EXIT_FAULT: i32 = 1;
 pub const EXIT_CONFIG: i32 = 2;
 /// Exit code of a start-up failure (log directory, board, real-time setup, log file).
 pub const EXIT_START: i32 = 3;
+/// Exit code of a run whose log stopped early (disk full, I/O error): the loop went on
+/// (`log.on_failure = "continue"`) or stopped safely (`"stop"`); the file keeps what was flushed.
+pub const EXIT_LOG_FAILED: i32 = 4;
 
 /// What the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -134,8 +140,8 @@ pub fn main_with(args: Args) -> i32 {
     match run(args) {
         Ok(code) => code,
         Err(f) => {
+            // Once: stderr is where tracing writes (the journal under systemd).
             tracing::error!("{:#}", f.error);
-            eprintln!("pendubotd: {:#}", f.error);
             f.code
         }
     }
@@ -166,7 +172,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
             "--duration must be a non-negative number of seconds, got {d}"
         )));
     }
-    pendubot_log::check_dir_writable(&cfg.log.dir)
+    pendubot_log::prepare_log_dir(&cfg.log.dir)
         .map_err(|e| Failure::start(anyhow!("refusing to start: {e}")))?;
     let ts = cfg.ts();
     let safety = cfg
@@ -392,6 +398,7 @@ where
 
     let start_time = SystemTime::now();
     let path = log_path(&cfg.log.dir, start_time);
+    let (live, tap) = start_live(cfg, start_time);
     let opts = WriterOptions {
         compression: if cfg.log.compression == "none" {
             Compression::None
@@ -403,6 +410,7 @@ where
         config_toml: cfg.resolved_toml.clone(),
         start_time,
         node_name: "pendubotd".into(),
+        tap,
         ..WriterOptions::default()
     };
     let (writer, sink) = match spawn_writer(&path, opts) {
@@ -421,13 +429,21 @@ where
         )));
     }
 
-    supervise(&shared, &rt, &writer, &drops, ctx.mode);
+    let log_failed = supervise(&shared, &rt, &writer, &drops, ctx.mode, cfg.log.on_failure);
 
     let result = rt
         .join()
         .map_err(|_| anyhow!("the loop thread panicked outside its guard"))
         .and_then(|r| r.ok_or_else(|| anyhow!("the loop thread did not run")));
     let written = writer.join().context("the log file is incomplete");
+    if let Some(live) = live {
+        tracing::info!(
+            published = live.published(),
+            tap_drops = live.tap_drops(),
+            "live view stopped"
+        );
+        live.stop();
+    }
     let result = match result {
         Ok(r) => r,
         Err(e) => {
@@ -453,8 +469,14 @@ where
         Ok(s) => s,
         Err(e) => {
             return Err(Failure {
-                code: EXIT_FAULT,
-                error: e,
+                code: if log_failed { EXIT_LOG_FAILED } else { EXIT_FAULT },
+                error: e.context(match (&result.stop, cfg.log.on_failure) {
+                    (Stop::Fault(_), _) => "logging stopped, then the loop stopped on a fault",
+                    (_, OnLogFailure::Stop) => {
+                        "logging stopped; safe stop with zero torque (log.on_failure = \"stop\")"
+                    }
+                    _ => "logging stopped; the loop went on controlling (log.on_failure = \"continue\")",
+                }),
             });
         }
     };
@@ -500,13 +522,15 @@ fn bench_json(r: &RunResult, w: &pendubot_log::WriterStats, drops: u64) -> serde
 
 /// The main thread while the loop runs: notify systemd, keep STATUS current, feed the
 /// watchdog only while the heartbeat advances.
+/// Returns whether logging stopped early (see [`pendubot_log::WriterHandle::failure`]).
 fn supervise(
     shared: &Shared,
     rt: &std::thread::JoinHandle<Option<RunResult>>,
     writer: &pendubot_log::WriterHandle,
     drops: &AtomicU64,
     mode: RunMode,
-) {
+    on_failure: OnLogFailure,
+) -> bool {
     let notifier = Notifier::from_env().unwrap_or_else(|e| {
         tracing::warn!("NOTIFY_SOCKET unusable, not notifying systemd: {e}");
         Notifier::disabled()
@@ -523,6 +547,7 @@ fn supervise(
     let mut last_status = Instant::now();
     let mut last_wd = Instant::now();
     let mut wd_beat = 0;
+    let log_stopped = std::cell::Cell::new(false);
     let status = |hb: u64| {
         let (q, p) = shared.mode();
         let name = match mode {
@@ -530,10 +555,15 @@ fn supervise(
             RunMode::Excite => "identification excitation",
         };
         format!(
-            "STATUS=mode q={q} p={p} ({name}); periods {hb}; overruns {}; skipped {}; log drops {}",
+            "STATUS=mode q={q} p={p} ({name}); periods {hb}; overruns {}; skipped {}; log drops {}{}",
             shared.overruns.load(Ordering::Relaxed),
             shared.skipped.load(Ordering::Relaxed),
-            drops.load(Ordering::Relaxed)
+            drops.load(Ordering::Relaxed),
+            if log_stopped.get() {
+                "; logging stopped"
+            } else {
+                ""
+            }
         )
     };
     while !rt.is_finished() {
@@ -563,6 +593,19 @@ fn supervise(
             send("STOPPING=1");
             tracing::info!(signal = signals::received(), "stopping");
         }
+        if !log_stopped.get()
+            && let Some(why) = writer.failure()
+        {
+            log_stopped.set(true);
+            tracing::error!("{why}");
+            send(&status(hb));
+            if on_failure == OnLogFailure::Stop {
+                tracing::error!("log.on_failure = \"stop\": stopping safely with zero torque");
+                shared.stop.store(true, Ordering::Relaxed);
+            } else {
+                tracing::warn!("log.on_failure = \"continue\": the loop goes on without a log");
+            }
+        }
         // The writer ends by itself once the loop has stopped and dropped its sink; before
         // that, an ended writer is a failure (disk full, I/O error).
         if !writer_gone && !shared.finished.load(Ordering::Acquire) && writer.is_finished() {
@@ -572,5 +615,42 @@ fn supervise(
     }
     if !stopping {
         send("STOPPING=1");
+    }
+    log_stopped.get() || writer.failure().is_some()
+}
+
+/// Starts the Foxglove live view when `[live]` enables it; a server that cannot start is a
+/// warning, not a reason to stop the rig.
+fn start_live(
+    cfg: &Config,
+    start_time: SystemTime,
+) -> (Option<LiveServer>, Option<pendubot_log::Tap>) {
+    if !cfg.live.enabled {
+        return (None, None);
+    }
+    let bind = cfg.live.bind;
+    if !bind.ip().is_loopback() {
+        tracing::warn!(
+            "live.bind = {bind} is not a loopback address: anyone who can reach it can watch the rig"
+        );
+    }
+    let opts = LiveOptions {
+        bind,
+        state_rate_hz: cfg.live.state_rate_hz,
+        start_time,
+        ..LiveOptions::default()
+    };
+    match LiveServer::start(opts) {
+        Ok((server, tap)) => {
+            tracing::info!(
+                "Foxglove live view on ws://{} (docs/foxglove.md)",
+                server.local_addr()
+            );
+            (Some(server), Some(tap))
+        }
+        Err(e) => {
+            tracing::warn!("no live view: {e}");
+            (None, None)
+        }
     }
 }

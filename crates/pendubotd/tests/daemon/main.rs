@@ -5,6 +5,7 @@
 //! in-process allocation test looks at it.
 
 mod inproc;
+mod live;
 mod process;
 
 use std::path::{Path, PathBuf};

@@ -23,19 +23,19 @@ use super::{Fixture, TS};
 const BIN: &str = env!("CARGO_BIN_EXE_pendubotd");
 
 /// A daemon started with a notify socket of our own.
-struct Daemon {
-    child: Child,
+pub(crate) struct Daemon {
+    pub(crate) child: Child,
     notes: mpsc::Receiver<String>,
     seen: Vec<String>,
     _sock_dir: tempfile::TempDir,
 }
 
 impl Daemon {
-    fn start(f: &Fixture, extra: &[&str]) -> Daemon {
+    pub(crate) fn start(f: &Fixture, extra: &[&str]) -> Daemon {
         Daemon::start_in(f, &f.logs(), extra)
     }
 
-    fn start_in(f: &Fixture, log_dir: &std::path::Path, extra: &[&str]) -> Daemon {
+    pub(crate) fn start_in(f: &Fixture, log_dir: &std::path::Path, extra: &[&str]) -> Daemon {
         let sock_dir = tempfile::tempdir().unwrap();
         let sock_path = sock_dir.path().join("notify");
         let sock = UnixDatagram::bind(&sock_path).unwrap();
@@ -55,6 +55,8 @@ impl Daemon {
             .arg("--config")
             .arg(f.config())
             .args(["--set", "rt.require_realtime=false"])
+            // The live view on a free loopback port (tests never take 8765).
+            .args(["--set", "live.bind=\"127.0.0.1:0\""])
             .arg("--log-dir")
             .arg(log_dir)
             .args(extra)
@@ -101,7 +103,7 @@ impl Daemon {
     }
 
     /// Waits for the exit (hang guard 60 s); returns the exit code (None if killed) and stderr.
-    fn wait(&mut self) -> (Option<i32>, String) {
+    pub(crate) fn wait(&mut self) -> (Option<i32>, String) {
         let deadline = Instant::now() + Duration::from_secs(60);
         let status = loop {
             if let Some(s) = self.child.try_wait().unwrap() {
@@ -126,7 +128,7 @@ impl Daemon {
 }
 
 /// Real-time runs take the machine alone (see `super::MACHINE`).
-fn turn() -> std::sync::RwLockWriteGuard<'static, ()> {
+pub(crate) fn turn() -> std::sync::RwLockWriteGuard<'static, ()> {
     super::exclusive()
 }
 
