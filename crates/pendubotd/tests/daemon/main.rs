@@ -4,6 +4,7 @@
 //! The counting allocator is this binary's global allocator; it counts per thread, so only the
 //! in-process allocation test looks at it.
 
+mod diskfull;
 mod inproc;
 mod live;
 mod process;

@@ -26,7 +26,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_pendubotd");
 pub(crate) struct Daemon {
     pub(crate) child: Child,
     notes: mpsc::Receiver<String>,
-    seen: Vec<String>,
+    pub(crate) seen: Vec<String>,
     _sock_dir: tempfile::TempDir,
 }
 

@@ -1,0 +1,115 @@
+//! The disk fills during a run (a 400 KiB tmpfs as `log.dir`): logging stops with an error in
+//! the journal and "logging stopped" in STATUS, the file written so far stays readable, and
+//! `log.on_failure` decides whether the loop goes on controlling or stops safely. Exit code 4
+//! says the log is incomplete. Needs root (to mount the tmpfs), as the tests run in CI.
+
+use std::process::Command;
+
+use pendubot_log::{ReadOptions, read_log_with};
+
+use super::Fixture;
+use super::process::{Daemon, turn};
+
+/// A small tmpfs, unmounted when dropped.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn new(at: std::path::PathBuf) -> SmallDisk {
+        std::fs::create_dir_all(&at).unwrap();
+        let st = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", "size=400k,mode=0750", "tmpfs"])
+            .arg(&at)
+            .status()
+            .expect("mount runs");
+        assert!(
+            st.success(),
+            "cannot mount a tmpfs at {} (root needed)",
+            at.display()
+        );
+        SmallDisk(at)
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+fn loop_periods(stderr: &str) -> u64 {
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("loop stopped"))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix("periods="))
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+fn run(on_failure: &str) -> (Option<i32>, String, Vec<String>, pendubot_log::LogContents) {
+    let f = Fixture::new();
+    let disk = SmallDisk::new(f.dir.path().join("small"));
+    let set = format!("log.on_failure=\"{on_failure}\"");
+    let mut d = Daemon::start_in(&f, &disk.0, &["--duration", "6", "--set", &set]);
+    let (code, stderr) = d.wait();
+    let file = std::fs::read_dir(&disk.0)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let log = read_log_with(&file, ReadOptions { tolerant: true })
+        .unwrap_or_else(|e| panic!("the file written before the disk filled reads: {e}"));
+    (code, stderr, d.seen.clone(), log)
+}
+
+#[test]
+fn a_full_disk_stops_logging_and_the_loop_goes_on_controlling() {
+    let _turn = turn();
+    let (code, stderr, notes, log) = run("continue");
+    assert_eq!(code, Some(4), "{stderr}");
+    assert!(
+        stderr.contains("ERROR") && stderr.contains("logging stopped: writing log file"),
+        "{stderr}"
+    );
+    assert!(stderr.to_lowercase().contains("no space left"), "{stderr}");
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.starts_with("STATUS=") && n.contains("logging stopped")),
+        "{notes:?}"
+    );
+    // The loop ran its 6 s (12 000 periods) although the log ended early.
+    let periods = loop_periods(&stderr);
+    assert!(periods >= 11_900, "{periods} periods");
+    assert!(
+        !log.states.is_empty() && (log.states.len() as u64) < periods / 2,
+        "{} states",
+        log.states.len()
+    );
+    eprintln!(
+        "continue: {periods} periods, {} states on disk, damage {:?}",
+        log.states.len(),
+        log.damage
+    );
+}
+
+#[test]
+fn a_full_disk_with_on_failure_stop_stops_safely() {
+    let _turn = turn();
+    let (code, stderr, _notes, log) = run("stop");
+    assert_eq!(code, Some(4), "{stderr}");
+    assert!(stderr.contains("logging stopped"), "{stderr}");
+    assert!(
+        stderr.contains("stopping safely with zero torque"),
+        "{stderr}"
+    );
+    let periods = loop_periods(&stderr);
+    assert!(
+        periods < 11_000,
+        "the loop stopped early: {periods} periods"
+    );
+    assert!(!log.states.is_empty());
+}
