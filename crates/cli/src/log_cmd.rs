@@ -181,6 +181,17 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
         }
     );
     println!(
+        "  size: {} bytes, {} (all topics; messages in {})",
+        log.file_bytes,
+        log.bytes_per_state()
+            .map_or("no state samples".to_string(), |b| format!("{b:.1} bytes per state sample")),
+        if log.state_encoding.is_empty() {
+            "?"
+        } else {
+            log.state_encoding.as_str()
+        }
+    );
+    println!(
         "  duration: {:.3} s ({first:.3} s .. {last:.3} s), period {:.1} µs",
         last - first,
         step * 1e6

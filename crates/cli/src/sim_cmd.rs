@@ -10,7 +10,8 @@ use pendubot_control::Observer;
 use pendubot_daq::Board;
 use pendubot_daq::sim::{Pulse, SimBoard};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
-use pendubot_log::{ChannelSink, Record, StateSample, WriterHandle};
+use pendubot_log::live::{LiveOptions, LiveServer};
+use pendubot_log::{ChannelSink, Record, StateSample, Tap, WriterHandle};
 use pendubot_model::{Equilibrium, State};
 use pendubot_runner::sim::{SimRun, Summary, random_state, simulate};
 use std::io::Write;
@@ -59,6 +60,9 @@ pub struct SimArgs {
     /// Pace the simulation to the wall clock.
     #[arg(long)]
     pub realtime: bool,
+    /// Serve the run live to Foxglove on `[live] bind` (needs --realtime; docs/foxglove.md).
+    #[arg(long, requires = "realtime")]
+    pub live: bool,
     /// hybrid (default) or excite.
     #[arg(long, value_enum, default_value_t = SimMode::Hybrid)]
     pub mode: SimMode,
@@ -130,7 +134,8 @@ enum LogOut {
 }
 
 impl LogOut {
-    fn open(path: Option<&Path>, config: &Config) -> Result<LogOut> {
+    /// Opens the log; an MCAP writer takes `tap` (the live view then follows the writer).
+    fn open(path: Option<&Path>, config: &Config, tap: &mut Option<Tap>) -> Result<LogOut> {
         let Some(path) = path else {
             return Ok(LogOut::None);
         };
@@ -154,6 +159,7 @@ impl LogOut {
             queue_capacity: config.log.queue_capacity,
             config_toml: config.resolved_toml.clone(),
             node_name: "pendubot sim".into(),
+            tap: tap.take(),
             ..pendubot_log::WriterOptions::default()
         };
         let (handle, sink) = pendubot_log::spawn_writer(path, options)
@@ -239,12 +245,53 @@ pub fn run(args: &SimArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     let mut settings = config.sim.clone();
     settings.seed = seed;
-    let mut log = LogOut::open(args.log.as_deref(), &config)?;
+    let (live, mut tap) = if args.live {
+        let opts = LiveOptions {
+            bind: config.live.bind,
+            state_rate_hz: config.live.state_rate_hz,
+            ..LiveOptions::default()
+        };
+        let (server, tap) = LiveServer::start(opts)?;
+        eprintln!(
+            "Foxglove live view on ws://{} (docs/foxglove.md)",
+            server.local_addr()
+        );
+        (Some(server), Some(tap))
+    } else {
+        (None, None)
+    };
+    let mut log = Out {
+        kind: LogOut::open(args.log.as_deref(), &config, &mut tap)?,
+        tap,
+    };
     match args.mode {
         SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &mut log)?,
         SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &mut log)?,
     }
-    log.finish()
+    let r = log.finish();
+    if let Some(live) = live {
+        live.stop();
+    }
+    r
+}
+
+/// The log, and the live view's tap when no MCAP writer carries it.
+struct Out {
+    kind: LogOut,
+    tap: Option<Tap>,
+}
+
+impl Out {
+    fn push(&mut self, r: Record) -> Result<()> {
+        if let Some(tap) = self.tap.as_mut() {
+            tap.offer(&r);
+        }
+        self.kind.push(r)
+    }
+
+    fn finish(self) -> Result<()> {
+        self.kind.finish()
+    }
 }
 
 fn run_hybrid(
@@ -253,7 +300,7 @@ fn run_hybrid(
     settings: pendubot_daq::sim::SimSettings,
     x0: State,
     pulses: Vec<Pulse>,
-    log: &mut LogOut,
+    log: &mut Out,
 ) -> Result<()> {
     let params = config.hybrid_params()?;
     let ts = params.ts;
@@ -341,7 +388,7 @@ fn run_excite(
     settings: pendubot_daq::sim::SimSettings,
     x0: State,
     pulses: Vec<Pulse>,
-    log: &mut LogOut,
+    log: &mut Out,
 ) -> Result<()> {
     let ts = config.ts();
     // `[excite]` of the configuration (the daemon's `--mode excite` reads the same table).

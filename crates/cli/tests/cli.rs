@@ -1,6 +1,7 @@
 //! Integration tests of `pendubot identify`, `plot`, `log` and the Foxglove layout: they run
 //! the built binary on logs that `pendubot sim` writes with the daemon's MCAP writer.
 
+use prost::Message as _;
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -292,7 +293,11 @@ fn every_topic_and_field_the_foxglove_layout_uses_is_in_a_log() {
                 .schema
                 .as_ref()
                 .map_or(String::new(), |s| s.name.clone());
-            (schema, serde_json::from_slice(&m.data).unwrap())
+            let s = m.channel.schema.as_ref().unwrap();
+            assert_eq!(s.encoding, "protobuf", "{}", m.channel.topic);
+            assert_eq!(m.channel.message_encoding, "protobuf");
+            let fds = prost_types::FileDescriptorSet::decode(&s.data[..]).unwrap();
+            (schema, pb_to_json(&fds, &s.name, &m.data))
         });
     }
     let paths = layout_paths(&layout);
@@ -317,6 +322,100 @@ fn every_topic_and_field_the_foxglove_layout_uses_is_in_a_log() {
     assert_eq!(schema, "foxglove.SceneUpdate");
     assert_eq!(scene["entities"][0]["frame_id"], three_d["followTfFrame"]);
     assert_eq!(scene["entities"][0]["lines"].as_array().unwrap().len(), 2);
+}
+
+/// Decodes a protobuf message to JSON with nothing but the schema stored in the file (as
+/// Foxglove does): every field by its name; repeated fields as arrays, embedded messages as
+/// objects, numbers as numbers, strings as strings, absent proto3 fields as their defaults.
+fn pb_to_json(fds: &prost_types::FileDescriptorSet, type_name: &str, mut buf: &[u8]) -> Value {
+    use prost::encoding::{WireType, decode_key, decode_varint};
+    use prost_types::field_descriptor_proto::{Label, Type};
+    let find = |name: &str| {
+        let name = name.trim_start_matches('.');
+        fds.file
+            .iter()
+            .flat_map(|f| {
+                f.message_type
+                    .iter()
+                    .map(move |m| (format!("{}.{}", f.package(), m.name()), m))
+            })
+            .find(|(n, _)| n == name)
+            .map(|(_, m)| m.clone())
+            .unwrap_or_else(|| panic!("{name} is not in the stored schema"))
+    };
+    let desc = find(type_name);
+    let mut out = serde_json::Map::new();
+    while !buf.is_empty() {
+        let (tag, wire) = decode_key(&mut buf).unwrap();
+        let Some(f) = desc.field.iter().find(|f| f.number() == tag as i32) else {
+            panic!("field {tag} of {type_name} is not in the stored schema");
+        };
+        let mut vals: Vec<Value> = Vec::new();
+        match wire {
+            WireType::SixtyFourBit => {
+                let b: [u8; 8] = buf[..8].try_into().unwrap();
+                buf = &buf[8..];
+                vals.push(match f.r#type() {
+                    Type::Double => Value::from(f64::from_le_bytes(b)),
+                    _ => Value::from(u64::from_le_bytes(b)),
+                });
+            }
+            WireType::ThirtyTwoBit => {
+                let b: [u8; 4] = buf[..4].try_into().unwrap();
+                buf = &buf[4..];
+                vals.push(match f.r#type() {
+                    Type::Float => Value::from(f64::from(f32::from_le_bytes(b))),
+                    _ => Value::from(u32::from_le_bytes(b)),
+                });
+            }
+            WireType::Varint => {
+                let v = decode_varint(&mut buf).unwrap();
+                vals.push(match f.r#type() {
+                    Type::Sint32 | Type::Sint64 => Value::from((v >> 1) as i64 ^ -((v & 1) as i64)),
+                    Type::Bool => Value::from(v != 0),
+                    _ => Value::from(v),
+                });
+            }
+            WireType::LengthDelimited => {
+                let len = decode_varint(&mut buf).unwrap() as usize;
+                let (body, tail) = buf.split_at(len);
+                buf = tail;
+                match f.r#type() {
+                    Type::Message => vals.push(pb_to_json(fds, f.type_name(), body)),
+                    Type::String => vals.push(Value::from(String::from_utf8(body.to_vec()).unwrap())),
+                    Type::Float => vals.extend(body.chunks_exact(4).map(|c| {
+                        Value::from(f64::from(f32::from_le_bytes(c.try_into().unwrap())))
+                    })),
+                    Type::Double => vals.extend(body.chunks_exact(8).map(|c| {
+                        Value::from(f64::from_le_bytes(c.try_into().unwrap()))
+                    })),
+                    t => panic!("packed {t:?} not handled"),
+                }
+            }
+            w => panic!("wire type {w:?}"),
+        }
+        if f.label() == Label::Repeated {
+            let e = out.entry(f.name().to_string()).or_insert_with(|| Value::Array(Vec::new()));
+            e.as_array_mut().unwrap().extend(vals);
+        } else {
+            out.insert(f.name().to_string(), vals.pop().unwrap());
+        }
+    }
+    // proto3 leaves zero values out of the wire; a decoder shows them as defaults.
+    for f in &desc.field {
+        if out.contains_key(f.name()) {
+            continue;
+        }
+        let default = match (f.label(), f.r#type()) {
+            (Label::Repeated, _) => Value::Array(Vec::new()),
+            (_, Type::Message) => continue,
+            (_, Type::String) => Value::from(""),
+            (_, Type::Bool) => Value::from(false),
+            _ => Value::from(0),
+        };
+        out.insert(f.name().to_string(), default);
+    }
+    Value::Object(out)
 }
 
 fn leaves_of(layout: &Value) -> Vec<String> {
@@ -538,4 +637,39 @@ fn bad_logs_give_a_clear_error_and_exit_code_1() {
         w.finish().unwrap();
     }
     assert_clear_error(&other, "wrong topics", "no /pendubot/state");
+}
+
+/// The golden logs of `pendubot-log`: a 3 s excitation (true θ4 = 0.19, seed 3) written by the
+/// JSON writer of before wave 2, and the same run written with protobuf messages.
+fn golden(name: &str) -> PathBuf {
+    root().join("crates/log/tests/data").join(name)
+}
+
+#[test]
+fn identify_plot_and_log_read_old_json_logs_and_protobuf_logs_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut thetas = Vec::new();
+    for (name, encoding) in [
+        ("excite-json-v1.mcap", "json"),
+        ("excite-protobuf-v2.mcap", "protobuf"),
+    ] {
+        let p = golden(name);
+        let p = p.to_str().unwrap();
+        let v: Value = serde_json::from_str(&ok(&["identify", p, "--json"])).unwrap();
+        let theta4 = v["theta"]["theta4"].as_f64().unwrap();
+        assert!((theta4 / 0.19 - 1.0).abs() < 0.01, "{name}: theta4 = {theta4}");
+        thetas.push(theta4);
+        let png = dir.path().join(format!("{name}.png"));
+        ok(&["plot", p, "-o", png.to_str().unwrap()]);
+        assert!(image::open(&png).unwrap().width() > 100);
+        let info = ok(&["log", "info", p]);
+        assert!(info.contains("/pendubot/state    6000"), "{info}");
+        assert!(info.contains(&format!("messages in {encoding}")), "{info}");
+        assert!(info.contains("bytes per state sample"), "{info}");
+        let csv = dir.path().join(format!("{name}.csv"));
+        ok(&["log", "export", p, "--csv", csv.to_str().unwrap()]);
+        assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 6001);
+    }
+    // The same run, read from either encoding, identifies the same plant.
+    assert!((thetas[0] / thetas[1] - 1.0).abs() < 1e-3, "{thetas:?}");
 }
