@@ -596,7 +596,9 @@ fn bad_logs_give_a_clear_error_and_exit_code_1() {
     ]);
     let bytes = std::fs::read(&good).unwrap();
     let truncated = dir.path().join("truncated.mcap");
-    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    // Cut inside the chunks: the file's first ~200 kB are the stored configuration, and with
+    // protobuf messages the 2 s of samples after it take less than that.
+    std::fs::write(&truncated, &bytes[..bytes.len() * 9 / 10]).unwrap();
     assert_clear_error(&truncated, "truncated", "truncated");
     // --tolerant reads what precedes the damage.
     let info = ok(&["log", "info", truncated.to_str().unwrap(), "--tolerant"]);
