@@ -3,7 +3,7 @@
 //! `pendubot_log`; this crate wires them and owns the life cycle:
 //!
 //! 1. load and validate the configuration (an error names file, key and line: exit 2, nothing
-//!    starts); check `log.dir` is writable (else exit 3);
+//!    starts); create `log.dir` if missing and check it is writable (else exit 3);
 //! 2. build the controller (hybrid, or the identification excitation with `--mode excite`) and
 //!    open the board named by `board.kind` (sim: `SimBoard`, its true plant stepped once per
 //!    period of the daemon's own real-time loop; quanser-hil, comedi: the daq backends);
@@ -21,7 +21,11 @@
 //!    is logged with its cause, and exits 1.
 //!
 //! Exit codes: 0 clean stop, 1 fault while running, 2 configuration error, 3 could not start
-//! (log directory, board, real-time setup, log file).
+//! (log directory, board, real-time setup, log file), 4 the log stopped early (disk full;
+//! `log.on_failure` decides whether the loop went on or stopped safely).
+//!
+//! The Foxglove live view (`[live]`) is started before the writer and fed from the writer's
+//! side of the hand-off (`WriterOptions::tap`), never from the loop.
 #![cfg_attr(
     not(test),
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
