@@ -184,7 +184,9 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
         "  size: {} bytes, {} (all topics; messages in {})",
         log.file_bytes,
         log.bytes_per_state()
-            .map_or("no state samples".to_string(), |b| format!("{b:.1} bytes per state sample")),
+            .map_or("no state samples".to_string(), |b| format!(
+                "{b:.1} bytes per state sample"
+            )),
         if log.state_encoding.is_empty() {
             "?"
         } else {

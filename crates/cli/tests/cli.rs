@@ -382,20 +382,25 @@ fn pb_to_json(fds: &prost_types::FileDescriptorSet, type_name: &str, mut buf: &[
                 buf = tail;
                 match f.r#type() {
                     Type::Message => vals.push(pb_to_json(fds, f.type_name(), body)),
-                    Type::String => vals.push(Value::from(String::from_utf8(body.to_vec()).unwrap())),
+                    Type::String => {
+                        vals.push(Value::from(String::from_utf8(body.to_vec()).unwrap()))
+                    }
                     Type::Float => vals.extend(body.chunks_exact(4).map(|c| {
                         Value::from(f64::from(f32::from_le_bytes(c.try_into().unwrap())))
                     })),
-                    Type::Double => vals.extend(body.chunks_exact(8).map(|c| {
-                        Value::from(f64::from_le_bytes(c.try_into().unwrap()))
-                    })),
+                    Type::Double => vals.extend(
+                        body.chunks_exact(8)
+                            .map(|c| Value::from(f64::from_le_bytes(c.try_into().unwrap()))),
+                    ),
                     t => panic!("packed {t:?} not handled"),
                 }
             }
             w => panic!("wire type {w:?}"),
         }
         if f.label() == Label::Repeated {
-            let e = out.entry(f.name().to_string()).or_insert_with(|| Value::Array(Vec::new()));
+            let e = out
+                .entry(f.name().to_string())
+                .or_insert_with(|| Value::Array(Vec::new()));
             e.as_array_mut().unwrap().extend(vals);
         } else {
             out.insert(f.name().to_string(), vals.pop().unwrap());
@@ -659,7 +664,10 @@ fn identify_plot_and_log_read_old_json_logs_and_protobuf_logs_alike() {
         let p = p.to_str().unwrap();
         let v: Value = serde_json::from_str(&ok(&["identify", p, "--json"])).unwrap();
         let theta4 = v["theta"]["theta4"].as_f64().unwrap();
-        assert!((theta4 / 0.19 - 1.0).abs() < 0.01, "{name}: theta4 = {theta4}");
+        assert!(
+            (theta4 / 0.19 - 1.0).abs() < 0.01,
+            "{name}: theta4 = {theta4}"
+        );
         thetas.push(theta4);
         let png = dir.path().join(format!("{name}.png"));
         ok(&["plot", p, "-o", png.to_str().unwrap()]);

@@ -242,9 +242,27 @@ fn syntax_error_gives_the_line() {
 }
 
 #[test]
+fn live_and_on_failure_default_to_loopback_and_continue() {
+    let f = Fixture::new();
+    let c = f
+        .load(&["live.bind=\"0.0.0.0:9000\"", "log.on_failure=\"stop\""])
+        .unwrap();
+    assert_eq!(c.live.bind.to_string(), "0.0.0.0:9000");
+    assert_eq!(c.log.on_failure, crate::OnLogFailure::Stop);
+    let c = f.load(&[]).unwrap();
+    assert!(c.live.enabled && c.live.bind.ip().is_loopback());
+    assert_eq!(c.live.bind.port(), 8765);
+    assert_eq!(c.live.state_rate_hz, 100.0);
+    assert_eq!(c.log.on_failure, crate::OnLogFailure::Continue);
+}
+
+#[test]
 fn out_of_range_values_name_their_key() {
-    let cases: [(&str, &str, &str, &str); 6] = [
+    let cases: [(&str, &str, &str, &str); 9] = [
         ("pendubot.toml", "kind", "\"usb\"", "board.kind"),
+        ("pendubot.toml", "on_failure", "\"retry\"", "log.on_failure"),
+        ("pendubot.toml", "bind", "\"localhost\"", "live.bind"),
+        ("pendubot.toml", "state_rate_hz", "0", "live.state_rate_hz"),
         ("pendubot.toml", "priority", "120", "rt.priority"),
         (
             "pendubot.toml",
