@@ -680,6 +680,9 @@ fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettin
         delay_steps: s.delay_steps.unwrap_or(d.delay_steps),
         substeps: s.substeps.unwrap_or(d.substeps),
         seed: s.seed.unwrap_or(d.seed),
+        coulomb_friction_nm: s.coulomb_friction_nm.unwrap_or(d.coulomb_friction_nm),
+        torque_noise_nm: s.torque_noise_nm.unwrap_or(d.torque_noise_nm),
+        motor_response: s.motor_response.unwrap_or(d.motor_response),
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["sim", k]), m));
     if settings.angle_noise_rad < 0.0 {
@@ -712,6 +715,28 @@ fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettin
     }
     if settings.substeps == 0 {
         return bad("substeps", "must be at least 1, got 0".into());
+    }
+    if let Some(c) = settings.coulomb_friction_nm.iter().find(|c| **c < 0.0) {
+        return bad(
+            "coulomb_friction_nm",
+            format!("each joint's friction must be >= 0 N·m, got {c}"),
+        );
+    }
+    if settings.torque_noise_nm < 0.0 {
+        return bad(
+            "torque_noise_nm",
+            format!("must be >= 0, got {}", settings.torque_noise_nm),
+        );
+    }
+    let k_max = pendubot_daq::sim::MAX_MOTOR_RESPONSE;
+    if !(settings.motor_response > 0.0 && settings.motor_response <= k_max) {
+        return bad(
+            "motor_response",
+            format!(
+                "must be in (0, {k_max}] (1.0 is ideal), got {}",
+                settings.motor_response
+            ),
+        );
     }
     Ok(settings)
 }

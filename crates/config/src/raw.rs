@@ -94,6 +94,9 @@ pub struct RawSim {
     pub delay_steps: Option<usize>,
     pub substeps: Option<u32>,
     pub seed: Option<u64>,
+    pub coulomb_friction_nm: Option<[f64; 2]>,
+    pub torque_noise_nm: Option<f64>,
+    pub motor_response: Option<f64>,
 }
 
 /// `[rt]`.

@@ -270,6 +270,48 @@ fn out_of_range_values_name_their_key() {
 }
 
 #[test]
+fn sim_rig_effects_load_and_out_of_range_ones_name_key_and_line() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.sim.coulomb_friction_nm, [0.0, 0.0]);
+    assert_eq!(c.sim.torque_noise_nm, 0.0);
+    assert_eq!(c.sim.motor_response, 1.0);
+    let c = f
+        .load(&[
+            "sim.coulomb_friction_nm=[0.05, 0.02]",
+            "sim.torque_noise_nm=0.3",
+            "sim.motor_response=2.0",
+            "sim.delay_steps=80",
+        ])
+        .unwrap();
+    assert_eq!(c.sim.coulomb_friction_nm, [0.05, 0.02]);
+    assert_eq!(c.sim.torque_noise_nm, 0.3);
+    assert_eq!(c.sim.motor_response, 2.0);
+    assert_eq!(c.sim.delay_steps, 80);
+    let cases = [
+        ("coulomb_friction_nm", "[0.1, -0.2]", "-0.2"),
+        ("torque_noise_nm", "-0.1", "-0.1"),
+        ("motor_response", "2.5", "2.5"),
+        ("motor_response", "0.0", "0"),
+        ("delay_steps", "201", "201"),
+    ];
+    for (k, value, quoted) in cases {
+        let f = Fixture::new();
+        f.set_key("pendubot.toml", k, value);
+        let e = f.load(&[]).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some(format!("sim.{k}").as_str()), "{e}");
+        assert_eq!(
+            e.line,
+            Some(f.line_of("pendubot.toml", &format!("{k} = {value}"))),
+            "{e}"
+        );
+        assert!(e.message.contains(quoted), "{e}");
+    }
+    let e = f.load(&["sim.coulomb_friction_nm=[0.1]"]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("sim.coulomb_friction_nm"), "{e}");
+}
+
+#[test]
 fn overrides_apply_to_every_file_and_bad_ones_say_so() {
     let f = Fixture::new();
     let c = f

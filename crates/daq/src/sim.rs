@@ -1,12 +1,19 @@
 //! The simulated board: a true pendubot plant (which may differ from the controller's model)
 //! integrated between periods, read through quantized encoders and driven through a saturating,
-//! quantized DAC, with optional angle noise, a delay of whole periods and torque pulses on
-//! either joint. Seeded and deterministic.
+//! quantized DAC, with the effects a rig has (Coulomb friction, torque noise, a first-order
+//! motor response, a delay on the measured angles, angle noise), torque pulses on either joint,
+//! and scripted resets for the knock-down bench. Seeded and deterministic.
 //!
 //! Timing: each [`Board::read_angles`] after the first advances the true plant by one period
-//! with the command that was applied over that period (zero-order hold), then samples it. So a
+//! with the torque that was applied over that period (zero-order hold), then samples it. So a
 //! loop that reads, computes and writes once per period sees exactly what a board sampled at
 //! the start of each period would give, in virtual or in real time.
+//!
+//! The true plant is `N φ̈ + O φ̇ + P + Q φ̇ = [u; 0] + d(t) + d_c(φ̇) + r(x)` (eq. 1 plus the
+//! joint torques of the board): `u` is the motor's torque, `d` the pulses and the torque noise,
+//! `d_c,i = −c_i tanh(φ̇_i / ε)` the smooth Coulomb friction ([`COULOMB_EPSILON_RAD_S`]) and `r`
+//! a scripted [`Reset`]'s torque while one is active. The state-dependent terms are evaluated
+//! inside each RK4 substep.
 //!
 //! Defaults ([`SimSettings::default`]) and why:
 //!
@@ -18,15 +25,36 @@
 //! | `dac_bits` | 12 | the MultiQ-3's DAC (the coarsest board supported) |
 //! | `delay_steps` | 0 | the loop reads, computes and writes inside one period |
 //! | `substeps` | 4 | RK4 at T_s/4 conserves energy to 1e-8 over 10 s (a model test) |
+//! | `coulomb_friction_nm` | [0, 0] | off: the paper's model has viscous friction only |
+//! | `torque_noise_nm` | 0 | off |
+//! | `motor_response` | 1.0 | ideal: the commanded torque is applied within the period |
+//!
+//! With every one of these effects at its default (and no script), the board behaves exactly
+//! (bit for bit) as it did before they existed; the paper's experiments are tested on it.
 
 use crate::{Angles, Board, BoardError, ErrorKind};
 use nalgebra::Vector2;
-use pendubot_model::{State, Theta, integrate, saturate};
+use pendubot_model::{State, Theta, integrate, rk4_step_by, saturate, wrap_angle};
 
-/// The longest command delay the simulated board supports, in periods.
-pub const MAX_DELAY_STEPS: usize = 32;
+/// The longest delay of the measured angles the simulated board supports, in periods
+/// (100 ms at 2 kHz).
+pub const MAX_DELAY_STEPS: usize = 200;
 
-/// A torque pulse on one joint: `torque_nm` on `joint` (1 or 2) during
+/// `ε` of the smooth Coulomb friction `c·tanh(φ̇/ε)`, rad/s: at |φ̇| = 3ε = 0.03 rad/s the
+/// friction is 99.5 % of `c`. Its slope `c/ε` stays well inside RK4's stability region at
+/// `T_s/4` for `c` up to 0.5 N·m (the robustness bench goes to 0.2 N·m).
+pub const COULOMB_EPSILON_RAD_S: f64 = 0.01;
+
+/// The largest `motor_response` k accepted. With k > 1 the response overshoots; k = 2 is the
+/// edge of stability of `u ← u + k(u_cmd − u)` (a pole at −1) and the robustness bench's top.
+pub const MAX_MOTOR_RESPONSE: f64 = 2.0;
+
+/// `ω` of a scripted [`Reset`], rad/s: the reset law gives both joints the critically damped
+/// response `ë = −2ω ė − ω² e` about the target (up to Coriolis terms), settling to 2 % in
+/// about 5.8/ω = 0.12 s, so a 0.2 s reset ends near its target at nearly zero velocity.
+pub const RESET_OMEGA_RAD_S: f64 = 50.0;
+
+/// A square torque pulse on one joint: `torque_nm` on `joint` (1 or 2) during
 /// `[t_start_s, t_start_s + duration_s)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pulse {
@@ -38,6 +66,60 @@ pub struct Pulse {
     pub torque_nm: f64,
     /// Duration, s.
     pub duration_s: f64,
+}
+
+/// A Gaussian-shaped torque pulse on one joint:
+/// `peak_nm · exp(−(t − t_center_s)² / (2 sigma_s²))` (the robustness bench's perturbations).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussianPulse {
+    /// Time of the peak, s from the start of the run.
+    pub t_center_s: f64,
+    /// Joint 1 or 2.
+    pub joint: u8,
+    /// Peak torque (signed), N·m.
+    pub peak_nm: f64,
+    /// Width σ, s (> 0).
+    pub sigma_s: f64,
+}
+
+impl GaussianPulse {
+    /// The torque at time `t`; exactly zero beyond 8 σ from the peak.
+    #[inline]
+    pub fn torque_at(&self, t: f64) -> f64 {
+        let z = (t - self.t_center_s) / self.sigma_s;
+        if z.abs() > 8.0 {
+            0.0
+        } else {
+            self.peak_nm * (-0.5 * z * z).exp()
+        }
+    }
+}
+
+/// A scripted reset (a simulator-only feature, used by the knock-down bench): during
+/// `[t_start_s, t_start_s + duration_s)` a PD law with gravity compensation on the true plant
+/// drives both joints toward `target = [φ1*, φ2*]`, and the motor's torque does not reach the
+/// plant (the controller keeps running, its command is ignored).
+///
+/// The reset torque is `r = N(φ) (ω² e − 2ω φ̇) + P(φ)` with `e = wrap(φ* − φ)` and
+/// ω = [`RESET_OMEGA_RAD_S`]: a PD on both joints whose gains are shaped by the true plant's
+/// inertia matrix, plus the gravity vector. Joint 2 gets a torque no real board can give.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reset {
+    /// Start, s from the start of the run.
+    pub t_start_s: f64,
+    /// Duration, s (> 0).
+    pub duration_s: f64,
+    /// Target joint angles `[φ1*, φ2*]`, rad (model convention).
+    pub target: [f64; 2],
+}
+
+/// The scripted events of a run beyond the square [`Pulse`]s.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Script {
+    /// Gaussian torque pulses.
+    pub gaussian_pulses: Vec<GaussianPulse>,
+    /// Resets (should not overlap; the first active one wins).
+    pub resets: Vec<Reset>,
 }
 
 /// The simulated board's settings (the `[sim]` table of the configuration).
@@ -53,12 +135,19 @@ pub struct SimSettings {
     pub torque_limit_nm: f64,
     /// DAC resolution over `±torque_limit_nm`, bits; 0 disables quantization.
     pub dac_bits: u32,
-    /// Whole periods between a write and the command taking effect.
+    /// Whole periods by which the measured angles lag the plant (at most [`MAX_DELAY_STEPS`]).
     pub delay_steps: usize,
     /// RK4 steps per period for the true plant.
     pub substeps: u32,
-    /// Seed of the noise generator.
+    /// Seed of the noise generators.
     pub seed: u64,
+    /// `[c1, c2]`: smooth Coulomb friction `c_i tanh(φ̇_i/ε)` on each joint, N·m (≥ 0).
+    pub coulomb_friction_nm: [f64; 2],
+    /// σ of Gaussian torque noise on joint 1, drawn once per period, N·m (≥ 0).
+    pub torque_noise_nm: f64,
+    /// `k` of the first-order motor response `u ← u + k(u_cmd − u)` per period, in
+    /// `(0, MAX_MOTOR_RESPONSE]`; 1.0 is ideal.
+    pub motor_response: f64,
 }
 
 impl Default for SimSettings {
@@ -72,6 +161,9 @@ impl Default for SimSettings {
             delay_steps: 0,
             substeps: 4,
             seed: 0,
+            coulomb_friction_nm: [0.0, 0.0],
+            torque_noise_nm: 0.0,
+            motor_response: 1.0,
         }
     }
 }
@@ -96,6 +188,10 @@ impl BoardError for SimError {
     }
 }
 
+/// The seed offset of the torque-noise generator, so that turning torque noise on leaves the
+/// angle-noise sequence of a seed unchanged.
+const TORQUE_NOISE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
+
 /// The simulated board.
 #[derive(Debug, Clone)]
 pub struct SimBoard {
@@ -105,11 +201,29 @@ pub struct SimBoard {
     t: f64,
     started: bool,
     enabled: bool,
-    pending: [f64; MAX_DELAY_STEPS + 1],
-    head: usize,
+    /// The torque the motor applies over the current period, N·m.
     applied: f64,
+    /// The motor's torque at the start of the current period (the state of the response).
+    motor_start: f64,
+    /// The last `delay_steps + 1` measurements, newest at `head`.
+    measured: [Angles; MAX_DELAY_STEPS + 1],
+    head: usize,
     pulses: Vec<Pulse>,
+    script: Script,
+    /// Whether a reset was active over the last simulated period.
+    resetting: bool,
     rng: fastrand::Rng,
+    torque_rng: fastrand::Rng,
+}
+
+fn check_joint(joint: u8, what: &str) -> Result<(), SimError> {
+    if joint == 1 || joint == 2 {
+        Ok(())
+    } else {
+        Err(SimError::Settings(format!(
+            "{what} on joint {joint} (must be 1 or 2)"
+        )))
+    }
 }
 
 impl SimBoard {
@@ -134,13 +248,32 @@ impl SimBoard {
         if !x0.iter().all(|v| v.is_finite()) {
             return Err(SimError::Settings("initial state is not finite".into()));
         }
-        if let Some(p) = pulses.iter().find(|p| p.joint != 1 && p.joint != 2) {
+        if let Some(c) = settings
+            .coulomb_friction_nm
+            .iter()
+            .find(|c| !(c.is_finite() && **c >= 0.0))
+        {
             return Err(SimError::Settings(format!(
-                "pulse on joint {} (must be 1 or 2)",
-                p.joint
+                "coulomb_friction_nm {c} must be finite and >= 0"
             )));
         }
+        let sigma = settings.torque_noise_nm;
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(SimError::Settings(format!(
+                "torque_noise_nm {sigma} must be finite and >= 0"
+            )));
+        }
+        let k = settings.motor_response;
+        if !(k > 0.0 && k <= MAX_MOTOR_RESPONSE) {
+            return Err(SimError::Settings(format!(
+                "motor_response {k} must be in (0, {MAX_MOTOR_RESPONSE}]"
+            )));
+        }
+        for p in &pulses {
+            check_joint(p.joint, "pulse")?;
+        }
         let rng = fastrand::Rng::with_seed(settings.seed);
+        let torque_rng = fastrand::Rng::with_seed(settings.seed ^ TORQUE_NOISE_STREAM);
         Ok(SimBoard {
             settings,
             period_s,
@@ -148,12 +281,45 @@ impl SimBoard {
             t: 0.0,
             started: false,
             enabled: true,
-            pending: [0.0; MAX_DELAY_STEPS + 1],
-            head: 0,
             applied: 0.0,
+            motor_start: 0.0,
+            measured: [Angles::default(); MAX_DELAY_STEPS + 1],
+            head: 0,
             pulses,
+            script: Script::default(),
+            resetting: false,
             rng,
+            torque_rng,
         })
+    }
+
+    /// The same board with scripted Gaussian pulses and resets.
+    pub fn with_script(mut self, script: Script) -> Result<SimBoard, SimError> {
+        for g in &script.gaussian_pulses {
+            check_joint(g.joint, "Gaussian pulse")?;
+            let valid = g.sigma_s > 0.0
+                && g.sigma_s.is_finite()
+                && g.peak_nm.is_finite()
+                && g.t_center_s.is_finite();
+            if !valid {
+                return Err(SimError::Settings(format!(
+                    "Gaussian pulse {g:?}: needs a finite time and peak and a width > 0"
+                )));
+            }
+        }
+        for r in &script.resets {
+            let valid = r.duration_s > 0.0
+                && r.duration_s.is_finite()
+                && r.t_start_s.is_finite()
+                && r.target.iter().all(|a| a.is_finite());
+            if !valid {
+                return Err(SimError::Settings(format!(
+                    "reset {r:?}: needs a finite start and target and a duration > 0"
+                )));
+            }
+        }
+        self.script = script;
+        Ok(self)
     }
 
     /// The true plant state (unwrapped angles).
@@ -166,9 +332,15 @@ impl SimBoard {
         self.t
     }
 
-    /// The torque applied to the plant over the current period, N·m.
+    /// The torque the motor applies over the current period, N·m (zero while disabled; during
+    /// a reset it does not reach the plant).
     pub fn applied_torque(&self) -> f64 {
         self.applied
+    }
+
+    /// Whether a scripted reset drove the plant over the last simulated period.
+    pub fn resetting(&self) -> bool {
+        self.resetting
     }
 
     /// The settings in force.
@@ -183,19 +355,30 @@ impl SimBoard {
                 d[usize::from(p.joint - 1)] += p.torque_nm;
             }
         }
+        for g in &self.script.gaussian_pulses {
+            d[usize::from(g.joint - 1)] += g.torque_at(t);
+        }
         d
     }
 
-    fn gaussian(&mut self) -> f64 {
+    fn reset_at(&self, t: f64) -> Option<[f64; 2]> {
+        self.script
+            .resets
+            .iter()
+            .find(|r| t >= r.t_start_s && t < r.t_start_s + r.duration_s)
+            .map(|r| r.target)
+    }
+
+    fn gaussian(rng: &mut fastrand::Rng) -> f64 {
         // Box–Muller on two uniform draws in (0, 1].
-        let u1 = 1.0 - self.rng.f64();
-        let u2 = self.rng.f64();
+        let u1 = 1.0 - rng.f64();
+        let u2 = rng.f64();
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
     fn measure(&mut self, angle: f64) -> f64 {
         let noisy = if self.settings.angle_noise_rad > 0.0 {
-            angle + self.settings.angle_noise_rad * self.gaussian()
+            angle + self.settings.angle_noise_rad * Self::gaussian(&mut self.rng)
         } else {
             angle
         };
@@ -219,6 +402,38 @@ impl SimBoard {
             }
         }
     }
+
+    /// Advances the true plant by one period with the motor torque `u` and the external torque
+    /// `d` held, and the state-dependent joint torques (Coulomb friction, a reset toward
+    /// `reset`) evaluated in every substep.
+    fn advance(&mut self, u: f64, d: Vector2<f64>, reset: Option<[f64; 2]>) {
+        let th = self.settings.plant;
+        let n = self.settings.substeps;
+        let [c1, c2] = self.settings.coulomb_friction_nm;
+        if reset.is_none() && c1 == 0.0 && c2 == 0.0 {
+            self.x = integrate(&th, &self.x, u, d, self.period_s, n);
+            return;
+        }
+        let eps = COULOMB_EPSILON_RAD_S;
+        let w = RESET_OMEGA_RAD_S;
+        let rhs = |x: &State| {
+            let mut tau = d;
+            tau[0] -= c1 * (x[1] / eps).tanh();
+            tau[1] -= c2 * (x[3] / eps).tanh();
+            if let Some([t1, t2]) = reset {
+                let e = Vector2::new(wrap_angle(t1 - x[0]), wrap_angle(t2 - x[2]));
+                let v = Vector2::new(x[1], x[3]);
+                tau += th.n(x[2]) * (e * (w * w) - v * (2.0 * w)) + th.p(x[0], x[2]);
+            }
+            th.f_disturbed(x, u, tau)
+        };
+        let h = self.period_s / f64::from(n.max(1));
+        let mut x = self.x;
+        for _ in 0..n.max(1) {
+            x = rk4_step_by(&x, h, rhs);
+        }
+        self.x = x;
+    }
 }
 
 impl Board for SimBoard {
@@ -226,40 +441,53 @@ impl Board for SimBoard {
 
     fn read_angles(&mut self) -> Result<Angles, SimError> {
         if self.started {
-            // The disturbance is sampled at the middle of the period.
-            let d = self.disturbance(self.t + 0.5 * self.period_s);
-            self.x = integrate(
-                &self.settings.plant,
-                &self.x,
-                self.applied,
-                d,
-                self.period_s,
-                self.settings.substeps,
-            );
-            self.t += self.period_s;
-            // The command written `delay_steps` periods ago takes effect now.
-            self.head = (self.head + 1) % (self.settings.delay_steps + 1);
-            self.applied = if self.enabled {
-                self.pending[self.head]
+            // The disturbance and the reset window are sampled at the middle of the period.
+            let tm = self.t + 0.5 * self.period_s;
+            let mut d = self.disturbance(tm);
+            if self.settings.torque_noise_nm > 0.0 {
+                d[0] += self.settings.torque_noise_nm * Self::gaussian(&mut self.torque_rng);
+            }
+            let reset = if self.script.resets.is_empty() {
+                None
             } else {
-                0.0
+                self.reset_at(tm)
             };
+            self.resetting = reset.is_some();
+            let u = if self.resetting { 0.0 } else { self.applied };
+            self.advance(u, d, reset);
+            self.t += self.period_s;
+            self.motor_start = self.applied;
         }
-        self.started = true;
-        let (a1, a2) = (self.x[0], self.x[2]);
-        Ok(Angles {
-            phi1: self.measure(a1),
-            phi2: self.measure(a2),
-        })
+        let sample = Angles {
+            phi1: self.measure(self.x[0]),
+            phi2: self.measure(self.x[2]),
+        };
+        let n = self.settings.delay_steps;
+        if n == 0 {
+            self.started = true;
+            return Ok(sample);
+        }
+        if !self.started {
+            // Before the first sample the sensor holds it: the first n reads repeat it.
+            self.measured = [sample; MAX_DELAY_STEPS + 1];
+            self.started = true;
+        }
+        self.head = (self.head + 1) % (n + 1);
+        self.measured[self.head] = sample;
+        // The oldest entry was sampled n periods ago.
+        Ok(self.measured[(self.head + 1) % (n + 1)])
     }
 
     fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
-        let tau = self.quantize_dac(saturate(tau_nm, self.settings.torque_limit_nm));
-        let slot = (self.head + self.settings.delay_steps) % (self.settings.delay_steps + 1);
-        self.pending[slot] = tau;
-        if self.settings.delay_steps == 0 {
-            self.applied = if self.enabled { tau } else { 0.0 };
-        }
+        let lim = self.settings.torque_limit_nm;
+        let cmd = self.quantize_dac(saturate(tau_nm, lim));
+        let k = self.settings.motor_response;
+        let u = if k == 1.0 {
+            cmd
+        } else {
+            saturate(self.motor_start + k * (cmd - self.motor_start), lim)
+        };
+        self.applied = if self.enabled { u } else { 0.0 };
         if tau_nm.is_finite() {
             Ok(())
         } else {
@@ -271,7 +499,7 @@ impl Board for SimBoard {
         self.enabled = enabled;
         if !enabled {
             self.applied = 0.0;
-            self.pending = [0.0; MAX_DELAY_STEPS + 1];
+            self.motor_start = 0.0;
         }
         Ok(())
     }
@@ -287,7 +515,7 @@ impl crate::check::Describe for SimBoard {}
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pendubot_model::Equilibrium;
+    use pendubot_model::{Equilibrium, delta};
 
     const TS: f64 = 0.0005;
 
@@ -341,21 +569,350 @@ mod tests {
     }
 
     #[test]
-    fn delays_the_command_by_whole_periods() {
+    fn delays_the_measured_angles_by_whole_periods() {
+        let exact = SimSettings {
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
+        let x0 = State::new(2.0, 1.0, 0.5, -2.0);
+        let reads = |delay_steps| {
+            let mut b = board(
+                SimSettings {
+                    delay_steps,
+                    ..exact.clone()
+                },
+                x0,
+            );
+            (0..200)
+                .map(|k| {
+                    let a = b.read_angles().unwrap();
+                    b.write_torque(if k % 7 < 3 { 1.0 } else { -0.5 }).unwrap();
+                    (a, b.true_state())
+                })
+                .collect::<Vec<_>>()
+        };
+        let now = reads(0);
+        for n in [1, 5, 80] {
+            let late = reads(n);
+            for k in 0..200 {
+                // The plant is the same (the command is not delayed) ...
+                assert_eq!(late[k].1, now[k].1);
+                // ... and the angles read at k were sampled at k − n (the first held before).
+                assert_eq!(late[k].0, now[k.saturating_sub(n)].0, "n = {n}, k = {k}");
+            }
+        }
+        let too_long = SimSettings {
+            delay_steps: MAX_DELAY_STEPS + 1,
+            ..SimSettings::default()
+        };
+        assert!(SimBoard::new(too_long, TS, x0, Vec::new()).is_err());
+    }
+
+    /// Kinetic energy lost over a run against `∫ (c1 φ̇1 tanh(φ̇1/ε) + c2 φ̇2 tanh(φ̇2/ε)) dt`,
+    /// on a plant without gravity and viscous friction (so friction is the only loss).
+    #[test]
+    fn coulomb_friction_opposes_motion_and_dissipates_what_it_should() {
+        let plant = Theta {
+            theta6: 0.0,
+            theta7: 0.0,
+            gravity: 0.0,
+            ..Theta::PAPER
+        };
         let s = SimSettings {
-            delay_steps: 2,
+            plant,
+            encoder_counts_per_rev: 0,
+            coulomb_friction_nm: [0.05, 0.02],
+            ..SimSettings::default()
+        };
+        let x0 = State::new(0.0, 3.0, 0.4, -2.0);
+        let mut b = board(s.clone(), x0);
+        b.read_angles().unwrap();
+        let mut predicted = 0.0;
+        for _ in 0..400 {
+            let x = b.true_state();
+            let loss = |c: f64, v: f64| c * v * (v / COULOMB_EPSILON_RAD_S).tanh();
+            let before = loss(0.05, x[1]) + loss(0.02, x[3]);
+            b.read_angles().unwrap();
+            let x = b.true_state();
+            let after = loss(0.05, x[1]) + loss(0.02, x[3]);
+            predicted += 0.5 * (before + after) * TS;
+        }
+        let lost = plant.kinetic(&x0) - plant.kinetic(&b.true_state());
+        assert!(
+            predicted > 0.01,
+            "the joints stopped too early: {predicted}"
+        );
+        assert!(
+            (lost - predicted).abs() < 1e-3 * predicted,
+            "lost {lost} J, predicted {predicted} J"
+        );
+        // Without the friction the same plant keeps its energy.
+        let mut free = board(
+            SimSettings {
+                coulomb_friction_nm: [0.0, 0.0],
+                ..s
+            },
+            x0,
+        );
+        for _ in 0..401 {
+            free.read_angles().unwrap();
+        }
+        let drift = plant.kinetic(&free.true_state()) - plant.kinetic(&x0);
+        assert!(drift.abs() < 1e-9, "drift {drift}");
+    }
+
+    #[test]
+    fn coulomb_friction_holds_a_joint_that_gravity_cannot_move() {
+        // Link 2 hanging 0.01 rad off its rest under link 1: gravity gives θ5 γ sin(0.01) ≈
+        // 0.006 N·m < c2 = 0.02 N·m, so it stays but for the smooth friction's creep (about
+        // ε·atanh(0.3) = 3 mrad/s); with viscous friction alone it swings through the rest.
+        let excursion = |c2: f64| {
+            let s = SimSettings {
+                encoder_counts_per_rev: 0,
+                coulomb_friction_nm: [0.0, c2],
+                ..SimSettings::default()
+            };
+            let a = 0.01;
+            let mut b = board(s, State::new(std::f64::consts::PI, 0.0, a, 0.0));
+            (0..2001)
+                .map(|_| {
+                    b.read_angles().unwrap();
+                    (b.true_state()[2] - a).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let held = excursion(0.02);
+        let free = excursion(0.0);
+        assert!(held < 0.004, "joint 2 moved {held} rad");
+        assert!(
+            free > 0.015,
+            "joint 2 moved only {free} rad without Coulomb friction"
+        );
+    }
+
+    #[test]
+    fn torque_noise_is_seeded_on_joint_1_and_has_its_sigma() {
+        let s = SimSettings {
+            encoder_counts_per_rev: 0,
+            torque_noise_nm: 0.5,
+            ..SimSettings::default()
+        };
+        let run = |s: SimSettings| {
+            let mut b = board(s, Equilibrium::Rest.state());
+            (0..400)
+                .map(|_| {
+                    b.read_angles().unwrap();
+                    b.true_state()
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run(s.clone()), run(s.clone()));
+        assert_ne!(
+            run(s.clone()),
+            run(SimSettings {
+                seed: 9,
+                ..s.clone()
+            })
+        );
+        let quiet = run(SimSettings {
+            torque_noise_nm: 0.0,
+            ..s.clone()
+        });
+        let still = |x: &State| (x - Equilibrium::Rest.state()).norm() < 1e-9;
+        assert!(quiet.iter().all(still));
+        assert!(!run(s.clone()).iter().all(still));
+        // The momentum injected per period is σ·T_s·N(0, 1): over one period from rest the
+        // velocity change is N⁻¹ [τ; 0] T_s, so τ = (N Δφ̇)_1 / T_s recovers the draws.
+        let th = s.plant;
+        let draws: Vec<f64> = (0..2000u64)
+            .map(|seed| {
+                let mut b = board(SimSettings { seed, ..s.clone() }, Equilibrium::Rest.state());
+                b.read_angles().unwrap();
+                b.read_angles().unwrap();
+                let x = b.true_state();
+                let n = th.n(x[2]);
+                (n * Vector2::new(x[1], x[3]))[0] / TS
+            })
+            .collect();
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        let sd =
+            (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / draws.len() as f64).sqrt();
+        assert!(mean.abs() < 0.05, "mean {mean}");
+        assert!((sd - 0.5).abs() < 0.04, "sd {sd}");
+    }
+
+    #[test]
+    fn motor_response_is_first_order_per_period() {
+        let applied = |k: f64| {
+            let s = SimSettings {
+                dac_bits: 0,
+                motor_response: k,
+                ..SimSettings::default()
+            };
+            let mut b = board(s, Equilibrium::Rest.state());
+            (0..4)
+                .map(|_| {
+                    b.read_angles().unwrap();
+                    // Two writes in one period: the response is per period, not per write.
+                    b.write_torque(7.0).unwrap();
+                    b.write_torque(2.0).unwrap();
+                    b.applied_torque()
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(applied(1.0), vec![2.0, 2.0, 2.0, 2.0]);
+        assert_eq!(applied(0.5), vec![1.0, 1.5, 1.75, 1.875]);
+        // k = 2 overshoots to 2·u_cmd and back: the edge of stability.
+        assert_eq!(applied(2.0), vec![4.0, 0.0, 4.0, 0.0]);
+        for bad in [0.0, -1.0, 2.5, f64::NAN] {
+            let s = SimSettings {
+                motor_response: bad,
+                ..SimSettings::default()
+            };
+            assert!(SimBoard::new(s, TS, State::zeros(), Vec::new()).is_err());
+        }
+    }
+
+    #[test]
+    fn a_reset_drives_both_joints_to_its_target_and_ignores_the_command() {
+        let s = SimSettings {
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
+        let reset = Reset {
+            t_start_s: 0.0,
+            duration_s: 0.2,
+            target: [2.5, -3.0],
+        };
+        let run = |u: f64| {
+            let mut b = SimBoard::new(s.clone(), TS, State::new(0.3, 2.0, 1.0, -4.0), Vec::new())
+                .unwrap()
+                .with_script(Script {
+                    resets: vec![reset],
+                    ..Script::default()
+                })
+                .unwrap();
+            let mut flags = Vec::new();
+            for _ in 0..=400 {
+                b.read_angles().unwrap();
+                b.write_torque(u).unwrap();
+                flags.push(b.resetting());
+            }
+            (b.true_state(), flags)
+        };
+        let (x, flags) = run(0.0);
+        let e = delta(&x, &State::new(2.5, 0.0, -3.0, 0.0));
+        assert!(
+            e[0].abs() < 0.01 && e[2].abs() < 0.01 && e[1].abs() < 0.3 && e[3].abs() < 0.3,
+            "ended {e} away from the target"
+        );
+        assert_eq!(flags.iter().filter(|f| **f).count(), 400);
+        assert!(!flags[0] && flags[1] && flags[400]);
+        // The command is not applied during the reset.
+        assert_eq!(run(5.0).0, x);
+        // ... and it is again afterwards.
+        let after = |u: f64| {
+            let mut b = SimBoard::new(s.clone(), TS, State::zeros(), Vec::new())
+                .unwrap()
+                .with_script(Script {
+                    resets: vec![reset],
+                    ..Script::default()
+                })
+                .unwrap();
+            let mut at_end = State::zeros();
+            for k in 0..=600 {
+                b.read_angles().unwrap();
+                b.write_torque(u).unwrap();
+                if k == 400 {
+                    at_end = b.true_state();
+                }
+            }
+            (at_end, b.true_state(), b.resetting())
+        };
+        let (pushed, kicked) = (after(3.0), after(0.0));
+        assert_eq!(pushed.0, kicked.0);
+        assert!(!pushed.2 && (pushed.1 - kicked.1).norm() > 0.01);
+        let bad = Reset {
+            duration_s: 0.0,
+            ..reset
+        };
+        assert!(
+            SimBoard::new(SimSettings::default(), TS, State::zeros(), Vec::new())
+                .unwrap()
+                .with_script(Script {
+                    resets: vec![bad],
+                    ..Script::default()
+                })
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn gaussian_pulses_have_their_shape_and_push_their_joint() {
+        let g = GaussianPulse {
+            t_center_s: 0.5,
+            joint: 1,
+            peak_nm: -2.0,
+            sigma_s: 0.05,
+        };
+        assert_eq!(g.torque_at(0.5), -2.0);
+        assert!((g.torque_at(0.55) + 2.0 * (-0.5f64).exp()).abs() < 1e-12);
+        assert_eq!(g.torque_at(0.5 + 9.0 * 0.05), 0.0);
+        // Its impulse is peak·σ·√(2π).
+        let impulse: f64 = (0..2000).map(|k| g.torque_at(f64::from(k) * TS) * TS).sum();
+        let expected = -2.0 * 0.05 * std::f64::consts::TAU.sqrt();
+        assert!((impulse - expected).abs() < 1e-6, "{impulse} vs {expected}");
+        let s = SimSettings {
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
+        let run = |g: GaussianPulse| {
+            let mut b = SimBoard::new(s.clone(), TS, Equilibrium::Rest.state(), Vec::new())
+                .unwrap()
+                .with_script(Script {
+                    gaussian_pulses: vec![g],
+                    ..Script::default()
+                })
+                .unwrap();
+            for _ in 0..1000 {
+                b.read_angles().unwrap();
+            }
+            b.true_state()
+        };
+        let pushed = run(g);
+        assert!(pushed[1] > 0.1 || pushed[1] < -0.1, "{pushed}");
+        let on2 = run(GaussianPulse { joint: 2, ..g });
+        assert!(on2[3].abs() > on2[1].abs());
+        let bad = SimBoard::new(s, TS, State::zeros(), Vec::new())
+            .unwrap()
+            .with_script(Script {
+                gaussian_pulses: vec![GaussianPulse { joint: 3, ..g }],
+                ..Script::default()
+            });
+        assert!(bad.is_err());
+    }
+
+    #[test]
+    fn with_every_effect_off_the_board_is_the_plain_rk4_plant() {
+        // Bit for bit: the new effects at their defaults add nothing to the integration.
+        let s = SimSettings {
+            encoder_counts_per_rev: 0,
             dac_bits: 0,
             ..SimSettings::default()
         };
-        let mut b = board(s, Equilibrium::Rest.state());
-        let mut applied = Vec::new();
-        for k in 0..5 {
+        let mut b = SimBoard::new(s.clone(), TS, State::new(1.0, 2.0, -1.0, 0.5), Vec::new())
+            .unwrap()
+            .with_script(Script::default())
+            .unwrap();
+        let mut x = b.true_state();
+        b.read_angles().unwrap();
+        for k in 0..100 {
+            let u = (f64::from(k) * 0.1).sin() * 3.0;
+            b.write_torque(u).unwrap();
             b.read_angles().unwrap();
-            applied.push(b.applied_torque());
-            b.write_torque(f64::from(k + 1)).unwrap();
+            x = integrate(&s.plant, &x, u, Vector2::zeros(), TS, 4);
+            assert_eq!(b.true_state(), x);
         }
-        // Written 1 at k = 0 takes effect at k = 2.
-        assert_eq!(applied, vec![0.0, 0.0, 1.0, 2.0, 3.0]);
     }
 
     #[test]

@@ -340,10 +340,18 @@ pub fn wrap_state(x: &State) -> State {
 /// held over the step (a zero-order hold).
 #[inline]
 pub fn rk4_step(theta: &Theta, x: &State, u: f64, d: Vector2<f64>, h: f64) -> State {
-    let k1 = theta.f_disturbed(x, u, d);
-    let k2 = theta.f_disturbed(&(x + k1 * (0.5 * h)), u, d);
-    let k3 = theta.f_disturbed(&(x + k2 * (0.5 * h)), u, d);
-    let k4 = theta.f_disturbed(&(x + k3 * h), u, d);
+    rk4_step_by(x, h, |x| theta.f_disturbed(x, u, d))
+}
+
+/// One classical fourth-order Runge–Kutta step of `ẋ = f(x)` for any right-hand side, e.g. a
+/// plant with state-dependent joint torques (the simulated board's Coulomb friction and
+/// scripted resets). [`rk4_step`] is this with `f = f(x, u) + N⁻¹ d`.
+#[inline(always)]
+pub fn rk4_step_by(x: &State, h: f64, f: impl Fn(&State) -> State) -> State {
+    let k1 = f(x);
+    let k2 = f(&(x + k1 * (0.5 * h)));
+    let k3 = f(&(x + k2 * (0.5 * h)));
+    let k4 = f(&(x + k3 * h));
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
