@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
+use pendubot_control::Tracking;
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::configured::{design_throw, throw_setup};
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
@@ -59,6 +60,10 @@ pub enum DesignCommand {
         /// not to lose slow motions between encoder counts).
         #[arg(long, default_value_t = 1.0)]
         r: f64,
+        /// Measurement noise of the gain used while a throw runs (`observer.l_throw`): much
+        /// smaller, so x̂ follows the fast motion of a throw on a plant off the model.
+        #[arg(long, default_value_t = 1e-4)]
+        throw_r: f64,
         /// Print {"L": [[4x2]], "poles": {...}} as JSON.
         #[arg(long)]
         json: bool,
@@ -115,7 +120,16 @@ fn run_throws(
     config: &ConfigArgs,
 ) -> Result<()> {
     let c = config.load(ScheduleRequirement::Ignored)?;
-    let kinds: Vec<ThrowKind> = if only.is_empty() {
+    let kinds = parse_kinds(only)?;
+    if c.throw.tracking == Tracking::Tvlqr {
+        return crate::design_throws_cl::run(&c, &kinds, write, refine_steps, seed);
+    }
+    run_open_loop_throws(&c, kinds, write, samples, refine_steps, seed, sweep)
+}
+
+/// The throws named by `--only` (all three when empty).
+fn parse_kinds(only: &[String]) -> Result<Vec<ThrowKind>> {
+    Ok(if only.is_empty() {
         ThrowKind::ALL.to_vec()
     } else {
         only.iter()
@@ -128,7 +142,21 @@ fn run_throws(
                     })
             })
             .collect::<Result<_>>()?
-    };
+    })
+}
+
+/// `throw.tracking = "open-loop"`: the paper's open-loop schedules, searched and checked by
+/// open-loop replay.
+fn run_open_loop_throws(
+    c: &Config,
+    kinds: Vec<ThrowKind>,
+    write: bool,
+    samples: usize,
+    refine_steps: usize,
+    seed: u64,
+    sweep: bool,
+) -> Result<()> {
+    let c = c.clone();
     let mut sets_updates = Vec::new();
     for kind in kinds {
         let (setup, set): (ThrowSetup, ThrowSet) = throw_setup(&c, kind);
@@ -413,10 +441,11 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
         DesignCommand::Observer {
             q_vel,
             r,
+            throw_r,
             json,
             write,
             config,
-        } => run_observer(*q_vel, *r, *json, *write, config),
+        } => run_observer(*q_vel, *r, *throw_r, *json, *write, config),
         DesignCommand::Basins {
             samples,
             json,
@@ -493,7 +522,14 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
     }
 }
 
-fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
+fn run_observer(
+    q_vel: f64,
+    r: f64,
+    throw_r: f64,
+    json: bool,
+    write: bool,
+    config: &ConfigArgs,
+) -> Result<()> {
     use pendubot_design::observer::{design_l, error_poles};
     let c = config.load(ScheduleRequirement::Ignored)?;
     let l = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, r).context("designing L")?;
@@ -527,9 +563,36 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
     } else {
         println!("L = {l:?}");
     }
+    let l_throw = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, throw_r)
+        .context("designing the throw gain")?;
+    for e in Equilibrium::ALL {
+        let p = error_poles(&c.plant, e, &l_throw);
+        if p.iter().any(|z| z.re.is_nan() || z.re >= 0.0) {
+            anyhow::bail!(
+                "the throw gain does not stabilize the error dynamics at A_{}",
+                e.name()
+            );
+        }
+    }
+    if !json {
+        let p = error_poles(&c.plant, Equilibrium::Upright, &l_throw);
+        println!(
+            "L_throw (r = {throw_r}) = {l_throw:?}; error poles at A_u: {}",
+            p.iter()
+                .map(|z| format!("{:.1}{:+.1}i", z.re, z.im))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     if write {
-        update_file(&c.files.gains, &[("observer.l", float_matrix(&l))])?;
-        eprintln!("wrote L to {}", c.files.gains.display());
+        update_file(
+            &c.files.gains,
+            &[
+                ("observer.l", float_matrix(&l)),
+                ("observer.l_throw", float_matrix(&l_throw)),
+            ],
+        )?;
+        eprintln!("wrote L and L_throw to {}", c.files.gains.display());
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 mod board_cmd;
 mod common;
 mod design_cmd;
+mod design_throws_cl;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;

@@ -16,11 +16,12 @@
 
 pub mod raw;
 
+use nalgebra::RowVector4;
 use pendubot_control::supervisor::Schedules;
-use pendubot_control::{Bootstrap, HybridParams, Schedule, Sets, Stabilizer};
+use pendubot_control::{Bootstrap, HybridParams, Schedule, Sets, Stabilizer, Tracking};
 use pendubot_daq::sim::SimSettings;
 use pendubot_model::Matrix4;
-use pendubot_model::{Equilibrium, Theta};
+use pendubot_model::{Equilibrium, State, Theta};
 use serde::de::DeserializeOwned;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -159,6 +160,37 @@ pub struct ExciteConfig {
     pub seed: u64,
 }
 
+/// `[throw]`, with defaults: how the throw modes track their schedules and what uncertainty
+/// `pendubot design throws` designs them for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThrowConfig {
+    /// `throw.tracking`: `"tvlqr"` (default) or `"open-loop"` (the paper's replay).
+    pub tracking: Tracking,
+    /// `throw.design_box`: each θi of the design's perturbed plants is scaled within
+    /// `1 ± design_box` (default 0.2).
+    pub design_box: f64,
+    /// `throw.design_random_plants`: random plants in the box besides the one-at-a-time
+    /// corners (default 24).
+    pub design_random_plants: u32,
+    /// `throw.design_coulomb_nm`: unmodelled Coulomb friction on the perturbed plants, N·m
+    /// (default [0.05, 0.02]).
+    pub design_coulomb_nm: [f64; 2],
+    /// `throw.design_family_max`: the most members a throw family may get (default 3).
+    pub design_family_max: u32,
+}
+
+impl Default for ThrowConfig {
+    fn default() -> Self {
+        ThrowConfig {
+            tracking: Tracking::Tvlqr,
+            design_box: 0.2,
+            design_random_plants: 24,
+            design_coulomb_nm: [0.05, 0.02],
+            design_family_max: 3,
+        }
+    }
+}
+
 /// The gains file, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gains {
@@ -172,6 +204,8 @@ pub struct Gains {
     pub kappa_r: Stabilizer,
     /// The observer gain L (rows).
     pub l: [[f64; 2]; 4],
+    /// The observer gain used while a throw runs (rows); None: `l` throughout.
+    pub l_throw: Option<[[f64; 2]; 4]>,
     /// κ0.
     pub kappa0: Bootstrap,
 }
@@ -212,6 +246,8 @@ pub struct Config {
     pub safety: Option<pendubot_daq::safety::SafetyConfig>,
     /// `[excite]`, with defaults.
     pub excite: ExciteConfig,
+    /// `[throw]`, with defaults.
+    pub throw: ThrowConfig,
     /// The gains file.
     pub gains: Gains,
     /// The sets file.
@@ -300,8 +336,10 @@ impl Config {
             kappa_r: self.gains.kappa_r.clone(),
             kappa0: self.gains.kappa0,
             l: self.gains.l,
+            l_throw: self.gains.l_throw,
             sets: self.sets,
             schedules,
+            tracking: self.throw.tracking,
         })
     }
 }
@@ -521,6 +559,7 @@ pub fn load(
         })?;
     }
     let excite = validate_excite(&main, &raw.excite)?;
+    let throw = validate_throw(&main, &raw.throw)?;
 
     let mut gains_src = Source::read(&files.gains)?;
     for o in gains_overrides {
@@ -542,7 +581,7 @@ pub fn load(
         _ => f64::INFINITY,
     };
     let mut schedule_tables = toml::Table::new();
-    let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Schedule>, ConfigError> {
+    let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Vec<Schedule>>, ConfigError> {
         if schedules == ScheduleRequirement::Ignored
             || (schedules == ScheduleRequirement::Optional && !p.exists())
         {
@@ -551,7 +590,7 @@ pub fn load(
         let src = Source::read(p)?;
         src.check_finite()?;
         let raw: raw::RawSchedule = src.deserialize()?;
-        let s = validate_schedule(&src, &raw, ts, limit)?;
+        let s = validate_schedule(&src, &raw, ts, limit, throw.tracking)?;
         schedule_tables.insert(name.to_string(), toml::Value::Table(src.table.clone()));
         Ok(Some(s))
     };
@@ -582,6 +621,7 @@ pub fn load(
         log,
         safety: raw.safety,
         excite,
+        throw,
         gains,
         sets,
         schedules,
@@ -872,6 +912,7 @@ fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, ConfigError>
         kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u),
         kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
         l: g.observer.l,
+        l_throw: g.observer.l_throw,
         kappa0: Bootstrap {
             lambda: g.bootstrap.lambda,
         },
@@ -937,12 +978,73 @@ fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
     })
 }
 
+fn validate_throw(src: &Source, t: &raw::RawThrow) -> Result<ThrowConfig, ConfigError> {
+    let d = ThrowConfig::default();
+    let bad = |k: &str, m: String| Err(src.error(&key(&["throw", k]), m));
+    let tracking = match t.tracking.as_deref() {
+        None => d.tracking,
+        Some(name) => match Tracking::from_name(name) {
+            Some(t) => t,
+            None => {
+                return bad(
+                    "tracking",
+                    format!("must be \"tvlqr\" or \"open-loop\", got \"{name}\""),
+                );
+            }
+        },
+    };
+    let x = ThrowConfig {
+        tracking,
+        design_box: t.design_box.unwrap_or(d.design_box),
+        design_random_plants: t.design_random_plants.unwrap_or(d.design_random_plants),
+        design_coulomb_nm: t.design_coulomb_nm.unwrap_or(d.design_coulomb_nm),
+        design_family_max: t.design_family_max.unwrap_or(d.design_family_max),
+    };
+    if !(0.0..=0.9).contains(&x.design_box) {
+        return bad(
+            "design_box",
+            format!("must be in [0, 0.9], got {}", x.design_box),
+        );
+    }
+    if x.design_random_plants > 10_000 {
+        return bad(
+            "design_random_plants",
+            format!("must be at most 10000, got {}", x.design_random_plants),
+        );
+    }
+    if x.design_coulomb_nm.iter().any(|c| !(0.0..=5.0).contains(c)) {
+        return bad(
+            "design_coulomb_nm",
+            format!("each must be in [0, 5] N·m, got {:?}", x.design_coulomb_nm),
+        );
+    }
+    if !(1..=16).contains(&x.design_family_max) {
+        return bad(
+            "design_family_max",
+            format!("must be in [1, 16], got {}", x.design_family_max),
+        );
+    }
+    Ok(x)
+}
+
+/// One member of a schedule file as read: its key prefix, `u`, `x`, `k`.
+type RawMemberRef<'a> = (
+    Vec<String>,
+    &'a Vec<f64>,
+    Option<&'a Vec<[f64; 4]>>,
+    Option<&'a Vec<[f64; 4]>>,
+);
+
+/// The longest schedule accepted: 60 s at `T_s`.
+const MAX_SCHEDULE_S: f64 = 60.0;
+
 fn validate_schedule(
     src: &Source,
     s: &raw::RawSchedule,
     ts: f64,
     limit: f64,
-) -> Result<Schedule, ConfigError> {
+    tracking: Tracking,
+) -> Result<Vec<Schedule>, ConfigError> {
     if (s.period_s - ts).abs() > 1e-12 {
         return Err(src.error(
             &key(&["period_s"]),
@@ -952,19 +1054,119 @@ fn validate_schedule(
             ),
         ));
     }
-    if s.u.is_empty() {
-        return Err(src.error(&key(&["u"]), "the schedule is empty".into()));
+    // The members: `[[member]]` tables, or the single top-level recording of older files.
+    let mut members: Vec<RawMemberRef<'_>> = Vec::new();
+    match (&s.u, &s.member) {
+        (Some(_), Some(_)) => {
+            return Err(src.error(
+                &key(&["member"]),
+                "give either a top-level u (one recording) or [[member]] tables, not both".into(),
+            ));
+        }
+        (Some(u), None) => members.push((Vec::new(), u, s.x.as_ref(), s.k.as_ref())),
+        (None, Some(ms)) => {
+            if s.x.is_some() || s.k.is_some() {
+                return Err(src.error(
+                    &key(&["x"]),
+                    "top-level x and k belong to a top-level u; put them in the [[member]] tables"
+                        .into(),
+                ));
+            }
+            for (i, m) in ms.iter().enumerate() {
+                members.push((
+                    key(&["member", &i.to_string()]),
+                    &m.u,
+                    m.x.as_ref(),
+                    m.k.as_ref(),
+                ));
+            }
+        }
+        (None, None) => {
+            return Err(src.error(
+                &key(&["u"]),
+                "the schedule has no recording (u, or [[member]] tables)".into(),
+            ));
+        }
     }
-    if let Some((i, v)) = s.u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
-        return Err(src.error(
-            &key(&["u", &i.to_string()]),
-            format!("{v} N·m exceeds the torque limit {limit} N·m; design the throws again for this limit"),
-        ));
+    if members.is_empty() {
+        return Err(src.error(&key(&["member"]), "the throw family is empty".into()));
     }
-    Ok(Schedule {
-        u: s.u.clone(),
-        ts: s.period_s,
-    })
+    let at = |prefix: &[String], rest: &[&str]| -> Vec<String> {
+        prefix
+            .iter()
+            .cloned()
+            .chain(rest.iter().map(|r| r.to_string()))
+            .collect()
+    };
+    let mut out = Vec::with_capacity(members.len());
+    for (prefix, u, x, k) in members {
+        if u.is_empty() {
+            return Err(src.error(&at(&prefix, &["u"]), "the schedule is empty".into()));
+        }
+        if u.len() as f64 * ts > MAX_SCHEDULE_S + 1e-9 {
+            return Err(src.error(
+                &at(&prefix, &["u"]),
+                format!(
+                    "{} samples is {:.1} s at T_s, longer than the {MAX_SCHEDULE_S} s allowed",
+                    u.len(),
+                    u.len() as f64 * ts
+                ),
+            ));
+        }
+        if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
+            return Err(src.error(
+                &at(&prefix, &["u", &i.to_string()]),
+                format!("{v} N·m exceeds the torque limit {limit} N·m; design the throws again for this limit"),
+            ));
+        }
+        let (xs, ks) = match (x, k) {
+            (None, None) => {
+                if tracking == Tracking::Tvlqr {
+                    return Err(src.error(
+                        &at(&prefix, &["x"]),
+                        "an open-loop recording (no x* and K) cannot be tracked with throw.tracking = \"tvlqr\": record it again with `pendubot design throws --write`, or set throw.tracking = \"open-loop\"".into(),
+                    ));
+                }
+                (Vec::new(), Vec::new())
+            }
+            (Some(_), None) | (None, Some(_)) => {
+                let missing = if x.is_none() { "x" } else { "k" };
+                return Err(src.error(
+                    &at(&prefix, &[missing]),
+                    "x* and K come together: both or neither".into(),
+                ));
+            }
+            (Some(x), Some(k)) => {
+                for (name, v) in [("x", x), ("k", k)] {
+                    if v.len() != u.len() {
+                        return Err(src.error(
+                            &at(&prefix, &[name]),
+                            format!(
+                                "{} rows, but u has {} samples: one row of 4 per period",
+                                v.len(),
+                                u.len()
+                            ),
+                        ));
+                    }
+                }
+                (
+                    x.iter()
+                        .map(|r| State::new(r[0], r[1], r[2], r[3]))
+                        .collect(),
+                    k.iter()
+                        .map(|r| RowVector4::new(r[0], r[1], r[2], r[3]))
+                        .collect(),
+                )
+            }
+        };
+        out.push(Schedule {
+            u: u.clone(),
+            x: xs,
+            k: ks,
+            ts: s.period_s,
+        });
+    }
+    Ok(out)
 }
 
 /// Sets dotted keys in a TOML file, keeping everything else in it (comments, order, other

@@ -22,6 +22,25 @@ pub struct RawMain {
     /// `[excite]`: the identification excitation (`--mode excite`).
     #[serde(default)]
     pub excite: RawExcite,
+    /// `[throw]`: how the throws are tracked and designed.
+    #[serde(default)]
+    pub throw: RawThrow,
+}
+
+/// `[throw]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawThrow {
+    /// `"tvlqr"` (default) or `"open-loop"`.
+    pub tracking: Option<String>,
+    /// Relative half-width of the design's uncertainty box on each θi (default 0.2).
+    pub design_box: Option<f64>,
+    /// Random plants drawn in the box besides the one-at-a-time corners (default 24).
+    pub design_random_plants: Option<u32>,
+    /// Unmodelled Coulomb friction of the design's perturbed plants, N·m per joint.
+    pub design_coulomb_nm: Option<[f64; 2]>,
+    /// Members per throw family the design may record (default 3).
+    pub design_family_max: Option<u32>,
 }
 
 /// `[files]`: the other files of the configuration, relative to the main file.
@@ -161,6 +180,8 @@ pub struct RawStabilizer {
 #[serde(deny_unknown_fields)]
 pub struct RawObserver {
     pub l: [[f64; 2]; 4],
+    /// The gain used while a throw runs (optional; `l` when absent).
+    pub l_throw: Option<[[f64; 2]; 4]>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -195,5 +216,24 @@ pub struct RawSchedule {
     /// How it was designed (free-form, kept for the record).
     #[serde(default)]
     pub design: Option<toml::Table>,
+    /// A single open-loop recording `u*` (the format written before closed-loop throws).
+    pub u: Option<Vec<f64>>,
+    /// With `u`: its `x*` and `K` (optional).
+    pub x: Option<Vec<[f64; 4]>>,
+    /// With `u`: `K(τ)`.
+    pub k: Option<Vec<[f64; 4]>>,
+    /// The members of a throw family, each `u*`, `x*`, `K`.
+    pub member: Option<Vec<RawMember>>,
+}
+
+/// `[[member]]` of a schedule file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMember {
     pub u: Vec<f64>,
+    pub x: Option<Vec<[f64; 4]>>,
+    pub k: Option<Vec<[f64; 4]>>,
+    /// How this member was designed (free-form).
+    #[serde(default)]
+    pub design: Option<toml::Table>,
 }

@@ -2,6 +2,9 @@
 
 use super::*;
 
+/// A schedule member as written: `u`, `x` rows, `k` rows.
+type Member = (Vec<f64>, Vec<[f64; 4]>, Vec<[f64; 4]>);
+
 /// A copy of the repository's `config/` folder in a temporary directory.
 struct Fixture {
     dir: tempfile::TempDir,
@@ -96,6 +99,15 @@ impl Fixture {
         std::fs::write(self.path(&format!("schedules/{name}.toml")), body).unwrap();
     }
 
+    /// A schedule file of `[[member]]` tables, each `(u, x rows, k rows)`.
+    fn write_family(&self, name: &str, members: &[Member]) {
+        let mut body = String::from("period_s = 0.0005\n");
+        for (u, x, k) in members {
+            body.push_str(&format!("\n[[member]]\nu = {u:?}\nx = {x:?}\nk = {k:?}\n"));
+        }
+        std::fs::write(self.path(&format!("schedules/{name}.toml")), body).unwrap();
+    }
+
     fn line_of(&self, name: &str, needle: &str) -> usize {
         let text = std::fs::read_to_string(self.path(name)).unwrap();
         text.lines().position(|l| l.contains(needle)).unwrap() + 1
@@ -110,7 +122,8 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     assert_eq!(c.sim.plant, Theta::PAPER);
     assert_eq!(c.board.kind, BoardKind::Sim);
     assert!((c.ts() - 0.0005).abs() < 1e-15);
-    assert_eq!(c.sets.c_hat_u, 15000.0);
+    // ĉ_u is twice the paper's 15000 (Coulomb friction limit cycle, docs/deviations.md).
+    assert_eq!(c.sets.c_hat_u, 30000.0);
     // The catch levels the design tools chose (docs/deviations.md) keep the hysteresis c < ĉ.
     assert!(c.sets.c_u < c.sets.c_hat_u && c.sets.c_r < c.sets.c_hat_r);
     assert_eq!(c.gains.kappa0.lambda, 0.2);
@@ -125,7 +138,13 @@ fn the_repository_configuration_loads_with_its_schedules() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
     let c = load(&path, &[], ScheduleRequirement::Required).unwrap();
     let s = c.schedules.as_ref().unwrap();
-    assert!(s.r_to_u.u.len() > 100);
+    assert!(s.r_to_u[0].u.len() > 100);
+    // The default tracking is TVLQR, and every member carries x* and K.
+    assert_eq!(c.throw.tracking, pendubot_control::Tracking::Tvlqr);
+    for family in [&s.r_to_u, &s.ur_to_r, &s.ru_to_r] {
+        assert!(!family.is_empty());
+        assert!(family.iter().all(|m| m.is_tracked()));
+    }
     assert!(c.hybrid_params().is_ok());
 }
 
@@ -191,16 +210,107 @@ fn schedule_whose_step_is_not_ts_names_key() {
     for n in ["r_to_u", "ur_to_r", "ru_to_r"] {
         f.write_schedule(n, 0.0005, &[0.5, 1.0]);
     }
-    assert!(f.load(&[]).unwrap().schedules.is_some());
+    assert!(f.load(&[OPEN_LOOP]).unwrap().schedules.is_some());
     f.write_schedule("ur_to_r", 0.001, &[0.5, 1.0]);
-    let e = f.load(&[]).unwrap_err();
+    let e = f.load(&[OPEN_LOOP]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("period_s"), "{e}");
     assert!(e.file.ends_with("ur_to_r.toml"), "{e}");
     assert_eq!(e.line, Some(1));
     // And with the period changed instead, all three are wrong.
     f.write_schedule("ur_to_r", 0.0005, &[0.5, 1.0]);
-    let e = f.load(&["rt.period_us=1000"]).unwrap_err();
+    let e = f.load(&["rt.period_us=1000", OPEN_LOOP]).unwrap_err();
     assert!(e.message.contains("not the control period"), "{e}");
+}
+
+/// The override that accepts open-loop recordings.
+const OPEN_LOOP: &str = "throw.tracking=\"open-loop\"";
+
+fn tracked(n: usize) -> Member {
+    (
+        vec![0.5; n],
+        vec![[3.1, 0.0, 0.0, 0.0]; n],
+        vec![[-6.0, 2.0, -9.0, -1.0]; n],
+    )
+}
+
+#[test]
+fn tracked_throw_families_load_with_their_trajectories_and_gains() {
+    let f = Fixture::new();
+    for n in ["ur_to_r", "ru_to_r"] {
+        f.write_family(n, &[tracked(3)]);
+    }
+    f.write_family("r_to_u", &[tracked(3), tracked(5)]);
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.throw.tracking, Tracking::Tvlqr);
+    let s = c.schedules.unwrap();
+    assert_eq!(s.r_to_u.len(), 2);
+    assert_eq!(s.r_to_u[1].u.len(), 5);
+    assert!(s.r_to_u.iter().all(|m| m.is_tracked()));
+    assert_eq!(s.ur_to_r[0].k[2][2], -9.0);
+    assert_eq!(s.ur_to_r[0].x[0][0], 3.1);
+}
+
+#[test]
+fn an_open_loop_recording_cannot_be_tracked() {
+    let f = Fixture::new();
+    for n in ["r_to_u", "ur_to_r", "ru_to_r"] {
+        f.write_schedule(n, 0.0005, &[0.5, 1.0]);
+    }
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("x"), "{e}");
+    assert!(e.message.contains("open-loop"), "{e}");
+    assert!(f.load(&[OPEN_LOOP]).is_ok());
+    let e = f.load(&["throw.tracking=\"pid\""]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("throw.tracking"), "{e}");
+}
+
+#[test]
+fn tracked_schedule_shapes_are_checked_and_named() {
+    let f = Fixture::new();
+    for n in ["r_to_u", "ur_to_r", "ru_to_r"] {
+        f.write_family(n, &[tracked(3)]);
+    }
+    // K one row short in the second member.
+    let (u, x, mut k) = tracked(4);
+    k.pop();
+    f.write_family("ru_to_r", &[tracked(3), (u, x, k)]);
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("member.1.k"), "{e}");
+    assert!(
+        e.message.contains("3 rows") && e.message.contains("4 samples"),
+        "{e}"
+    );
+    assert!(e.file.ends_with("ru_to_r.toml"), "{e}");
+    // A row that is not four numbers is a type error naming the member.
+    std::fs::write(
+        f.path("schedules/ru_to_r.toml"),
+        "period_s = 0.0005\n[[member]]\nu = [0.5]\nx = [[1.0, 2.0]]\nk = [[1.0, 2.0, 3.0, 4.0]]\n",
+    )
+    .unwrap();
+    let e = f.load(&[]).unwrap_err();
+    assert!(e.to_string().contains("member"), "{e}");
+    // x without k.
+    std::fs::write(
+        f.path("schedules/ru_to_r.toml"),
+        "period_s = 0.0005\n[[member]]\nu = [0.5]\nx = [[1.0, 2.0, 3.0, 4.0]]\n",
+    )
+    .unwrap();
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("member.0.k"), "{e}");
+    // u* above the torque limit in a member.
+    f.write_family(
+        "ru_to_r",
+        &[(vec![0.5, 11.0], vec![[0.0; 4]; 2], vec![[0.0; 4]; 2])],
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("member.0.u.1"), "{e}");
+    // A non-finite gain.
+    std::fs::write(
+        f.path("schedules/ru_to_r.toml"),
+        "period_s = 0.0005\n[[member]]\nu = [0.5]\nx = [[1.0, 2.0, 3.0, 4.0]]\nk = [[1.0, nan, 3.0, 4.0]]\n",
+    )
+    .unwrap();
+    assert!(f.load(&[]).is_err());
 }
 
 #[test]
@@ -210,7 +320,7 @@ fn schedule_above_the_torque_limit_names_the_sample() {
         f.write_schedule(n, 0.0005, &[0.5, 1.0]);
     }
     f.write_schedule("r_to_u", 0.0005, &[0.5, 12.0]);
-    let e = f.load(&[]).unwrap_err();
+    let e = f.load(&[OPEN_LOOP]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("u.1"), "{e}");
     assert!(e.message.contains("torque limit"), "{e}");
 }
@@ -253,7 +363,7 @@ fn out_of_range_values_name_their_key() {
             "log.flush_interval_ms",
         ),
         ("pendubot.toml", "theta5", "-0.0634", "plant.theta5"),
-        ("sets.toml", "c_u", "16000.0", "c_u"),
+        ("sets.toml", "c_u", "31000.0", "c_u"),
         ("gains.toml", "r", "0.0", "lqr.r"),
     ];
     for (file, key, value, full) in cases {

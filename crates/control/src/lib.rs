@@ -4,7 +4,8 @@
 //!
 //! * [`laws`]: the local stabilizers κ_u, κ_r (section III-B), the bootstrap κ0 (III-D), and the
 //!   partial feedback linearization with PD outer loop used to design throws (III-C, eq. 8).
-//! * [`schedule`]: open-loop schedules α_r→u, α_ur→r, α_ru→r, played back as `α(τ)`.
+//! * [`schedule`]: the throws α_r→u, α_ur→r, α_ru→r: nominal trajectories x*(τ), u*(τ) with a
+//!   time-varying LQR gain K(τ), tracked in closed loop (or replayed open-loop as in the paper).
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
@@ -22,5 +23,5 @@ pub mod supervisor;
 
 pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
-pub use schedule::Schedule;
+pub use schedule::{Schedule, Tracking};
 pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Sets};

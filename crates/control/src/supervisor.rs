@@ -18,6 +18,10 @@
 //! | 1 (α_ur→r, α_ru→r) | `D_2^c`: V_r ≤ c_r; then τ ≥ τ_1,p | q = −2; q = 0 |
 //! | 0 (κ0) | `D_3^c`, then `D_2^c`, then `S_ur→r` (p = 1), then `S_ru→r` (p = 2) | −3, −2, (1, 1), (1, 2) |
 //!
+//! After a throw misses — it times out, or the catch it landed in is lost within
+//! [`CATCH_HOLD_S`] — the next throw of the same kind uses the next member of its family
+//! ([`Schedules`]), cyclically, so a systematic miss is not repeated for ever.
+//!
 //! A catch is preferred to a time-out in the same period (the throw did land), and the upright
 //! catch to the resting one. The hysteresis is in the thresholds: a catch needs `V ≤ c`, leaving
 //! needs `V ≥ ĉ > c`. While in a throw only the catch set of the *next* node counts, since the
@@ -31,10 +35,14 @@
 //! gives zero torque and [`Output::fault`].
 
 use crate::laws::{Bootstrap, Stabilizer};
-use crate::observer::Observer;
-use crate::schedule::Schedule;
+use crate::observer::{Observer, ObserverGain};
+use crate::schedule::{Schedule, Tracking};
 use nalgebra::Vector2;
 use pendubot_model::{Equilibrium, State, Theta, delta, saturate};
+
+/// A catch that a throw landed in and that is lost (D_r) sooner than this, s, counts as a miss
+/// of that throw's family member.
+pub const CATCH_HOLD_S: f64 = 1.0;
 
 /// The constants of the jump sets (section III-B, III-C; values of the paper in
 /// `config/sets.toml`).
@@ -66,15 +74,37 @@ pub struct Sets {
     pub tau_ru_to_r: f64,
 }
 
-/// The three open-loop schedules.
+/// The three throws, each a non-empty family of recorded schedules. A family has one member
+/// where one throw covers the design's uncertainty box; after a time-out the supervisor moves on
+/// to the next member instead of repeating the miss (see [`Hybrid`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedules {
     /// α_r→u.
-    pub r_to_u: Schedule,
+    pub r_to_u: Vec<Schedule>,
     /// α_ur→r.
-    pub ur_to_r: Schedule,
+    pub ur_to_r: Vec<Schedule>,
     /// α_ru→r.
-    pub ru_to_r: Schedule,
+    pub ru_to_r: Vec<Schedule>,
+}
+
+impl Schedules {
+    /// One schedule per throw.
+    pub fn single(r_to_u: Schedule, ur_to_r: Schedule, ru_to_r: Schedule) -> Schedules {
+        Schedules {
+            r_to_u: vec![r_to_u],
+            ur_to_r: vec![ur_to_r],
+            ru_to_r: vec![ru_to_r],
+        }
+    }
+
+    /// The family of throw `i` (0: r→u, 1: ur→r, 2: ru→r).
+    fn family(&self, i: usize) -> &[Schedule] {
+        match i {
+            0 => &self.r_to_u,
+            1 => &self.ur_to_r,
+            _ => &self.ru_to_r,
+        }
+    }
 }
 
 /// Everything the hybrid controller is built from.
@@ -94,10 +124,17 @@ pub struct HybridParams {
     pub kappa0: Bootstrap,
     /// The observer gain `L` as printed (rows).
     pub l: [[f64; 2]; 4],
+    /// The observer gain while a throw runs (rows); None: `l` throughout. A throw accelerates
+    /// the links hard, so a model error shows as a large acceleration error that a slow
+    /// observer turns into a velocity error; a faster gain during the throw keeps the
+    /// tracking law's x̂ true, while the catches keep the quieter `l` (docs/deviations.md).
+    pub l_throw: Option<[[f64; 2]; 4]>,
     /// The jump-set constants.
     pub sets: Sets,
     /// α_r→u, α_ur→r, α_ru→r.
     pub schedules: Schedules,
+    /// How the throw modes use their schedules (`throw.tracking`).
+    pub tracking: Tracking,
 }
 
 /// The discrete part of ξ: the logic variables q and p.
@@ -166,10 +203,16 @@ pub struct Output {
 pub struct Hybrid {
     params: HybridParams,
     observer: Observer,
+    l_catch: ObserverGain,
+    l_throw: ObserverGain,
     mode: Mode,
     tau: f64,
     u_prev: f64,
     started: bool,
+    /// The member of each throw family in use (r→u, ur→r, ru→r).
+    member: [usize; 3],
+    /// The throw whose landing started the current catch mode, if any.
+    landed_from: Option<usize>,
     a_ur: State,
     a_ru: State,
 }
@@ -178,13 +221,21 @@ impl Hybrid {
     /// A controller in recovery mode whose observer starts at the first measurement.
     pub fn new(params: HybridParams) -> Hybrid {
         let observer = Observer::new(params.theta, params.l, State::zeros());
+        let l_catch = observer.l;
+        let l_throw = params
+            .l_throw
+            .map_or(l_catch, |l| ObserverGain::from_fn(|i, j| l[i][j]));
         Hybrid {
             params,
             observer,
+            l_catch,
+            l_throw,
             mode: Mode::START,
             tau: 0.0,
             u_prev: 0.0,
             started: false,
+            member: [0; 3],
+            landed_from: None,
             a_ur: Equilibrium::UpRest.state(),
             a_ru: Equilibrium::RestUp.state(),
         }
@@ -256,15 +307,35 @@ impl Hybrid {
         }
     }
 
-    /// `κ_c(ξ)` of eq. (9), before saturation.
+    /// The throw family index of a throw mode (0: r→u, 1: ur→r, 2: ru→r).
+    fn throw_index(mode: Mode) -> Option<usize> {
+        match (mode.q, mode.p) {
+            (2, _) => Some(0),
+            (1, 1) => Some(1),
+            (1, _) => Some(2),
+            _ => None,
+        }
+    }
+
+    /// The member of each throw family the next throw of that kind uses.
+    pub fn members(&self) -> [usize; 3] {
+        self.member
+    }
+
+    /// `κ_c(ξ)` of eq. (9), before saturation. In a throw mode, the schedule of the family
+    /// member in use, tracked or replayed as `throw.tracking` says.
     pub fn law(&self, mode: Mode, x: &State, tau: f64) -> f64 {
         let p = &self.params;
-        match (mode.q, mode.p) {
+        match (mode.q, Self::throw_index(mode)) {
             (-3, _) => p.kappa_u.u(x),
             (-2, _) => p.kappa_r.u(x),
-            (2, _) => p.schedules.r_to_u.at(tau),
-            (1, 1) => p.schedules.ur_to_r.at(tau),
-            (1, _) => p.schedules.ru_to_r.at(tau),
+            (_, Some(i)) => {
+                let family = p.schedules.family(i);
+                family
+                    .get(self.member[i])
+                    .or_else(|| family.first())
+                    .map_or(0.0, |s| s.law(x, tau, p.tracking))
+            }
             _ => p.kappa0.u(&p.theta, x),
         }
     }
@@ -276,6 +347,11 @@ impl Hybrid {
         let mut jump = None;
         let x_hat = if self.started {
             self.tau += ts;
+            self.observer.l = if Self::throw_index(self.mode).is_some() {
+                self.l_throw
+            } else {
+                self.l_catch
+            };
             self.observer.step(y, self.u_prev, ts)
         } else {
             // The first period starts the observer at the measured angles and reports the
@@ -313,6 +389,22 @@ impl Hybrid {
                 to,
                 reason,
             });
+            // A throw that missed is not repeated: the next throw of its kind uses the family's
+            // next member. A miss is a time-out, or a catch it landed in that is lost (D_r)
+            // within CATCH_HOLD_S.
+            let missed = match (Self::throw_index(self.mode), self.landed_from) {
+                (Some(i), _) if to.q == 0 => Some(i),
+                (None, Some(i)) if to.q == 0 && self.tau < CATCH_HOLD_S => Some(i),
+                _ => None,
+            };
+            if let Some(i) = missed {
+                let n = self.params.schedules.family(i).len().max(1);
+                self.member[i] = (self.member[i] + 1) % n;
+            }
+            self.landed_from = match Self::throw_index(self.mode) {
+                Some(i) if to.q < 0 => Some(i),
+                _ => None,
+            };
             self.mode = to;
             self.tau = 0.0;
         }
@@ -356,7 +448,7 @@ pub(crate) mod tests {
             81924.0, -3089.4, 90700.0, -1487.9,
             -263.0, 1838.2, -1487.9, 1043.4,
         );
-        let sched = |v: f64| Schedule { u: vec![v; 10], ts: 0.0005 };
+        let sched = |v: f64| Schedule::open_loop(vec![v; 10], 0.0005);
         HybridParams {
             theta: Theta::PAPER,
             ts: 0.0005,
@@ -365,12 +457,14 @@ pub(crate) mod tests {
             kappa_r: Stabilizer::new(Equilibrium::Rest, [-6.683, 1.950, -9.300, -0.9662], p_r),
             kappa0: Bootstrap { lambda: 0.2 },
             l: L_PAPER,
+            l_throw: None,
             sets: Sets {
                 c_hat_u: 15000.0, c_u: 14250.0, c_hat_r: 1000.0, c_r: 950.0,
                 c_r_to_u: 1e-4, c_ur_to_r: 0.1, c_ru_to_r: 0.1, rho_ur: 0.3, rho_ru: 0.3,
                 tau_r_to_u: 1.5, tau_ur_to_r: 2.0, tau_ru_to_r: 2.0,
             },
-            schedules: Schedules { r_to_u: sched(1.0), ur_to_r: sched(2.0), ru_to_r: sched(3.0) },
+            schedules: Schedules::single(sched(1.0), sched(2.0), sched(3.0)),
+            tracking: Tracking::OpenLoop,
         }
     }
 
@@ -534,12 +628,75 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_timed_out_throw_moves_on_to_the_next_family_member() {
+        let mut p = paper_params();
+        p.schedules.r_to_u = vec![
+            Schedule::open_loop(vec![1.0; 10], 0.0005),
+            Schedule::open_loop(vec![-1.0; 10], 0.0005),
+        ];
+        p.sets.tau_r_to_u = 0.002;
+        let mut h = Hybrid::new(p);
+        let y = Vector2::new(std::f64::consts::PI, 0.0);
+        h.step(y);
+        h.step(y); // catch at rest
+        assert_eq!(h.step(y).u, 1.0, "first member");
+        assert_eq!(h.members(), [0, 0, 0]);
+        // Let it time out (the plant is not moving: y stays at A_r).
+        let mut reasons = Vec::new();
+        for _ in 0..8 {
+            if let Some(j) = h.step(y).jump {
+                reasons.push(j.reason);
+            }
+        }
+        assert!(reasons.contains(&"D_r: tau >= tau_r->u"), "{reasons:?}");
+        assert_eq!(h.members()[0], 1);
+        // Recovery → rest → the second member.
+        let mut u = None;
+        for _ in 0..4 {
+            let o = h.step(y);
+            if o.mode.q == 2 {
+                u = Some(o.u);
+                break;
+            }
+        }
+        assert_eq!(u, Some(-1.0), "the retry uses the second member");
+    }
+
+    #[test]
+    fn a_catch_lost_soon_after_a_throw_also_moves_the_family_on() {
+        let mut p = paper_params();
+        p.schedules.r_to_u = vec![
+            Schedule::open_loop(vec![1.0; 10], 0.0005),
+            Schedule::open_loop(vec![-1.0; 10], 0.0005),
+        ];
+        let mut h = Hybrid::new(p);
+        let rest = Vector2::new(std::f64::consts::PI, 0.0);
+        h.step(rest);
+        h.step(rest);
+        assert_eq!(h.step(rest).mode.q, 2);
+        // The throw "lands" (the arm is measured upright), then the catch is lost at once.
+        let landed = (0..2000).any(|_| h.step(Vector2::new(0.0, 0.0)).mode.q == -3);
+        assert!(landed);
+        assert_eq!(h.members()[0], 0);
+        let far = Vector2::new(1.0, 1.0);
+        let mut lost = false;
+        for _ in 0..50 {
+            if h.step(far)
+                .jump
+                .is_some_and(|j| j.reason == "D_r: V_u >= c^_u")
+            {
+                lost = true;
+                break;
+            }
+        }
+        assert!(lost);
+        assert_eq!(h.members()[0], 1, "the lost catch counts as a miss");
+    }
+
+    #[test]
     fn output_is_saturated_and_a_bad_estimate_faults_to_zero() {
         let mut p = paper_params();
-        p.schedules.r_to_u = Schedule {
-            u: vec![50.0; 10],
-            ts: 0.0005,
-        };
+        p.schedules.r_to_u = vec![Schedule::open_loop(vec![50.0; 10], 0.0005)];
         let mut h = Hybrid::new(p);
         let y = Vector2::new(std::f64::consts::PI, 0.0);
         h.step(y);

@@ -3,7 +3,10 @@
 //! simulated board's true plant `[sim.plant]` with its torque limit, and the catch and throw sets
 //! come from the sets file.
 
-use crate::throws::{Designed, LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup};
+use crate::robust::{RobustSetup, Uncertainty, parallel_map};
+use crate::throws::{
+    Designed, LandingReport, Policy, SearchOptions, ThrowKind, ThrowSet, ThrowSetup,
+};
 use pendubot_config::Config;
 use pendubot_control::Schedule;
 use pendubot_control::supervisor::Schedules;
@@ -92,10 +95,7 @@ pub fn design_throw(
     );
     let tau = (((report.max_landing_s() + 0.25) / 0.05).ceil() * 0.05).min(setup.tau);
     let n = ((tau / setup.ts).round() as usize).min(designed.recording.u.len());
-    let schedule = Schedule {
-        u: designed.recording.u[..n].to_vec(),
-        ts: setup.ts,
-    };
+    let schedule = Schedule::open_loop(designed.recording.u[..n].to_vec(), setup.ts);
     DesignedThrow {
         kind,
         designed,
@@ -128,14 +128,102 @@ pub fn redesign_throws(
         get(ThrowKind::UrToR),
         get(ThrowKind::RuToR),
     ) {
-        out.schedules = Some(Schedules {
-            r_to_u,
-            ur_to_r,
-            ru_to_r,
-        });
+        out.schedules = Some(Schedules::single(r_to_u, ur_to_r, ru_to_r));
+        out.throw.tracking = pendubot_control::Tracking::OpenLoop;
         out.sets.tau_r_to_u = t1;
         out.sets.tau_ur_to_r = t2;
         out.sets.tau_ru_to_r = t3;
     }
     (out, throws)
+}
+
+/// The design horizon of a closed-loop throw: the paper's time-outs (1.5 s for α_r→u, 2 s for
+/// the others).
+pub fn horizon_s(kind: ThrowKind) -> f64 {
+    match kind {
+        ThrowKind::RToU => 1.5,
+        _ => 2.0,
+    }
+}
+
+/// The robust design setup of one closed-loop throw from the configuration: the controller's
+/// model, its hybrid controller as configured (schedules of other throws kept when present),
+/// the simulated board, and starts from S enlarged by `start_margin`.
+pub fn robust_setup(
+    c: &Config,
+    kind: ThrowKind,
+    start_margin: f64,
+) -> Result<RobustSetup, pendubot_config::ConfigError> {
+    let (setup, set) = throw_setup(c, kind);
+    let mut cc = c.clone();
+    if cc.schedules.is_none() {
+        // A first design: placeholders for the other throws (never used by the trials of this
+        // one, which end at its own catch).
+        let z = Schedule::open_loop(vec![0.0], c.ts());
+        cc.schedules = Some(Schedules::single(z.clone(), z.clone(), z));
+    }
+    let params = cc.hybrid_params()?;
+    Ok(RobustSetup {
+        kind,
+        model: c.plant,
+        params,
+        board: c.sim.clone(),
+        target: setup.target.clone(),
+        c: setup.c,
+        lqr_q: c.gains.lqr_q,
+        lqr_r: c.gains.lqr_r,
+        horizon_s: horizon_s(kind),
+        starts_set: ThrowSet {
+            c: set.c * start_margin,
+            rho: set.rho * start_margin.sqrt(),
+        },
+    })
+}
+
+/// The `n` most promising PFL + PD policies of the coarse grid, by how deep the nominal throw
+/// gets into the target's catch set on the controller's model, kept diverse.
+pub fn nominal_seeds(c: &Config, kind: ThrowKind, n: usize) -> Vec<Policy> {
+    let (mut setup, _) = throw_setup(c, kind);
+    setup.plant = c.plant;
+    setup.tau = horizon_s(kind);
+    let node = kind.start().state();
+    let mut grid = Vec::new();
+    for r in kind.templates() {
+        for i in 0..15 {
+            for j in 0..10 {
+                grid.push(Policy {
+                    jp: 10.0 + f64::from(i) * 20.0,
+                    jd: 2.0 + f64::from(j) * 4.0,
+                    reference: r,
+                });
+            }
+        }
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let mut scored: Vec<(f64, Policy)> = parallel_map(&grid, threads, |p| {
+        (crate::throws::record(&setup, p, &node).min_v, *p)
+    });
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut seeds: Vec<Policy> = Vec::new();
+    for (_, p) in &scored {
+        if seeds.len() >= n {
+            break;
+        }
+        if seeds.iter().all(|s| {
+            (s.jp - p.jp).abs() > 15.0 || (s.jd - p.jd).abs() > 3.0 || s.reference != p.reference
+        }) {
+            seeds.push(*p);
+        }
+    }
+    seeds
+}
+
+/// The uncertainty of the configuration's `[throw]` table.
+pub fn uncertainty(c: &Config, seed: u64) -> Uncertainty {
+    Uncertainty {
+        box_rel: c.throw.design_box,
+        random_plants: c.throw.design_random_plants as usize,
+        coulomb_nm: c.throw.design_coulomb_nm,
+        seed,
+    }
 }

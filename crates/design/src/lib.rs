@@ -9,4 +9,6 @@ pub mod basins;
 pub mod configured;
 pub mod lqr;
 pub mod observer;
+pub mod robust;
 pub mod throws;
+pub mod tvlqr;

@@ -65,7 +65,7 @@ impl ThrowKind {
     }
 
     /// The reference templates the coarse search starts from.
-    fn templates(self) -> Vec<Reference> {
+    pub(crate) fn templates(self) -> Vec<Reference> {
         let mut out = Vec::new();
         match self {
             ThrowKind::RToU => {
@@ -170,7 +170,7 @@ impl Policy {
         self.jd * (dphi - x[1]) + self.jp * (phi - x[0])
     }
 
-    fn to_vec(self) -> [f64; 7] {
+    pub(crate) fn to_vec(self) -> [f64; 7] {
         let r = self.reference;
         [
             self.jp,
@@ -183,7 +183,7 @@ impl Policy {
         ]
     }
 
-    fn from_vec(v: [f64; 7], phi0: f64) -> Policy {
+    pub(crate) fn from_vec(v: [f64; 7], phi0: f64) -> Policy {
         Policy {
             jp: v[0].max(1.0),
             jd: v[1].max(0.5),
@@ -269,6 +269,42 @@ pub fn record(setup: &ThrowSetup, policy: &Policy, x0: &State) -> Recording {
         t_min_s: t_min,
         t_land_s: t_land,
     }
+}
+
+/// The nominal trajectory of a closed-loop throw, on the model `theta`: the PFL + PD throw
+/// (torque saturated at `limit_nm`) from the start node until `target.v ≤ c`, then the target's
+/// stabilizer, saturated, until `horizon_s`. Returns `x*` at the start of each period and `u*`.
+#[allow(clippy::too_many_arguments)]
+pub fn record_nominal(
+    theta: &Theta,
+    kind: ThrowKind,
+    policy: &Policy,
+    target: &Stabilizer,
+    c: f64,
+    ts: f64,
+    limit_nm: f64,
+    horizon_s: f64,
+) -> (Vec<State>, Vec<f64>) {
+    let pfl = Pfl { theta: *theta };
+    let n = (horizon_s / ts).round() as usize;
+    let mut xs = Vec::with_capacity(n);
+    let mut us = Vec::with_capacity(n);
+    let mut x = kind.start().state();
+    let mut landed = false;
+    for k in 0..n {
+        let t = k as f64 * ts;
+        landed = landed || target.v(&x) <= c;
+        let u = if landed {
+            target.u(&x)
+        } else {
+            pfl.u(&x, policy.v(&x, t))
+        };
+        let u = saturate(u, limit_nm);
+        xs.push(x);
+        us.push(u);
+        x = integrate(theta, &x, u, Vector2::zeros(), ts, 4);
+    }
+    (xs, us)
 }
 
 /// The outcome of one open-loop replay.

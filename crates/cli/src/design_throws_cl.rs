@@ -1,0 +1,253 @@
+//! `pendubot design throws` with `throw.tracking = "tvlqr"` (the default): closed-loop throws
+//! designed for an uncertain plant ([`pendubot_design::robust`]), written as throw families of
+//! `x*`, `u*`, `K` schedules, with the time-outs τ chosen from the trials.
+
+use anyhow::{Context, Result};
+use pendubot_config::{Config, update_file};
+use pendubot_control::Schedule;
+use pendubot_design::configured::{nominal_seeds, robust_setup, uncertainty};
+use pendubot_design::robust::{Family, PlantSet, RobustOptions, design_family};
+use pendubot_design::throws::ThrowKind;
+use std::fmt::Write as _;
+
+/// The starts of the design are drawn from S enlarged by this factor (c × m, ρ × √m), so the
+/// throw also lands from starts the observer misjudges as inside S.
+const START_MARGIN: f64 = 3.0;
+
+/// Designs, reports and (with `write`) records each throw of `kinds`.
+pub fn run(
+    c: &Config,
+    kinds: &[ThrowKind],
+    write: bool,
+    refine_steps: usize,
+    seed: u64,
+) -> Result<()> {
+    let plants = PlantSet::new(&c.plant, &c.sim, &uncertainty(c, seed ^ 0x9e37));
+    eprintln!(
+        "designing closed-loop (TVLQR) throws for {} perturbed plants: nominal, each θi × (1 ± {}), {} random plants in the box with Coulomb friction up to {:?} N·m; board: torque limit {} N·m, {} counts/rev, delay {} periods",
+        plants.boards.len(),
+        c.throw.design_box,
+        c.throw.design_random_plants,
+        c.throw.design_coulomb_nm,
+        c.torque_limit_nm(),
+        c.sim.encoder_counts_per_rev,
+        c.sim.delay_steps
+    );
+    let mut sets_updates = Vec::new();
+    for &kind in kinds {
+        let setup = robust_setup(c, kind, START_MARGIN)?;
+        let opts = RobustOptions {
+            refine_steps,
+            seed,
+            family_max: c.throw.design_family_max as usize,
+            ..RobustOptions::default()
+        };
+        let seeds = nominal_seeds(c, kind, opts.seeds);
+        let pb = crate::common::progress_bar(1, kind.name());
+        let family = design_family(&setup, &plants, &seeds, &opts, |done, total| {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        })
+        .with_context(|| format!("no candidate throw for α_{} could be built", kind.name()))?;
+        pb.finish_and_clear();
+        print!("{}", report(kind, &family, &plants));
+        let slowest = family
+            .members
+            .iter()
+            .map(|m| m.score.slowest_catch_s)
+            .fold(0.0, f64::max);
+        let tau = (((slowest + 0.25) / 0.05).ceil() * 0.05).min(setup.horizon_s);
+        println!(
+            "  time-out τ_{} = {tau:.2} s (slowest catch {slowest:.3} s + 0.25 s)",
+            kind.name()
+        );
+        if write {
+            let path = match kind {
+                ThrowKind::RToU => &c.files.schedule_r_to_u,
+                ThrowKind::UrToR => &c.files.schedule_ur_to_r,
+                ThrowKind::RuToR => &c.files.schedule_ru_to_r,
+            };
+            let text = schedule_file(c, kind, &family, tau);
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)?;
+            }
+            pendubot_config::write_atomically(path, text.as_bytes())?;
+            eprintln!("wrote {}", path.display());
+            sets_updates.push((format!("tau_{}", kind.name()), tau));
+        }
+    }
+    if write && !sets_updates.is_empty() {
+        let items: Vec<(&str, toml_edit::Item)> = sets_updates
+            .iter()
+            .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
+            .collect();
+        update_file(&c.files.sets, &items)?;
+        eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    }
+    Ok(())
+}
+
+/// The landing rates of a family: per member, then per plant (corners by name, the random
+/// plants summarized).
+pub fn report(kind: ThrowKind, family: &Family, plants: &PlantSet) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "α_{}: {} member(s), {} candidates evaluated",
+        kind.name(),
+        family.members.len(),
+        family.evaluated
+    );
+    for (i, m) in family.members.iter().enumerate() {
+        let c = &m.candidate;
+        let p = c.policy;
+        let on = design_model_name(&c.model, &family.members[0].candidate.model);
+        let _ = writeln!(
+            out,
+            "  member {i} (on {on}): J^P = {:.1}, J^D = {:.1}, T = {:.3} s, harmonics [{:.3}, {:.3}, {:.3}], α = {:.3e}, β = {:.3}, headroom {:.2}; alone: worst inner plant {:.0} %, mean {:.1} %",
+            p.jp,
+            p.jd,
+            p.reference.duration_s,
+            p.reference.harmonics[0],
+            p.reference.harmonics[1],
+            p.reference.harmonics[2],
+            c.q_scale,
+            c.terminal_scale,
+            c.headroom,
+            100.0 * m.score.worst_inner(&plants.inner),
+            100.0 * m.score.mean()
+        );
+    }
+    let rates = family.rates();
+    let mut corners = String::new();
+    let mut random = Vec::new();
+    for (name, r) in plants.names.iter().zip(&rates) {
+        if name.starts_with("random") {
+            random.push(*r);
+        } else {
+            let _ = write!(corners, " {name} {:.0} %,", 100.0 * r);
+        }
+    }
+    let _ = writeln!(
+        out,
+        "  landing rate with the family:{}",
+        corners.trim_end_matches(',')
+    );
+    if !random.is_empty() {
+        let mean = random.iter().sum::<f64>() / random.len() as f64;
+        let full = random.iter().filter(|r| **r >= 1.0).count();
+        let _ = writeln!(
+            out,
+            "  random plants: mean {:.1} %, {full}/{} landed from every start",
+            100.0 * mean,
+            random.len()
+        );
+    }
+    out
+}
+
+/// "the model", or the θ scale factors of a perturbed design model relative to `nominal`.
+fn design_model_name(model: &pendubot_model::Theta, nominal: &pendubot_model::Theta) -> String {
+    let (m, n) = (model.to_array(), nominal.to_array());
+    if m == n {
+        return "the model".into();
+    }
+    let f: Vec<String> = m
+        .iter()
+        .zip(&n)
+        .enumerate()
+        .filter(|(_, (a, b))| (*a / *b - 1.0).abs() > 1e-9)
+        .map(|(i, (a, b))| format!("θ{}×{:.3}", i + 1, a / b))
+        .collect();
+    format!("a plant with {}", f.join(" "))
+}
+
+/// A list of rows of 4, one a line.
+fn rows(name: &str, v: &[[f64; 4]]) -> String {
+    let mut t = format!("{name} = [\n");
+    for r in v {
+        let _ = writeln!(
+            t,
+            "  [{:.9e}, {:.9e}, {:.9e}, {:.9e}],",
+            r[0], r[1], r[2], r[3]
+        );
+    }
+    t.push(']');
+    t
+}
+
+/// `u = [...]`, eight samples a line.
+fn u_array(u: &[f64]) -> String {
+    let mut text = String::from("u = [\n");
+    for chunk in u.chunks(8) {
+        text.push_str("  ");
+        text.push_str(
+            &chunk
+                .iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        );
+        text.push_str(",\n");
+    }
+    text.push(']');
+    text
+}
+
+/// The schedule file of a throw family, each member cut at τ.
+fn schedule_file(c: &Config, kind: ThrowKind, family: &Family, tau: f64) -> String {
+    let n = (tau / c.ts()).round() as usize;
+    let mut text = format!(
+        "# α_{name}: the closed-loop throw family of the {name} throw, written by `pendubot design throws --write`.\n\
+         # Each [[member]] is a nominal trajectory on the controller's model [plant] (PFL + PD until the catch\n\
+         # set, then the target's stabilizer), one sample per T_s: u* (N·m), x* = [φ1, φ̇1, φ2, φ̇2] at the start of\n\
+         # the period, and the TVLQR gain K of u = u* − K (x̂ − x*). The supervisor tries the members in order,\n\
+         # moving on after a time-out. Designed for {plants} perturbed plants (θi × (1 ± {b}), Coulomb up to {cm:?} N·m).\n\
+         period_s = {ts:?}\n\n\
+         [design]\n\
+         tracking = \"tvlqr\"\n\
+         box = {b:?}\n\
+         random_plants = {rp}\n\
+         torque_limit_nm = {lim:?}\n\
+         model_theta = {theta:?}\n\n",
+        name = kind.name(),
+        ts = c.ts(),
+        plants = family.covered.len(),
+        b = c.throw.design_box,
+        cm = c.throw.design_coulomb_nm,
+        rp = c.throw.design_random_plants,
+        lim = c.torque_limit_nm(),
+        theta = c.plant.to_array(),
+    );
+    for m in &family.members {
+        let s: &Schedule = &m.schedule;
+        let n = n.min(s.u.len());
+        let x: Vec<[f64; 4]> = s.x[..n].iter().map(|v| [v[0], v[1], v[2], v[3]]).collect();
+        let k: Vec<[f64; 4]> = s.k[..n].iter().map(|v| [v[0], v[1], v[2], v[3]]).collect();
+        let cand = &m.candidate;
+        let p = cand.policy;
+        let _ = write!(
+            text,
+            "[[member]]\n\
+             # alone: worst plant {worst:.3}, mean {mean:.3}\n\
+             design = {{ model_theta = {mt:?}, jp = {jp:?}, jd = {jd:?}, reference_phi0 = {phi0:?}, reference_delta = {delta:?}, reference_duration_s = {tt:?}, reference_harmonics = {h:?}, q_scale = {qs:?}, terminal_scale = {ts:?}, headroom = {hr:?} }}\n\
+             {u}\n{x}\n{k}\n\n",
+            worst = m.score.worst(),
+            mean = m.score.mean(),
+            mt = cand.model.to_array(),
+            jp = p.jp,
+            jd = p.jd,
+            phi0 = p.reference.phi0,
+            delta = p.reference.delta,
+            tt = p.reference.duration_s,
+            h = p.reference.harmonics,
+            qs = cand.q_scale,
+            ts = cand.terminal_scale,
+            hr = cand.headroom,
+            u = u_array(&s.u[..n]),
+            x = rows("x", &x),
+            k = rows("k", &k),
+        );
+    }
+    text
+}

@@ -1,0 +1,116 @@
+//! Issue 9: the closed-loop (TVLQR-tracked) throws on plants the design did not see. The
+//! controller keeps the repository's design (nominal θ); only the simulated true plant and
+//! board change. Each run starts at a seeded random state (angles uniform on the circle,
+//! velocities uniform in ±5 rad/s) and counts when the summary says upright (caught at A_u
+//! for at least the last second, true V_u ≤ ĉ_u). The measured rates are in docs/results.md.
+
+use pendubot_model::{State, Theta};
+use pendubot_runner::sim::random_state;
+use system_tests::{config, run_cases};
+
+/// Simulated duration of each run, s.
+const DURATION_S: f64 = 20.0;
+
+fn random_starts(n: usize, seed: u64) -> Vec<State> {
+    let mut rng = fastrand::Rng::with_seed(seed);
+    (0..n).map(|_| random_state(&mut rng, 5.0)).collect()
+}
+
+#[test]
+fn per_parameter_grid_each_theta_scaled_alone() {
+    let c = config(&[]);
+    let nominal = c.plant.to_array();
+    let scales = [0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2];
+    let starts = random_starts(20, 909);
+    let mut cases = Vec::new();
+    for i in 0..7 {
+        for (j, s) in scales.iter().enumerate() {
+            let mut t = nominal;
+            t[i] *= s;
+            for (k, x0) in starts.iter().enumerate() {
+                let mut board = c.sim.clone();
+                board.plant = Theta::from_array(t, c.plant.gravity);
+                board.seed = (i * 1000 + j * 100 + k) as u64;
+                cases.push((board, *x0));
+            }
+        }
+    }
+    let results = run_cases(&c, &cases, DURATION_S);
+    let mut table = String::from(
+        "| θ | ×0.80 | ×0.85 | ×0.90 | ×0.95 | ×1.05 | ×1.10 | ×1.15 | ×1.20 |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut total = 0;
+    let mut weak = Vec::new();
+    for i in 0..7 {
+        table.push_str(&format!("| θ{} |", i + 1));
+        for (j, s) in scales.iter().enumerate() {
+            let cell = &results[(i * scales.len() + j) * 20..(i * scales.len() + j + 1) * 20];
+            let ok = cell.iter().filter(|r| r.upright).count();
+            total += ok;
+            table.push_str(&format!(" {ok}/20 |"));
+            if (s - 1.0f64).abs() <= 0.1 + 1e-9 && ok < 19 {
+                weak.push(format!("θ{} × {s}: {ok}/20", i + 1));
+            }
+        }
+        table.push('\n');
+    }
+    let rate = total as f64 / results.len() as f64;
+    println!(
+        "{table}\noverall {total}/{} = {:.1} %",
+        results.len(),
+        100.0 * rate
+    );
+    assert!(
+        weak.is_empty(),
+        "cells within ±10 % below 95 %: {weak:?}\n{table}"
+    );
+    assert!(
+        rate >= 0.85,
+        "only {:.1} % over all cells\n{table}",
+        100.0 * rate
+    );
+}
+
+#[test]
+fn joint_mismatch_every_theta_within_five_percent() {
+    let c = config(&[]);
+    let nominal = c.plant.to_array();
+    let mut rng = fastrand::Rng::with_seed(5555);
+    let starts = random_starts(1000, 5556);
+    let cases: Vec<_> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, x0)| {
+            let t: [f64; 7] =
+                std::array::from_fn(|i| nominal[i] * (1.0 + 0.05 * (2.0 * rng.f64() - 1.0)));
+            let mut board = c.sim.clone();
+            board.plant = Theta::from_array(t, c.plant.gravity);
+            board.seed = k as u64;
+            (board, *x0)
+        })
+        .collect();
+    let results = run_cases(&c, &cases, DURATION_S);
+    let ok = results.iter().filter(|r| r.upright).count();
+    println!("joint ±5 % mismatch: {ok}/1000 upright");
+    assert!(ok >= 980, "only {ok}/1000 upright");
+}
+
+#[test]
+fn unmodelled_coulomb_friction() {
+    let c = config(&["sim.coulomb_friction_nm=[0.05, 0.02]"]);
+    assert_eq!(c.sim.coulomb_friction_nm, [0.05, 0.02]);
+    let starts = random_starts(1000, 7777);
+    let cases: Vec<_> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, x0)| {
+            let mut board = c.sim.clone();
+            board.seed = k as u64;
+            (board, *x0)
+        })
+        .collect();
+    let results = run_cases(&c, &cases, DURATION_S);
+    let ok = results.iter().filter(|r| r.upright).count();
+    println!("Coulomb 0.05 / 0.02 N·m: {ok}/1000 upright");
+    assert!(ok >= 980, "only {ok}/1000 upright");
+}
