@@ -2,6 +2,8 @@
 //! and validates the configuration, calls the library crates, prints, and maps errors to an
 //! exit code (0 success, 1 failure, 2 bad usage or configuration).
 
+mod bench_cmd;
+mod bench_plot;
 mod board_cmd;
 mod common;
 mod design_cmd;
@@ -49,6 +51,12 @@ enum Command {
         #[command(subcommand)]
         command: board_cmd::BoardCommand,
     },
+    /// Benchmarks on the simulated board, on every core: global (random starts), robustness
+    /// (the double-pendulum criteria), knockdown (scripted resets).
+    Bench {
+        #[command(subcommand)]
+        command: bench_cmd::BenchCommand,
+    },
     /// Inspect a log: info, export.
     Log {
         #[command(subcommand)]
@@ -66,6 +74,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => plot_cmd::run(a),
         Command::Log { command } => log_cmd::run(command),
         Command::Board { command } => board_cmd::run(command),
+        Command::Bench { command } => bench_cmd::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,11 +8,11 @@ use nalgebra::Vector2;
 use pendubot_config::{Config, ScheduleRequirement};
 use pendubot_control::Observer;
 use pendubot_daq::Board;
-use pendubot_daq::sim::{Pulse, SimBoard};
+use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
 use pendubot_log::{ChannelSink, Record, StateSample, WriterHandle};
 use pendubot_model::{Equilibrium, State};
-use pendubot_runner::sim::{SimRun, Summary, random_state, simulate};
+use pendubot_runner::sim::{SimRun, Summary, random_state, simulate_scripted};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -50,6 +50,14 @@ pub struct SimArgs {
         allow_hyphen_values = true
     )]
     pub disturb: Vec<String>,
+    /// A Gaussian torque pulse T:JOINT:PEAK:SIGMA (s of the peak, 1|2, N·m, s); may be
+    /// repeated.
+    #[arg(long, value_name = "T:JOINT:PEAK:SIGMA", allow_hyphen_values = true)]
+    pub gauss: Vec<String>,
+    /// A scripted reset T:DURATION:PHI1:PHI2 (s, s, rad, rad): the simulator drives both joints
+    /// to (PHI1, PHI2) and ignores the controller's command meanwhile; may be repeated.
+    #[arg(long, value_name = "T:DURATION:PHI1:PHI2", allow_hyphen_values = true)]
+    pub reset: Vec<String>,
     /// Write the run to an MCAP file (or CSV when the name ends in .csv).
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -94,6 +102,57 @@ pub fn parse_pulse(s: &str) -> Result<Pulse> {
         joint,
         torque_nm: torque,
         duration_s: duration,
+    })
+}
+
+/// Four finite numbers separated by `:`, for `flag`.
+fn four_numbers(flag: &str, s: &str, form: &str) -> Result<[f64; 4]> {
+    let parts: Vec<&str> = s.split(':').collect();
+    if parts.len() != 4 {
+        bail!("{flag} `{s}`: expected {form}");
+    }
+    let mut v = [0.0f64; 4];
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .trim()
+            .parse()
+            .map_err(|_| anyhow!("{flag} `{s}`: `{p}` is not a number"))?;
+        if !v[i].is_finite() {
+            bail!("{flag} `{s}`: `{p}` must be finite");
+        }
+    }
+    Ok(v)
+}
+
+/// Parses `T:JOINT:PEAK:SIGMA`.
+pub fn parse_gauss(s: &str) -> Result<GaussianPulse> {
+    let [t, joint, peak, sigma] =
+        four_numbers("--gauss", s, "T:JOINT:PEAK:SIGMA, e.g. 1.2:1:-3.0:0.07")?;
+    if joint != 1.0 && joint != 2.0 {
+        bail!("--gauss `{s}`: joint must be 1 or 2");
+    }
+    if sigma <= 0.0 {
+        bail!("--gauss `{s}`: SIGMA must be > 0");
+    }
+    Ok(GaussianPulse {
+        t_center_s: t,
+        joint: joint as u8,
+        peak_nm: peak,
+        sigma_s: sigma,
+    })
+}
+
+/// Parses `T:DURATION:PHI1:PHI2`.
+pub fn parse_reset(s: &str) -> Result<Reset> {
+    let [t, duration, phi1, phi2] =
+        four_numbers("--reset", s, "T:DURATION:PHI1:PHI2, e.g. 4.1:0.2:2.5:-1.0")?;
+    if t < 0.0 || duration <= 0.0 {
+        bail!("--reset `{s}`: T must be >= 0 and DURATION > 0");
+    }
+    Ok(Reset {
+        t_start_s: t,
+        duration_s: duration,
+        target: [phi1, phi2],
     })
 }
 
@@ -237,12 +296,24 @@ pub fn run(args: &SimArgs) -> Result<()> {
         .iter()
         .map(|s| parse_pulse(s))
         .collect::<Result<Vec<_>>>()?;
+    let script = Script {
+        gaussian_pulses: args
+            .gauss
+            .iter()
+            .map(|s| parse_gauss(s))
+            .collect::<Result<_>>()?,
+        resets: args
+            .reset
+            .iter()
+            .map(|s| parse_reset(s))
+            .collect::<Result<_>>()?,
+    };
     let mut settings = config.sim.clone();
     settings.seed = seed;
     let mut log = LogOut::open(args.log.as_deref(), &config)?;
     match args.mode {
-        SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &mut log)?,
-        SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &mut log)?,
+        SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &script, &mut log)?,
+        SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &script, &mut log)?,
     }
     log.finish()
 }
@@ -253,6 +324,7 @@ fn run_hybrid(
     settings: pendubot_daq::sim::SimSettings,
     x0: State,
     pulses: Vec<Pulse>,
+    script: &Script,
     log: &mut LogOut,
 ) -> Result<()> {
     let params = config.hybrid_params()?;
@@ -265,7 +337,7 @@ fn run_hybrid(
     let quiet = args.summary.as_deref() == Some("-");
     let start = Instant::now();
     let mut log_error = None;
-    let summary = simulate(params, settings, &run, |period, _board| {
+    let summary = simulate_scripted(params, settings, &run, script, |period, _board| {
         let t = period.k as f64 * ts;
         if args.realtime && period.k % 20 == 0 {
             pace(start, t);
@@ -341,6 +413,7 @@ fn run_excite(
     settings: pendubot_daq::sim::SimSettings,
     x0: State,
     pulses: Vec<Pulse>,
+    script: &Script,
     log: &mut LogOut,
 ) -> Result<()> {
     let ts = config.ts();
@@ -355,7 +428,7 @@ fn run_excite(
     };
     let mut excitation = Excitation::new(&excitation_config, settings.seed)
         .map_err(|e| anyhow!("excitation: {e}"))?;
-    let mut board = SimBoard::new(settings, ts, x0, pulses)?;
+    let mut board = SimBoard::new(settings, ts, x0, pulses)?.with_script(script.clone())?;
     let mut observer = Observer::new(config.plant, config.gains.l, x0);
     let steps = (args.duration / ts).round() as u64;
     let start = Instant::now();
@@ -420,6 +493,28 @@ mod tests {
         for bad in ["1:3:1:1", "1:1:1", "x:1:1:1", "1:1:1:0", "1:1:nan:1"] {
             let e = parse_pulse(bad).unwrap_err().to_string();
             assert!(e.contains(bad), "{e}");
+        }
+    }
+
+    #[test]
+    fn gaussian_pulses_and_resets_parse_and_bad_ones_say_why() {
+        let g = parse_gauss("1.25:1:-3.5:0.07").unwrap();
+        assert_eq!(
+            (g.t_center_s, g.joint, g.peak_nm, g.sigma_s),
+            (1.25, 1, -3.5, 0.07)
+        );
+        let r = parse_reset("4.1:0.2:2.5:-1").unwrap();
+        assert_eq!(
+            (r.t_start_s, r.duration_s, r.target),
+            (4.1, 0.2, [2.5, -1.0])
+        );
+        for bad in ["1:3:1:0.1", "1:1:1", "1:1:1:0", "1:1:inf:0.1", "a:1:1:0.1"] {
+            let e = parse_gauss(bad).unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("--gauss"), "{e}");
+        }
+        for bad in ["1:0:1:1", "-1:0.2:1:1", "1:0.2:1", "1:0.2:x:1"] {
+            let e = parse_reset(bad).unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("--reset"), "{e}");
         }
     }
 }

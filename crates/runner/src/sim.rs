@@ -4,7 +4,7 @@
 
 use crate::{ControlLoop, Period};
 use pendubot_control::{Hybrid, HybridParams};
-use pendubot_daq::sim::{Pulse, SimBoard, SimError, SimSettings};
+use pendubot_daq::sim::{Pulse, Script, SimBoard, SimError, SimSettings};
 use pendubot_model::{State, wrap_state};
 use serde::Serialize;
 
@@ -83,12 +83,24 @@ pub fn simulate(
     params: HybridParams,
     settings: SimSettings,
     run: &SimRun,
+    on_period: impl FnMut(&Period, &SimBoard),
+) -> Result<Summary, SimError> {
+    simulate_scripted(params, settings, run, &Script::default(), on_period)
+}
+
+/// [`simulate`] with scripted Gaussian pulses and resets on the simulated board (the benches).
+pub fn simulate_scripted(
+    params: HybridParams,
+    settings: SimSettings,
+    run: &SimRun,
+    script: &Script,
     mut on_period: impl FnMut(&Period, &SimBoard),
 ) -> Result<Summary, SimError> {
     let ts = params.ts;
     let c_hat_u = params.sets.c_hat_u;
     let seed = settings.seed;
-    let board = SimBoard::new(settings, ts, run.x0, run.pulses.clone())?;
+    let board =
+        SimBoard::new(settings, ts, run.x0, run.pulses.clone())?.with_script(script.clone())?;
     let kappa_u = params.kappa_u.clone();
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     let steps = (run.duration_s / ts).round() as u64;
