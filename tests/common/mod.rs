@@ -3,6 +3,7 @@
 use pendubot_config::{Config, Override, ScheduleRequirement, load};
 use pendubot_daq::sim::Pulse;
 use pendubot_model::State;
+use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global};
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use std::path::Path;
 
@@ -63,52 +64,30 @@ pub fn story(s: &Summary) -> String {
 }
 
 /// Runs `n` seeded random starts (angles uniform on the circle, velocities uniform in ±5 rad/s)
-/// for `duration_s` each on every core; the board's noise seed differs per run.
+/// for `duration_s` each on every core, through the bench engine of `pendubot bench global`
+/// (run i has seed `seed·10⁶ + i` for its start and its board's noise).
 pub fn monte_carlo(config: &Config, n: usize, seed: u64, duration_s: f64) -> Vec<(State, Summary)> {
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-    let params = config.hybrid_params().unwrap();
-    let starts: Vec<(u64, State)> = {
-        let mut rng = fastrand::Rng::with_seed(seed);
-        (0..n as u64)
-            .map(|i| {
-                (
-                    seed.wrapping_mul(1000).wrapping_add(i),
-                    pendubot_runner::sim::random_state(&mut rng, 5.0),
-                )
-            })
-            .collect()
+    let opts = GlobalOptions {
+        runs: n,
+        duration_s,
+        seed,
     };
-    let chunk = n.div_ceil(threads).max(1);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = starts
-            .chunks(chunk)
-            .map(|part| {
-                let params = params.clone();
-                let sim = config.sim.clone();
-                scope.spawn(move || {
-                    part.iter()
-                        .map(|(s, x0)| {
-                            let mut settings = sim.clone();
-                            settings.seed = *s;
-                            let run = SimRun {
-                                x0: *x0,
-                                duration_s,
-                                pulses: Vec::new(),
-                            };
-                            (
-                                *x0,
-                                simulate(params.clone(), settings, &run, |_, _| {}).unwrap(),
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
-    })
+    global(&bench(config), &opts, &|_| {})
+        .unwrap()
+        .results
+        .into_iter()
+        .map(|r| (pendubot_runner::bench::random_start(r.seed), r.summary))
+        .collect()
+}
+
+/// The bench engine on `config`'s controller and simulated board, on every core.
+pub fn bench(config: &Config) -> Bench {
+    Bench {
+        params: config.hybrid_params().unwrap(),
+        sim: config.sim.clone(),
+        jobs: available_jobs(),
+        command_prefix: "pendubot sim".into(),
+    }
 }
 
 /// Median, 95th percentile and maximum of the `upright_since_s` of the successful runs.

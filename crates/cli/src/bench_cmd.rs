@@ -51,6 +51,16 @@ pub enum BenchCommand {
     Robustness {
         #[command(flatten)]
         common: CommonArgs,
+        /// Values per criterion (the benchmark's 21; fewer only for a quick check, whose
+        /// scores are not comparable).
+        #[arg(long, default_value_t = 21)]
+        values: usize,
+        /// Runs per σ of the noise criteria (the benchmark's 10).
+        #[arg(long, default_value_t = 10)]
+        noise_runs: usize,
+        /// Runs of the perturbation criterion (the benchmark's 50).
+        #[arg(long, default_value_t = 50)]
+        perturbation_runs: usize,
     },
     /// 60 s episodes with 15 scripted resets to random angles: uptime score.
     Knockdown {
@@ -188,7 +198,25 @@ pub fn run(command: &BenchCommand) -> Result<()> {
             runs,
             duration,
         } => global(common, *runs, *duration),
-        BenchCommand::Robustness { common } => robustness(common),
+        BenchCommand::Robustness {
+            common,
+            values,
+            noise_runs,
+            perturbation_runs,
+        } => {
+            if *values < 2 || *noise_runs == 0 || *perturbation_runs == 0 {
+                bail!(
+                    "--values must be at least 2, --noise-runs and --perturbation-runs at least 1"
+                );
+            }
+            let opts = bench::RobustnessOptions {
+                seed: common.seed,
+                values: *values,
+                noise_runs: *noise_runs,
+                perturbation_runs: *perturbation_runs,
+            };
+            robustness(common, &opts)
+        }
         BenchCommand::Knockdown { common, runs } => knockdown(common, *runs),
     }
 }
@@ -249,11 +277,11 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
     Ok(())
 }
 
-fn robustness(common: &CommonArgs) -> Result<()> {
+fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()> {
     let p = prepare(common)?;
-    let pb = progress_bar(bench::robustness_episodes() as u64, "robustness");
+    let pb = progress_bar(opts.episodes() as u64, "robustness");
     let start = Instant::now();
-    let report = bench::robustness(&p.bench, common.seed, &|n| pb.set_position(n as u64))?;
+    let report = bench::robustness(&p.bench, opts, &|n| pb.set_position(n as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let c = &report.criteria;

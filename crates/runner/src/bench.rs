@@ -44,6 +44,9 @@ pub struct Failure {
     pub seed: u64,
     /// `pendubot sim …` that reproduces the run.
     pub command: String,
+    /// The true plant's final state, angles wrapped (what `pendubot sim --summary` reports as
+    /// `final_state` for the command).
+    pub final_state: [f64; 4],
 }
 
 /// Median, 95th and 99th percentile and maximum (nearest rank); `None` without samples.
@@ -256,6 +259,7 @@ pub fn global(
                     format!("{:?}", opts.duration_s),
                 ],
             ),
+            final_state: r.summary.final_state,
         })
         .collect();
     Ok(GlobalReport {
@@ -286,12 +290,40 @@ pub fn global(
 pub const ROBUSTNESS_DURATION_S: f64 = 10.0;
 /// Success tolerance on the final state about A_u: |φ1|, |φ2| (wrapped), |φ̇1|, |φ̇2|.
 pub const ROBUSTNESS_TOLERANCE: [f64; 4] = [0.35, 1.0, 0.35, 1.0];
-/// Values per criterion.
-pub const ROBUSTNESS_VALUES: usize = 21;
-/// Runs per σ of the noise criteria (a σ passes when more than half succeed).
-pub const NOISE_RUNS: usize = 10;
-/// Runs of the perturbation criterion.
-pub const PERTURBATION_RUNS: usize = 50;
+
+/// `bench robustness`. [`RobustnessOptions::standard`] is the benchmark's own grid; smaller
+/// grids are for quick checks only (their scores are not comparable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustnessOptions {
+    /// The bench's seed; episode i uses [`run_seed`]`(seed, i)`.
+    pub seed: u64,
+    /// Values per criterion (21).
+    pub values: usize,
+    /// Runs per σ of the noise criteria (10; a σ passes when more than half succeed).
+    pub noise_runs: usize,
+    /// Runs of the perturbation criterion (50).
+    pub perturbation_runs: usize,
+}
+
+impl RobustnessOptions {
+    /// The benchmark's grid: 21 values, 10 runs per σ, 50 perturbation runs.
+    pub fn standard(seed: u64) -> RobustnessOptions {
+        RobustnessOptions {
+            seed,
+            values: 21,
+            noise_runs: 10,
+            perturbation_runs: 50,
+        }
+    }
+
+    /// The number of episodes (for a progress bar).
+    pub fn episodes(&self) -> usize {
+        9 * self.values
+            + 2 * self.values * self.noise_runs
+            + 2 * self.values
+            + self.perturbation_runs
+    }
+}
 
 /// `n` evenly spaced values from `a` to `b` inclusive.
 pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
@@ -414,7 +446,8 @@ pub fn perturbation_pulses(seed: u64) -> Vec<GaussianPulse> {
         .collect()
 }
 
-fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
+fn episodes(bench: &Bench, opts: &RobustnessOptions) -> Vec<Episode> {
+    let n = opts.values;
     let mut out = Vec::new();
     let base = &bench.sim;
     let ts = bench.params.ts;
@@ -432,9 +465,9 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
     let nominal = base.plant.to_array();
     for i in 0..7 {
         let scales = if i < 5 {
-            linspace(0.75, 1.25, ROBUSTNESS_VALUES)
+            linspace(0.75, 1.25, n)
         } else {
-            linspace(0.0, 2.0, ROBUSTNESS_VALUES)
+            linspace(0.0, 2.0, n)
         };
         for s in scales {
             let mut t = nominal;
@@ -455,7 +488,7 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
         }
     }
     for j in 0..2 {
-        for c in linspace(0.0, 0.2, ROBUSTNESS_VALUES) {
+        for c in linspace(0.0, 0.2, n) {
             let mut cf = base.coulomb_friction_nm;
             cf[j] = c;
             let settings = SimSettings {
@@ -477,8 +510,8 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
             );
         }
     }
-    for sigma in linspace(0.0, 0.05, ROBUSTNESS_VALUES) {
-        for _ in 0..NOISE_RUNS {
+    for sigma in linspace(0.0, 0.05, n) {
+        for _ in 0..opts.noise_runs {
             let settings = SimSettings {
                 angle_noise_rad: sigma,
                 ..base.clone()
@@ -494,8 +527,8 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
             );
         }
     }
-    for sigma in linspace(0.0, 1.1, ROBUSTNESS_VALUES) {
-        for _ in 0..NOISE_RUNS {
+    for sigma in linspace(0.0, 1.1, n) {
+        for _ in 0..opts.noise_runs {
             let settings = SimSettings {
                 torque_noise_nm: sigma,
                 ..base.clone()
@@ -511,7 +544,7 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
             );
         }
     }
-    for k in linspace(0.1, 2.0, ROBUSTNESS_VALUES) {
+    for k in linspace(0.1, 2.0, n) {
         let settings = SimSettings {
             motor_response: k,
             ..base.clone()
@@ -526,7 +559,7 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
             args,
         );
     }
-    for d in linspace(0.0, 0.040, ROBUSTNESS_VALUES) {
+    for d in linspace(0.0, 0.040, n) {
         let steps = (d / ts).round() as usize;
         let settings = SimSettings {
             delay_steps: steps,
@@ -535,7 +568,7 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
         let args = set("sim.delay_steps", steps).to_vec();
         push(Crit::Delay, "delay_s", d, settings, Script::default(), args);
     }
-    for r in 0..PERTURBATION_RUNS {
+    for r in 0..opts.perturbation_runs {
         push(
             Crit::Perturbation,
             "perturbation",
@@ -547,7 +580,7 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
     }
     // Seeds from the index; the perturbations drawn from the episode's seed.
     for (i, e) in out.iter_mut().enumerate() {
-        e.seed = run_seed(seed, i);
+        e.seed = run_seed(opts.seed, i);
         e.settings.seed = e.seed;
         if e.crit == Crit::Perturbation {
             e.script.gaussian_pulses = perturbation_pulses(e.seed);
@@ -571,22 +604,13 @@ fn episodes(bench: &Bench, seed: u64) -> Vec<Episode> {
     out
 }
 
-/// The number of episodes [`robustness`] runs (for a progress bar).
-pub fn robustness_episodes() -> usize {
-    7 * ROBUSTNESS_VALUES
-        + 2 * ROBUSTNESS_VALUES
-        + 2 * ROBUSTNESS_VALUES * NOISE_RUNS
-        + 2 * ROBUSTNESS_VALUES
-        + PERTURBATION_RUNS
-}
-
 /// `bench robustness`.
 pub fn robustness(
     bench: &Bench,
-    seed: u64,
+    opts: &RobustnessOptions,
     done: &(dyn Fn(usize) + Sync),
 ) -> Result<RobustnessReport, SimError> {
-    let eps = episodes(bench, seed);
+    let eps = episodes(bench, opts);
     let x0 = pendubot_model::Equilibrium::Rest.state();
     let ok = par_map(eps.len(), bench.jobs, done, |i| {
         let e = &eps[i];
@@ -602,10 +626,12 @@ pub fn robustness(
             &e.script,
             |_, _| {},
         )
-        .map(|s| near_upright(&s.final_state))
+        .map(|s| s.final_state)
     })
     .into_iter()
-    .collect::<Result<Vec<bool>, _>>()?;
+    .collect::<Result<Vec<[f64; 4]>, _>>()?;
+    let finals = ok;
+    let ok: Vec<bool> = finals.iter().map(near_upright).collect();
     let score = |crit: Crit, grouped: bool| {
         let mut cases: Vec<Case> = Vec::new();
         for (e, &good) in eps.iter().zip(&ok).filter(|(e, _)| e.crit == crit) {
@@ -654,11 +680,12 @@ pub fn robustness(
         / 6.0;
     let failures = eps
         .iter()
-        .zip(&ok)
-        .filter(|(_, good)| !**good)
-        .map(|(e, _)| Failure {
+        .zip(ok.iter().zip(&finals))
+        .filter(|(_, (good, _))| !**good)
+        .map(|(e, (_, x))| Failure {
             seed: e.seed,
             command: command(&bench.command_prefix, &e.args),
+            final_state: *x,
         })
         .collect();
     Ok(RobustnessReport {
@@ -737,6 +764,8 @@ pub struct KnockdownEpisode {
     pub unrecovered: usize,
     /// `pendubot sim …` that runs the episode again.
     pub command: String,
+    /// The true plant's final state, angles wrapped.
+    pub final_state: [f64; 4],
 }
 
 /// The report of `bench knockdown`.
@@ -799,7 +828,7 @@ fn knockdown_episode(
     let mut up_periods = 0u64;
     let mut was_up = false;
     let mut up_entries: Vec<f64> = Vec::new();
-    simulate_scripted(bench.params.clone(), settings, &run, &script, |p, board| {
+    let summary = simulate_scripted(bench.params.clone(), settings, &run, &script, |p, board| {
         // The true state sampled at the start of period k, t = k T_s.
         let x = board.true_state();
         let h = tip_height(opts.l1_m, opts.l2_m, &x);
@@ -859,6 +888,7 @@ fn knockdown_episode(
         recovery_s,
         unrecovered,
         command: command(&bench.command_prefix, &args),
+        final_state: summary.final_state,
     })
 }
 
@@ -884,6 +914,7 @@ pub fn knockdown(
         .map(|e| Failure {
             seed: e.seed,
             command: e.command.clone(),
+            final_state: e.final_state,
         })
         .collect();
     Ok(KnockdownReport {

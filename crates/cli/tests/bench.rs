@@ -1,0 +1,374 @@
+//! Integration tests of `pendubot bench`: on small N, the JSON keys of the contract,
+//! determinism for a seed whatever `--jobs`, failures listed with a `pendubot sim …` command
+//! that reproduces them (run through the binary), the plots, and clear errors for bad
+//! arguments.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn pendubot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pendubot"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the pendubot binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = pendubot(args);
+    assert!(
+        out.status.success(),
+        "pendubot {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8 output")
+}
+
+/// Runs a bench with `--jobs jobs --json`, returns the parsed report.
+fn report(dir: &Path, args: &[&str], jobs: usize) -> Value {
+    let json = dir.join(format!("{}-{jobs}.json", args[1]));
+    let mut a: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    a.extend([
+        "--jobs".into(),
+        jobs.to_string(),
+        "--json".into(),
+        json.display().to_string(),
+    ]);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+}
+
+/// The report without the keys that depend on the invocation (command, jobs, wall time).
+fn invariant(v: &Value) -> Value {
+    let mut v = v.clone();
+    for k in ["command", "jobs", "wall_s"] {
+        v.as_object_mut().unwrap().remove(k);
+    }
+    v
+}
+
+fn assert_common_keys(v: &Value, seed: u64, jobs: u64) {
+    assert!(v["command"].as_str().unwrap().contains("bench"), "{v}");
+    let sha = v["config_sha256"].as_str().unwrap();
+    assert_eq!(sha.len(), 64);
+    assert!(sha.chars().all(|c| c.is_ascii_hexdigit()));
+    assert_eq!(v["seed"].as_u64(), Some(seed));
+    assert_eq!(v["jobs"].as_u64(), Some(jobs));
+    assert!(v["wall_s"].as_f64().unwrap() > 0.0);
+    assert!(v["config"].as_str().unwrap().contains("[sim]"));
+}
+
+/// Splits a command printed by the bench into words (single quotes as the bench writes them).
+fn words(command: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    let mut any = false;
+    for c in command.chars() {
+        match c {
+            '\'' => {
+                quoted = !quoted;
+                any = true;
+            }
+            ' ' if !quoted => {
+                if any {
+                    out.push(std::mem::take(&mut cur));
+                    any = false;
+                }
+            }
+            c => {
+                cur.push(c);
+                any = true;
+            }
+        }
+    }
+    if any {
+        out.push(cur);
+    }
+    out
+}
+
+/// Runs a failure's `pendubot sim …` command and returns its JSON summary.
+fn reproduce(command: &str) -> Value {
+    let w = words(command);
+    assert_eq!(&w[..2], ["pendubot", "sim"], "{command}");
+    let mut args: Vec<&str> = w[1..].iter().map(String::as_str).collect();
+    args.extend(["--summary", "-"]);
+    serde_json::from_str(&ok(&args)).expect("sim --summary - prints JSON")
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn global_reports_the_contract_keys_the_same_for_any_jobs_and_failures_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    // 7 s runs: most swing up in 5–7 s, so some end upright and some do not.
+    let args = [
+        "bench",
+        "global",
+        "--runs",
+        "12",
+        "--duration",
+        "7",
+        "--seed",
+        "4",
+    ];
+    let one = report(dir.path(), &args, 1);
+    let two = report(dir.path(), &args, 2);
+    assert_eq!(invariant(&one), invariant(&two));
+    assert_common_keys(&one, 4, 1);
+    assert_eq!(one["runs"].as_u64(), Some(12));
+    let succeeded = one["succeeded"].as_u64().unwrap();
+    assert!((one["success_rate"].as_f64().unwrap() - succeeded as f64 / 12.0).abs() < 1e-12);
+    for k in ["median", "p95", "p99", "max"] {
+        assert!(one["upright_since_s"][k].is_f64(), "{k}: {one}");
+    }
+    assert!(one["throws"]["attempted"].as_u64().unwrap() >= succeeded);
+    assert!(one["throws"]["timed_out"].is_u64());
+    let failures = one["failures"].as_array().unwrap();
+    assert_eq!(failures.len() as u64, 12 - succeeded);
+    assert!(
+        !failures.is_empty() && succeeded > 0,
+        "the test needs both outcomes: {one}"
+    );
+    for f in failures.iter().take(2) {
+        let command = f["command"].as_str().unwrap();
+        assert!(
+            command.contains(&format!("--seed {}", f["seed"])),
+            "{command}"
+        );
+        let s = reproduce(command);
+        assert_eq!(s["upright"], Value::Bool(false), "{command}");
+        assert_eq!(
+            floats(&s["final_state"]),
+            floats(&f["final_state"]),
+            "{command}"
+        );
+    }
+    // A different seed gives different runs.
+    let other = report(
+        dir.path(),
+        &[
+            "bench",
+            "global",
+            "--runs",
+            "12",
+            "--duration",
+            "7",
+            "--seed",
+            "5",
+        ],
+        2,
+    );
+    assert_ne!(other["failures"], one["failures"]);
+}
+
+#[test]
+fn robustness_scores_every_criterion_the_same_for_any_jobs_and_failures_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "bench",
+        "robustness",
+        "--values",
+        "3",
+        "--noise-runs",
+        "3",
+        "--perturbation-runs",
+        "3",
+        "--seed",
+        "2",
+    ];
+    let one = report(dir.path(), &args, 1);
+    let two = report(dir.path(), &args, 2);
+    assert_eq!(invariant(&one), invariant(&two));
+    assert_common_keys(&one, 2, 1);
+    let names = [
+        "model",
+        "measurement_noise",
+        "torque_noise",
+        "motor_response",
+        "delay",
+        "perturbation",
+    ];
+    let mut mean = 0.0;
+    for n in names {
+        let c = &one["criteria"][n];
+        let cases = c["cases"].as_array().unwrap();
+        let passed = cases
+            .iter()
+            .filter(|c| c["success"] == Value::Bool(true))
+            .count();
+        let score = c["score"].as_f64().unwrap();
+        assert!(
+            (score - passed as f64 / cases.len() as f64).abs() < 1e-12,
+            "{n}"
+        );
+        for case in cases {
+            assert!(
+                case["parameter"].is_string() && case["value"].is_f64(),
+                "{case}"
+            );
+        }
+        mean += score / 6.0;
+    }
+    assert!((one["overall"].as_f64().unwrap() - mean).abs() < 1e-12);
+    // The model cases name θ1..θ7 and the Coulomb frictions, 3 values each; a θ's value is a
+    // scale factor, Coulomb friction's is N·m.
+    let model = one["criteria"]["model"]["cases"].as_array().unwrap();
+    let params: Vec<&str> = model
+        .iter()
+        .map(|c| c["parameter"].as_str().unwrap())
+        .collect();
+    for p in [
+        "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7", "coulomb1",
+        "coulomb2",
+    ] {
+        assert_eq!(params.iter().filter(|q| **q == p).count(), 3, "{p}");
+    }
+    let values = |p: &str| -> Vec<f64> {
+        model
+            .iter()
+            .filter(|c| c["parameter"] == p)
+            .map(|c| c["value"].as_f64().unwrap())
+            .collect()
+    };
+    assert_eq!(values("theta1"), vec![0.75, 1.0, 1.25]);
+    assert_eq!(values("theta6"), vec![0.0, 1.0, 2.0]);
+    assert_eq!(values("coulomb2"), vec![0.0, 0.1, 0.2]);
+    let noise = one["criteria"]["measurement_noise"]["cases"]
+        .as_array()
+        .unwrap();
+    assert_eq!(noise.len(), 3);
+    assert!(noise.iter().all(|c| c["runs"].as_u64() == Some(3)));
+    // The nominal plant at rest swings up within 10 s.
+    let nominal = model
+        .iter()
+        .find(|c| c["parameter"] == "theta1" && c["value"] == 1.0);
+    assert_eq!(nominal.unwrap()["success"], Value::Bool(true));
+    // Failures (the open-loop throws miss on a 25 % heavier link 1) reproduce, including a
+    // perturbation run with its Gaussian pulses when there is one.
+    let failures = one["failures"].as_array().unwrap();
+    assert!(!failures.is_empty());
+    let mut picked: Vec<&Value> = failures.iter().take(1).collect();
+    if let Some(p) = failures
+        .iter()
+        .find(|f| f["command"].as_str().unwrap().contains("--gauss"))
+    {
+        picked.push(p);
+    }
+    for f in picked {
+        let command = f["command"].as_str().unwrap();
+        let s = reproduce(command);
+        assert_eq!(
+            floats(&s["final_state"]),
+            floats(&f["final_state"]),
+            "{command}"
+        );
+    }
+}
+
+#[test]
+fn knockdown_scores_uptime_the_same_for_any_jobs_and_episodes_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("knockdown.png");
+    let args = [
+        "bench",
+        "knockdown",
+        "--runs",
+        "2",
+        "--seed",
+        "3",
+        "--plot",
+        plot.to_str().unwrap(),
+    ];
+    let one = report(dir.path(), &args, 1);
+    let two = report(dir.path(), &args, 2);
+    assert_eq!(invariant(&one), invariant(&two));
+    assert_common_keys(&one, 3, 1);
+    assert_eq!(one["runs"].as_u64(), Some(2));
+    let episodes = one["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 2);
+    let mut score = 0.0;
+    let mut uptime = 0.0;
+    for e in episodes {
+        assert!(e["seed"].is_u64());
+        let u = e["uptime_s"].as_f64().unwrap();
+        assert!((e["score"].as_f64().unwrap() - u / 60.0).abs() < 1e-12);
+        // From rest the arm is thrown up at once, so every episode has some uptime.
+        assert!(u > 0.0 && u < 60.0, "{e}");
+        score += e["score"].as_f64().unwrap() / 2.0;
+        uptime += u / 2.0;
+    }
+    assert!((one["score"].as_f64().unwrap() - score).abs() < 1e-12);
+    assert!((one["uptime_s"].as_f64().unwrap() - uptime).abs() < 1e-9);
+    assert!(one["swingups"].as_u64().unwrap() >= 2);
+    assert_eq!(floats(&one["link_lengths_m"]), vec![0.2, 0.2]);
+    // An episode's command, with its 15 resets, ends where the bench's episode ended.
+    let command = episodes[0]["command"].as_str().unwrap();
+    assert_eq!(command.matches("--reset ").count(), 15, "{command}");
+    let s = reproduce(command);
+    assert_eq!(
+        floats(&s["final_state"]),
+        floats(&episodes[0]["final_state"])
+    );
+    let img = image::open(&plot).unwrap();
+    assert_eq!((img.width(), img.height()), (1400, 900));
+}
+
+#[test]
+fn global_plot_is_a_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("g.png");
+    ok(&[
+        "bench",
+        "global",
+        "--runs",
+        "4",
+        "--duration",
+        "8",
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    let img = image::open(&plot).unwrap();
+    assert_eq!((img.width(), img.height()), (1000, 600));
+}
+
+#[test]
+fn bad_arguments_give_a_clear_error() {
+    let cases: [(&[&str], &str); 7] = [
+        (&["bench", "global", "--runs", "0"], "--runs"),
+        (&["bench", "global", "--duration", "0"], "--duration"),
+        (&["bench", "knockdown", "--jobs", "0"], "--jobs"),
+        (&["bench", "global", "--plot", "out.jpg"], "PNG"),
+        (
+            &["bench", "global", "--json", "/no/such/folder/r.json"],
+            "/no/such/folder",
+        ),
+        (
+            &["bench", "robustness", "--set", "sim.motor_response=5"],
+            "sim.motor_response",
+        ),
+        (&["bench", "robustness", "--values", "1"], "--values"),
+    ];
+    for (args, expect) in cases {
+        let out = pendubot(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expect), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    // A bad key in the configuration is a configuration error: exit code 2.
+    let out = pendubot(&["bench", "global", "--set", "sim.torque_noise_nm=-1"]);
+    assert_eq!(out.status.code(), Some(2));
+}
