@@ -24,7 +24,7 @@
 //! | `torque_limit_nm` | 10 | covers the paper's κ_u near the edge of its basin (about 12 N·m at V_u = 15000) mostly, and the designed throws |
 //! | `dac_bits` | 12 | the MultiQ-3's DAC (the coarsest board supported) |
 //! | `delay_steps` | 0 | the loop reads, computes and writes inside one period |
-//! | `substeps` | 4 | RK4 at T_s/4 conserves energy to 1e-8 over 10 s (a model test) |
+//! | `substeps` | 1 | RK4 at T_s conserves energy to 1e-9 over 10 s and stays within 1e-8 of a 32-substep reference over a 1 s swing (model tests), five orders of magnitude below an encoder count; at least 4 are used while Coulomb friction is on (its slope c/ε makes the plant stiff) |
 //! | `coulomb_friction_nm` | [0, 0] | off: the paper's model has viscous friction only |
 //! | `torque_noise_nm` | 0 | off |
 //! | `motor_response` | 1.0 | ideal: the commanded torque is applied within the period |
@@ -44,6 +44,11 @@ pub const MAX_DELAY_STEPS: usize = 200;
 /// friction is 99.5 % of `c`. Its slope `c/ε` stays well inside RK4's stability region at
 /// `T_s/4` for `c` up to 0.5 N·m (the robustness bench goes to 0.2 N·m).
 pub const COULOMB_EPSILON_RAD_S: f64 = 0.01;
+
+/// The fewest RK4 substeps per period while Coulomb friction is on: the friction's slope
+/// `c/ε` times the largest entry of `N⁻¹` (about 270 for the paper's plant) is 5400 s⁻¹ at
+/// c = 0.2 N·m, so `h λ` stays at 0.7 (RK4 is stable to 2.8) at `T_s/4`.
+pub const MIN_SUBSTEPS_WITH_COULOMB: u32 = 4;
 
 /// The largest `motor_response` k accepted. With k > 1 the response overshoots; k = 2 is the
 /// edge of stability of `u ← u + k(u_cmd − u)` (a pole at −1) and the robustness bench's top.
@@ -159,7 +164,7 @@ impl Default for SimSettings {
             torque_limit_nm: 10.0,
             dac_bits: 12,
             delay_steps: 0,
-            substeps: 4,
+            substeps: 1,
             seed: 0,
             coulomb_friction_nm: [0.0, 0.0],
             torque_noise_nm: 0.0,
@@ -408,9 +413,14 @@ impl SimBoard {
     /// `reset`) evaluated in every substep.
     fn advance(&mut self, u: f64, d: Vector2<f64>, reset: Option<[f64; 2]>) {
         let th = self.settings.plant;
-        let n = self.settings.substeps;
         let [c1, c2] = self.settings.coulomb_friction_nm;
-        if reset.is_none() && c1 == 0.0 && c2 == 0.0 {
+        let coulomb = c1 != 0.0 || c2 != 0.0;
+        let n = if coulomb {
+            self.settings.substeps.max(MIN_SUBSTEPS_WITH_COULOMB)
+        } else {
+            self.settings.substeps
+        };
+        if reset.is_none() && !coulomb {
             self.x = integrate(&th, &self.x, u, d, self.period_s, n);
             return;
         }
@@ -563,7 +573,14 @@ mod tests {
         b.read_angles().unwrap();
         b.write_torque(2.0).unwrap();
         b.read_angles().unwrap();
-        let expected = integrate(&settings.plant, &x0, 2.0, Vector2::zeros(), TS, 4);
+        let expected = integrate(
+            &settings.plant,
+            &x0,
+            2.0,
+            Vector2::zeros(),
+            TS,
+            settings.substeps,
+        );
         assert!((b.true_state() - expected).norm() < 1e-15);
         assert!((b.time() - TS).abs() < 1e-18);
     }
@@ -910,7 +927,7 @@ mod tests {
             let u = (f64::from(k) * 0.1).sin() * 3.0;
             b.write_torque(u).unwrap();
             b.read_angles().unwrap();
-            x = integrate(&s.plant, &x, u, Vector2::zeros(), TS, 4);
+            x = integrate(&s.plant, &x, u, Vector2::zeros(), TS, s.substeps);
             assert_eq!(b.true_state(), x);
         }
     }

@@ -31,6 +31,86 @@ pub type InputVector = SVector<f64, 4>;
 /// The control period of the paper, `T_s = 0.0005 s` (section III).
 pub const TS_PAPER: f64 = 0.0005;
 
+/// `(sin a, cos a)` to within 2 ulp of the correctly rounded values (absolute error below
+/// 3e-16 for |a| < 10⁶; a test checks against the C library), several times faster than the
+/// C library's `sin` and `cos`: the model evaluates four of these per `f(x, u)` and the
+/// simulator calls `f` 16 times a period, so they were half of a simulation's time.
+///
+/// Method: `a = k π/2 + r` with `k` the nearest integer and `|r| ≤ π/4`, `r` computed with
+/// π/2 split in three parts (Cody–Waite; `k · P1` is exact for |k| < 2²⁰), then the Taylor
+/// series of sin to r¹⁷ and of cos to r¹⁸ (truncation error below 1e-19 on |r| ≤ π/4), and
+/// the quadrant from `k mod 4`. Outside |a| < 10⁶, and for non-finite `a`, the C library.
+#[inline]
+pub fn sin_cos(a: f64) -> (f64, f64) {
+    const P1: f64 = 1.5707963267341256;
+    const P2: f64 = 6.077100506303966e-11;
+    const P3: f64 = 2.0222662487959506e-21;
+    const TWO_OVER_PI: f64 = 0.6366197723675814;
+    if !(a.abs() < 1.0e6) {
+        return (a.sin(), a.cos());
+    }
+    let k = round_small(a * TWO_OVER_PI);
+    let r = ((a - k * P1) - k * P2) - k * P3;
+    let (s, c) = sin_cos_kernel(r);
+    match (k as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// `sin a` (see [`sin_cos`]).
+#[inline]
+pub fn sin(a: f64) -> f64 {
+    sin_cos(a).0
+}
+
+/// `cos a` (see [`sin_cos`]).
+#[inline]
+pub fn cos(a: f64) -> f64 {
+    sin_cos(a).1
+}
+
+/// The nearest integer to `v` (ties to even) for |v| < 2⁵¹, without a library call.
+#[inline(always)]
+fn round_small(v: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
+    (v + MAGIC) - MAGIC
+}
+
+/// sin and cos of `r`, |r| ≤ π/4: Taylor series in Horner form.
+#[inline(always)]
+fn sin_cos_kernel(r: f64) -> (f64, f64) {
+    // 1/n! for n = 3, 5, …, 17 (sin) and n = 2, 4, …, 18 (cos), signs alternating.
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const S9: f64 = 1.0 / 362_880.0;
+    const S11: f64 = -1.0 / 39_916_800.0;
+    const S13: f64 = 1.0 / 6_227_020_800.0;
+    const S15: f64 = -1.0 / 1_307_674_368_000.0;
+    const S17: f64 = 1.0 / 355_687_428_096_000.0;
+    const C2: f64 = -0.5;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40_320.0;
+    const C10: f64 = -1.0 / 3_628_800.0;
+    const C12: f64 = 1.0 / 479_001_600.0;
+    const C14: f64 = -1.0 / 87_178_291_200.0;
+    const C16: f64 = 1.0 / 20_922_789_888_000.0;
+    const C18: f64 = -1.0 / 6_402_373_705_728_000.0;
+    // Estrin's scheme: a shorter dependency chain than Horner's (the kernel is latency-bound).
+    let z = r * r;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let ps = (S3 + z * S5) + z2 * (S7 + z * S9) + z4 * ((S11 + z * S13) + z2 * (S15 + z * S17));
+    let pc = (C4 + z * C6) + z2 * (C8 + z * C10) + z4 * ((C12 + z * C14) + z2 * (C16 + z * C18));
+    let s = r + (r * z) * ps;
+    let c = 1.0 + z * C2 + z2 * pc;
+    (s, c)
+}
+
 /// The model parameters θ1..θ7 of eq. (1) and the gravity γ.
 ///
 /// `θ1 = m1 a1² + m2 l1² + I1`, `θ2 = m1 a2² + I2`, `θ3 = m2 l1 a2`, `θ4 = m1 a1 + m2 l1`,
@@ -90,7 +170,7 @@ impl Theta {
 
     /// `N(φ)`: the inertia matrix of eq. (1).
     pub fn n(&self, phi2: f64) -> Matrix2<f64> {
-        let c2 = phi2.cos();
+        let c2 = cos(phi2);
         let n12 = self.theta2 + self.theta3 * c2;
         Matrix2::new(
             self.theta1 + self.theta2 + 2.0 * self.theta3 * c2,
@@ -102,15 +182,15 @@ impl Theta {
 
     /// `O(φ, φ̇)`: the Coriolis and centrifugal matrix of eq. (1).
     pub fn o(&self, phi2: f64, dphi1: f64, dphi2: f64) -> Matrix2<f64> {
-        let s = self.theta3 * phi2.sin();
+        let s = self.theta3 * sin(phi2);
         Matrix2::new(-s * dphi2, -s * dphi2 - s * dphi1, s * dphi1, 0.0)
     }
 
     /// `P(φ)`: the gravity vector, the gradient of `U(φ) = θ4 γ cos φ1 + θ5 γ cos(φ1+φ2)`
     /// (eq. 1 corrected, erratum 1 in `docs/conventions.md`).
     pub fn p(&self, phi1: f64, phi2: f64) -> Vector2<f64> {
-        let s12 = self.gravity * self.theta5 * (phi1 + phi2).sin();
-        Vector2::new(-self.gravity * self.theta4 * phi1.sin() - s12, -s12)
+        let s12 = self.gravity * self.theta5 * sin(phi1 + phi2);
+        Vector2::new(-self.gravity * self.theta4 * sin(phi1) - s12, -s12)
     }
 
     /// `Q(φ̇) = [θ6 φ̇1; θ7 φ̇2]`: viscous friction of eq. (1).
@@ -123,7 +203,10 @@ impl Theta {
     #[inline]
     pub fn accelerations(&self, x: &State, u: f64, d: Vector2<f64>) -> Vector2<f64> {
         let (phi1, dphi1, phi2, dphi2) = (x[0], x[1], x[2], x[3]);
-        let (s2, c2) = phi2.sin_cos();
+        let (s1, c1) = sin_cos(phi1);
+        let (s2, c2) = sin_cos(phi2);
+        // sin(φ1 + φ2) from the two: one trigonometric evaluation fewer.
+        let s12_unit = s1 * c2 + c1 * s2;
         let th = self;
         // N, O φ̇, P and Q written out (same as the methods above, fused for speed).
         let n11 = th.theta1 + th.theta2 + 2.0 * th.theta3 * c2;
@@ -132,13 +215,16 @@ impl Theta {
         let s = th.theta3 * s2;
         let o_dphi1 = -s * dphi2 * dphi1 + (-s * dphi2 - s * dphi1) * dphi2;
         let o_dphi2 = s * dphi1 * dphi1;
-        let s12 = th.gravity * th.theta5 * (phi1 + phi2).sin();
-        let p1 = -th.gravity * th.theta4 * phi1.sin() - s12;
+        let s12 = th.gravity * th.theta5 * s12_unit;
+        let p1 = -th.gravity * th.theta4 * s1 - s12;
         let p2 = -s12;
         let r1 = u + d[0] - o_dphi1 - p1 - th.theta6 * dphi1;
         let r2 = d[1] - o_dphi2 - p2 - th.theta7 * dphi2;
-        let det = n11 * n22 - n12 * n12;
-        Vector2::new((n22 * r1 - n12 * r2) / det, (n11 * r2 - n12 * r1) / det)
+        let inv_det = 1.0 / (n11 * n22 - n12 * n12);
+        Vector2::new(
+            (n22 * r1 - n12 * r2) * inv_det,
+            (n11 * r2 - n12 * r1) * inv_det,
+        )
     }
 
     /// `f(x, u)`: the state equation (2) built from eq. (1).
@@ -170,22 +256,19 @@ impl Theta {
     /// `U_r(x) = θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) + 1)`: potential energy relative to
     /// `A_r` (section III-A).
     pub fn u_r(&self, x: &State) -> f64 {
-        self.gravity
-            * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+        self.gravity * (self.theta4 * (cos(x[0]) + 1.0) + self.theta5 * (cos(x[0] + x[2]) + 1.0))
     }
 
     /// `U_ur(x)`: potential energy relative to `A_ur`, `θ4 γ (cos φ1 − 1) + θ5 γ (cos(φ1+φ2) + 1)`
     /// (section III-C.2).
     pub fn u_ur(&self, x: &State) -> f64 {
-        self.gravity
-            * (self.theta4 * (x[0].cos() - 1.0) + self.theta5 * ((x[0] + x[2]).cos() + 1.0))
+        self.gravity * (self.theta4 * (cos(x[0]) - 1.0) + self.theta5 * (cos(x[0] + x[2]) + 1.0))
     }
 
     /// `U_ru(x)`: potential energy relative to `A_ru`, `θ4 γ (cos φ1 + 1) + θ5 γ (cos(φ1+φ2) − 1)`
     /// (section III-C.2).
     pub fn u_ru(&self, x: &State) -> f64 {
-        self.gravity
-            * (self.theta4 * (x[0].cos() + 1.0) + self.theta5 * ((x[0] + x[2]).cos() - 1.0))
+        self.gravity * (self.theta4 * (cos(x[0]) + 1.0) + self.theta5 * (cos(x[0] + x[2]) - 1.0))
     }
 
     /// `W_r(x) = K(x) + U_r(x)`: total energy relative to `A_r` (section III-D).
@@ -314,9 +397,27 @@ pub fn saturate(tau_nm: f64, limit_nm: f64) -> f64 {
 /// Wraps an angle into `[−π, π)`.
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    // rem_euclid can return exactly 2π for tiny negative inputs through rounding.
-    if w >= PI { w - 2.0 * PI } else { w }
+    // Inside the range already: unchanged (the common case, and exact).
+    if (-PI..PI).contains(&a) {
+        return a;
+    }
+    if !(a.abs() < 1.0e6) {
+        // Large or non-finite: the exact remainder.
+        let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+        return if w >= PI { w - 2.0 * PI } else { w };
+    }
+    // a − 2π k with k the nearest integer to a / 2π, 2π split in two parts (k · TAU_HI is
+    // exact for |k| < 2²⁰, i.e. |a| < 6.5·10⁶), then one correction into [−π, π).
+    const TAU_HI: f64 = 6.2831853069365025;
+    const TAU_LO: f64 = 2.430840202602477e-10;
+    let k = round_small(a * (1.0 / (2.0 * PI)));
+    let mut w = (a - k * TAU_HI) - k * TAU_LO;
+    if w >= PI {
+        w -= 2.0 * PI;
+    } else if w < -PI {
+        w += 2.0 * PI;
+    }
+    w
 }
 
 /// `x − A` with both angle components wrapped into `[−π, π)`.
@@ -522,6 +623,49 @@ mod tests {
         }
     }
 
+    /// The simulated board's default, one RK4 step per period `T_s`: energy drift over 10 s and
+    /// the distance to a 32-substep reference after a 1 s swing, from three fast starts without
+    /// friction (an encoder count is 1.5e-3 rad).
+    #[test]
+    fn rk4_at_one_step_per_period_converges() {
+        let th = Theta {
+            theta6: 0.0,
+            theta7: 0.0,
+            ..TH
+        };
+        let run = |x0: State, substeps: u32, periods: usize| {
+            let mut x = x0;
+            let mut drift: f64 = 0.0;
+            let w0 = th.w_r(&x0);
+            for _ in 0..periods {
+                x = integrate(&th, &x, 0.0, Vector2::zeros(), TS_PAPER, substeps);
+                drift = drift.max(((th.w_r(&x) - w0) / w0).abs());
+            }
+            (x, drift)
+        };
+        for x0 in [
+            State::new(2.0, 0.0, 1.0, 0.0),
+            State::new(0.1, 4.0, -2.5, -3.0),
+            State::new(3.0, -5.0, 0.2, 5.0),
+        ] {
+            let (_, drift) = run(x0, 1, 20_000);
+            assert!(
+                drift < 1e-8,
+                "x0 = {x0:?}: energy drift {drift:e} over 10 s"
+            );
+            let (x1, _) = run(x0, 1, 2000);
+            let (x2, _) = run(x0, 2, 2000);
+            let (reference, _) = run(x0, 32, 2000);
+            let (e1, e2) = ((x1 - reference).abs().max(), (x2 - reference).abs().max());
+            assert!(
+                e1 < 1e-7,
+                "x0 = {x0:?}: {e1:e} from the reference after 1 s"
+            );
+            // Fourth order: halving the step divides the error by about 16.
+            assert!(e1 > 8.0 * e2 && e1 < 32.0 * e2, "{e1:e} vs {e2:e}");
+        }
+    }
+
     #[test]
     fn friction_dissipates_energy() {
         let mut x = State::new(2.0, 0.0, 1.0, 0.0);
@@ -533,8 +677,88 @@ mod tests {
     }
 
     #[test]
+    fn fast_sin_cos_matches_the_c_library() {
+        let mut rng_state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            // xorshift64*: uniform in [0, 1).
+            rng_state ^= rng_state >> 12;
+            rng_state ^= rng_state << 25;
+            rng_state ^= rng_state >> 27;
+            (rng_state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut points: Vec<f64> = (0..200_000).map(|_| (next() - 0.5) * 2000.0).collect();
+        points.extend((0..200_000).map(|_| (next() - 0.5) * 8.0));
+        points.extend((-400..=400).map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4));
+        points.extend([
+            0.0, -0.0, 1e-300, -1e-20, 1e-8, 3.0e5, -9.99e5, 2.0e6, -5.0e7,
+        ]);
+        let mut worst: f64 = 0.0;
+        for &a in &points {
+            let (s, c) = sin_cos(a);
+            worst = worst.max((s - a.sin()).abs()).max((c - a.cos()).abs());
+            assert!(s.abs() <= 1.0 && c.abs() <= 1.0, "{a}");
+        }
+        assert!(worst < 3e-16, "largest difference {worst:e}");
+        // Tiny angles keep their relative accuracy; non-finite ones give NaN as the library.
+        assert_eq!(sin(1e-300), 1e-300);
+        assert_eq!(cos(0.0), 1.0);
+        assert!(sin(f64::NAN).is_nan() && cos(f64::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn f_matches_eq_1_written_with_the_c_library() {
+        // eq. (1) straight from the matrices, with the library's sin and cos.
+        let reference = |th: &Theta, x: &State, u: f64| {
+            let (phi1, dphi1, phi2, dphi2) = (x[0], x[1], x[2], x[3]);
+            let c2 = phi2.cos();
+            let n = Matrix2::new(
+                th.theta1 + th.theta2 + 2.0 * th.theta3 * c2,
+                th.theta2 + th.theta3 * c2,
+                th.theta2 + th.theta3 * c2,
+                th.theta2,
+            );
+            let s = th.theta3 * phi2.sin();
+            let o = Matrix2::new(-s * dphi2, -s * dphi2 - s * dphi1, s * dphi1, 0.0);
+            let s12 = th.gravity * th.theta5 * (phi1 + phi2).sin();
+            let p = Vector2::new(-th.gravity * th.theta4 * phi1.sin() - s12, -s12);
+            let v = Vector2::new(dphi1, dphi2);
+            let a =
+                n.try_inverse().unwrap() * (Vector2::new(u, 0.0) - o * v - p - th.q(dphi1, dphi2));
+            State::new(dphi1, a[0], dphi2, a[1])
+        };
+        for x in [
+            State::new(0.4, -1.0, 2.2, 3.0),
+            State::new(-3.0, 7.0, 0.01, -9.0),
+            State::new(12.5, 0.0, -40.0, 1.0),
+        ] {
+            for u in [0.0, 2.5, -10.0] {
+                let (f, r) = (TH.f(&x, u), reference(&TH, &x, u));
+                assert!(
+                    (f - r).norm() <= 1e-12 * r.norm().max(1.0),
+                    "{x}: {f} vs {r}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn wrap_angle_range() {
-        for a in [-10.0, -PI, -PI + 1e-12, -1e-17, 0.0, 1.0, PI, 3.0 * PI, 1e6] {
+        for a in [
+            -10.0,
+            -PI,
+            -PI + 1e-12,
+            -1e-17,
+            0.0,
+            1.0,
+            PI,
+            3.0 * PI,
+            -3.0 * PI,
+            PI - 1e-16,
+            7.0 * PI - 1e-15,
+            1e6,
+            -123_456.7,
+            1e12,
+        ] {
             let w = wrap_angle(a);
             assert!((-PI..PI).contains(&w), "{a} -> {w}");
             assert!(
