@@ -45,11 +45,10 @@ pub fn sin_cos(a: f64) -> (f64, f64) {
     const P1: f64 = 1.5707963267341256;
     const P2: f64 = 6.077100506303966e-11;
     const P3: f64 = 2.0222662487959506e-21;
-    const TWO_OVER_PI: f64 = 0.6366197723675814;
-    if !(a.abs() < 1.0e6) {
+    if a.is_nan() || a.abs() >= 1.0e6 {
         return (a.sin(), a.cos());
     }
-    let k = round_small(a * TWO_OVER_PI);
+    let k = round_small(a * std::f64::consts::FRAC_2_PI);
     let r = ((a - k * P1) - k * P2) - k * P3;
     let (s, c) = sin_cos_kernel(r);
     match (k as i64) & 3 {
@@ -401,7 +400,7 @@ pub fn wrap_angle(a: f64) -> f64 {
     if (-PI..PI).contains(&a) {
         return a;
     }
-    if !(a.abs() < 1.0e6) {
+    if a.is_nan() || a.abs() >= 1.0e6 {
         // Large or non-finite: the exact remainder.
         let w = (a + PI).rem_euclid(2.0 * PI) - PI;
         return if w >= PI { w - 2.0 * PI } else { w };
