@@ -114,7 +114,7 @@ fn writer(c: &mut Criterion) {
     let mut group = c.benchmark_group("mcap_writer");
     group.throughput(Throughput::Elements(N));
     group.sample_size(10);
-    for (name, compression) in [("zstd", Compression::Zstd)] {
+    for (name, compression) in [("zstd", Compression::Zstd), ("none", Compression::None)] {
         let path = bench_path(name);
         let bytes = write_run(&path, &records, compression);
         eprintln!(
