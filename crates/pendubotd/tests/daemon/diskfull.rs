@@ -1,4 +1,5 @@
-//! The disk fills during a run (a 400 KiB tmpfs as `log.dir`): logging stops with an error in
+//! The disk fills during a run (a tmpfs as `log.dir` with room for the file's head and about
+//! two seconds of samples): logging stops with an error in
 //! the journal and "logging stopped" in STATUS, the file written so far stays readable, and
 //! `log.on_failure` decides whether the loop goes on controlling or stops safely. Exit code 4
 //! says the log is incomplete. Needs root (to mount the tmpfs), as the tests run in CI.
@@ -14,10 +15,19 @@ use super::process::{Daemon, turn};
 struct SmallDisk(std::path::PathBuf);
 
 impl SmallDisk {
-    fn new(at: std::path::PathBuf) -> SmallDisk {
+    /// Room for the file's head (mostly the stored configuration, `head` bytes) and about
+    /// two seconds of samples.
+    fn new(at: std::path::PathBuf, head: usize) -> SmallDisk {
         std::fs::create_dir_all(&at).unwrap();
+        let kib = head / 1024 + 200;
         let st = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", "size=400k,mode=0750", "tmpfs"])
+            .args([
+                "-t",
+                "tmpfs",
+                "-o",
+                &format!("size={kib}k,mode=0750"),
+                "tmpfs",
+            ])
             .arg(&at)
             .status()
             .expect("mount runs");
@@ -48,9 +58,21 @@ fn loop_periods(stderr: &str) -> u64 {
         .unwrap()
 }
 
+/// Mounting needs root; elsewhere (a developer's `cargo test` as a user) these tests say so
+/// loudly and do not run. CI runs as root.
+fn have_root() -> bool {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let root = unsafe { libc::geteuid() } == 0;
+    if !root {
+        eprintln!("SKIPPED: the disk-full tests need root to mount a tmpfs");
+    }
+    root
+}
+
 fn run(on_failure: &str) -> (Option<i32>, String, Vec<String>, pendubot_log::LogContents) {
     let f = Fixture::new();
-    let disk = SmallDisk::new(f.dir.path().join("small"));
+    let head = f.load(&[]).resolved_toml.len();
+    let disk = SmallDisk::new(f.dir.path().join("small"), head);
     let set = format!("log.on_failure=\"{on_failure}\"");
     let mut d = Daemon::start_in(&f, &disk.0, &["--duration", "6", "--set", &set]);
     let (code, stderr) = d.wait();
@@ -67,6 +89,9 @@ fn run(on_failure: &str) -> (Option<i32>, String, Vec<String>, pendubot_log::Log
 
 #[test]
 fn a_full_disk_stops_logging_and_the_loop_goes_on_controlling() {
+    if !have_root() {
+        return;
+    }
     let _turn = turn();
     let (code, stderr, notes, log) = run("continue");
     assert_eq!(code, Some(4), "{stderr}");
@@ -98,6 +123,9 @@ fn a_full_disk_stops_logging_and_the_loop_goes_on_controlling() {
 
 #[test]
 fn a_full_disk_with_on_failure_stop_stops_safely() {
+    if !have_root() {
+        return;
+    }
     let _turn = turn();
     let (code, stderr, _notes, log) = run("stop");
     assert_eq!(code, Some(4), "{stderr}");
