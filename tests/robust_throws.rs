@@ -5,11 +5,12 @@
 //! for at least the last second, true V_u ≤ ĉ_u). The measured rates are in docs/results.md.
 
 use pendubot_model::{State, Theta};
+use pendubot_runner::grid::{GridOptions, SCALES, grid};
 use pendubot_runner::sim::random_state;
-use system_tests::{config, run_cases};
+use system_tests::{bench, config, run_cases};
 
 /// Simulated duration of each run, s.
-const DURATION_S: f64 = 20.0;
+const DURATION_S: f64 = 30.0;
 
 fn random_starts(n: usize, seed: u64) -> Vec<State> {
     let mut rng = fastrand::Rng::with_seed(seed);
@@ -19,55 +20,39 @@ fn random_starts(n: usize, seed: u64) -> Vec<State> {
 #[test]
 fn per_parameter_grid_each_theta_scaled_alone() {
     let c = config(&[]);
-    let nominal = c.plant.to_array();
-    let scales = [0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2];
-    let starts = random_starts(20, 909);
-    let mut cases = Vec::new();
-    for i in 0..7 {
-        for (j, s) in scales.iter().enumerate() {
-            let mut t = nominal;
-            t[i] *= s;
-            for (k, x0) in starts.iter().enumerate() {
-                let mut board = c.sim.clone();
-                board.plant = Theta::from_array(t, c.plant.gravity);
-                board.seed = (i * 1000 + j * 100 + k) as u64;
-                cases.push((board, *x0));
-            }
-        }
-    }
-    let results = run_cases(&c, &cases, DURATION_S);
-    let mut table = String::from(
-        "| θ | ×0.80 | ×0.85 | ×0.90 | ×0.95 | ×1.05 | ×1.10 | ×1.15 | ×1.20 |\n|---|---|---|---|---|---|---|---|---|\n",
-    );
-    let mut total = 0;
-    let mut weak = Vec::new();
-    for i in 0..7 {
-        table.push_str(&format!("| θ{} |", i + 1));
-        for (j, s) in scales.iter().enumerate() {
-            let cell = &results[(i * scales.len() + j) * 20..(i * scales.len() + j + 1) * 20];
-            let ok = cell.iter().filter(|r| r.upright).count();
-            total += ok;
-            table.push_str(&format!(" {ok}/20 |"));
-            if (s - 1.0f64).abs() <= 0.1 + 1e-9 && ok < 19 {
-                weak.push(format!("θ{} × {s}: {ok}/20", i + 1));
-            }
-        }
-        table.push('\n');
-    }
-    let rate = total as f64 / results.len() as f64;
+    let opts = GridOptions {
+        thetas: (1..=7).collect(),
+        scales: SCALES.to_vec(),
+        runs_per_cell: 20,
+        duration_s: DURATION_S,
+        seed: 909,
+    };
+    let report = grid(&bench(&c), &opts, &|_| {}).unwrap();
+    let table = report.markdown();
     println!(
-        "{table}\noverall {total}/{} = {:.1} %",
-        results.len(),
-        100.0 * rate
+        "{table}\noverall {}/{} = {:.1} %",
+        report.upright,
+        report.runs,
+        100.0 * report.rate
     );
+    let weak: Vec<String> = report
+        .cells
+        .iter()
+        .filter(|c| (c.scale - 1.0).abs() <= 0.1 + 1e-9 && c.rate < 0.95)
+        .map(|c| format!("{} × {}: {}/{}", c.parameter, c.scale, c.upright, c.runs))
+        .collect();
+    for f in report.failures.iter().take(5) {
+        eprintln!("failed: {}", f.command);
+    }
+    assert_eq!(report.runs, 7 * 8 * 20);
     assert!(
         weak.is_empty(),
         "cells within ±10 % below 95 %: {weak:?}\n{table}"
     );
     assert!(
-        rate >= 0.85,
+        report.rate >= 0.85,
         "only {:.1} % over all cells\n{table}",
-        100.0 * rate
+        100.0 * report.rate
     );
 }
 

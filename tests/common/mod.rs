@@ -105,38 +105,22 @@ pub fn upright_stats(results: &[(State, Summary)]) -> (f64, f64, f64) {
     (q(0.5), q(0.95), t[t.len() - 1])
 }
 
-/// Runs each `(board, x0)` case for `duration_s` on every core with the controller of
-/// `config` (its design unchanged: only the simulated plant and board differ per case).
+/// Runs each `(board, x0)` case for `duration_s` on every core through the bench engine's
+/// `par_map`, with the controller of `config` (its design unchanged: only the simulated plant
+/// and board differ per case).
 pub fn run_cases(
     config: &Config,
     cases: &[(pendubot_daq::sim::SimSettings, State)],
     duration_s: f64,
 ) -> Vec<Summary> {
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
     let params = config.hybrid_params().unwrap();
-    let chunk = cases.len().div_ceil(threads).max(1);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
-            .chunks(chunk)
-            .map(|part| {
-                let params = params.clone();
-                scope.spawn(move || {
-                    part.iter()
-                        .map(|(board, x0)| {
-                            let run = SimRun {
-                                x0: *x0,
-                                duration_s,
-                                pulses: Vec::new(),
-                            };
-                            simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
+    pendubot_runner::bench::par_map(cases.len(), available_jobs(), &|_| {}, |i| {
+        let (board, x0) = &cases[i];
+        let run = SimRun {
+            x0: *x0,
+            duration_s,
+            pulses: Vec::new(),
+        };
+        simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
     })
 }

@@ -62,6 +62,24 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 50)]
         perturbation_runs: usize,
     },
+    /// The per-parameter grid: each θi of the true plant alone scaled by each factor, random
+    /// starts per cell, upright rate per cell (the design left nominal).
+    Grid {
+        #[command(flatten)]
+        common: CommonArgs,
+        /// Random starts per cell.
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Simulated duration of each run, s.
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        /// The scale factors (default: 0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2).
+        #[arg(long, value_delimiter = ',')]
+        scales: Vec<f64>,
+        /// The θ indices to scale, 1…7 (default all).
+        #[arg(long, value_delimiter = ',')]
+        thetas: Vec<usize>,
+    },
     /// 60 s episodes with 15 scripted resets to random angles: uptime score.
     Knockdown {
         #[command(flatten)]
@@ -218,6 +236,13 @@ pub fn run(command: &BenchCommand) -> Result<()> {
             robustness(common, &opts)
         }
         BenchCommand::Knockdown { common, runs } => knockdown(common, *runs),
+        BenchCommand::Grid {
+            common,
+            runs,
+            duration,
+            scales,
+            thetas,
+        } => grid(common, *runs, *duration, scales, thetas),
     }
 }
 
@@ -362,6 +387,70 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
         let seed = report.episodes.first().map_or(0, |e| e.seed);
         let (episode, resets, trace) = bench::knockdown_trace(&p.bench, &opts, seed, 10)?;
         bench_plot::knockdown(path, &episode, &resets, &trace)?;
+    }
+    Ok(())
+}
+
+fn grid(
+    common: &CommonArgs,
+    runs: usize,
+    duration: f64,
+    scales: &[f64],
+    thetas: &[usize],
+) -> Result<()> {
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    if !(duration > 0.0 && duration.is_finite()) {
+        bail!("--duration must be a positive number of seconds, got {duration}");
+    }
+    if let Some(s) = scales.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        bail!("--scales: {s} is not a positive factor");
+    }
+    if let Some(t) = thetas.iter().find(|t| !(1..=7).contains(*t)) {
+        bail!("--thetas: {t} is not a θ index 1…7");
+    }
+    let p = prepare(common)?;
+    let opts = pendubot_runner::grid::GridOptions {
+        thetas: if thetas.is_empty() {
+            (1..=7).collect()
+        } else {
+            thetas.to_vec()
+        },
+        scales: if scales.is_empty() {
+            pendubot_runner::grid::SCALES.to_vec()
+        } else {
+            scales.to_vec()
+        },
+        runs_per_cell: runs,
+        duration_s: duration,
+        seed: common.seed,
+    };
+    let n = opts.thetas.len() * opts.scales.len() * runs;
+    let pb = progress_bar(n as u64, "grid");
+    let start = Instant::now();
+    let report = pendubot_runner::grid::grid(&p.bench, &opts, &|k| pb.set_position(k as u64))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    print!("{}", report.markdown());
+    println!(
+        "grid: {}/{} upright ({:.1} %) in {:.1} s wall on {} jobs",
+        report.upright,
+        report.runs,
+        100.0 * report.rate,
+        wall_s,
+        p.bench.jobs
+    );
+    print_failures(&report.failures, "runs not upright");
+    if let Some(path) = &common.json {
+        write_json(
+            path,
+            &header(&p.config, common, p.bench.jobs, wall_s),
+            &report,
+        )?;
+    }
+    if let Some(path) = &common.plot {
+        crate::grid_plot::heat_map(path, &report)?;
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ mod board_cmd;
 mod common;
 mod design_cmd;
 mod design_throws_cl;
+mod grid_plot;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;

@@ -20,7 +20,9 @@
 //!
 //! After a throw misses — it times out, or the catch it landed in is lost within
 //! [`CATCH_HOLD_S`] — the next throw of the same kind uses the next member of its family
-//! ([`Schedules`]), cyclically, so a systematic miss is not repeated for ever.
+//! ([`Schedules`]), cyclically, so a systematic miss is not repeated for ever. A member that has
+//! already landed on this plant (member 0, designed on the model, counts as such from the
+//! start) is retried once first, since a single miss may have been a knock.
 //!
 //! A catch is preferred to a time-out in the same period (the throw did land), and the upright
 //! catch to the resting one. The hysteresis is in the thresholds: a catch needs `V ≤ c`, leaving
@@ -213,6 +215,11 @@ pub struct Hybrid {
     member: [usize; 3],
     /// The throw whose landing started the current catch mode, if any.
     landed_from: Option<usize>,
+    /// Per throw: the member that last landed and held on this plant (member 0, designed on
+    /// the model, is trusted from the start).
+    proven: [Option<usize>; 3],
+    /// Per throw: misses in a row of the member in use.
+    streak: [u8; 3],
     a_ur: State,
     a_ru: State,
 }
@@ -236,6 +243,8 @@ impl Hybrid {
             started: false,
             member: [0; 3],
             landed_from: None,
+            proven: [Some(0); 3],
+            streak: [0; 3],
             a_ur: Equilibrium::UpRest.state(),
             a_ru: Equilibrium::RestUp.state(),
         }
@@ -322,6 +331,25 @@ impl Hybrid {
         self.member
     }
 
+    /// A miss of the member in use of throw `i`. A member that has landed on this plant
+    /// before is retried once (the miss may have been a knock); otherwise, or after a second
+    /// miss in a row, the family moves on to its next member.
+    fn missed(&mut self, i: usize) {
+        self.streak[i] = self.streak[i].saturating_add(1);
+        if self.proven[i] == Some(self.member[i]) && self.streak[i] < 2 {
+            return;
+        }
+        let n = self.params.schedules.family(i).len().max(1);
+        self.member[i] = (self.member[i] + 1) % n;
+        self.streak[i] = 0;
+    }
+
+    /// The member in use of throw `i` landed and its catch held.
+    fn proven(&mut self, i: usize) {
+        self.proven[i] = Some(self.member[i]);
+        self.streak[i] = 0;
+    }
+
     /// `κ_c(ξ)` of eq. (9), before saturation. In a throw mode, the schedule of the family
     /// member in use, tracked or replayed as `throw.tracking` says.
     pub fn law(&self, mode: Mode, x: &State, tau: f64) -> f64 {
@@ -398,8 +426,12 @@ impl Hybrid {
                 _ => None,
             };
             if let Some(i) = missed {
-                let n = self.params.schedules.family(i).len().max(1);
-                self.member[i] = (self.member[i] + 1) % n;
+                self.missed(i);
+            } else if let Some(i) = self.landed_from
+                && to.q > 0
+            {
+                // The catch the throw landed in was left for the next throw: it worked.
+                self.proven(i);
             }
             self.landed_from = match Self::throw_index(self.mode) {
                 Some(i) if to.q < 0 => Some(i),
@@ -407,6 +439,12 @@ impl Hybrid {
             };
             self.mode = to;
             self.tau = 0.0;
+        }
+        if let Some(i) = self.landed_from
+            && self.tau >= CATCH_HOLD_S
+        {
+            self.proven(i);
+            self.landed_from = None;
         }
         let u = saturate(
             self.law(self.mode, &x_hat, self.tau),
@@ -641,25 +679,26 @@ pub(crate) mod tests {
         h.step(y); // catch at rest
         assert_eq!(h.step(y).u, 1.0, "first member");
         assert_eq!(h.members(), [0, 0, 0]);
-        // Let it time out (the plant is not moving: y stays at A_r).
-        let mut reasons = Vec::new();
-        for _ in 0..8 {
-            if let Some(j) = h.step(y).jump {
-                reasons.push(j.reason);
-            }
-        }
-        assert!(reasons.contains(&"D_r: tau >= tau_r->u"), "{reasons:?}");
-        assert_eq!(h.members()[0], 1);
-        // Recovery → rest → the second member.
-        let mut u = None;
-        for _ in 0..4 {
+        // The plant does not move (y stays at A_r): every throw times out. Record the member
+        // each throw starts with.
+        let mut firsts = Vec::new();
+        let mut timeouts = 0;
+        for _ in 0..200 {
             let o = h.step(y);
-            if o.mode.q == 2 {
-                u = Some(o.u);
-                break;
+            if let Some(j) = o.jump {
+                if j.reason == "D_r: tau >= tau_r->u" {
+                    timeouts += 1;
+                }
+                if j.to.q == 2 {
+                    firsts.push(o.u);
+                }
             }
         }
-        assert_eq!(u, Some(-1.0), "the retry uses the second member");
+        assert!(timeouts >= 4, "{timeouts} time-outs");
+        // The first throw (member 0, above) missed; member 0 is trusted, so it is retried once
+        // (1.0); then member 1 (−1.0), which has never landed, is left after its first miss;
+        // then member 0 again, with its one retry.
+        assert_eq!(&firsts[..4], &[1.0, -1.0, 1.0, 1.0], "{firsts:?}");
     }
 
     #[test]
@@ -690,7 +729,9 @@ pub(crate) mod tests {
             }
         }
         assert!(lost);
-        assert_eq!(h.members()[0], 1, "the lost catch counts as a miss");
+        // A lost catch is a miss; member 0 is trusted, so it is kept for one retry.
+        assert_eq!(h.members()[0], 0);
+        assert_eq!(h.streak[0], 1, "the lost catch counts as a miss");
     }
 
     #[test]

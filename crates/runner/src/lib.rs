@@ -14,6 +14,7 @@
 )]
 
 pub mod bench;
+pub mod grid;
 pub mod sim;
 
 use nalgebra::Vector2;
