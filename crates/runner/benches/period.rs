@@ -1,4 +1,5 @@
-//! Benchmarks of issue 3: one controller period (observer + supervisor + law, `Hybrid::step`),
+//! Benchmarks of issue 3 and 9: one controller period (observer + supervisor + law,
+//! `Hybrid::step`) caught at A_u and during a tracked throw,
 //! one whole control period on the simulated board (plus the true plant's four RK4 steps), and a
 //! 30 s swing-up simulated in virtual time. Figures go to docs/performance.md.
 
@@ -26,6 +27,18 @@ fn bench(c: &mut Criterion) {
         h.step(y);
     }
     c.bench_function("controller period (Hybrid::step)", |b| {
+        b.iter(|| black_box(h.step(black_box(y))))
+    });
+
+    // The controller during a tracked throw: measured at A_r, it throws α_r→u, never lands,
+    // times out after τ_r→u and throws again, so nearly every period tracks x*(τ), u*(τ), K(τ).
+    let mut h = Hybrid::new(params.clone());
+    let y = Vector2::new(std::f64::consts::PI, 0.0);
+    for _ in 0..10 {
+        h.step(y);
+    }
+    assert_eq!(h.mode().q, 2, "the bench must run in the throw mode");
+    c.bench_function("controller period in a tracked throw (Hybrid::step)", |b| {
         b.iter(|| black_box(h.step(black_box(y))))
     });
 
