@@ -595,15 +595,15 @@ fn bad_logs_give_a_clear_error_and_exit_code_1() {
         "--mode",
         "excite",
         "--duration",
-        "2",
+        "15",
         "--log",
         good.to_str().unwrap(),
     ]);
     let bytes = std::fs::read(&good).unwrap();
     let truncated = dir.path().join("truncated.mcap");
-    // Cut inside the chunks: the file's first ~200 kB are the stored configuration, and with
-    // protobuf messages the 2 s of samples after it take less than that.
-    std::fs::write(&truncated, &bytes[..bytes.len() * 9 / 10]).unwrap();
+    // Cut inside the last chunk: the file starts with the stored configuration (megabytes of
+    // throw schedules), and 15 s of protobuf samples fill a few 1 MiB chunks after it.
+    std::fs::write(&truncated, &bytes[..bytes.len() - 150_000]).unwrap();
     assert_clear_error(&truncated, "truncated", "truncated");
     // --tolerant reads what precedes the damage.
     let info = ok(&["log", "info", truncated.to_str().unwrap(), "--tolerant"]);
