@@ -46,16 +46,21 @@ impl Drop for SmallDisk {
     }
 }
 
+/// Periods run plus deadlines skipped (a loaded machine skips some): the loop's time, in
+/// periods.
 fn loop_periods(stderr: &str) -> u64 {
     let line = stderr
         .lines()
         .find(|l| l.contains("loop stopped"))
         .unwrap_or_else(|| panic!("{stderr}"));
-    line.split_whitespace()
-        .find_map(|w| w.strip_prefix("periods="))
-        .unwrap()
-        .parse()
-        .unwrap()
+    let field = |k: &str| -> u64 {
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(k))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    field("periods=") + field("skipped=")
 }
 
 /// Mounting needs root; elsewhere (a developer's `cargo test` as a user) these tests say so
