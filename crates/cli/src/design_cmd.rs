@@ -245,19 +245,28 @@ fn run_open_loop_throws(
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
     }
-    if write && !sets_updates.is_empty() {
-        let items: Vec<(&str, toml_edit::Item)> = sets_updates
-            .iter()
-            .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
-            .collect();
-        update_file(&c.files.sets, &items)?;
-        eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    if write {
+        write_time_outs(&c, &sets_updates)?;
     }
     Ok(())
 }
 
+/// Writes the chosen time-outs `tau_*` into the sets file (rounded to 1 µs).
+pub(crate) fn write_time_outs(c: &Config, updates: &[(String, f64)]) -> Result<()> {
+    if updates.is_empty() {
+        return Ok(());
+    }
+    let items: Vec<(&str, toml_edit::Item)> = updates
+        .iter()
+        .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
+        .collect();
+    update_file(&c.files.sets, &items)?;
+    eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    Ok(())
+}
+
 /// `u = [...]`, eight samples a line.
-fn u_array(u: &[f64]) -> String {
+pub(crate) fn u_array(u: &[f64]) -> String {
     let mut text = String::from("u = [\n");
     for chunk in u.chunks(8) {
         text.push_str("  ");

@@ -2,8 +2,9 @@
 //! designed for an uncertain plant ([`pendubot_design::robust`]), written as throw families of
 //! `x*`, `u*`, `K` schedules, with the time-outs τ chosen from the trials.
 
+use crate::design_cmd::u_array;
 use anyhow::{Context, Result};
-use pendubot_config::{Config, update_file};
+use pendubot_config::Config;
 use pendubot_control::Schedule;
 use pendubot_design::configured::{nominal_seeds, robust_setup, uncertainty};
 use pendubot_design::robust::{Family, PlantSet, RobustOptions, design_family};
@@ -76,13 +77,8 @@ pub fn run(
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
     }
-    if write && !sets_updates.is_empty() {
-        let items: Vec<(&str, toml_edit::Item)> = sets_updates
-            .iter()
-            .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
-            .collect();
-        update_file(&c.files.sets, &items)?;
-        eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    if write {
+        crate::design_cmd::write_time_outs(c, &sets_updates)?;
     }
     Ok(())
 }
@@ -174,24 +170,6 @@ fn rows(name: &str, v: &[[f64; 4]]) -> String {
     }
     t.push(']');
     t
-}
-
-/// `u = [...]`, eight samples a line.
-fn u_array(u: &[f64]) -> String {
-    let mut text = String::from("u = [\n");
-    for chunk in u.chunks(8) {
-        text.push_str("  ");
-        text.push_str(
-            &chunk
-                .iter()
-                .map(|v| format!("{v:?}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-        );
-        text.push_str(",\n");
-    }
-    text.push(']');
-    text
 }
 
 /// The schedule file of a throw family, each member cut at τ.

@@ -32,16 +32,7 @@ pub fn heat_map(path: &Path, report: &GridReport) -> Result<()> {
 }
 
 fn draw(path: &Path, report: &GridReport) -> DrawResult {
-    let mut scales: Vec<f64> = Vec::new();
-    let mut params: Vec<String> = Vec::new();
-    for c in &report.cells {
-        if !scales.iter().any(|s| (s - c.scale).abs() < 1e-12) {
-            scales.push(c.scale);
-        }
-        if !params.contains(&c.parameter) {
-            params.push(c.parameter.clone());
-        }
-    }
+    let (params, scales) = report.axes();
     let (cw, ch, left, top) = (90i32, 50i32, 90i32, 70i32);
     let w = (left + cw * scales.len() as i32 + 20) as u32;
     let h = (top + ch * params.len() as i32 + 40) as u32;

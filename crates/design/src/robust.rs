@@ -518,20 +518,27 @@ pub fn design_family(
             score,
         })
     };
-    for policy in seeds {
-        for (q_scale, terminal_scale, headroom) in WEIGHT_GRID {
-            if let Some(e) = eval(Candidate {
-                model: setup.model,
-                policy: *policy,
-                q_scale,
-                terminal_scale,
-                headroom,
-            }) {
-                all.push(e);
-            }
-            done += 1;
-            progress(done, total);
-        }
+    // Every seed with every weight triple, on one design model.
+    let grid = |model: Theta, weights: &'static [(f64, f64, f64)]| -> Vec<Candidate> {
+        seeds
+            .iter()
+            .flat_map(|policy| {
+                weights
+                    .iter()
+                    .map(move |&(q_scale, terminal_scale, headroom)| Candidate {
+                        model,
+                        policy: *policy,
+                        q_scale,
+                        terminal_scale,
+                        headroom,
+                    })
+            })
+            .collect()
+    };
+    for cand in grid(setup.model, &WEIGHT_GRID) {
+        all.extend(eval(cand));
+        done += 1;
+        progress(done, total);
     }
     let mut best = all.iter().cloned().reduce(|a, b| {
         if better(&b.score, &a.score, &plants.inner) {
@@ -591,20 +598,10 @@ pub fn design_family(
             .collect();
         let extra = models.len() * seeds.len() * ALT_WEIGHTS.len();
         for model in models {
-            for policy in seeds {
-                for (q_scale, terminal_scale, headroom) in ALT_WEIGHTS {
-                    if let Some(e) = eval(Candidate {
-                        model,
-                        policy: *policy,
-                        q_scale,
-                        terminal_scale,
-                        headroom,
-                    }) {
-                        all.push(e);
-                    }
-                    done += 1;
-                    progress(done, total + extra);
-                }
+            for cand in grid(model, &ALT_WEIGHTS) {
+                all.extend(eval(cand));
+                done += 1;
+                progress(done, total + extra);
             }
         }
     }
@@ -640,4 +637,96 @@ pub fn design_family(
         covered,
         evaluated: all.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::configured::robust_setup;
+    use crate::throws::Reference;
+    use pendubot_config::{Override, ScheduleRequirement, load};
+    use std::path::Path;
+
+    fn config() -> pendubot_config::Config {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+        load(&path, &[] as &[Override], ScheduleRequirement::Ignored).unwrap()
+    }
+
+    #[test]
+    fn the_plant_set_has_the_corners_and_flags_the_inner_half() {
+        let c = config();
+        let u = Uncertainty {
+            box_rel: 0.2,
+            random_plants: 10,
+            coulomb_nm: [0.05, 0.02],
+            seed: 3,
+        };
+        let set = PlantSet::new(&c.plant, &c.sim, &u);
+        assert_eq!(set.boards.len(), 1 + 28 + 10);
+        let i = set.names.iter().position(|n| n == "theta3x1.20").unwrap();
+        assert!((set.boards[i].plant.theta3 / c.plant.theta3 - 1.2).abs() < 1e-12);
+        assert!(!set.inner[i]);
+        let j = set.names.iter().position(|n| n == "theta3x0.90").unwrap();
+        assert!(set.inner[j]);
+        for (b, inner) in set.boards[29..].iter().zip(&set.inner[29..]) {
+            let f: Vec<f64> = b
+                .plant
+                .to_array()
+                .iter()
+                .zip(c.plant.to_array())
+                .map(|(a, n)| a / n - 1.0)
+                .collect();
+            assert!(f.iter().all(|v| v.abs() <= 0.2 + 1e-12));
+            assert_eq!(*inner, f.iter().all(|v| v.abs() <= 0.1 + 1e-12));
+            assert!(b.coulomb_friction_nm[0] <= 0.05 && b.coulomb_friction_nm[1] <= 0.02);
+        }
+    }
+
+    #[test]
+    fn a_built_throw_ends_at_its_target_and_its_trial_lands_on_the_nominal_plant() {
+        let c = config();
+        let setup = robust_setup(&c, ThrowKind::RToU, 3.0).unwrap();
+        let cand = Candidate {
+            model: c.plant,
+            policy: Policy {
+                jp: 31.7,
+                jd: 25.9,
+                reference: Reference {
+                    phi0: std::f64::consts::PI,
+                    delta: -std::f64::consts::PI,
+                    duration_s: 0.205,
+                    harmonics: [0.0, 0.038, 0.0],
+                },
+            },
+            q_scale: 7.3,
+            terminal_scale: 21.7,
+            headroom: 1.0,
+        };
+        let s = build(&setup, &cand).unwrap();
+        assert!(s.is_tracked());
+        assert_eq!(
+            s.u.len(),
+            (setup.horizon_s / setup.params.ts).round() as usize
+        );
+        let last = s.x.last().unwrap();
+        assert!(
+            setup.target.v(last) < 0.01 * setup.c,
+            "V = {}",
+            setup.target.v(last)
+        );
+        let params = with_family(&setup, vec![s.clone()]);
+        let x0 = pendubot_model::Equilibrium::Rest.state();
+        let t = trial(&params, ThrowKind::RToU, &setup.board, &x0, 3.5);
+        assert!(t.landed, "{t:?}");
+        assert!(t.tau_catch_s.is_some_and(|tc| tc > 0.1 && tc < 1.5));
+        // The same trajectory replayed open-loop on a plant with link 1 20 % heavier misses;
+        // tracked, it lands.
+        let mut heavy = setup.board.clone();
+        heavy.plant.theta1 *= 1.2;
+        let mut open = params.clone();
+        open.tracking = Tracking::OpenLoop;
+        assert!(!trial(&open, ThrowKind::RToU, &heavy, &x0, 3.5).landed);
+        assert!(c.gains.l_throw.is_some());
+        assert!(trial(&params, ThrowKind::RToU, &heavy, &x0, 3.5).landed);
+    }
 }

@@ -67,8 +67,9 @@ impl GridReport {
             .find(|c| c.parameter == name && (c.scale - scale).abs() < 1e-12)
     }
 
-    /// The grid as a markdown table (θ rows, scale columns, `upright/runs` cells).
-    pub fn markdown(&self) -> String {
+    /// The grid's axes in the order of the cells: the parameters (rows) and the scales
+    /// (columns).
+    pub fn axes(&self) -> (Vec<String>, Vec<f64>) {
         let mut scales: Vec<f64> = Vec::new();
         let mut params: Vec<String> = Vec::new();
         for c in &self.cells {
@@ -79,6 +80,12 @@ impl GridReport {
                 params.push(c.parameter.clone());
             }
         }
+        (params, scales)
+    }
+
+    /// The grid as a markdown table (θ rows, scale columns, `upright/runs` cells).
+    pub fn markdown(&self) -> String {
+        let (params, scales) = self.axes();
         let mut t = String::from("| θ |");
         for s in &scales {
             t.push_str(&format!(" ×{s:.2} |"));
