@@ -617,7 +617,10 @@ pub fn load(
         src.check_finite()?;
         let raw: raw::RawSchedule = src.deserialize()?;
         let s = validate_schedule(&src, &raw, ts, limit, throw.tracking)?;
-        schedule_tables.insert(name.to_string(), toml::Value::Table(src.table.clone()));
+        schedule_tables.insert(
+            name.to_string(),
+            toml::Value::Table(schedule_record(&src, &s)),
+        );
         Ok(Some(s))
     };
     let r_to_u = load_schedule("r_to_u", &files.schedule_r_to_u)?;
@@ -654,6 +657,41 @@ pub fn load(
         schedules,
         resolved_toml,
     })
+}
+
+/// What the resolved configuration (stored in every log) keeps of a schedule file: its path, the
+/// SHA-256 of its text, and per member the length and how it was designed. The samples
+/// themselves (megabytes for a throw family) stay in the file the hash names.
+fn schedule_record(src: &Source, members: &[Schedule]) -> toml::Table {
+    use sha2::{Digest, Sha256};
+    let hash: String = Sha256::digest(src.text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    let mut t = toml::Table::new();
+    t.insert("file".into(), src.path.display().to_string().into());
+    t.insert("sha256".into(), hash.into());
+    for k in ["period_s", "design"] {
+        if let Some(v) = src.table.get(k) {
+            t.insert(k.into(), v.clone());
+        }
+    }
+    let designs = src.table.get("member").and_then(toml::Value::as_array);
+    let list: Vec<toml::Value> = members
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let mut e = toml::Table::new();
+            e.insert("samples".into(), (m.u.len() as i64).into());
+            e.insert("tracked".into(), m.is_tracked().into());
+            if let Some(d) = designs.and_then(|a| a.get(i)).and_then(|v| v.get("design")) {
+                e.insert("design".into(), d.clone());
+            }
+            toml::Value::Table(e)
+        })
+        .collect();
+    t.insert("member".into(), toml::Value::Array(list));
+    t
 }
 
 fn key(path: &[&str]) -> Vec<String> {

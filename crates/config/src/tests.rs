@@ -146,6 +146,24 @@ fn the_repository_configuration_loads_with_its_schedules() {
         assert!(family.iter().all(|m| m.is_tracked()));
     }
     assert!(c.hybrid_params().is_ok());
+    // Every log stores the resolved configuration: the schedules appear there by hash and
+    // length, not sample by sample (the families are megabytes of TOML).
+    let resolved: toml::Table = c.resolved_toml.parse().unwrap();
+    let r = &resolved["schedules"]["r_to_u"];
+    assert_eq!(r["sha256"].as_str().map(str::len), Some(64));
+    let text = std::fs::read_to_string(&c.files.schedule_r_to_u).unwrap();
+    assert!(text.len() > 100_000);
+    assert!(
+        c.resolved_toml.len() < 64 * 1024,
+        "{} bytes",
+        c.resolved_toml.len()
+    );
+    let members = r["member"].as_array().unwrap();
+    assert_eq!(members.len(), s.r_to_u.len());
+    assert_eq!(
+        members[0]["samples"].as_integer(),
+        Some(s.r_to_u[0].u.len() as i64)
+    );
 }
 
 #[test]
