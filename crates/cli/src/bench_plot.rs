@@ -155,22 +155,13 @@ fn model_panel(area: &Area, crit: &CriterionScore) -> DrawResult {
         .caption(format!("model mismatch: {:.3}", crit.score), (FAMILY, 17))
         .margin(8)
         .x_label_area_size(40)
-        .y_label_area_size(70)
+        .y_label_area_size(10)
         .build_cartesian_2d(0.0..cols as f64, 0.0..rows as f64)?;
-    let names = params.clone();
     chart
         .configure_mesh()
         .disable_mesh()
+        .disable_y_axis()
         .x_desc("value index (θ1–θ5: ×0.75…1.25, θ6, θ7: ×0…2, Coulomb 0…0.2 N·m)")
-        .y_labels(rows)
-        .y_label_formatter(&move |y| {
-            let i = (*y - 0.5).round();
-            if i >= 0.0 && (i as usize) < names.len() && (*y - 0.5 - i).abs() < 1e-6 {
-                names[names.len() - 1 - i as usize].to_string()
-            } else {
-                String::new()
-            }
-        })
         .label_style((FAMILY, 12))
         .axis_desc_style((FAMILY, 12))
         .draw()?;
@@ -183,6 +174,11 @@ fn model_panel(area: &Area, crit: &CriterionScore) -> DrawResult {
                 color.filled(),
             )))?;
         }
+        chart.draw_series(std::iter::once(Text::new(
+            p.to_string(),
+            (0.2, row + 0.75),
+            (FAMILY, 13).into_font().color(&WHITE),
+        )))?;
     }
     Ok(())
 }
