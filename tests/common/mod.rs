@@ -3,7 +3,7 @@
 use pendubot_config::{Config, Override, ScheduleRequirement, load};
 use pendubot_daq::sim::Pulse;
 use pendubot_model::State;
-use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global};
+use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global, par_map};
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use std::path::Path;
 
@@ -106,37 +106,21 @@ pub fn upright_stats(results: &[(State, Summary)]) -> (f64, f64, f64) {
 }
 
 /// Runs each `(board, x0)` case for `duration_s` on every core with the controller of
-/// `config` (its design unchanged: only the simulated plant and board differ per case).
+/// `config` (its design unchanged: only the simulated plant and board differ per case),
+/// through the bench engine's thread pool (results in the order of `cases`).
 pub fn run_cases(
     config: &Config,
     cases: &[(pendubot_daq::sim::SimSettings, State)],
     duration_s: f64,
 ) -> Vec<Summary> {
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
     let params = config.hybrid_params().unwrap();
-    let chunk = cases.len().div_ceil(threads).max(1);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = cases
-            .chunks(chunk)
-            .map(|part| {
-                let params = params.clone();
-                scope.spawn(move || {
-                    part.iter()
-                        .map(|(board, x0)| {
-                            let run = SimRun {
-                                x0: *x0,
-                                duration_s,
-                                pulses: Vec::new(),
-                            };
-                            simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
+    par_map(cases.len(), available_jobs(), &|_| {}, |i| {
+        let (board, x0) = &cases[i];
+        let run = SimRun {
+            x0: *x0,
+            duration_s,
+            pulses: Vec::new(),
+        };
+        simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
     })
 }
