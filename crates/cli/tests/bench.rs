@@ -31,7 +31,13 @@ fn ok(args: &[&str]) -> String {
 
 /// Runs a bench with `--jobs jobs --json`, returns the parsed report.
 fn report(dir: &Path, args: &[&str], jobs: usize) -> Value {
-    let json = dir.join(format!("{}-{jobs}.json", args[1]));
+    let name: String = args[1..]
+        .join("_")
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .take(120)
+        .collect();
+    let json = dir.join(format!("{name}-jobs{jobs}.json"));
     let mut a: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     a.extend([
         "--jobs".into(),
@@ -113,14 +119,31 @@ fn floats(v: &Value) -> Vec<f64> {
 #[test]
 fn global_reports_the_contract_keys_the_same_for_any_jobs_and_failures_reproduce() {
     let dir = tempfile::tempdir().unwrap();
-    // 7 s runs: most swing up in 5–7 s, so some end upright and some do not.
+    // Runs as long as the median swing-up time plus the one second `upright` needs: about
+    // half of them end upright and half do not, whatever the controller's speed.
+    let long = report(
+        dir.path(),
+        &[
+            "bench",
+            "global",
+            "--runs",
+            "12",
+            "--duration",
+            "30",
+            "--seed",
+            "4",
+        ],
+        2,
+    );
+    let median = long["upright_since_s"]["median"].as_f64().unwrap();
+    let duration = format!("{:.3}", median + 1.0);
     let args = [
         "bench",
         "global",
         "--runs",
         "12",
         "--duration",
-        "7",
+        &duration,
         "--seed",
         "4",
     ];
@@ -165,7 +188,7 @@ fn global_reports_the_contract_keys_the_same_for_any_jobs_and_failures_reproduce
             "--runs",
             "12",
             "--duration",
-            "7",
+            &duration,
             "--seed",
             "5",
         ],

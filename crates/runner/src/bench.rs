@@ -720,6 +720,9 @@ pub const KNOCKDOWN_RESETS: usize = 15;
 pub const KNOCKDOWN_RESET_S: f64 = 0.2;
 /// "Up" while the tip height exceeds this fraction of `l1 + l2`.
 pub const KNOCKDOWN_UP_FRACTION: f64 = 0.9;
+/// A swing-up (and a recovery) is an entry into "up" that stays up at least this long, s; a
+/// spinning arm passing through the line counts as uptime but not as a swing-up.
+pub const KNOCKDOWN_HOLD_S: f64 = 0.5;
 
 /// The resets of episode `seed`: at `linspace(3.75, 56.25, 15)` each jittered by U(−1, 1) s,
 /// 0.2 s long, toward joint angles U[−π, π).
@@ -755,7 +758,7 @@ pub struct KnockdownEpisode {
     pub score: f64,
     /// Time the tip spent above the line, s.
     pub uptime_s: f64,
-    /// Entries into "up".
+    /// Entries into "up" held at least [`KNOCKDOWN_HOLD_S`].
     pub swingups: usize,
     /// For each reset after which the arm came up before the next one: time from the reset's
     /// end to being up, s.
@@ -777,7 +780,7 @@ pub struct KnockdownReport {
     pub score: f64,
     /// Mean uptime per episode, s.
     pub uptime_s: f64,
-    /// Entries into "up" over all episodes.
+    /// Swing-ups (entries into "up" held at least 0.5 s) over all episodes.
     pub swingups: usize,
     /// Recovery times over all episodes.
     pub recovery_s: Quantiles,
@@ -826,7 +829,7 @@ fn knockdown_episode(
     let ts = bench.params.ts;
     let line = KNOCKDOWN_UP_FRACTION * (opts.l1_m + opts.l2_m);
     let mut up_periods = 0u64;
-    let mut was_up = false;
+    let mut up_since: Option<f64> = None;
     let mut up_entries: Vec<f64> = Vec::new();
     let summary = simulate_scripted(bench.params.clone(), settings, &run, &script, |p, board| {
         // The true state sampled at the start of period k, t = k T_s.
@@ -836,11 +839,14 @@ fn knockdown_episode(
         let t = p.k as f64 * ts;
         if up {
             up_periods += 1;
-            if !was_up {
-                up_entries.push(t);
+            if up_since.is_none() {
+                up_since = Some(t);
             }
+        } else if let Some(t0) = up_since.take()
+            && t - t0 >= KNOCKDOWN_HOLD_S
+        {
+            up_entries.push(t0);
         }
-        was_up = up;
         if let Some((points, every)) = trace.as_mut()
             && p.k % *every == 0
         {
@@ -852,6 +858,11 @@ fn knockdown_episode(
             });
         }
     })?;
+    if let Some(t0) = up_since
+        && KNOCKDOWN_DURATION_S - t0 >= KNOCKDOWN_HOLD_S
+    {
+        up_entries.push(t0);
+    }
     let mut recovery_s = Vec::new();
     let mut unrecovered = 0;
     for (k, r) in resets.iter().enumerate() {
