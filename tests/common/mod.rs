@@ -3,7 +3,7 @@
 use pendubot_config::{Config, Override, ScheduleRequirement, load};
 use pendubot_daq::sim::Pulse;
 use pendubot_model::State;
-use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global, par_map};
+use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global};
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use std::path::Path;
 
@@ -105,16 +105,16 @@ pub fn upright_stats(results: &[(State, Summary)]) -> (f64, f64, f64) {
     (q(0.5), q(0.95), t[t.len() - 1])
 }
 
-/// Runs each `(board, x0)` case for `duration_s` on every core with the controller of
-/// `config` (its design unchanged: only the simulated plant and board differ per case),
-/// through the bench engine's thread pool (results in the order of `cases`).
+/// Runs each `(board, x0)` case for `duration_s` on every core through the bench engine's
+/// `par_map`, with the controller of `config` (its design unchanged: only the simulated plant
+/// and board differ per case).
 pub fn run_cases(
     config: &Config,
     cases: &[(pendubot_daq::sim::SimSettings, State)],
     duration_s: f64,
 ) -> Vec<Summary> {
     let params = config.hybrid_params().unwrap();
-    par_map(cases.len(), available_jobs(), &|_| {}, |i| {
+    pendubot_runner::bench::par_map(cases.len(), available_jobs(), &|_| {}, |i| {
         let (board, x0) = &cases[i];
         let run = SimRun {
             x0: *x0,
