@@ -128,6 +128,9 @@ pub struct RtConfig {
     pub max_consecutive_overruns: u32,
     /// `rt.lock_memory`: mlockall before the loop starts (default true).
     pub lock_memory: bool,
+    /// `rt.max_gap_ms`: a gap of more than this between two periods is a stall, a fault
+    /// (default 20 ms).
+    pub max_gap_ms: u32,
 }
 
 /// `[log]`: the MCAP logger.
@@ -317,11 +320,17 @@ struct Source {
 
 impl Source {
     fn read(path: &Path) -> Result<Source, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        let err = |line: Option<usize>, message: String| ConfigError {
             file: path.display().to_string(),
             key: None,
-            line: None,
-            message: format!("cannot read: {e}"),
+            line,
+            message,
+        };
+        let bytes = read_bounded(path, MAX_FILE_BYTES).map_err(|m| err(None, m))?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let at = e.utf8_error().valid_up_to();
+            let line = e.as_bytes()[..at].iter().filter(|b| **b == b'\n').count() + 1;
+            err(Some(line), format!("not valid UTF-8 (byte {at})"))
         })?;
         let table = text.parse::<toml::Table>().map_err(|e| ConfigError {
             file: path.display().to_string(),
@@ -342,6 +351,7 @@ impl Source {
         if let Some((_, text)) = self
             .overridden
             .iter()
+            .rev()
             .find(|(k, _)| key.starts_with(k) || k.starts_with(key))
         {
             return ConfigError {
@@ -365,9 +375,38 @@ impl Source {
         value: &toml::Value,
         text: &str,
     ) -> Result<(), ConfigError> {
+        let refuse = |k: &[String], m: String| ConfigError {
+            file: "--set".into(),
+            key: Some(k.join(".")),
+            line: None,
+            message: format!("`{text}`: {m}"),
+        };
+        if key.is_empty() {
+            return Err(refuse(
+                &[text
+                    .split('=')
+                    .next()
+                    .unwrap_or_default()
+                    .trim()
+                    .to_string()],
+                "is a whole file; set its keys one by one (e.g. `--set sets.c_u=9000`)".into(),
+            ));
+        }
+        if value.is_table() {
+            return Err(refuse(
+                key,
+                "a whole table cannot be set; set its keys one by one".into(),
+            ));
+        }
         let mut table = &mut self.table;
         for (i, k) in key.iter().enumerate() {
             if i + 1 == key.len() {
+                if table.get(k).is_some_and(toml::Value::is_table) {
+                    return Err(refuse(
+                        key,
+                        "is a table; set its keys one by one, not the table".into(),
+                    ));
+                }
                 table.insert(k.clone(), value.clone());
                 break;
             }
@@ -522,14 +561,35 @@ pub fn load(
     }
     let excite = validate_excite(&main, &raw.excite)?;
 
-    let mut gains_src = Source::read(&files.gains)?;
+    for (k, rel) in [
+        ("gains", &raw.files.gains),
+        ("sets", &raw.files.sets),
+        ("schedule_r_to_u", &raw.files.schedule_r_to_u),
+        ("schedule_ur_to_r", &raw.files.schedule_ur_to_r),
+        ("schedule_ru_to_r", &raw.files.schedule_ru_to_r),
+    ] {
+        if rel.trim().is_empty() {
+            return Err(main.error(&key(&["files", k]), "must name a file, got \"\"".into()));
+        }
+    }
+    let named = |k: &str, e: ConfigError| -> ConfigError {
+        // Say which key named the file that cannot be read.
+        if e.key.is_none() && e.line.is_none() {
+            let mut n = main.error(&key(&["files", k]), String::new());
+            n.message = format!("{}: {}", e.file, e.message);
+            n
+        } else {
+            e
+        }
+    };
+    let mut gains_src = Source::read(&files.gains).map_err(|e| named("gains", e))?;
     for o in gains_overrides {
         gains_src.apply(&o.key[1..], &o.value, &o.text)?;
     }
     gains_src.check_finite()?;
     let gains = validate_gains(&gains_src, &gains_src.deserialize()?)?;
 
-    let mut sets_src = Source::read(&files.sets)?;
+    let mut sets_src = Source::read(&files.sets).map_err(|e| named("sets", e))?;
     for o in sets_overrides {
         sets_src.apply(&o.key[1..], &o.value, &o.text)?;
     }
@@ -548,7 +608,7 @@ pub fn load(
         {
             return Ok(None);
         }
-        let src = Source::read(p)?;
+        let src = Source::read(p).map_err(|e| named(&format!("schedule_{name}"), e))?;
         src.check_finite()?;
         let raw: raw::RawSchedule = src.deserialize()?;
         let s = validate_schedule(&src, &raw, ts, limit)?;
@@ -589,6 +649,55 @@ pub fn load(
     })
 }
 
+/// The largest configuration file read, bytes (a schedule of 60 s at 2 kHz is about 1.5 MB).
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
+/// `log.queue_capacity` at most (2^18 records, about 2 min at 2 kHz; 32 MiB).
+pub const MAX_QUEUE_CAPACITY: usize = 1 << 18;
+/// `sim.substeps` at most.
+pub const MAX_SUBSTEPS: u32 = 1000;
+/// `sim.encoder_counts_per_rev` at most (2^24).
+pub const MAX_COUNTS_PER_REV: u32 = 1 << 24;
+/// θ1..θ7 at most.
+pub const MAX_THETA: f64 = 1e3;
+/// Torque limits and excitation bounds at most, N·m.
+pub const MAX_TORQUE_NM: f64 = 1e3;
+/// `rt.period_us` range.
+pub const MIN_PERIOD_US: u32 = 50;
+/// `rt.period_us` range.
+pub const MAX_PERIOD_US: u32 = 100_000;
+/// Longest throw schedule and timer τ, s.
+pub const MAX_SCHEDULE_S: f64 = 60.0;
+
+/// Reads a regular file of at most `limit` bytes; a FIFO, a device, a directory or a larger
+/// file is refused before it is opened, so nothing blocks or reads without end.
+pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file (a FIFO, socket or device)"
+        };
+        return Err(format!("cannot read: {what}"));
+    }
+    if meta.len() > limit {
+        return Err(format!(
+            "cannot read: {} bytes is more than the {limit} bytes allowed",
+            meta.len()
+        ));
+    }
+    let f = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    f.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    if bytes.len() as u64 > limit {
+        return Err(format!("cannot read: more than the {limit} bytes allowed"));
+    }
+    Ok(bytes)
+}
+
 fn key(path: &[&str]) -> Vec<String> {
     path.iter().map(|s| s.to_string()).collect()
 }
@@ -604,6 +713,11 @@ fn validate_theta(src: &Source, at: &[&str], p: &raw::RawPlant) -> Result<Theta,
         "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
     ];
     for (i, v) in theta.to_array().iter().enumerate() {
+        if *v > MAX_THETA {
+            let mut k = key(at);
+            k.push(names[i].into());
+            return Err(src.error(&k, format!("must be at most {MAX_THETA}, got {v}")));
+        }
         let must_be_positive = i < 5;
         if (must_be_positive && *v <= 0.0) || *v < 0.0 {
             let what = if must_be_positive {
@@ -616,10 +730,13 @@ fn validate_theta(src: &Source, at: &[&str], p: &raw::RawPlant) -> Result<Theta,
             return Err(src.error(&k, format!("must be {what}, got {v}")));
         }
     }
-    if theta.gravity <= 0.0 {
+    if theta.gravity <= 0.0 || theta.gravity > 100.0 {
         let mut k = key(at);
         k.push("gravity".into());
-        return Err(src.error(&k, format!("must be positive, got {}", theta.gravity)));
+        return Err(src.error(
+            &k,
+            format!("must be in (0, 100] m/s², got {}", theta.gravity),
+        ));
     }
     // N(φ) must be positive definite for every φ2: θ1 θ2 > θ3².
     if theta.theta1 * theta.theta2 <= theta.theta3 * theta.theta3 {
@@ -682,16 +799,28 @@ fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettin
         seed: s.seed.unwrap_or(d.seed),
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["sim", k]), m));
-    if settings.angle_noise_rad < 0.0 {
+    if !(0.0..=1.0).contains(&settings.angle_noise_rad) {
         return bad(
             "angle_noise_rad",
-            format!("must be >= 0, got {}", settings.angle_noise_rad),
+            format!("must be in [0, 1] rad, got {}", settings.angle_noise_rad),
         );
     }
-    if settings.torque_limit_nm <= 0.0 {
+    if !(settings.torque_limit_nm > 0.0 && settings.torque_limit_nm <= MAX_TORQUE_NM) {
         return bad(
             "torque_limit_nm",
-            format!("must be positive, got {}", settings.torque_limit_nm),
+            format!(
+                "must be in (0, {MAX_TORQUE_NM}] N·m, got {}",
+                settings.torque_limit_nm
+            ),
+        );
+    }
+    if settings.encoder_counts_per_rev > MAX_COUNTS_PER_REV {
+        return bad(
+            "encoder_counts_per_rev",
+            format!(
+                "must be 0 (no quantization) or at most {MAX_COUNTS_PER_REV}, got {}",
+                settings.encoder_counts_per_rev
+            ),
         );
     }
     if settings.dac_bits > 32 {
@@ -710,8 +839,11 @@ fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettin
             ),
         );
     }
-    if settings.substeps == 0 {
-        return bad("substeps", "must be at least 1, got 0".into());
+    if !(1..=MAX_SUBSTEPS).contains(&settings.substeps) {
+        return bad(
+            "substeps",
+            format!("must be 1..={MAX_SUBSTEPS}, got {}", settings.substeps),
+        );
     }
     Ok(settings)
 }
@@ -724,10 +856,33 @@ fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
         require_realtime: r.require_realtime.unwrap_or(false),
         max_consecutive_overruns: r.max_consecutive_overruns.unwrap_or(10),
         lock_memory: r.lock_memory.unwrap_or(true),
+        max_gap_ms: r.max_gap_ms.unwrap_or(20),
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["rt", k]), m));
-    if rt.period_us == 0 {
-        return bad("period_us", "must be positive, got 0".into());
+    if !(MIN_PERIOD_US..=MAX_PERIOD_US).contains(&rt.period_us) {
+        return bad(
+            "period_us",
+            format!(
+                "must be {MIN_PERIOD_US}..={MAX_PERIOD_US} µs, got {}",
+                rt.period_us
+            ),
+        );
+    }
+    if let Some(cpu) = rt.cpu
+        && cpu > 1023
+    {
+        return bad("cpu", format!("must be 0..=1023, got {cpu}"));
+    }
+    if !(1..=10_000).contains(&rt.max_gap_ms)
+        || u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us)
+    {
+        return bad(
+            "max_gap_ms",
+            format!(
+                "must be 1..=10000 ms and more than two periods (rt.period_us = {} µs), got {}",
+                rt.period_us, rt.max_gap_ms
+            ),
+        );
     }
     if !(1..=99).contains(&rt.priority) {
         return bad(
@@ -735,10 +890,10 @@ fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
             format!("SCHED_FIFO priority must be 1..=99, got {}", rt.priority),
         );
     }
-    if rt.max_consecutive_overruns == 0 {
+    if !(1..=100_000).contains(&rt.max_consecutive_overruns) {
         return bad(
             "max_consecutive_overruns",
-            "must be at least 1, got 0".into(),
+            format!("must be 1..=100000, got {}", rt.max_consecutive_overruns),
         );
     }
     Ok(rt)
@@ -753,19 +908,24 @@ fn validate_excite(src: &Source, e: &raw::RawExcite) -> Result<ExciteConfig, Con
         seed: e.seed.unwrap_or(0),
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["excite", k]), m));
+    for (k, v) in [("u_min", x.u_min), ("u_max", x.u_max)] {
+        if v.abs() > MAX_TORQUE_NM {
+            return bad(k, format!("must be within ±{MAX_TORQUE_NM} N·m, got {v}"));
+        }
+    }
     if x.u_max < x.u_min {
         return bad(
             "u_max",
             format!("{} is below excite.u_min = {}", x.u_max, x.u_min),
         );
     }
-    if x.hold_s < 0.0 {
-        return bad("hold_s", format!("must be non-negative, got {}", x.hold_s));
+    if !(0.0..=60.0).contains(&x.hold_s) {
+        return bad("hold_s", format!("must be in [0, 60] s, got {}", x.hold_s));
     }
-    if x.duration_s < 0.0 {
+    if !(0.0..=3600.0).contains(&x.duration_s) {
         return bad(
             "duration_s",
-            format!("must be non-negative, got {}", x.duration_s),
+            format!("must be in [0, 3600] s, got {}", x.duration_s),
         );
     }
     Ok(x)
@@ -794,10 +954,13 @@ fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, 
             ),
         );
     }
-    if log.queue_capacity < 16 {
+    if !(16..=MAX_QUEUE_CAPACITY).contains(&log.queue_capacity) {
         return bad(
             "queue_capacity",
-            format!("must be at least 16, got {}", log.queue_capacity),
+            format!(
+                "must be 16..={MAX_QUEUE_CAPACITY} records, got {}",
+                log.queue_capacity
+            ),
         );
     }
     Ok(log)
@@ -872,6 +1035,12 @@ fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
         if v <= 0.0 {
             return Err(src.error(&key(&[k]), format!("must be positive, got {v}")));
         }
+        if k.starts_with("tau") && v > MAX_SCHEDULE_S {
+            return Err(src.error(
+                &key(&[k]),
+                format!("must be at most {MAX_SCHEDULE_S} s, got {v}"),
+            ));
+        }
     }
     if s.c_u >= s.c_hat_u {
         return Err(src.error(
@@ -930,6 +1099,15 @@ fn validate_schedule(
     if s.u.is_empty() {
         return Err(src.error(&key(&["u"]), "the schedule is empty".into()));
     }
+    if s.u.len() as f64 * ts > MAX_SCHEDULE_S + 1e-9 {
+        return Err(src.error(
+            &key(&["u"]),
+            format!(
+                "{} steps of {ts} s are longer than {MAX_SCHEDULE_S} s",
+                s.u.len()
+            ),
+        ));
+    }
     if let Some((i, v)) = s.u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
         return Err(src.error(
             &key(&["u", &i.to_string()]),
@@ -951,7 +1129,8 @@ pub fn update_file(path: &Path, updates: &[(&str, toml_edit::Item)]) -> Result<(
         line: None,
         message: m,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err(None, format!("cannot read: {e}")))?;
+    let bytes = read_bounded(path, MAX_FILE_BYTES).map_err(|m| err(None, m))?;
+    let text = String::from_utf8(bytes).map_err(|_| err(None, "not valid UTF-8".into()))?;
     let mut doc = text
         .parse::<toml_edit::DocumentMut>()
         .map_err(|e| err(None, format!("invalid TOML: {e}")))?;

@@ -106,6 +106,7 @@ pub struct RawRt {
     pub require_realtime: Option<bool>,
     pub max_consecutive_overruns: Option<u32>,
     pub lock_memory: Option<bool>,
+    pub max_gap_ms: Option<u32>,
 }
 
 /// `[log]`.

@@ -14,20 +14,26 @@
 //!    configuration stored) and hand its sink to the loop, which then runs ([`rtloop`]);
 //! 5. supervise from the main thread: systemd notify ([`notify`]), STATUS about once a second
 //!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;
-//! 6. on SIGTERM/SIGINT ([`signals`]) the loop writes zero torque and disables the amplifier
-//!    within one period and stops; the daemon then sends STOPPING=1, lets the writer drain the
-//!    queue and finish the file, and exits 0. A fault (board error, non-finite estimate, safety
-//!    monitor trip, too many consecutive overruns, a panic in the loop) zeroes the output first,
-//!    is logged with its cause, and exits 1.
+//! 6. on SIGTERM, SIGINT, SIGHUP or SIGQUIT ([`signals`]) the loop writes zero torque and
+//!    disables the amplifier within one period and stops; the daemon then sends STOPPING=1, lets
+//!    the writer drain the queue and finish the file, and exits 0. A fault (board error,
+//!    non-finite estimate, safety monitor trip, too many consecutive overruns, a stall longer
+//!    than `rt.max_gap_ms`, a panic in the loop) zeroes the output first, is logged with its
+//!    cause, and exits 1.
 //!
-//! Exit codes: 0 clean stop, 1 fault while running, 2 configuration error, 3 could not start
-//! (log directory, board, real-time setup, log file).
+//! Before the board is opened the daemon takes exclusive locks ([`instance`]): one on the log
+//! directory and, for a hardware board, one named after the board, so a second daemon on the
+//! same rig or directory refuses to start (exit 3) naming the holder's pid.
+//!
+//! Exit codes: 0 clean stop, 1 fault while running, 2 usage or configuration error, 3 could not
+//! start (log directory, lock, board, real-time setup, log file).
 #![cfg_attr(
     not(test),
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
 pub mod controller;
+pub mod instance;
 pub mod notify;
 pub mod rtloop;
 pub mod signals;
@@ -60,10 +66,20 @@ use crate::rtloop::{LoopCore, RunResult, Shared, Stop};
 pub const EXIT_OK: i32 = 0;
 /// Exit code of a fault while running.
 pub const EXIT_FAULT: i32 = 1;
-/// Exit code of a configuration error.
+/// Exit code of a usage or configuration error.
 pub const EXIT_CONFIG: i32 = 2;
-/// Exit code of a start-up failure (log directory, board, real-time setup, log file).
+/// Exit code of a start-up failure (log directory, lock, board, real-time setup, log file).
 pub const EXIT_START: i32 = 3;
+
+/// The longest `--duration` or `--bench-latency`, s (about 116 days; omit `--duration` to run
+/// until a signal).
+pub const MAX_DURATION_S: f64 = 1e7;
+
+/// Prints a line on stderr; a closed or full stderr loses it but never panics.
+pub fn print_err(line: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
 
 /// What the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -88,7 +104,7 @@ pub struct Args {
     /// Override a configuration key (VALUE is a TOML value), e.g. `rt.require_realtime=false`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Stop cleanly after this many seconds (default: run until SIGTERM/SIGINT).
+    /// Stop cleanly after this many seconds, 0..=1e7 (default: run until a stop signal).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
     /// What the loop runs.
@@ -97,8 +113,12 @@ pub struct Args {
     /// Write the MCAP log here instead of `log.dir`.
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
+    /// Sim board only: a torque pulse `T:JOINT:TORQUE:DURATION` (s from the start, joint 1 or 2,
+    /// N·m, s) on the simulated plant, e.g. a knock for a soak test; may be repeated.
+    #[arg(long, value_name = "T:JOINT:TORQUE:DURATION")]
+    pub disturb: Vec<String>,
     /// Benchmark: run for S seconds, then print the loop's wake-up latency and compute time
-    /// (and the log's size per sample) as one JSON object on stdout.
+    /// (and the log's size per sample) as one JSON object on stdout; S in 0..=1e7.
     #[arg(long, value_name = "S")]
     pub bench_latency: Option<f64>,
 }
@@ -135,7 +155,7 @@ pub fn main_with(args: Args) -> i32 {
         Ok(code) => code,
         Err(f) => {
             tracing::error!("{:#}", f.error);
-            eprintln!("pendubotd: {:#}", f.error);
+            print_err(format_args!("pendubotd: {:#}", f.error));
             f.code
         }
     }
@@ -158,16 +178,40 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     if let Some(dir) = &args.log_dir {
         cfg.log.dir = dir.clone();
     }
-    let duration = args.bench_latency.or(args.duration);
-    if let Some(d) = duration
-        && !(d.is_finite() && d >= 0.0)
-    {
-        return Err(Failure::config(anyhow!(
-            "--duration must be a non-negative number of seconds, got {d}"
-        )));
+    for (name, v) in [
+        ("--duration", args.duration),
+        ("--bench-latency", args.bench_latency),
+    ] {
+        if let Some(d) = v
+            && !(d.is_finite() && (0.0..=MAX_DURATION_S).contains(&d))
+        {
+            return Err(Failure {
+                code: EXIT_CONFIG,
+                error: anyhow!(
+                    "{name} must be a number of seconds in 0..={MAX_DURATION_S:e}, got {d}"
+                ),
+            });
+        }
     }
+    let duration = args.bench_latency.or(args.duration);
     pendubot_log::check_dir_writable(&cfg.log.dir)
         .map_err(|e| Failure::start(anyhow!("refusing to start: {e}")))?;
+    let _locks = instance::lock_for(&cfg).map_err(|e| Failure::start(anyhow!("{e}")))?;
+    let pulses = args
+        .disturb
+        .iter()
+        .map(|d| parse_pulse(d))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure {
+            code: EXIT_CONFIG,
+            error: anyhow!(e),
+        })?;
+    if !pulses.is_empty() && cfg.board.kind != BoardKind::Sim {
+        return Err(Failure {
+            code: EXIT_CONFIG,
+            error: anyhow!("--disturb needs board.kind = \"sim\""),
+        });
+    }
     let ts = cfg.ts();
     let safety = cfg
         .safety
@@ -191,7 +235,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     match cfg.board.kind {
         BoardKind::Sim => {
             let x0 = Equilibrium::Rest.state();
-            let board = SimBoard::new(cfg.sim.clone(), ts, x0, Vec::new())
+            let board = SimBoard::new(cfg.sim.clone(), ts, x0, pulses)
                 .map_err(|e| Failure::start(anyhow!("cannot set up the simulated board: {e}")))?;
             with_controller(board, args.mode, ctx)
         }
@@ -221,6 +265,44 @@ pub fn run(args: Args) -> Result<i32, Failure> {
             with_controller(board, args.mode, ctx)
         }
     }
+}
+
+/// Parses `T:JOINT:TORQUE:DURATION` (`--disturb`).
+pub fn parse_pulse(s: &str) -> Result<pendubot_daq::sim::Pulse, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    if parts.len() != 4 {
+        return Err(format!(
+            "--disturb `{s}`: expected T:JOINT:TORQUE:DURATION, e.g. 12:1:2.0:0.05"
+        ));
+    }
+    let num = |i: usize, what: &str| -> Result<f64, String> {
+        let v: f64 = parts[i]
+            .trim()
+            .parse()
+            .map_err(|_| format!("--disturb `{s}`: {what} `{}` is not a number", parts[i]))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("--disturb `{s}`: {what} must be finite"))
+        }
+    };
+    let (t, torque, d) = (num(0, "time")?, num(2, "torque")?, num(3, "duration")?);
+    let joint = match parts[1].trim() {
+        "1" => 1,
+        "2" => 2,
+        j => return Err(format!("--disturb `{s}`: joint `{j}` must be 1 or 2")),
+    };
+    if t < 0.0 || d <= 0.0 || torque.abs() > 1e3 {
+        return Err(format!(
+            "--disturb `{s}`: time must be >= 0, duration > 0 and |torque| <= 1000 N·m"
+        ));
+    }
+    Ok(pendubot_daq::sim::Pulse {
+        t_start_s: t,
+        joint,
+        torque_nm: torque,
+        duration_s: d,
+    })
 }
 
 fn main_file(cfg: &Config) -> String {
@@ -320,6 +402,7 @@ where
     };
     let runner_cfg = RunnerConfig {
         max_consecutive_overruns: cfg.rt.max_consecutive_overruns,
+        max_gap_ns: u64::from(cfg.rt.max_gap_ms) * 1_000_000,
         ..RunnerConfig::new(period_ns)
     };
     signals::install()
@@ -460,10 +543,19 @@ where
     };
     tracing::info!(file = %path.display(), states = stats.state, bytes = stats.bytes, "log finished");
     if ctx.bench {
-        println!(
-            "{}",
-            bench_json(&result, &stats, drops.load(Ordering::Relaxed))
-        );
+        use std::io::Write;
+        let json = bench_json(&result, &stats, drops.load(Ordering::Relaxed));
+        match writeln!(std::io::stdout(), "{json}") {
+            Ok(()) => {}
+            // A closed pipe (`| head`) is a normal end.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+            Err(e) => {
+                return Err(Failure {
+                    code: EXIT_FAULT,
+                    error: anyhow!("cannot write the benchmark to stdout: {e}"),
+                });
+            }
+        }
     }
     match &result.stop {
         Stop::Fault(f) => Err(Failure {

@@ -1,9 +1,18 @@
-//! `pendubotd`: parse the command line, set up tracing to stderr (the journal), run.
+//! `pendubotd`: install the signal handling (first, so no signal takes its default action),
+//! parse the command line, set up tracing to stderr (the journal), run.
 
 use clap::Parser;
 
 fn main() {
+    if let Err(e) = pendubotd::signals::install() {
+        pendubotd::print_err(format_args!(
+            "pendubotd: refusing to start: cannot install signal handlers: {e}"
+        ));
+        std::process::exit(pendubotd::EXIT_START);
+    }
     tracing_subscriber::fmt()
+        // A full or closed stderr loses the line but never panics (tracing ignores write
+        // errors).
         .with_writer(std::io::stderr)
         // Plain text in the journal, colours only on a terminal.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))

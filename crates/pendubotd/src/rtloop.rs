@@ -104,6 +104,12 @@ pub enum Fault {
         /// Overruns in a row.
         count: u32,
     },
+    /// A gap of more than `rt.max_gap_ms` between two periods (the process was stopped, the
+    /// machine froze): control does not resume on a stale estimate.
+    Stall {
+        /// The gap, ns.
+        gap_ns: u64,
+    },
     /// The clock failed.
     Clock(String),
     /// The loop panicked.
@@ -118,6 +124,9 @@ impl Fault {
             Fault::Period(PeriodFault::Estimate) => "fault: non-finite estimate; output zeroed",
             Fault::Safety(_) => "fault: safety monitor tripped; output zeroed",
             Fault::Overruns { .. } => "fault: too many consecutive overruns; output zeroed",
+            Fault::Stall { .. } => {
+                "fault: stall, a gap between periods above rt.max_gap_ms; output zeroed"
+            }
             Fault::Clock(_) => "fault: clock failed; output zeroed",
             Fault::Panic(_) => "fault: the loop panicked; output zeroed",
         }
@@ -135,6 +144,11 @@ impl std::fmt::Display for Fault {
                     "{count} consecutive overruns (rt.max_consecutive_overruns)"
                 )
             }
+            Fault::Stall { gap_ns } => write!(
+                f,
+                "stall: {:.1} ms between two periods (rt.max_gap_ms)",
+                *gap_ns as f64 * 1e-6
+            ),
             Fault::Clock(m) => write!(f, "clock failed: {m}"),
             Fault::Panic(m) => write!(f, "the control loop panicked: {m}"),
         }
@@ -374,6 +388,7 @@ pub fn run<C: Clock, K: Controller, S: LogSink>(
         Ok(out) => match out.reason {
             StopReason::Body(s) => s,
             StopReason::ConsecutiveOverruns { count, .. } => Stop::Fault(Fault::Overruns { count }),
+            StopReason::Stall { gap_ns, .. } => Stop::Fault(Fault::Stall { gap_ns }),
             StopReason::Clock(e) => Stop::Fault(Fault::Clock(e.to_string())),
         },
         Err(payload) => Stop::Fault(Fault::Panic(panic_message(payload.as_ref()))),
@@ -387,6 +402,9 @@ pub fn run<C: Clock, K: Controller, S: LogSink>(
         core.push_window(&last, end_t);
     }
     match &stop {
+        Stop::Fault(f @ Fault::Stall { gap_ns }) => {
+            core.log_event(end_t, Level::Error, f.log_message(), *gap_ns as f64 * 1e-6)
+        }
         Stop::Fault(f) => core.log_event(end_t, Level::Error, f.log_message(), f64::NAN),
         Stop::Signal => core.log_event(end_t, Level::Info, "stop requested by signal", f64::NAN),
         Stop::Duration => core.log_event(end_t, Level::Info, "--duration reached", f64::NAN),

@@ -15,6 +15,13 @@
 //! `max_consecutive_overruns` overruns in a row it stops with
 //! [`StopReason::ConsecutiveOverruns`]: the caller then makes the plant safe (zero torque).
 //!
+//! # Stalls
+//!
+//! A *stall* is a gap of more than `max_gap_ns` between the wake-ups of two consecutive cycles
+//! (the process was stopped, the machine froze, one body ran far too long). One stall is enough:
+//! the runner returns [`StopReason::Stall`] *without* calling the body again, so control never
+//! resumes on a stale estimate after the arm has moved unobserved.
+//!
 //! Real-time contract: after [`Runner::new`] nothing here allocates; the same code runs with
 //! [`MonotonicClock`](crate::MonotonicClock) and [`VirtualClock`](crate::VirtualClock). Called by
 //! the daemon's RT thread and by the simulator.
@@ -31,6 +38,8 @@ pub struct RunnerConfig {
     pub period_ns: u64,
     /// Stop after this many overruns in a row (0 means never stop for overruns).
     pub max_consecutive_overruns: u32,
+    /// Stop on a gap of more than this between two consecutive wake-ups, ns (0 means never).
+    pub max_gap_ns: u64,
     /// Length of a timing window, ns (e.g. 1 s); 0 disables windows.
     pub window_ns: u64,
     /// Histogram bin width, ns.
@@ -41,11 +50,12 @@ pub struct RunnerConfig {
 
 impl RunnerConfig {
     /// A configuration for `period_ns` with the defaults: stop after 10 consecutive overruns,
-    /// 1 s windows, 1 µs bins up to ≈ 2 ms.
+    /// no stall limit, 1 s windows, 1 µs bins up to ≈ 2 ms.
     pub fn new(period_ns: u64) -> Self {
         Self {
             period_ns,
             max_consecutive_overruns: 10,
+            max_gap_ns: 0,
             window_ns: 1_000_000_000,
             bin_ns: crate::histogram::DEFAULT_BIN_NS,
             bins: crate::histogram::DEFAULT_BINS,
@@ -106,6 +116,14 @@ pub enum StopReason<B> {
         /// Overruns in a row.
         count: u32,
         /// Deadline index of the last overrunning cycle.
+        at_index: u64,
+    },
+    /// A gap of `gap_ns` (more than `max_gap_ns`) between two wake-ups; the body was not called
+    /// for the cycle at deadline index `at_index`.
+    Stall {
+        /// The gap between the two wake-ups, ns.
+        gap_ns: u64,
+        /// Deadline index of the cycle that woke after the gap.
         at_index: u64,
     },
     /// The clock failed.
@@ -234,6 +252,7 @@ impl<C: Clock> Runner<C> {
         let mut k: u64 = 0;
         let mut prev_compute_ns = 0;
         let mut consecutive: u32 = 0;
+        let mut prev_woke: Option<u64> = None;
         self.window.reset(t0_ns);
         if self.total.cycles == 0 {
             self.total.start_ns = t0_ns;
@@ -247,6 +266,16 @@ impl<C: Clock> Runner<C> {
                 Ok(t) => t,
                 Err(e) => break StopReason::Clock(e),
             };
+            if let Some(p) = prev_woke {
+                let gap_ns = woke.saturating_sub(p);
+                if self.cfg.max_gap_ns > 0 && gap_ns > self.cfg.max_gap_ns {
+                    break StopReason::Stall {
+                        gap_ns,
+                        at_index: k,
+                    };
+                }
+            }
+            prev_woke = Some(woke);
             let window = self.close_window_if_due(deadline);
             let cycle = Cycle {
                 index: k,
@@ -432,6 +461,54 @@ mod tests {
         assert_eq!(out.totals.window.overruns, 5);
         assert_eq!(out.totals.window.skipped, 5);
         assert_eq!(out.totals.max_consecutive_overruns, 3);
+    }
+
+    #[test]
+    fn a_single_long_stall_stops_without_running_the_body_again() {
+        // Regression (issue 13, row 13): SIGSTOP for 2 s, then SIGCONT, resumed control after
+        // a 2 s jump. One stall (no overrun before it) must stop the run.
+        let clock = VirtualClock::new(0);
+        let body_clock = clock.clone();
+        let mut cfg = RunnerConfig::new(T);
+        cfg.max_gap_ns = 20_000_000;
+        let mut runner = Runner::new(clock, cfg);
+        let mut indices = Vec::new();
+        let out = runner.run(|c| {
+            indices.push(c.index);
+            if c.index == 3 {
+                // Stopped for 2 s after the body: the next wake-up is 2 s later.
+                body_clock.advance(2_000_000_000);
+            }
+            ControlFlow::<()>::Continue(())
+        });
+        match out.reason {
+            StopReason::Stall { gap_ns, at_index } => {
+                assert!(gap_ns >= 2_000_000_000, "gap {gap_ns}");
+                assert!(at_index > 3);
+            }
+            other => panic!("expected Stall, got {other:?}"),
+        }
+        assert_eq!(indices, vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn a_gap_below_the_limit_is_not_a_stall() {
+        let clock = VirtualClock::new(0);
+        let body_clock = clock.clone();
+        let mut cfg = RunnerConfig::new(T);
+        cfg.max_gap_ns = 20_000_000;
+        let mut runner = Runner::new(clock, cfg);
+        let out = runner.run(|c| {
+            if c.index == 3 {
+                body_clock.advance(19_000_000);
+            }
+            if c.index >= 100 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        });
+        assert_eq!(out.reason, StopReason::Body(()));
     }
 
     #[test]

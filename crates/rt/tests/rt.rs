@@ -36,31 +36,48 @@ fn counting_allocator_sees_a_vec_and_not_arithmetic() {
 
 #[test]
 fn counts_are_per_thread_while_other_threads_allocate() {
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // Regression (issue 13, row 19): on a loaded machine the noisy thread may not have run at
+    // all before `stop` was set, so `total > 0` failed. Each measured closure now waits until
+    // the noisy thread has allocated *during* it, so the overlap is proved, not hoped for.
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let stop = Arc::new(AtomicBool::new(false));
+    let allocated = Arc::new(AtomicU64::new(0));
     let noisy = {
-        let stop = stop.clone();
+        let (stop, allocated) = (stop.clone(), allocated.clone());
         std::thread::spawn(move || {
-            let mut total = 0usize;
-            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                total += std::hint::black_box(vec![0u8; 64]).len();
+            while !stop.load(Ordering::Relaxed) {
+                std::hint::black_box(vec![0u8; 64]);
+                allocated.fetch_add(1, Ordering::Relaxed);
                 std::thread::yield_now();
             }
-            total
         })
     };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     for _ in 0..50 {
+        let before = allocated.load(Ordering::Relaxed);
         let n = count_allocations(|| {
             let mut x = 1.0f64;
             for _ in 0..10_000 {
                 x = std::hint::black_box(x * 1.000_001);
             }
+            // Neither `yield_now` nor an atomic load allocates.
+            while allocated.load(Ordering::Relaxed) <= before
+                && std::time::Instant::now() < deadline
+            {
+                std::thread::yield_now();
+            }
             x
         })
         .unwrap();
         assert_eq!(n, 0);
+        assert!(
+            allocated.load(Ordering::Relaxed) > before,
+            "the noisy thread never ran within 60 s"
+        );
     }
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    assert!(noisy.join().unwrap() > 0);
+    stop.store(true, Ordering::Relaxed);
+    noisy.join().unwrap();
 }
 
 #[test]
