@@ -10,11 +10,13 @@
 //!   `architecture.md` (JSON messages with jsonschema schemas, a Foxglove scene, `foxglove.Log`),
 //!   closes a chunk and flushes at least every `flush_interval`, and stores the configuration.
 //! * [`reader`]: [`read_log`] for tools and tests, strict or tolerant of a truncated file.
+//! * [`integrity`]: the chunk and data-section CRC checks the reader runs first.
 //! * [`schema`]: the JSON schemas and the JSON shapes of the messages.
 //!
 //! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
 //! plus the run's start as Unix time, in ns. Only the writer thread and the reader allocate.
 
+pub mod integrity;
 pub mod reader;
 pub mod records;
 pub mod schema;

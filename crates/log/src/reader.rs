@@ -5,6 +5,11 @@
 //! file; tolerant mode keeps every record before the first damaged or missing one — for a file
 //! left by SIGKILL, everything up to the last completed chunk, i.e. up to the writer's last
 //! flush — and says where reading stopped in [`LogContents::damage`].
+//!
+//! Before any message is decoded, [`integrity::check`](crate::integrity::check) verifies every
+//! chunk's CRC and the data section's CRC. Strict reading fails on a mismatch with
+//! [`ReadError::Corrupt`], naming the byte offset; tolerant reading skips the damaged chunks and
+//! says how many bytes it skipped.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -47,6 +52,14 @@ pub enum ReadError {
         messages: u64,
         /// What the MCAP reader reported.
         source: mcap::McapError,
+    },
+    /// Strict mode: a chunk or the data section does not match its CRC.
+    #[error("{path} is damaged {damage}; read it in tolerant mode to skip the damaged chunks")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// Where and what.
+        damage: crate::integrity::Damage,
     },
     /// A topic every pendubot log has is missing.
     #[error("{path} has no {topic} channel: not a pendubot log")]
@@ -179,6 +192,48 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
             path: path.to_path_buf(),
         });
     }
+    let integrity = crate::integrity::check(buf);
+    let mut skipped_note = None;
+    let whole = buf;
+    let repaired;
+    let buf: &[u8] = if opts.tolerant {
+        if let Some(d) = &integrity.bad_data_crc
+            && integrity.bad_chunks.is_empty()
+        {
+            skipped_note = Some(format!("{d}; records outside the chunks may be damaged"));
+        }
+        if integrity.bad_chunks.is_empty() {
+            buf
+        } else {
+            let ranges: Vec<_> = integrity
+                .bad_chunks
+                .iter()
+                .map(|(r, _)| r.clone())
+                .collect();
+            let bytes: usize = ranges.iter().map(|r| r.len()).sum();
+            skipped_note = Some(format!(
+                "skipped {} damaged chunk(s) of {} ({bytes} bytes), the first {}",
+                ranges.len(),
+                integrity.chunks,
+                integrity.bad_chunks[0].1
+            ));
+            repaired = crate::integrity::without_chunks(buf, &ranges);
+            &repaired
+        }
+    } else {
+        if let Some(d) = integrity
+            .bad_chunks
+            .first()
+            .map(|(_, d)| d)
+            .or(integrity.bad_data_crc.as_ref())
+        {
+            return Err(ReadError::Corrupt {
+                path: path.to_path_buf(),
+                damage: d.clone(),
+            });
+        }
+        buf
+    };
     let reader = if opts.tolerant {
         // A truncated file has no end magic; everything else is read as usual.
         mcap::read::ChunkFlattener::new_with_options(
@@ -186,7 +241,10 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
             mcap::read::Options::IgnoreEndMagic.into(),
         )
     } else {
-        mcap::read::ChunkFlattener::new(buf)
+        mcap::read::ChunkFlattener::new_with_options(
+            buf,
+            mcap::read::Options::ValidateChunkCrcs.into(),
+        )
     };
     let reader = reader.map_err(|source| ReadError::Damaged {
         path: path.to_path_buf(),
@@ -201,9 +259,14 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
         let rec = match rec {
             Ok(r) => r,
             Err(source) if opts.tolerant => {
-                out.damage = Some(format!(
-                    "reading stopped after {messages} messages: {source}"
-                ));
+                let stop = match &integrity.broken_at {
+                    Some(d) => format!("reading stopped after {messages} messages {d}: {source}"),
+                    None => format!("reading stopped after {messages} messages: {source}"),
+                };
+                out.damage = Some(match skipped_note.take() {
+                    Some(n) => format!("{n}; {stop}"),
+                    None => stop,
+                });
                 break;
             }
             Err(source) => {
@@ -260,6 +323,9 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
     if out.config_toml.is_none() {
         out.config_toml = meta_config;
     }
+    if let Some(n) = skipped_note {
+        out.damage = Some(n);
+    }
     for topic in schema::TOPICS {
         if !topics.values().any(|t| t == topic) {
             return Err(ReadError::MissingTopic {
@@ -268,7 +334,7 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
             });
         }
     }
-    out.summary_present = out.damage.is_none() && matches!(mcap::Summary::read(buf), Ok(Some(_)));
+    out.summary_present = out.damage.is_none() && matches!(mcap::Summary::read(whole), Ok(Some(_)));
     Ok(out)
 }
 
