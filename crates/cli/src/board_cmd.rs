@@ -112,7 +112,12 @@ pub fn run(cmd: &BoardCommand) -> Result<()> {
                     calibrate_zero(&mut b).map_err(|e| anyhow!("{e}"))?
                 }
             };
-            print!("{}", offsets.to_toml());
+            {
+                use std::io::Write;
+                std::io::stdout()
+                    .write_all(offsets.to_toml().as_bytes())
+                    .map_err(|e| anyhow::Error::new(crate::common::StdoutError(e)))?;
+            }
             if *write {
                 update_file(
                     &c.files.main,
@@ -127,7 +132,7 @@ pub fn run(cmd: &BoardCommand) -> Result<()> {
                         ),
                     ],
                 )?;
-                eprintln!("wrote the zero offsets to {}", c.files.main.display());
+                errln!("wrote the zero offsets to {}", c.files.main.display());
             }
             Ok(())
         }

@@ -39,3 +39,74 @@ pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     pb.set_message(what.to_string());
     pb
 }
+
+/// A bad command-line argument found by the command itself (not by clap): exit code 2, like
+/// clap's own usage errors and configuration errors.
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// A usage error (exit 2) with this message.
+pub fn usage(msg: impl Into<String>) -> anyhow::Error {
+    anyhow::Error::new(UsageError(msg.into()))
+}
+
+/// The environment refused (a board that does not open, a device that is busy): exit code 3.
+#[derive(Debug)]
+pub struct Refused(pub String);
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Refused {}
+
+/// Stdout could not be written (`| head` closed it, or `> /dev/full`).
+#[derive(Debug)]
+pub struct StdoutError(pub std::io::Error);
+
+impl std::fmt::Display for StdoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write to stdout: {}", self.0)
+    }
+}
+
+impl std::error::Error for StdoutError {}
+
+/// Writes one line to stdout; a closed or full stdout is an error (never a panic): `main`
+/// ends quietly with exit 0 on a broken pipe, and with exit 1 on any other write error.
+pub fn out_line(args: std::fmt::Arguments<'_>) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)
+        .and_then(|()| out.write_all(b"\n"))
+        .map_err(|e| anyhow::Error::new(StdoutError(e)))
+}
+
+/// Writes one line to stderr; a closed or full stderr loses it, never panics.
+pub fn err_line(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{args}");
+}
+
+/// `println!` that returns the write error with `?` instead of panicking (see [`out_line`]).
+
+macro_rules! outln {
+    () => { $crate::common::out_line(format_args!(""))? };
+    ($($t:tt)*) => { $crate::common::out_line(format_args!($($t)*))? };
+}
+
+/// `eprintln!` that never panics (see [`err_line`]).
+
+macro_rules! errln {
+    ($($t:tt)*) => { $crate::common::err_line(format_args!($($t)*)) };
+}

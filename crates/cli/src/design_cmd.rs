@@ -114,6 +114,11 @@ fn run_throws(
     sweep: bool,
     config: &ConfigArgs,
 ) -> Result<()> {
+    if samples == 0 {
+        return Err(crate::common::usage(
+            "--samples must be at least 1 (a landing check of no starts checks nothing)",
+        ));
+    }
     let c = config.load(ScheduleRequirement::Ignored)?;
     let kinds: Vec<ThrowKind> = if only.is_empty() {
         ThrowKind::ALL.to_vec()
@@ -132,7 +137,7 @@ fn run_throws(
     let mut sets_updates = Vec::new();
     for kind in kinds {
         let (setup, set): (ThrowSetup, ThrowSet) = throw_setup(&c, kind);
-        eprintln!(
+        errln!(
             "designing α_{} on the simulated plant (torque limit {} N·m, catch at V <= {}, τ = {} s)",
             kind.name(),
             setup.torque_limit_nm,
@@ -153,7 +158,7 @@ fn run_throws(
         let designed = &dt.designed;
         let rec = &designed.recording;
         let p = designed.policy;
-        println!(
+        outln!(
             "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
             kind.name(),
             p.jp,
@@ -168,7 +173,7 @@ fn run_throws(
             rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
         );
         let report = &dt.report;
-        println!(
+        outln!(
             "  open-loop replay from {} starts in S (c = {}, ρ = {}): {}",
             samples,
             set.c,
@@ -182,7 +187,7 @@ fn run_throws(
                     rho: set.rho * f.sqrt(),
                 };
                 let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
-                println!(
+                outln!(
                     "    with c = {:.3e}, ρ = {:.3}: {}",
                     smaller.c,
                     smaller.rho,
@@ -191,7 +196,7 @@ fn run_throws(
             }
         }
         let tau = dt.tau;
-        println!(
+        outln!(
             "  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)",
             kind.name(),
             tau,
@@ -213,7 +218,7 @@ fn run_throws(
                 report,
                 &dt.schedule.u,
             )?;
-            eprintln!("wrote {}", path.display());
+            errln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
     }
@@ -223,7 +228,7 @@ fn run_throws(
             .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
             .collect();
         update_file(&c.files.sets, &items)?;
-        eprintln!("wrote the time-outs to {}", c.files.sets.display());
+        errln!("wrote the time-outs to {}", c.files.sets.display());
     }
     Ok(())
 }
@@ -303,6 +308,11 @@ fn write_schedule(
 }
 
 fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
+    if samples == 0 {
+        return Err(crate::common::usage(
+            "--samples must be at least 1 (an estimate from no samples is no estimate)",
+        ));
+    }
     let c = config.load(ScheduleRequirement::Ignored)?;
     let mut out = serde_json::Map::new();
     let mut updates = Vec::new();
@@ -356,7 +366,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         pb.finish_and_clear();
         let c_round = (catch_level / 50.0).floor() * 50.0;
         if !json {
-            println!(
+            outln!(
                 "{name}: ĉ estimate {}{:.0} (paper {c_hat_paper}); with ĉ = {c_hat} the catch level c that never passes above ĉ is {:.0} ({:.0} % of ĉ; paper 95 %), torque limit {} N·m, {samples} samples per level",
                 if est_hat.c_hat >= c_hat * 100.0 {
                     "at least "
@@ -376,7 +386,13 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         updates.push((key, c_round));
     }
     if json {
-        println!("{}", serde_json::Value::Object(out));
+        outln!("{}", serde_json::Value::Object(out));
+    }
+    if write && let Some((k, v)) = updates.iter().find(|(_, v)| !(*v > 0.0)) {
+        anyhow::bail!(
+            "the basin estimate failed ({k} = {v}): nothing written to {}",
+            c.files.sets.display()
+        );
     }
     if write {
         let items: Vec<(&str, toml_edit::Item)> = updates
@@ -384,7 +400,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
             .map(|(k, v)| (*k, toml_edit::value(*v)))
             .collect();
         update_file(&c.files.sets, &items)?;
-        eprintln!("wrote c_u and c_r to {}", c.files.sets.display());
+        errln!("wrote c_u and c_r to {}", c.files.sets.display());
     }
     Ok(())
 }
@@ -438,22 +454,22 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             let rest = design(&c.plant, Equilibrium::Rest, &w).context("designing κ_r")?;
             if *json {
                 let node = |d: &LqrDesign| serde_json::json!({ "K": d.k, "P": matrix_rows(d) });
-                println!(
+                outln!(
                     "{}",
                     serde_json::json!({ "upright": node(&up), "rest": node(&rest) })
                 );
             } else {
                 for (name, d) in [("κ_u (upright)", &up), ("κ_r (rest)", &rest)] {
-                    println!(
+                    outln!(
                         "{name}: K = [{}]",
                         d.k.iter()
                             .map(|v| format!("{v:.4}"))
                             .collect::<Vec<_>>()
                             .join(", ")
                     );
-                    println!("  P =");
+                    outln!("  P =");
                     for row in matrix_rows(d) {
-                        println!(
+                        outln!(
                             "    [{}]",
                             row.iter()
                                 .map(|v| format!("{v:12.1}"))
@@ -463,7 +479,7 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                     }
                     let mut moduli: Vec<f64> = d.poles.iter().map(|z| z.norm()).collect();
                     moduli.sort_by(f64::total_cmp);
-                    println!(
+                    outln!(
                         "  closed-loop pole moduli: {}",
                         moduli
                             .iter()
@@ -483,7 +499,7 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                         ("rest.p", float_matrix(&matrix_rows(&rest))),
                     ],
                 )?;
-                eprintln!(
+                errln!(
                     "wrote K and P of κ_u and κ_r to {}",
                     c.files.gains.display()
                 );
@@ -512,7 +528,7 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
             serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()),
         );
         if !json {
-            println!(
+            outln!(
                 "error poles at A_{}: {}",
                 e.name(),
                 p.iter()
@@ -523,13 +539,13 @@ fn run_observer(q_vel: f64, r: f64, json: bool, write: bool, config: &ConfigArgs
         }
     }
     if json {
-        println!("{}", serde_json::json!({ "L": l, "poles": poles }));
+        outln!("{}", serde_json::json!({ "L": l, "poles": poles }));
     } else {
-        println!("L = {l:?}");
+        outln!("L = {l:?}");
     }
     if write {
         update_file(&c.files.gains, &[("observer.l", float_matrix(&l))])?;
-        eprintln!("wrote L to {}", c.files.gains.display());
+        errln!("wrote L to {}", c.files.gains.display());
     }
     Ok(())
 }

@@ -116,7 +116,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let log = open_log(&args.log, args.tolerant)?;
     let run = longest_uniform_run(&log.states);
     if run.len() < log.states.len() {
-        eprintln!(
+        errln!(
             "warning: the state stream has gaps (dropped samples); using its longest gap-free stretch, {:.3} s .. {:.3} s ({} of {} states)",
             log.states[run.start].t,
             log.states[run.end - 1].t,
@@ -129,7 +129,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let samples = data.t.len();
     let duration_s = data.t.last().copied().unwrap_or(0.0) - data.t.first().copied().unwrap_or(0.0);
     if !args.json {
-        eprintln!(
+        errln!(
             "identifying from {} states ({duration_s:.2} s) of {}…",
             samples,
             args.log.display()
@@ -145,22 +145,22 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         bail!("identification gave a non-finite θ: {:?}", id.theta);
     }
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&to_json(&id, samples, duration_s))?
         );
     } else {
-        print_text(&id, &args.log);
+        print_text(&id, &args.log)?;
     }
     if let Some(path) = &args.write {
         write_plant(path, &id)?;
-        eprintln!("wrote θ1..θ7 into [plant] of {}", path.display());
+        errln!("wrote θ1..θ7 into [plant] of {}", path.display());
     }
     Ok(())
 }
 
-fn print_text(id: &Identified, path: &Path) {
-    println!(
+fn print_text(id: &Identified, path: &Path) -> Result<()> {
+    outln!(
         "θ identified from {} ({} windows):",
         path.display(),
         id.rows
@@ -170,15 +170,17 @@ fn print_text(id: &Identified, path: &Path) {
         .zip(id.theta.to_array())
         .zip(id.fit.relative_std_error)
     {
-        println!(
+        outln!(
             "  {name} = {x:.6}   (relative std. error {:.2} %)",
             se * 100.0
         );
     }
-    println!("  gravity = {} (given, not identified)", id.theta.gravity);
-    println!(
+    outln!("  gravity = {} (given, not identified)", id.theta.gravity);
+    outln!(
         "fit: relative residual {:.3e}, R² {:.6}, condition number {:.1}",
-        id.fit.relative_residual, id.fit.r_squared, id.fit.condition_number
+        id.fit.relative_residual,
+        id.fit.r_squared,
+        id.fit.condition_number
     );
     let bound: Vec<&str> = NAMES
         .iter()
@@ -187,11 +189,12 @@ fn print_text(id: &Identified, path: &Path) {
         .map(|(n, _)| *n)
         .collect();
     if !bound.is_empty() {
-        println!(
+        outln!(
             "warning: held at zero by the non-negativity constraint: {} (too little excitation or a wrong model?)",
             bound.join(", ")
         );
     }
+    Ok(())
 }
 
 /// Sets `plant.theta1..theta7` in a TOML file (the rest of it untouched).

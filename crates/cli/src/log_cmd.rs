@@ -40,6 +40,19 @@ pub fn run(cmd: &LogCommand) -> Result<()> {
 
 /// Reads a pendubot log; a file with no state message is an error (nothing to work on).
 pub fn open_log(path: &Path, tolerant: bool) -> Result<LogContents> {
+    let log = read_any(path, tolerant)?;
+    if log.states.is_empty() {
+        bail!(
+            "{} has no /pendubot/state messages: nothing to read (a run stopped before its first period)",
+            path.display()
+        );
+    }
+    Ok(log)
+}
+
+/// Reads a pendubot log, which may hold no state at all (a run stopped before its first
+/// period); damage is reported on stderr in tolerant mode.
+fn read_any(path: &Path, tolerant: bool) -> Result<LogContents> {
     let log = read_log_with(path, ReadOptions { tolerant }).map_err(|e| {
         let hint = if matches!(e, pendubot_log::ReadError::Damaged { .. }) {
             " (pass --tolerant to use what precedes the damage)"
@@ -49,16 +62,10 @@ pub fn open_log(path: &Path, tolerant: bool) -> Result<LogContents> {
         anyhow::Error::new(e).context(format!("reading log {}{hint}", path.display()))
     })?;
     if let Some(d) = &log.damage {
-        eprintln!(
+        errln!(
             "warning: {} is damaged ({d}); using the {} state messages before the damage",
             path.display(),
             log.states.len()
-        );
-    }
-    if log.states.is_empty() {
-        bail!(
-            "{} has no /pendubot/state messages: nothing to read",
-            path.display()
         );
     }
     Ok(log)
@@ -99,7 +106,7 @@ fn export(path: &Path, out: &Path, tolerant: bool) -> Result<()> {
     }
     w.flush()
         .with_context(|| format!("writing {}", out.display()))?;
-    eprintln!("wrote {} states to {}", log.states.len(), out.display());
+    errln!("wrote {} states to {}", log.states.len(), out.display());
     Ok(())
 }
 
@@ -167,12 +174,14 @@ pub fn config_facts(toml_text: &str) -> Vec<String> {
 }
 
 fn info(path: &Path, tolerant: bool) -> Result<()> {
-    let log = open_log(path, tolerant)?;
+    // A log of a run stopped before its first period (`--duration 0`, an early SIGTERM) holds
+    // no state: `info` still describes it.
+    let log = read_any(path, tolerant)?;
     let first = log.states.first().map_or(0.0, |s| s.t);
     let last = log.states.last().map_or(0.0, |s| s.t);
     let (step, missing) = missing_periods(&log.states);
-    println!("log {}", path.display());
-    println!(
+    outln!("log {}", path.display());
+    outln!(
         "  file: {}",
         match (&log.damage, log.summary_present) {
             (Some(d), _) => format!("damaged, read up to the damage ({d})"),
@@ -180,12 +189,12 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
             (None, false) => "no summary section (not finished cleanly)".into(),
         }
     );
-    println!(
+    outln!(
         "  duration: {:.3} s ({first:.3} s .. {last:.3} s), period {:.1} µs",
         last - first,
         step * 1e6
     );
-    println!("  topics (messages):");
+    outln!("  topics (messages):");
     for (topic, n) in [
         ("/pendubot/state", log.states.len() as u64),
         ("/pendubot/mode", log.modes.len() as u64),
@@ -193,19 +202,23 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
         ("/pendubot/scene", log.scene_messages),
         ("/log", log.logs.len() as u64),
     ] {
-        println!("    {topic:<18} {n}");
+        outln!("    {topic:<18} {n}");
     }
     let drops = log.timings.iter().map(|t| t.drops).max().unwrap_or(0);
     let overruns: u64 = log.timings.iter().map(|t| t.overruns).sum();
-    println!(
+    outln!(
         "  drops: {drops} (reported by /pendubot/timing); {missing} periods missing from the state stream; {overruns} overruns"
     );
-    println!("  mode changes: {}", log.modes.len());
+    outln!("  mode changes: {}", log.modes.len());
     for m in &log.modes {
         let name = pendubot_control::Mode { q: m.to_q, p: m.p }.name();
-        println!(
+        outln!(
             "    {:9.3} s  q {:>2} -> {:>2}  p = {}  {name:<24} ({})",
-            m.t, m.from_q, m.to_q, m.p, m.reason
+            m.t,
+            m.from_q,
+            m.to_q,
+            m.p,
+            m.reason
         );
     }
     let warnings: Vec<_> = log
@@ -214,19 +227,19 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
         .filter(|l| l.level != pendubot_log::Level::Info)
         .collect();
     if !warnings.is_empty() {
-        println!("  warnings and faults: {}", warnings.len());
+        outln!("  warnings and faults: {}", warnings.len());
         for l in warnings.iter().take(10) {
-            println!("    {:?}: {}", l.level, l.message);
+            outln!("    {:?}: {}", l.level, l.message);
         }
     }
     match &log.config_toml {
         Some(c) => {
-            println!("  configuration (stored in the file):");
+            outln!("  configuration (stored in the file):");
             for f in config_facts(c) {
-                println!("    {f}");
+                outln!("    {f}");
             }
         }
-        None => println!("  configuration: not stored in the file"),
+        None => outln!("  configuration: not stored in the file"),
     }
     Ok(())
 }

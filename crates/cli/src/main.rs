@@ -1,9 +1,12 @@
 //! `pendubot`: the command line around the controller. The binary is glue: it parses, loads
 //! and validates the configuration, calls the library crates, prints, and maps errors to an
-//! exit code (0 success, 1 failure, 2 bad usage or configuration).
+//! exit code: 0 success (also when a reader of stdout closed it early: `| head`), 1 run-time
+//! failure (including a simulation fault and a write error), 2 bad usage or configuration,
+//! 3 the environment refused (a board that does not open). See docs/cli.md.
 
-mod board_cmd;
+#[macro_use]
 mod common;
+mod board_cmd;
 mod design_cmd;
 mod identify_cmd;
 mod log_cmd;
@@ -67,15 +70,32 @@ fn main() -> ExitCode {
         Command::Log { command } => log_cmd::run(command),
         Command::Board { command } => board_cmd::run(command),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            if e.downcast_ref::<pendubot_config::ConfigError>().is_some() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::FAILURE
-            }
-        }
+    let result = result.and_then(|()| {
+        use std::io::Write;
+        std::io::stdout()
+            .flush()
+            .map_err(|e| anyhow::Error::new(common::StdoutError(e)))
+    });
+    ExitCode::from(exit_code(result))
+}
+
+/// The exit code of a command's result, its error printed on stderr (never panicking).
+fn exit_code(result: anyhow::Result<()>) -> u8 {
+    let Err(e) = result else { return 0 };
+    if let Some(common::StdoutError(io)) = e.downcast_ref::<common::StdoutError>()
+        && io.kind() == std::io::ErrorKind::BrokenPipe
+    {
+        // The reader went away (`| head`): a normal end, quietly.
+        return 0;
+    }
+    errln!("error: {e:#}");
+    if e.downcast_ref::<pendubot_config::ConfigError>().is_some()
+        || e.downcast_ref::<common::UsageError>().is_some()
+    {
+        2
+    } else if e.downcast_ref::<common::Refused>().is_some() {
+        3
+    } else {
+        1
     }
 }

@@ -34,16 +34,16 @@ pub fn run(cmd: &ModelCommand) -> Result<()> {
                 .collect();
             let b: Vec<f64> = g.iter().copied().collect();
             if *json {
-                println!("{}", serde_json::json!({ "A": a, "B": b }));
+                outln!("{}", serde_json::json!({ "A": a, "B": b }));
             } else {
-                println!(
+                outln!(
                     "linearization at A_{} = {:?} (state [φ1, φ̇1, φ2, φ̇2])",
                     eq.name(),
                     eq.state().as_slice()
                 );
-                println!("F =");
+                outln!("F =");
                 for row in &a {
-                    println!(
+                    outln!(
                         "  [{}]",
                         row.iter()
                             .map(|v| format!("{v:9.4}"))
@@ -51,7 +51,7 @@ pub fn run(cmd: &ModelCommand) -> Result<()> {
                             .join(" ")
                     );
                 }
-                println!(
+                outln!(
                     "G = [{}]",
                     b.iter()
                         .map(|v| format!("{v:.4}"))

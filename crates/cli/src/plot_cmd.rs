@@ -117,7 +117,15 @@ fn decimated(n: usize, max_points: usize) -> Vec<usize> {
 
 pub fn run(args: &PlotArgs) -> Result<()> {
     if args.width < 300 || args.height < 300 || args.width > 10_000 || args.height > 10_000 {
-        bail!("--width and --height must be between 300 and 10000 px");
+        return Err(crate::common::usage(
+            "--width and --height must be between 300 and 10000 px",
+        ));
+    }
+    if args.output.is_dir() {
+        return Err(crate::common::usage(format!(
+            "-o {}: is a directory; give the PNG file to write, e.g. -o run.png",
+            args.output.display()
+        )));
     }
     let log = open_log(&args.log, args.tolerant)?;
     register_font()?;
@@ -127,8 +135,14 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         (args.width, args.height),
         args.dashboard,
     )
-    .map_err(|e| anyhow!("drawing {}: {e}", args.output.display()))?;
-    eprintln!(
+    .map_err(|e| {
+        anyhow!(
+            "drawing {}: {}",
+            args.output.display(),
+            error_text(e.as_ref())
+        )
+    })?;
+    errln!(
         "wrote {} ({} states, {} mode changes)",
         args.output.display(),
         log.states.len(),
@@ -138,6 +152,20 @@ pub fn run(args: &PlotArgs) -> Result<()> {
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// An error and its sources as text, innermost last (plotters' own Display shows a Debug form).
+fn error_text(e: &dyn std::error::Error) -> String {
+    let mut parts = Vec::new();
+    let mut cur = e.source();
+    while let Some(s) = cur {
+        parts.push(s.to_string());
+        cur = s.source();
+    }
+    match parts.last() {
+        Some(inner) => inner.clone(),
+        None => e.to_string(),
+    }
+}
+
 type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 fn draw(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool) -> DrawResult {

@@ -1,7 +1,7 @@
 //! `pendubot sim`: the hybrid controller (or the identification excitation) on the simulated
 //! board, in virtual time or paced to the wall clock (`--realtime`). See docs/cli.md.
 
-use crate::common::ConfigArgs;
+use crate::common::{ConfigArgs, usage};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use nalgebra::Vector2;
@@ -12,7 +12,9 @@ use pendubot_daq::sim::{Pulse, SimBoard};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
 use pendubot_log::{ChannelSink, Record, StateSample, WriterHandle};
 use pendubot_model::{Equilibrium, State};
-use pendubot_runner::sim::{SimRun, Summary, random_state, simulate};
+use pendubot_runner::sim::{
+    ModeJson, SimRun, Summary, Throws, random_state, simulate, state_fault,
+};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -30,7 +32,7 @@ pub enum SimMode {
 pub struct SimArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// Simulated duration, s.
+    /// Simulated duration, s (more than 0, at most 86400).
     #[arg(long, default_value_t = 30.0)]
     pub duration: f64,
     /// Where the true plant starts: rest, upright, ur, ru or random (angles uniform on the
@@ -64,8 +66,19 @@ pub struct SimArgs {
     pub mode: SimMode,
 }
 
-/// Parses `T:JOINT:TORQUE:DURATION`.
+/// The longest `--duration`, s (a day of simulated time, 1.7e8 periods at 2 kHz).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
+/// The `/log` message of a simulation fault (the summary's `fault` says which).
+pub const FAULT_MESSAGE: &str =
+    "fault: the simulation ended early (non-finite or runaway state); output zeroed";
+
+/// Parses `T:JOINT:TORQUE:DURATION`; a bad one is a usage error.
 pub fn parse_pulse(s: &str) -> Result<Pulse> {
+    parse_pulse_inner(s).map_err(|e| usage(format!("{e:#}")))
+}
+
+fn parse_pulse_inner(s: &str) -> Result<Pulse> {
     let parts: Vec<&str> = s.split(':').collect();
     if parts.len() != 4 {
         bail!("--disturb `{s}`: expected T:JOINT:TORQUE:DURATION, e.g. 12:1:2.0:0.05");
@@ -97,8 +110,12 @@ pub fn parse_pulse(s: &str) -> Result<Pulse> {
     })
 }
 
-/// The initial state from --start / --x0.
+/// The initial state from --start / --x0; a bad one is a usage error.
 pub fn initial_state(args: &SimArgs, seed: u64) -> Result<State> {
+    initial_state_inner(args, seed).map_err(|e| usage(format!("{e:#}")))
+}
+
+fn initial_state_inner(args: &SimArgs, seed: u64) -> Result<State> {
     if let Some(v) = &args.x0 {
         if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
             bail!("--x0 needs four finite numbers φ1,φ̇1,φ2,φ̇2");
@@ -184,9 +201,12 @@ impl LogOut {
             LogOut::Mcap { sink, handle } => {
                 drop(sink);
                 let stats = handle.join().context("finishing the MCAP log")?;
-                eprintln!(
+                errln!(
                     "log: {} state, {} mode, {} timing messages, {} bytes",
-                    stats.state, stats.mode, stats.timing, stats.bytes
+                    stats.state,
+                    stats.mode,
+                    stats.timing,
+                    stats.bytes
                 );
                 Ok(())
             }
@@ -222,8 +242,11 @@ fn pace(start: Instant, t: f64) {
 }
 
 pub fn run(args: &SimArgs) -> Result<()> {
-    if !(args.duration > 0.0 && args.duration.is_finite()) {
-        bail!("--duration must be a positive number of seconds");
+    if !(args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
+        return Err(usage(format!(
+            "--duration must be a number of seconds in (0, {MAX_DURATION_S}], got {:?}",
+            args.duration
+        )));
     }
     let required = match args.mode {
         SimMode::Hybrid => ScheduleRequirement::Required,
@@ -240,11 +263,30 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let mut settings = config.sim.clone();
     settings.seed = seed;
     let mut log = LogOut::open(args.log.as_deref(), &config)?;
-    match args.mode {
+    let summary = match args.mode {
         SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &mut log)?,
         SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &mut log)?,
+    };
+    if summary.fault.is_some() {
+        // The log says why it ends early; it is finished (readable), never silently short.
+        log.push(Record::Log(pendubot_log::LogEvent {
+            t: summary.steps as f64 * config.ts(),
+            level: pendubot_log::Level::Error,
+            message: FAULT_MESSAGE,
+            value: f64::NAN,
+        }))?;
     }
-    log.finish()
+    log.finish()?;
+    let quiet = args.summary.as_deref() == Some("-");
+    report(args, &summary, quiet)?;
+    match &summary.fault {
+        Some(f) => bail!(
+            "the simulation stopped on a fault after {:.3} s of {} s: {f}",
+            summary.steps as f64 * config.ts(),
+            args.duration
+        ),
+        None => Ok(()),
+    }
 }
 
 fn run_hybrid(
@@ -254,7 +296,7 @@ fn run_hybrid(
     x0: State,
     pulses: Vec<Pulse>,
     log: &mut LogOut,
-) -> Result<()> {
+) -> Result<Summary> {
     let params = config.hybrid_params()?;
     let ts = params.ts;
     let run = SimRun {
@@ -265,6 +307,7 @@ fn run_hybrid(
     let quiet = args.summary.as_deref() == Some("-");
     let start = Instant::now();
     let mut log_error = None;
+    let mut out_error = None;
     let summary = simulate(params, settings, &run, |period, _board| {
         let t = period.k as f64 * ts;
         if args.realtime && period.k % 20 == 0 {
@@ -273,15 +316,18 @@ fn run_hybrid(
         let (state, mode) = pendubot_runner::log_records(t, period);
         if let Some(m) = mode
             && !quiet
+            && out_error.is_none()
         {
             let to = pendubot_control::Mode { q: m.to_q, p: m.p };
-            println!(
+            if let Err(e) = crate::common::out_line(format_args!(
                 "{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})",
                 m.to_q,
                 m.p,
                 to.name(),
                 m.reason
-            );
+            )) {
+                out_error = Some(e);
+            }
         }
         let mut push = |r| {
             if log_error.is_none()
@@ -301,12 +347,15 @@ fn run_hybrid(
     if let Some(e) = log_error {
         return Err(e);
     }
-    report(args, &summary, quiet)
+    if let Some(e) = out_error {
+        return Err(e);
+    }
+    Ok(summary)
 }
 
 fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
     if !quiet {
-        println!(
+        outln!(
             "end at {:.1} s: {} (q = {}, p = {}){}; throws attempted {}, timed out {}; max |u| = {:.2} N·m",
             summary.duration_s,
             if summary.upright {
@@ -327,7 +376,7 @@ fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
     if let Some(dest) = &args.summary {
         let json = serde_json::to_string_pretty(summary)?;
         if dest == "-" {
-            println!("{json}");
+            outln!("{json}");
         } else {
             std::fs::write(dest, json + "\n").with_context(|| format!("writing {dest}"))?;
         }
@@ -342,7 +391,7 @@ fn run_excite(
     x0: State,
     pulses: Vec<Pulse>,
     log: &mut LogOut,
-) -> Result<()> {
+) -> Result<Summary> {
     let ts = config.ts();
     // `[excite]` of the configuration (the daemon's `--mode excite` reads the same table).
     let e = &config.excite;
@@ -353,6 +402,7 @@ fn run_excite(
         duration_s: args.duration.min(e.duration_s),
         ts,
     };
+    let settings_seed = settings.seed;
     let mut excitation = Excitation::new(&excitation_config, settings.seed)
         .map_err(|e| anyhow!("excitation: {e}"))?;
     let mut board = SimBoard::new(settings, ts, x0, pulses)?;
@@ -361,7 +411,12 @@ fn run_excite(
     let start = Instant::now();
     let mut u_prev = 0.0;
     let mut max_abs_u: f64 = 0.0;
+    let mut fault = state_fault(&x0);
+    let mut done = 0u64;
     for k in 0..steps {
+        if fault.is_some() {
+            break;
+        }
         let t = k as f64 * ts;
         if args.realtime && k % 20 == 0 {
             pace(start, t);
@@ -393,16 +448,37 @@ fn run_excite(
         if k % (1.0 / ts).round() as u64 == 0 {
             log.push(timing_record(t, k))?;
         }
+        done += 1;
+        fault = state_fault(&board.true_state());
     }
     board.safe_stop()?;
-    println!(
-        "excitation: {:.1} s of u uniform in [{}, {}] N·m held {} s, max |u| = {max_abs_u:.3} N·m",
-        excitation_config.duration_s,
-        excitation_config.u_min,
-        excitation_config.u_max,
-        excitation_config.hold_s
-    );
-    Ok(())
+    let x = pendubot_model::wrap_state(&board.true_state());
+    if args.summary.as_deref() != Some("-") {
+        outln!(
+            "excitation: {:.1} s of u uniform in [{}, {}] N·m held {} s, max |u| = {max_abs_u:.3} N·m",
+            excitation_config.duration_s,
+            excitation_config.u_min,
+            excitation_config.u_max,
+            excitation_config.hold_s
+        );
+    }
+    Ok(Summary {
+        duration_s: args.duration,
+        seed: settings_seed,
+        x0: [x0[0], x0[1], x0[2], x0[3]],
+        final_state: [x[0], x[1], x[2], x[3]],
+        final_mode: ModeJson { q: 0, p: 1 },
+        upright: false,
+        upright_since_s: None,
+        transitions: Vec::new(),
+        throws: Throws {
+            attempted: 0,
+            timed_out: 0,
+        },
+        max_abs_u,
+        steps: done,
+        fault,
+    })
 }
 
 #[cfg(test)]

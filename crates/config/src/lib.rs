@@ -389,7 +389,7 @@ impl Source {
                     .unwrap_or_default()
                     .trim()
                     .to_string()],
-                "is a whole file; set its keys one by one (e.g. `--set sets.c_u=9000`)".into(),
+                "is a whole file; set its keys one by one (e.g. `--set sets.c_u=9000`, `--set gains.lqr.r=1`)".into(),
             ));
         }
         if value.is_table() {

@@ -22,6 +22,9 @@ use crate::schema::{self, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
+/// The largest log read, bytes (16 GiB: about 36 h at 2 kHz; the whole file is read into memory).
+pub const MAX_LOG_BYTES: u64 = 16 << 30;
+
 /// A failure to read a log.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -165,10 +168,28 @@ pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, ReadError> {
 /// Reads a log with `opts`.
 pub fn read_log_with(path: impl AsRef<Path>, opts: ReadOptions) -> Result<LogContents, ReadError> {
     let path = path.as_ref();
-    let buf = std::fs::read(path).map_err(|source| ReadError::Io {
+    let io = |source| ReadError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    // A FIFO or a device would block or never end: only regular files of bounded size.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a directory, FIFO, socket or device)",
+        )));
+    }
+    if meta.len() > MAX_LOG_BYTES {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{} bytes is more than the {MAX_LOG_BYTES} bytes a log may have",
+                meta.len()
+            ),
+        )));
+    }
+    let buf = std::fs::read(path).map_err(io)?;
     parse(&buf, path, opts)
 }
 

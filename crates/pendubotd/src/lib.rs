@@ -188,7 +188,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
             return Err(Failure {
                 code: EXIT_CONFIG,
                 error: anyhow!(
-                    "{name} must be a number of seconds in 0..={MAX_DURATION_S:e}, got {d}"
+                    "{name} must be a number of seconds in 0..={MAX_DURATION_S:e}, got {d:?}"
                 ),
             });
         }

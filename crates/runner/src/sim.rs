@@ -73,8 +73,30 @@ pub struct Summary {
     pub throws: Throws,
     /// The largest |u| commanded, N·m.
     pub max_abs_u: f64,
-    /// Control periods simulated.
+    /// Control periods simulated (fewer than `duration_s / T_s` after a fault).
     pub steps: u64,
+    /// Why the run ended early, if it did: a non-finite estimate, or a non-finite or runaway
+    /// true state ([`RUNAWAY_SPEED_RAD_S`]). `null` for a run to the end.
+    pub fault: Option<String>,
+}
+
+/// A true joint speed above this, rad/s, is a runaway simulation (a real pendubot stays below
+/// about 50 rad/s): the run ends with a fault.
+pub const RUNAWAY_SPEED_RAD_S: f64 = 1e3;
+
+/// Why a simulated state is a fault, if it is: non-finite, or a joint faster than
+/// [`RUNAWAY_SPEED_RAD_S`].
+pub fn state_fault(x: &State) -> Option<String> {
+    if x.iter().any(|v| !v.is_finite()) {
+        return Some(format!(
+            "the simulated state is not finite: [{}, {}, {}, {}]",
+            x[0], x[1], x[2], x[3]
+        ));
+    }
+    let speed = x[1].abs().max(x[3].abs());
+    (speed > RUNAWAY_SPEED_RAD_S).then(|| {
+        format!("the simulation ran away: a joint at {speed:.3e} rad/s (limit {RUNAWAY_SPEED_RAD_S} rad/s)")
+    })
 }
 
 /// Runs the hybrid controller on the simulated board in virtual time; `on_period` sees every
@@ -99,12 +121,18 @@ pub fn simulate(
     };
     let mut max_abs_u: f64 = 0.0;
     let mut upright_since = None;
-    for _ in 0..steps {
+    let mut fault = state_fault(&run.x0);
+    let mut done = 0u64;
+    while done < steps && fault.is_none() {
         let period = match lp.period() {
             Ok(p) => p,
             // A non-finite estimate on the simulator: the output is zero; report and stop.
-            Err(_) => break,
+            Err(e) => {
+                fault = Some(format!("the control period failed: {e}"));
+                break;
+            }
         };
+        done += 1;
         let t = period.k as f64 * ts;
         if let Some(j) = period.out.jump {
             transitions.push(Transition {
@@ -125,10 +153,11 @@ pub fn simulate(
         }
         max_abs_u = max_abs_u.max(period.out.u.abs());
         on_period(&period, &lp.board);
+        fault = state_fault(&lp.board.true_state());
     }
     let x = lp.board.true_state();
     let mode = lp.hybrid.mode();
-    let end = steps as f64 * ts;
+    let end = done as f64 * ts;
     let upright =
         mode.q == -3 && upright_since.is_some_and(|t| end - t >= 1.0) && kappa_u.v(&x) <= c_hat_u;
     let w = wrap_state(&x);
@@ -146,7 +175,8 @@ pub fn simulate(
         transitions,
         throws,
         max_abs_u,
-        steps,
+        steps: done,
+        fault,
     })
 }
 
