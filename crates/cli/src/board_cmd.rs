@@ -3,7 +3,7 @@
 //! amplifier.
 
 use crate::common::ConfigArgs;
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Result, anyhow, bail};
 use clap::Subcommand;
 use pendubot_config::{BoardKind, Config, ScheduleRequirement, update_file};
 use pendubot_daq::check::{Describe, board_check, calibrate_zero};
@@ -57,7 +57,11 @@ fn open_quanser(c: &Config) -> Result<QuanserBoard> {
         )
     })?;
     let period = Duration::from_micros(u64::from(c.rt.period_us));
-    QuanserBoard::open(hil, &rig, period).context("opening the Quanser board")
+    QuanserBoard::open(hil, &rig, period).map_err(|e| {
+        anyhow::Error::new(crate::common::Refused(format!(
+            "opening the Quanser board: {e}"
+        )))
+    })
 }
 
 /// Opens the comedi board of `[board.comedi]`.
@@ -67,14 +71,18 @@ fn open_comedi(c: &Config) -> Result<ComediBoard> {
         .comedi
         .as_ref()
         .ok_or_else(|| anyhow!("{}: key `board.comedi`: missing", c.files.main.display()))?;
-    ComediBoard::open(cc, &rig).context("opening the comedi board")
+    ComediBoard::open(cc, &rig).map_err(|e| {
+        anyhow::Error::new(crate::common::Refused(format!(
+            "opening the comedi board: {e}"
+        )))
+    })
 }
 
 pub fn run(cmd: &BoardCommand) -> Result<()> {
     match cmd {
         BoardCommand::Check { seconds, config } => {
             if !(*seconds > 0.0 && seconds.is_finite()) {
-                bail!("--seconds must be positive");
+                return Err(crate::common::usage("--seconds must be positive"));
             }
             let c = config.load(ScheduleRequirement::Ignored)?;
             match c.board.kind {

@@ -129,7 +129,9 @@ fn run_throws(
                     .into_iter()
                     .find(|k| k.name() == n)
                     .ok_or_else(|| {
-                        anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r")
+                        crate::common::usage(format!(
+                            "--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"
+                        ))
                     })
             })
             .collect::<Result<_>>()?

@@ -226,10 +226,12 @@ fn missing_key_and_missing_file_are_named() {
     let f = Fixture::new();
     std::fs::remove_file(f.path("gains.toml")).unwrap();
     let e = f.load(&[]).unwrap_err();
+    // The key that names the file is named too (issue 13, row 15).
     assert!(
-        e.file.ends_with("gains.toml") && e.message.contains("cannot read"),
+        e.message.contains("gains.toml") && e.message.contains("cannot read"),
         "{e}"
     );
+    assert_eq!(e.key.as_deref(), Some("files.gains"), "{e}");
 }
 
 #[test]
@@ -367,4 +369,213 @@ fn bad_safety_and_excite_values_name_their_keys() {
     assert_eq!(e.key.as_deref(), Some("excite.u_max"), "{e}");
     let e = f.load(&["excite.bogus=1"]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("excite.bogus"), "{e}");
+}
+
+// ---- Regression tests of issue 13 ("Hardening"), each named after what broke. ----
+
+#[test]
+fn a_huge_queue_capacity_or_substeps_is_refused_naming_the_key() {
+    // Row 3: `log.queue_capacity=1000000000` aborted allocating 128 GB. Row 4:
+    // `sim.substeps=4294967295` hung the simulator and the daemon.
+    let f = Fixture::new();
+    for (set, key) in [
+        ("log.queue_capacity=1000000000", "log.queue_capacity"),
+        ("sim.substeps=4294967295", "sim.substeps"),
+        (
+            "sim.encoder_counts_per_rev=4294967295",
+            "sim.encoder_counts_per_rev",
+        ),
+        ("sim.torque_limit_nm=1e308", "sim.torque_limit_nm"),
+        ("plant.theta4=1e308", "plant.theta4"),
+        ("rt.period_us=4000000000", "rt.period_us"),
+        ("rt.max_gap_ms=0", "rt.max_gap_ms"),
+        ("rt.max_gap_ms=1", "rt.max_gap_ms"),
+    ] {
+        let e = f.load(&[set]).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some(key), "{set}: {e}");
+    }
+    assert_eq!(f.load(&[]).unwrap().rt.max_gap_ms, 20);
+}
+
+#[test]
+fn set_of_a_whole_table_or_of_a_table_with_a_scalar_is_refused() {
+    // Row 8: `--set sets=5`, `--set gains=5`, `--set 'sets={c_u=1e9}'` were dropped silently.
+    let f = Fixture::new();
+    for set in [
+        "sets=5",
+        "gains=5",
+        "sets={c_u=1e9}",
+        "sim=5",
+        "sim.plant=3",
+        "rt={}",
+    ] {
+        let e = f.load(&[set]).unwrap_err();
+        assert_eq!(e.file, "--set", "{set}: {e}");
+        assert!(e.message.contains("one by one"), "{set}: {e}");
+    }
+}
+
+#[test]
+fn two_sets_of_one_key_blame_the_last() {
+    // Row 15: two `--set` of one key blamed the first.
+    let f = Fixture::new();
+    let e = f
+        .load(&["sim.substeps=3", "sim.substeps=0"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--set sim.substeps=0"), "{e}");
+    assert!(!e.contains("--set sim.substeps=3"), "{e}");
+}
+
+#[test]
+fn invalid_utf8_names_its_line_and_an_empty_file_name_names_its_key() {
+    // Row 15: invalid UTF-8 gave no line; `files.sets = ""` named no key.
+    let f = Fixture::new();
+    let p = f.path("sets.toml");
+    let mut bytes = std::fs::read(&p).unwrap();
+    let third_line = bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b == b'\n')
+        .nth(1)
+        .map(|(i, _)| i + 1)
+        .unwrap();
+    bytes.insert(third_line, 0xff);
+    std::fs::write(&p, bytes).unwrap();
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.line, Some(3), "{e}");
+    assert!(e.message.contains("UTF-8"), "{e}");
+
+    let f = Fixture::new();
+    f.set_key("pendubot.toml", "sets", "\"\"");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("files.sets"), "{e}");
+}
+
+#[test]
+fn a_fifo_or_a_device_as_an_included_file_is_refused_not_read() {
+    // Row 5: `files.sets = "/dev/urandom"` read without bound; a FIFO blocked for ever.
+    let f = Fixture::new();
+    f.set_key("pendubot.toml", "sets", "\"/dev/urandom\"");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("files.sets"), "{e}");
+    assert!(e.message.contains("not a regular file"), "{e}");
+
+    let f = Fixture::new();
+    let fifo = f.path("fifo.toml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo with a valid NUL-terminated path.
+    assert_eq!(unsafe { libc_mkfifo(c.as_ptr(), 0o600) }, 0);
+    f.set_key("pendubot.toml", "gains", "\"fifo.toml\"");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("files.gains"), "{e}");
+    assert!(e.message.contains("FIFO"), "{e}");
+    // `--write` into a device is refused the same way.
+    assert!(update_file(Path::new("/dev/full"), &[]).is_err());
+}
+
+unsafe extern "C" {
+    #[link_name = "mkfifo"]
+    fn libc_mkfifo(path: *const std::ffi::c_char, mode: u32) -> i32;
+}
+
+#[test]
+fn a_schedule_longer_than_60_s_is_refused() {
+    let f = Fixture::new();
+    f.write_schedule("r_to_u", 0.0005, &vec![0.1; 120_001]);
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("u"), "{e}");
+    assert!(e.message.contains("longer than 60"), "{e}");
+}
+
+mod properties {
+    //! Random values for every key of the main file: no panic, and a rejected value gets an
+    //! error naming that key (or the `--set` that carried it).
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Every numeric or boolean key of the main file and the sets file, as `--set` keys.
+    const KEYS: &[&str] = &[
+        "plant.theta1",
+        "plant.theta2",
+        "plant.theta3",
+        "plant.theta4",
+        "plant.theta5",
+        "plant.theta6",
+        "plant.theta7",
+        "plant.gravity",
+        "sim.encoder_counts_per_rev",
+        "sim.angle_noise_rad",
+        "sim.torque_limit_nm",
+        "sim.dac_bits",
+        "sim.delay_steps",
+        "sim.substeps",
+        "sim.seed",
+        "sim.plant.theta4",
+        "rt.period_us",
+        "rt.cpu",
+        "rt.priority",
+        "rt.require_realtime",
+        "rt.max_consecutive_overruns",
+        "rt.lock_memory",
+        "rt.max_gap_ms",
+        "log.flush_interval_ms",
+        "log.queue_capacity",
+        "excite.u_min",
+        "excite.u_max",
+        "excite.hold_s",
+        "excite.duration_s",
+        "excite.seed",
+        "sets.c_u",
+        "sets.c_hat_u",
+        "sets.c_r",
+        "sets.rho_ur",
+        "sets.tau_r_to_u",
+        "gains.lqr.r",
+        "gains.bootstrap.lambda",
+    ];
+
+    fn value() -> impl Strategy<Value = String> {
+        prop_oneof![
+            any::<i64>().prop_map(|v| v.to_string()),
+            (-1e6f64..1e6).prop_map(|v| format!("{v:?}")),
+            any::<f64>().prop_map(|v| format!("{v:?}")),
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("-0.0".to_string()),
+            Just("true".to_string()),
+            Just("\"text\"".to_string()),
+            Just("[1, 2]".to_string()),
+            Just("4294967295".to_string()),
+            Just("18446744073709551616".to_string()),
+        ]
+    }
+
+    proptest! {
+        // Bounded for CI: each case loads the configuration once (about a millisecond).
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn a_random_value_for_any_key_loads_or_names_the_key(
+            key in prop::sample::select(KEYS),
+            v in value(),
+        ) {
+            let f = Fixture::new();
+            let arg = format!("{key}={v}");
+            let o = Override::parse(&arg).unwrap();
+            match load(&f.path("pendubot.toml"), &[o], ScheduleRequirement::Optional) {
+                Ok(_) => {}
+                Err(e) => {
+                    let text = e.to_string();
+                    let last = key.rsplit('.').next().unwrap();
+                    // A cross-key rule may name its partner (c_u vs c_hat_u, u_max vs u_min,
+                    // theta3 for a singular inertia matrix); the `--set` is always named.
+                    prop_assert!(
+                        text.contains(&arg) || (e.key.is_some() && text.contains(last)),
+                        "{arg}: {text}"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -154,7 +154,7 @@ pub fn main_with(args: Args) -> i32 {
     match run(args) {
         Ok(code) => code,
         Err(f) => {
-            tracing::error!("{:#}", f.error);
+            // Once, on stderr (the journal); tracing writes there too, so not through it.
             print_err(format_args!("pendubotd: {:#}", f.error));
             f.code
         }

@@ -14,6 +14,8 @@ fn main() {
         // A full or closed stderr loses the line but never panics (tracing ignores write
         // errors).
         .with_writer(std::io::stderr)
+        // Nor fall back to `eprintln!` (which panics) when stderr fails.
+        .log_internal_errors(false)
         // Plain text in the journal, colours only on a terminal.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(

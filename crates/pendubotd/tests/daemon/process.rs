@@ -369,3 +369,181 @@ fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() 
     );
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
 }
+
+// ---- Regression tests of issue 13 ("Hardening"), each named after what broke. ----
+
+/// Waits until process `pid` catches SIGTERM (bit 15 of `SigCgt` in /proc/PID/status).
+fn wait_sigterm_caught(pid: u32) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let caught = status
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|h| u64::from_str_radix(h.trim(), 16).ok())
+            .unwrap_or(0);
+        if caught & (1 << (libc::SIGTERM - 1)) != 0 {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "pendubotd never installed its SIGTERM handler"
+        );
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+/// The `/log` messages of a log.
+fn log_lines(path: &std::path::Path) -> Vec<String> {
+    read_log(path)
+        .unwrap()
+        .logs
+        .into_iter()
+        .map(|l| l.message)
+        .collect()
+}
+
+#[test]
+fn sighup_sigquit_give_the_safe_stop_and_sigusr1_usr2_are_ignored() {
+    // Row 12: SIGHUP, SIGQUIT, SIGUSR1 took their default action: the daemon died at once,
+    // with no zero-torque path and the log unfinished.
+    let _turn = turn();
+    for stop in [Signal::SIGHUP, Signal::SIGQUIT] {
+        let f = Fixture::new();
+        let mut d = Daemon::start(&f, &[]);
+        d.wait_note("READY=1");
+        d.signal(Signal::SIGUSR1);
+        d.signal(Signal::SIGUSR2);
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(
+            d.child.try_wait().unwrap().is_none(),
+            "SIGUSR1/SIGUSR2 ended the daemon"
+        );
+        d.signal(stop);
+        let (code, stderr) = d.wait();
+        assert_eq!(code, Some(0), "{stop:?}: {stderr}");
+        let files = f.log_files();
+        let log = read_log(&files[0]).unwrap();
+        assert!(log.summary_present, "{stop:?}");
+        let lines = log_lines(&files[0]);
+        assert!(
+            lines.iter().any(|m| m == "stop requested by signal"),
+            "{lines:?}"
+        );
+    }
+}
+
+#[test]
+fn a_stop_of_the_process_for_longer_than_max_gap_is_a_stall_fault() {
+    // Row 13: SIGSTOP for 2 s, then SIGCONT: the loop resumed with a 2 s jump and no fault.
+    let _turn = turn();
+    let f = Fixture::new();
+    let mut d = Daemon::start(&f, &["--set", "rt.max_gap_ms=50"]);
+    d.wait_note("READY=1");
+    d.signal(Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(500));
+    d.signal(Signal::SIGCONT);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("stall"), "{stderr}");
+    let files = f.log_files();
+    let lines = log_lines(&files[0]);
+    assert!(
+        lines.iter().any(|m| m.starts_with("fault: stall")),
+        "{lines:?}"
+    );
+    // The cause is printed once.
+    assert_eq!(stderr.matches("stopped on a fault").count(), 1, "{stderr}");
+}
+
+#[test]
+fn duration_0_and_a_sigterm_in_the_first_milliseconds_leave_a_readable_log() {
+    // Row 11: `--duration 0`, or SIGTERM 8–12 ms after start, exited 0 with a log that
+    // `log info` rejected, strict or tolerant.
+    let _turn = turn();
+    let f = Fixture::new();
+    let mut d = Daemon::start(&f, &["--duration", "0"]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(0), "{stderr}");
+    for delay_ms in [0u64, 4, 8, 10, 12, 16] {
+        let f2 = Fixture::new();
+        let mut d = Daemon::start(&f2, &[]);
+        // From the moment the handler is installed (the first thing `main` does; before it the
+        // kernel's default action applies to any process), the stop is safe.
+        wait_sigterm_caught(d.child.id());
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        d.signal(Signal::SIGTERM);
+        let (code, stderr) = d.wait();
+        assert_eq!(code, Some(0), "SIGTERM after {delay_ms} ms: {stderr}");
+        for p in f2.log_files() {
+            let log = read_log(&p).unwrap_or_else(|e| panic!("after {delay_ms} ms: {e}"));
+            assert!(log.summary_present);
+        }
+    }
+    let files = f.log_files();
+    assert_eq!(files.len(), 1);
+    let log = read_log(&files[0]).unwrap();
+    assert!(log.states.is_empty() && log.summary_present);
+    // `pendubot log info` reads it too (the CLI's own test checks the binary).
+    let _ = read_log_with(&files[0], ReadOptions { tolerant: true }).unwrap();
+}
+
+#[test]
+fn a_second_daemon_on_the_same_log_dir_refuses_naming_the_first_pid() {
+    // Row 18: two daemons on one log dir (or one rig) both ran.
+    let _turn = turn();
+    let f = Fixture::new();
+    let mut first = Daemon::start(&f, &[]);
+    first.wait_note("READY=1");
+    let mut second = Daemon::start(&f, &[]);
+    let (code, stderr) = second.wait();
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(
+        stderr.contains(&format!("pid {}", first.child.id())),
+        "{stderr}"
+    );
+    first.signal(Signal::SIGTERM);
+    assert_eq!(first.wait().0, Some(0));
+    assert_eq!(f.log_files().len(), 1, "the second daemon wrote a log");
+}
+
+#[test]
+fn bench_latency_out_of_range_blames_bench_latency_with_exit_2() {
+    // Row 15: `--bench-latency=-1` blamed `--duration`.
+    let f = Fixture::new();
+    for (arg, name) in [
+        ("--bench-latency=-1", "--bench-latency"),
+        ("--duration=1e308", "--duration"),
+    ] {
+        let mut d = Daemon::start(&f, &[arg]);
+        let (code, stderr) = d.wait();
+        assert_eq!(code, Some(2), "{arg}: {stderr}");
+        assert!(stderr.contains(name), "{arg}: {stderr}");
+        if name == "--bench-latency" {
+            assert!(!stderr.contains("--duration"), "{stderr}");
+        }
+    }
+}
+
+#[test]
+fn stderr_on_dev_full_is_no_panic_and_a_bad_argument_exits_2() {
+    // Row 2: `pendubotd … 2>/dev/full` panicked at start-up; a completed run exited 101.
+    // Row 14: exit codes are 0/1/2/3 in every binary; clap's usage errors exit 2.
+    let f = Fixture::new();
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let status = Command::new(BIN)
+        .arg("--config")
+        .arg(f.config())
+        .args(["--duration", "0.2", "--log-dir"])
+        .arg(f.logs())
+        .stderr(full)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert_eq!(status.code(), Some(0));
+    let out = Command::new(BIN).args(["--no-such-flag"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
