@@ -349,6 +349,7 @@ fn identify_write_into_a_device_is_refused_not_blocked() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = pendubot(&["identify", log.to_str().unwrap(), "--write", "/dev/full"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    // A bad `--write` target is a usage error: exit 2, like a bad configuration file.
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("not a regular file"), "{}", stderr(&o));
 }
