@@ -901,9 +901,10 @@ fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
         );
     }
     if let Some(cpu) = rt.cpu
-        && cpu > 1023
+        && cpu > 8191
     {
-        return bad("cpu", format!("must be 0..=1023, got {cpu}"));
+        // Linux's largest NR_CPUS.
+        return bad("cpu", format!("must be 0..=8191, got {cpu}"));
     }
     if !(1..=10_000).contains(&rt.max_gap_ms)
         || u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us)

@@ -273,11 +273,24 @@ mod tests {
                 // SAFETY: pthread_self has no preconditions.
                 tx.send(unsafe { libc::pthread_self() }).unwrap();
                 let clock = MonotonicClock;
-                let deadline = clock.now_ns().unwrap() + 100_000_000;
-                let r = clock.sleep_until(deadline);
-                let woke = clock.now_ns().unwrap();
-                done.store(true, Ordering::SeqCst);
-                (r, deadline, woke)
+                // On a loaded machine the signalling thread may not run within one sleep (the
+                // kind of race of issue 13, row 19): sleep again until a signal came during a
+                // sleep, up to 50 times.
+                let mut attempt = 0;
+                loop {
+                    let deadline = clock.now_ns().unwrap() + 100_000_000;
+                    let r = clock.sleep_until(deadline);
+                    let woke = clock.now_ns().unwrap();
+                    attempt += 1;
+                    if r.is_err()
+                        || woke < deadline
+                        || HANDLED.load(Ordering::SeqCst) > 0
+                        || attempt == 50
+                    {
+                        done.store(true, Ordering::SeqCst);
+                        break (r, deadline, woke);
+                    }
+                }
             })
         };
         let thread = rx.recv().unwrap();
