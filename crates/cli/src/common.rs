@@ -99,14 +99,12 @@ pub fn err_line(args: std::fmt::Arguments<'_>) {
 }
 
 /// `println!` that returns the write error with `?` instead of panicking (see [`out_line`]).
-
 macro_rules! outln {
     () => { $crate::common::out_line(format_args!(""))? };
     ($($t:tt)*) => { $crate::common::out_line(format_args!($($t)*))? };
 }
 
 /// `eprintln!` that never panics (see [`err_line`]).
-
 macro_rules! errln {
     ($($t:tt)*) => { $crate::common::err_line(format_args!($($t)*)) };
 }

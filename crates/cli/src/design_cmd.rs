@@ -390,7 +390,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
     if json {
         outln!("{}", serde_json::Value::Object(out));
     }
-    if write && let Some((k, v)) = updates.iter().find(|(_, v)| !(*v > 0.0)) {
+    if write && let Some((k, v)) = updates.iter().find(|(_, v)| v.is_nan() || *v <= 0.0) {
         anyhow::bail!(
             "the basin estimate failed ({k} = {v}): nothing written to {}",
             c.files.sets.display()
