@@ -6,8 +6,11 @@
 
 #[macro_use]
 mod common;
+mod bench_cmd;
+mod bench_plot;
 mod board_cmd;
 mod design_cmd;
+mod design_throws_cl;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;
@@ -52,6 +55,12 @@ enum Command {
         #[command(subcommand)]
         command: board_cmd::BoardCommand,
     },
+    /// Benchmarks on the simulated board, on every core: global (random starts), robustness
+    /// (the double-pendulum criteria), knockdown (scripted resets).
+    Bench {
+        #[command(subcommand)]
+        command: bench_cmd::BenchCommand,
+    },
     /// Inspect a log: info, export.
     Log {
         #[command(subcommand)]
@@ -69,6 +78,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => plot_cmd::run(a),
         Command::Log { command } => log_cmd::run(command),
         Command::Board { command } => board_cmd::run(command),
+        Command::Bench { command } => bench_cmd::run(command),
     };
     let result = result.and_then(|()| {
         use std::io::Write;
