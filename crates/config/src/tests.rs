@@ -637,7 +637,7 @@ fn a_schedule_longer_than_60_s_is_refused() {
     f.write_schedule("r_to_u", 0.0005, &vec![0.1; 120_001]);
     let e = f.load(&[]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("u"), "{e}");
-    assert!(e.message.contains("longer than 60"), "{e}");
+    assert!(e.message.contains("longer than the 60 s"), "{e}");
 }
 
 mod properties {
