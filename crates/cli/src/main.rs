@@ -11,6 +11,7 @@ mod bench_plot;
 mod board_cmd;
 mod design_cmd;
 mod design_throws_cl;
+mod grid_plot;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;
