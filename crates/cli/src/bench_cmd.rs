@@ -195,18 +195,19 @@ fn fmt_q(q: &Quantiles) -> String {
     )
 }
 
-fn print_failures(failures: &[Failure], what: &str) {
+fn print_failures(failures: &[Failure], what: &str) -> Result<()> {
     const SHOWN: usize = 10;
     if failures.is_empty() {
-        return;
+        return Ok(());
     }
-    println!("{} {what} (reproduce with):", failures.len());
+    outln!("{} {what} (reproduce with):", failures.len());
     for f in failures.iter().take(SHOWN) {
-        println!("  {}", f.command);
+        outln!("  {}", f.command);
     }
     if failures.len() > SHOWN {
-        println!("  … and {} more (all in --json)", failures.len() - SHOWN);
+        outln!("  … and {} more (all in --json)", failures.len() - SHOWN);
     }
+    Ok(())
 }
 
 pub fn run(command: &BenchCommand) -> Result<()> {
@@ -275,7 +276,7 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
     let report = bench::global(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    println!(
+    outln!(
         "global: {}/{} upright ({:.1} %) in {:.1} s wall on {} jobs",
         report.succeeded,
         report.runs,
@@ -283,12 +284,13 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
         wall_s,
         p.bench.jobs
     );
-    println!("upright_since_s: {}", fmt_q(&report.upright_since_s));
-    println!(
+    outln!("upright_since_s: {}", fmt_q(&report.upright_since_s));
+    outln!(
         "throws: {} attempted, {} timed out",
-        report.throws.attempted, report.throws.timed_out
+        report.throws.attempted,
+        report.throws.timed_out
     );
-    print_failures(&report.failures, "runs not upright");
+    print_failures(&report.failures, "runs not upright")?;
     if let Some(path) = &common.json {
         write_json(
             path,
@@ -310,9 +312,12 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let c = &report.criteria;
-    println!(
+    outln!(
         "robustness: overall {:.3} ({} episodes in {:.1} s wall on {} jobs)",
-        report.overall, report.episodes, wall_s, p.bench.jobs
+        report.overall,
+        report.episodes,
+        wall_s,
+        p.bench.jobs
     );
     for (name, crit) in [
         ("model", &c.model),
@@ -323,13 +328,13 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
         ("perturbation", &c.perturbation),
     ] {
         let passed = crit.cases.iter().filter(|c| c.success).count();
-        println!(
+        outln!(
             "  {name:<18} {:.3}  ({passed}/{} cases)",
             crit.score,
             crit.cases.len()
         );
     }
-    print_failures(&report.failures, "episodes not near A_u at 10 s");
+    print_failures(&report.failures, "episodes not near A_u at 10 s")?;
     if let Some(path) = &common.json {
         write_json(
             path,
@@ -360,22 +365,27 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
     let report = bench::knockdown(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    println!(
+    outln!(
         "knockdown: score {:.3} (uptime {:.1} of 60 s per episode) over {} episodes in {:.1} s wall on {} jobs",
-        report.score, report.uptime_s, report.runs, wall_s, p.bench.jobs
+        report.score,
+        report.uptime_s,
+        report.runs,
+        wall_s,
+        p.bench.jobs
     );
-    println!(
+    outln!(
         "swing-ups {}; recovery after a reset: {}; {} of {} resets not recovered from",
         report.swingups,
         fmt_q(&report.recovery_s),
         report.unrecovered,
         report.runs * bench::KNOCKDOWN_RESETS
     );
-    println!(
+    outln!(
         "\"up\": tip above 0.9·(l1 + l2) with the scene's l1 = {} m, l2 = {} m",
-        opts.l1_m, opts.l2_m
+        opts.l1_m,
+        opts.l2_m
     );
-    print_failures(&report.failures, "episodes with a reset not recovered from");
+    print_failures(&report.failures, "episodes with a reset not recovered from")?;
     if let Some(path) = &common.json {
         write_json(
             path,
@@ -432,8 +442,13 @@ fn grid(
     let report = pendubot_runner::grid::grid(&p.bench, &opts, &|k| pb.set_position(k as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    print!("{}", report.markdown());
-    println!(
+    {
+        use std::io::Write;
+        std::io::stdout()
+            .write_all(report.markdown().as_bytes())
+            .map_err(|e| anyhow::Error::new(crate::common::StdoutError(e)))?;
+    }
+    outln!(
         "grid: {}/{} upright ({:.1} %) in {:.1} s wall on {} jobs",
         report.upright,
         report.runs,
@@ -441,7 +456,7 @@ fn grid(
         wall_s,
         p.bench.jobs
     );
-    print_failures(&report.failures, "runs not upright");
+    print_failures(&report.failures, "runs not upright")?;
     if let Some(path) = &common.json {
         write_json(
             path,

@@ -24,7 +24,7 @@ const SHADE: RGBColor = RGBColor(235, 200, 120);
 
 fn finish(path: &Path, r: DrawResult) -> Result<()> {
     r.map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    eprintln!("wrote {}", path.display());
+    errln!("wrote {}", path.display());
     Ok(())
 }
 

@@ -119,6 +119,11 @@ fn run_throws(
     sweep: bool,
     config: &ConfigArgs,
 ) -> Result<()> {
+    if samples == 0 {
+        return Err(crate::common::usage(
+            "--samples must be at least 1 (a landing check of no starts checks nothing)",
+        ));
+    }
     let c = config.load(ScheduleRequirement::Ignored)?;
     let kinds = parse_kinds(only)?;
     if c.throw.tracking == Tracking::Tvlqr {
@@ -138,7 +143,9 @@ fn parse_kinds(only: &[String]) -> Result<Vec<ThrowKind>> {
                     .into_iter()
                     .find(|k| k.name() == n)
                     .ok_or_else(|| {
-                        anyhow::anyhow!("--only `{n}`: expected r_to_u, ur_to_r or ru_to_r")
+                        crate::common::usage(format!(
+                            "--only `{n}`: expected r_to_u, ur_to_r or ru_to_r"
+                        ))
                     })
             })
             .collect::<Result<_>>()?
@@ -160,7 +167,7 @@ fn run_open_loop_throws(
     let mut sets_updates = Vec::new();
     for kind in kinds {
         let (setup, set): (ThrowSetup, ThrowSet) = throw_setup(&c, kind);
-        eprintln!(
+        errln!(
             "designing α_{} on the simulated plant (torque limit {} N·m, catch at V <= {}, τ = {} s)",
             kind.name(),
             setup.torque_limit_nm,
@@ -181,7 +188,7 @@ fn run_open_loop_throws(
         let designed = &dt.designed;
         let rec = &designed.recording;
         let p = designed.policy;
-        println!(
+        outln!(
             "α_{}: J^P = {:.2}, J^D = {:.2}, reference T = {:.3} s, Δ = {:.3}, harmonics [{:.3}, {:.3}, {:.3}]; nominal min V = {:.0} at {:.3} s, peak |u| = {:.2} N·m",
             kind.name(),
             p.jp,
@@ -196,7 +203,7 @@ fn run_open_loop_throws(
             rec.u.iter().fold(0.0f64, |m, v| m.max(v.abs()))
         );
         let report = &dt.report;
-        println!(
+        outln!(
             "  open-loop replay from {} starts in S (c = {}, ρ = {}): {}",
             samples,
             set.c,
@@ -210,7 +217,7 @@ fn run_open_loop_throws(
                     rho: set.rho * f.sqrt(),
                 };
                 let r = landing_check(&setup, &smaller, &rec.u, samples, seed ^ 0x5eed);
-                println!(
+                outln!(
                     "    with c = {:.3e}, ρ = {:.3}: {}",
                     smaller.c,
                     smaller.rho,
@@ -219,7 +226,7 @@ fn run_open_loop_throws(
             }
         }
         let tau = dt.tau;
-        println!(
+        outln!(
             "  time-out τ_{} = {:.2} s (slowest landing {:.3} s + 0.25 s)",
             kind.name(),
             tau,
@@ -241,7 +248,7 @@ fn run_open_loop_throws(
                 report,
                 &dt.schedule.u,
             )?;
-            eprintln!("wrote {}", path.display());
+            errln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
     }
@@ -261,7 +268,7 @@ pub(crate) fn write_time_outs(c: &Config, updates: &[(String, f64)]) -> Result<(
         .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
         .collect();
     update_file(&c.files.sets, &items)?;
-    eprintln!("wrote the time-outs to {}", c.files.sets.display());
+    errln!("wrote the time-outs to {}", c.files.sets.display());
     Ok(())
 }
 
@@ -340,6 +347,11 @@ fn write_schedule(
 }
 
 fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
+    if samples == 0 {
+        return Err(crate::common::usage(
+            "--samples must be at least 1 (an estimate from no samples is no estimate)",
+        ));
+    }
     let c = config.load(ScheduleRequirement::Ignored)?;
     let mut out = serde_json::Map::new();
     let mut updates = Vec::new();
@@ -393,7 +405,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         pb.finish_and_clear();
         let c_round = (catch_level / 50.0).floor() * 50.0;
         if !json {
-            println!(
+            outln!(
                 "{name}: ĉ estimate {}{:.0} (paper {c_hat_paper}); with ĉ = {c_hat} the catch level c that never passes above ĉ is {:.0} ({:.0} % of ĉ; paper 95 %), torque limit {} N·m, {samples} samples per level",
                 if est_hat.c_hat >= c_hat * 100.0 {
                     "at least "
@@ -413,7 +425,13 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         updates.push((key, c_round));
     }
     if json {
-        println!("{}", serde_json::Value::Object(out));
+        outln!("{}", serde_json::Value::Object(out));
+    }
+    if write && let Some((k, v)) = updates.iter().find(|(_, v)| v.is_nan() || *v <= 0.0) {
+        anyhow::bail!(
+            "the basin estimate failed ({k} = {v}): nothing written to {}",
+            c.files.sets.display()
+        );
     }
     if write {
         let items: Vec<(&str, toml_edit::Item)> = updates
@@ -421,7 +439,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
             .map(|(k, v)| (*k, toml_edit::value(*v)))
             .collect();
         update_file(&c.files.sets, &items)?;
-        eprintln!("wrote c_u and c_r to {}", c.files.sets.display());
+        errln!("wrote c_u and c_r to {}", c.files.sets.display());
     }
     Ok(())
 }
@@ -476,22 +494,22 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             let rest = design(&c.plant, Equilibrium::Rest, &w).context("designing κ_r")?;
             if *json {
                 let node = |d: &LqrDesign| serde_json::json!({ "K": d.k, "P": matrix_rows(d) });
-                println!(
+                outln!(
                     "{}",
                     serde_json::json!({ "upright": node(&up), "rest": node(&rest) })
                 );
             } else {
                 for (name, d) in [("κ_u (upright)", &up), ("κ_r (rest)", &rest)] {
-                    println!(
+                    outln!(
                         "{name}: K = [{}]",
                         d.k.iter()
                             .map(|v| format!("{v:.4}"))
                             .collect::<Vec<_>>()
                             .join(", ")
                     );
-                    println!("  P =");
+                    outln!("  P =");
                     for row in matrix_rows(d) {
-                        println!(
+                        outln!(
                             "    [{}]",
                             row.iter()
                                 .map(|v| format!("{v:12.1}"))
@@ -501,7 +519,7 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                     }
                     let mut moduli: Vec<f64> = d.poles.iter().map(|z| z.norm()).collect();
                     moduli.sort_by(f64::total_cmp);
-                    println!(
+                    outln!(
                         "  closed-loop pole moduli: {}",
                         moduli
                             .iter()
@@ -521,7 +539,7 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                         ("rest.p", float_matrix(&matrix_rows(&rest))),
                     ],
                 )?;
-                eprintln!(
+                errln!(
                     "wrote K and P of κ_u and κ_r to {}",
                     c.files.gains.display()
                 );
@@ -557,7 +575,7 @@ fn run_observer(
             serde_json::json!(p.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()),
         );
         if !json {
-            println!(
+            outln!(
                 "error poles at A_{}: {}",
                 e.name(),
                 p.iter()
@@ -568,9 +586,9 @@ fn run_observer(
         }
     }
     if json {
-        println!("{}", serde_json::json!({ "L": l, "poles": poles }));
+        outln!("{}", serde_json::json!({ "L": l, "poles": poles }));
     } else {
-        println!("L = {l:?}");
+        outln!("L = {l:?}");
     }
     let l_throw = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, throw_r)
         .context("designing the throw gain")?;
@@ -585,7 +603,7 @@ fn run_observer(
     }
     if !json {
         let p = error_poles(&c.plant, Equilibrium::Upright, &l_throw);
-        println!(
+        outln!(
             "L_throw (r = {throw_r}) = {l_throw:?}; error poles at A_u: {}",
             p.iter()
                 .map(|z| format!("{:.1}{:+.1}i", z.re, z.im))
@@ -601,7 +619,7 @@ fn run_observer(
                 ("observer.l_throw", float_matrix(&l_throw)),
             ],
         )?;
-        eprintln!("wrote L and L_throw to {}", c.files.gains.display());
+        errln!("wrote L and L_throw to {}", c.files.gains.display());
     }
     Ok(())
 }

@@ -24,7 +24,7 @@ pub fn run(
     seed: u64,
 ) -> Result<()> {
     let plants = PlantSet::new(&c.plant, &c.sim, &uncertainty(c, seed ^ 0x9e37));
-    eprintln!(
+    errln!(
         "designing closed-loop (TVLQR) throws for {} perturbed plants: nominal, each θi × (1 ± {}), {} random plants in the box with Coulomb friction up to {:?} N·m; board: torque limit {} N·m, {} counts/rev, delay {} periods",
         plants.boards.len(),
         c.throw.design_box,
@@ -51,14 +51,19 @@ pub fn run(
         })
         .with_context(|| format!("no candidate throw for α_{} could be built", kind.name()))?;
         pb.finish_and_clear();
-        print!("{}", report(kind, &family, &plants));
+        {
+            use std::io::Write;
+            std::io::stdout()
+                .write_all(report(kind, &family, &plants).as_bytes())
+                .map_err(|e| anyhow::Error::new(crate::common::StdoutError(e)))?;
+        }
         let slowest = family
             .members
             .iter()
             .map(|m| m.score.slowest_catch_s)
             .fold(0.0, f64::max);
         let tau = (((slowest + 0.25) / 0.05).ceil() * 0.05).min(setup.horizon_s);
-        println!(
+        outln!(
             "  time-out τ_{} = {tau:.2} s (slowest catch {slowest:.3} s + 0.25 s)",
             kind.name()
         );
@@ -73,7 +78,7 @@ pub fn run(
                 std::fs::create_dir_all(dir)?;
             }
             pendubot_config::write_atomically(path, text.as_bytes())?;
-            eprintln!("wrote {}", path.display());
+            errln!("wrote {}", path.display());
             sets_updates.push((format!("tau_{}", kind.name()), tau));
         }
     }

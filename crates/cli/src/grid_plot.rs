@@ -27,7 +27,7 @@ fn colour(rate: f64) -> RGBColor {
 pub fn heat_map(path: &Path, report: &GridReport) -> Result<()> {
     register_font()?;
     draw(path, report).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    eprintln!("wrote {}", path.display());
+    errln!("wrote {}", path.display());
     Ok(())
 }
 
