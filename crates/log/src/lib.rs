@@ -16,10 +16,10 @@
 //! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
 //! plus the run's start as Unix time, in ns. Only the writer thread and the reader allocate.
 
+pub mod integrity;
 #[cfg(feature = "live")]
 pub mod live;
 pub mod proto;
-pub mod integrity;
 pub mod reader;
 pub mod records;
 pub mod schema;
