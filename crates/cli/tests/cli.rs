@@ -132,7 +132,9 @@ fn identify_then_design_then_run_ends_upright_on_a_mismatched_plant() {
     copy_dir(&root().join("config"), &copy);
     let main = copy.join("pendubot.toml");
     let main_s = main.to_str().unwrap();
-    let (truth, sets) = true_plant([10.0, -10.0, 15.0, -8.0, 12.0, 20.0, -15.0]);
+    // Every θ off at once, θ5 by 30 %: outside the ±20 % box the nominal closed-loop throws
+    // are designed for (docs/results.md), so the nominal design misses this plant.
+    let (truth, sets) = true_plant([10.0, -10.0, 15.0, -8.0, 30.0, 20.0, -15.0]);
     let with_sets = |args: &[&str]| -> Vec<String> {
         let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
         v.extend(sets.iter().cloned());
@@ -182,8 +184,9 @@ fn identify_then_design_then_run_ends_upright_on_a_mismatched_plant() {
     assert_eq!(strip(&before), strip(&after));
 
     run(with_sets(&["design", "lqr", "--config", main_s, "--write"]));
+    // α_r→u is the throw this plant needs (the two from the saddles cover it as designed).
     run(with_sets(&[
-        "design", "throws", "--config", main_s, "--write",
+        "design", "throws", "--config", main_s, "--write", "--only", "r_to_u",
     ]));
     let summary = run(with_sets(&sim));
     assert!(
