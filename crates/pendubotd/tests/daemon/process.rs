@@ -549,3 +549,54 @@ fn stderr_on_dev_full_is_no_panic_and_a_bad_argument_exits_2() {
     let out = Command::new(BIN).args(["--no-such-flag"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Issue 12: from a fresh checkout (a `config/` folder and no `logs/` beside it), the default
+/// `log.dir = "../logs"` is created (mode 0750) and the run writes its MCAP file there.
+#[test]
+fn a_fresh_checkout_creates_its_log_directory() {
+    let _g = crate::shared();
+    let root = tempfile::tempdir().unwrap();
+    let f = Fixture::new();
+    let config = root.path().join("config");
+    std::fs::create_dir(&config).unwrap();
+    for entry in std::fs::read_dir(f.dir.path()).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_file() {
+            std::fs::copy(&p, config.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    std::fs::create_dir(config.join("schedules")).unwrap();
+    for entry in std::fs::read_dir(f.dir.path().join("schedules")).unwrap() {
+        let p = entry.unwrap().path();
+        std::fs::copy(&p, config.join("schedules").join(p.file_name().unwrap())).unwrap();
+    }
+    let logs = root.path().join("logs");
+    assert!(!logs.exists());
+    let out = Command::new(BIN)
+        .arg("--config")
+        .arg(config.join("pendubot.toml"))
+        .args(["--set", "rt.require_realtime=false"])
+        .args(["--set", "live.enabled=false"])
+        // A loaded test machine may stall a non-RT loop; the stall rule is not under test here.
+        .args(["--set", "rt.max_gap_ms=1000"])
+        .args(["--set", "rt.max_consecutive_overruns=100000"])
+        .args(["--duration", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&logs).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o750);
+    let files: Vec<_> = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let log = read_log(&files[0]).unwrap();
+    assert!(log.states.len() > 2000, "{} states", log.states.len());
+}
