@@ -61,8 +61,10 @@ pub enum DesignCommand {
         #[arg(long, default_value_t = 1.0)]
         r: f64,
         /// Measurement noise of the gain used while a throw runs (`observer.l_throw`): much
-        /// smaller, so x̂ follows the fast motion of a throw on a plant off the model.
-        #[arg(long, default_value_t = 1e-4)]
+        /// smaller, so x̂ follows the fast motion of a throw on a plant off the model (10⁻³:
+        /// error poles ≈ −178 rad/s; 10⁻⁴, ≈ −314 rad/s, follows model errors a little better
+        /// but passes three times more angle noise into the throw).
+        #[arg(long, default_value_t = 1e-3)]
         throw_r: f64,
         /// Print {"L": [[4x2]], "poles": {...}} as JSON.
         #[arg(long)]
