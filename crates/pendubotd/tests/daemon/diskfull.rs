@@ -83,10 +83,10 @@ fn run(on_failure: &str) -> (Option<i32>, String, Vec<String>, pendubot_log::Log
     let (code, stderr) = d.wait();
     let file = std::fs::read_dir(&disk.0)
         .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+        .map(|e| e.unwrap().path())
+        // The directory also holds the instance lock file.
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
     let log = read_log_with(&file, ReadOptions { tolerant: true })
         .unwrap_or_else(|e| panic!("the file written before the disk filled reads: {e}"));
     (code, stderr, d.seen.clone(), log)

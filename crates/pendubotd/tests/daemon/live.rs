@@ -366,10 +366,10 @@ fn a_stalled_and_a_vanished_client_leave_the_loop_and_the_file_unchanged() {
         assert_eq!(code, Some(0), "{stderr}");
         let file = std::fs::read_dir(&logs)
             .unwrap()
-            .next()
-            .unwrap()
-            .unwrap()
-            .path();
+            .map(|e| e.unwrap().path())
+            // The directory also holds the instance lock file.
+            .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+            .unwrap();
         let log = pendubot_log::read_log(&file).unwrap();
         (
             stopped_field(&stderr, "periods"),
