@@ -291,17 +291,9 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
         report.throws.timed_out
     );
     print_failures(&report.failures, "runs not upright")?;
-    if let Some(path) = &common.json {
-        write_json(
-            path,
-            &header(&p.config, common, p.bench.jobs, wall_s),
-            &report,
-        )?;
-    }
-    if let Some(path) = &common.plot {
-        bench_plot::global(path, &report)?;
-    }
-    Ok(())
+    save(&p, common, wall_s, &report, |path| {
+        bench_plot::global(path, &report)
+    })
 }
 
 fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()> {
@@ -335,17 +327,9 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
         );
     }
     print_failures(&report.failures, "episodes not near A_u at 10 s")?;
-    if let Some(path) = &common.json {
-        write_json(
-            path,
-            &header(&p.config, common, p.bench.jobs, wall_s),
-            &report,
-        )?;
-    }
-    if let Some(path) = &common.plot {
-        bench_plot::robustness(path, &report)?;
-    }
-    Ok(())
+    save(&p, common, wall_s, &report, |path| {
+        bench_plot::robustness(path, &report)
+    })
 }
 
 fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
@@ -386,19 +370,11 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
         opts.l2_m
     );
     print_failures(&report.failures, "episodes with a reset not recovered from")?;
-    if let Some(path) = &common.json {
-        write_json(
-            path,
-            &header(&p.config, common, p.bench.jobs, wall_s),
-            &report,
-        )?;
-    }
-    if let Some(path) = &common.plot {
+    save(&p, common, wall_s, &report, |path| {
         let seed = report.episodes.first().map_or(0, |e| e.seed);
         let (episode, resets, trace) = bench::knockdown_trace(&p.bench, &opts, seed, 10)?;
-        bench_plot::knockdown(path, &episode, &resets, &trace)?;
-    }
-    Ok(())
+        bench_plot::knockdown(path, &episode, &resets, &trace)
+    })
 }
 
 fn grid(
@@ -457,15 +433,28 @@ fn grid(
         p.bench.jobs
     );
     print_failures(&report.failures, "runs not upright")?;
+    save(&p, common, wall_s, &report, |path| {
+        crate::grid_plot::heat_map(path, &report)
+    })
+}
+
+/// Writes the report as JSON (`--json`) and draws its plot (`--plot`), as asked.
+fn save(
+    p: &Prepared,
+    common: &CommonArgs,
+    wall_s: f64,
+    report: &impl Serialize,
+    plot: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
     if let Some(path) = &common.json {
         write_json(
             path,
             &header(&p.config, common, p.bench.jobs, wall_s),
-            &report,
+            report,
         )?;
     }
     if let Some(path) = &common.plot {
-        crate::grid_plot::heat_map(path, &report)?;
+        plot(path)?;
     }
     Ok(())
 }
