@@ -18,7 +18,10 @@ pub mod raw;
 
 use nalgebra::RowVector4;
 use pendubot_control::supervisor::Schedules;
-use pendubot_control::{Bootstrap, HybridParams, Schedule, Sets, Stabilizer, Tracking};
+use pendubot_control::{
+    Bootstrap, HybridParams, PlanRules, PlannerConfig, PlannerSettings, Schedule, Sets, Stabilizer,
+    Tracking,
+};
 use pendubot_daq::sim::SimSettings;
 use pendubot_model::Matrix4;
 use pendubot_model::{Equilibrium, State, Theta};
@@ -276,6 +279,8 @@ pub struct Config {
     pub excite: ExciteConfig,
     /// `[throw]`, with defaults.
     pub throw: ThrowConfig,
+    /// `[planner]`: the online planner, when `planner.enabled` (None: the paper's controller).
+    pub planner: Option<PlannerConfig>,
     /// The gains file.
     pub gains: Gains,
     /// The sets file.
@@ -368,6 +373,7 @@ impl Config {
             sets: self.sets,
             schedules,
             tracking: self.throw.tracking,
+            planner: self.planner,
         })
     }
 }
@@ -625,6 +631,7 @@ pub fn load(
     }
     let excite = validate_excite(&main, &raw.excite)?;
     let throw = validate_throw(&main, &raw.throw)?;
+    let mut planner = validate_planner(&main, &raw.planner)?;
 
     for (k, rel) in [
         ("gains", &raw.files.gains),
@@ -660,6 +667,11 @@ pub fn load(
     }
     sets_src.check_finite()?;
     let sets = validate_sets(&sets_src, &sets_src.deserialize()?)?;
+    if let Some(p) = planner.as_mut() {
+        // The plans are tracked with κ_u's LQR weights.
+        p.settings.q_track = gains.lqr_q;
+        p.settings.r_track = gains.lqr_r;
+    }
 
     let ts = f64::from(rt.period_us) * 1e-6;
     let limit = match board.kind {
@@ -712,6 +724,7 @@ pub fn load(
         safety: raw.safety,
         excite,
         throw,
+        planner,
         gains,
         sets,
         schedules,
@@ -1252,6 +1265,118 @@ fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
         tau_ur_to_r: s.tau_ur_to_r,
         tau_ru_to_r: s.tau_ru_to_r,
     })
+}
+
+fn validate_planner(
+    src: &Source,
+    p: &raw::RawPlanner,
+) -> Result<Option<PlannerConfig>, ConfigError> {
+    let d = PlannerConfig::default();
+    let (ds, dr) = (d.settings, d.rules);
+    let mut err = None;
+    let mut num = |k: &str, v: Option<f64>, default: f64, lo: f64, hi: f64| -> f64 {
+        let x = v.unwrap_or(default);
+        if err.is_none() && !(lo..=hi).contains(&x) {
+            err = Some(src.error(
+                &key(&["planner", k]),
+                format!("must be in [{lo}, {hi}], got {x}"),
+            ));
+        }
+        x
+    };
+    let settings = PlannerSettings {
+        dt_s: num("dt_s", p.dt_s, ds.dt_s, 0.0005, 0.05),
+        horizon_s: num("horizon_s", p.horizon_s, ds.horizon_s, 0.05, 10.0),
+        max_horizon_s: num(
+            "max_horizon_s",
+            p.max_horizon_s,
+            ds.max_horizon_s,
+            0.05,
+            10.0,
+        ),
+        min_horizon_s: num(
+            "min_horizon_s",
+            p.min_horizon_s,
+            ds.min_horizon_s,
+            0.0,
+            10.0,
+        ),
+        iterations: num(
+            "iterations",
+            p.iterations.map(f64::from),
+            ds.iterations as f64,
+            1.0,
+            1000.0,
+        ) as usize,
+        r: num("r", p.r, ds.r, 1e-9, 1e6),
+        w_height: num("w_height", p.w_height, ds.w_height, 0.0, 1e6),
+        w_terminal: num("w_terminal", p.w_terminal, ds.w_terminal, 1e-9, 1e9),
+        every_periods: num(
+            "every_periods",
+            p.every_periods.map(f64::from),
+            f64::from(ds.every_periods),
+            1.0,
+            100_000.0,
+        ) as u32,
+        latency_periods: num(
+            "latency_periods",
+            p.latency_periods.map(f64::from),
+            f64::from(ds.latency_periods),
+            0.0,
+            100_000.0,
+        ) as u32,
+        ..ds
+    };
+    let rules = PlanRules {
+        land_fraction: num(
+            "land_fraction",
+            p.land_fraction,
+            dr.land_fraction,
+            1e-6,
+            1.0,
+        ),
+        max_age_s: num("max_age_s", p.max_age_s, dr.max_age_s, 0.0, 10.0),
+        funnel_angle_rad: num(
+            "funnel_angle_rad",
+            p.funnel_angle_rad,
+            dr.funnel_angle_rad,
+            1e-6,
+            std::f64::consts::PI,
+        ),
+        funnel_rate_rad_s: num(
+            "funnel_rate_rad_s",
+            p.funnel_rate_rad_s,
+            dr.funnel_rate_rad_s,
+            1e-6,
+            1e3,
+        ),
+        tau_plan_s: num("tau_plan_s", p.tau_plan_s, dr.tau_plan_s, 0.01, 60.0),
+    };
+    if let Some(e) = err {
+        return Err(e);
+    }
+    let bad = |k: &str, m: String| Err(src.error(&key(&["planner", k]), m));
+    if settings.horizon_s > settings.max_horizon_s {
+        return bad(
+            "horizon_s",
+            format!(
+                "must not exceed planner.max_horizon_s = {}, got {}",
+                settings.max_horizon_s, settings.horizon_s
+            ),
+        );
+    }
+    if settings.min_horizon_s > settings.horizon_s {
+        return bad(
+            "min_horizon_s",
+            format!(
+                "must not exceed planner.horizon_s = {}, got {}",
+                settings.horizon_s, settings.min_horizon_s
+            ),
+        );
+    }
+    Ok(p.enabled
+        .unwrap_or(false)
+        .then_some(PlannerConfig { settings, rules }))
 }
 
 fn validate_throw(src: &Source, t: &raw::RawThrow) -> Result<ThrowConfig, ConfigError> {

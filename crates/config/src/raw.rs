@@ -27,6 +27,31 @@ pub struct RawMain {
     /// `[throw]`: how the throws are tracked and designed.
     #[serde(default)]
     pub throw: RawThrow,
+    /// `[planner]`: the online planner and the planned throw (issue 14).
+    #[serde(default)]
+    pub planner: RawPlanner,
+}
+
+/// `[planner]`; every key optional (defaults in `pendubot_control::plan`).
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlanner {
+    pub enabled: Option<bool>,
+    pub dt_s: Option<f64>,
+    pub horizon_s: Option<f64>,
+    pub max_horizon_s: Option<f64>,
+    pub min_horizon_s: Option<f64>,
+    pub iterations: Option<u32>,
+    pub r: Option<f64>,
+    pub w_height: Option<f64>,
+    pub w_terminal: Option<f64>,
+    pub every_periods: Option<u32>,
+    pub latency_periods: Option<u32>,
+    pub land_fraction: Option<f64>,
+    pub max_age_s: Option<f64>,
+    pub funnel_angle_rad: Option<f64>,
+    pub funnel_rate_rad_s: Option<f64>,
+    pub tau_plan_s: Option<f64>,
 }
 
 /// `[throw]`.

@@ -18,10 +18,12 @@
 
 pub mod laws;
 pub mod observer;
+pub mod plan;
 pub mod schedule;
 pub mod supervisor;
 
 pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
+pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};
 pub use schedule::{Schedule, Tracking};
 pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Sets};

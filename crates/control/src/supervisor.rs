@@ -1,8 +1,10 @@
 //! The hybrid supervisor of section III-F: the closed-loop state `ξ = (x̂, q, p, τ)`, the jump
 //! sets `D_t`, `D_c`, `D_r` with their update laws, and the output `κ_c(ξ)` of eq. (9).
 //!
-//! * `q ∈ {−3, −2, 0, 1, 2}`: catch at `A_u` (−3) or `A_r` (−2), recovery (0), throw from node 1
-//!   of path p (`α_ur→r` for p = 1, `α_ru→r` for p = 2) or from node 2 (`α_r→u`).
+//! * `q ∈ {−3, −2, 0, 1, 2, 3}`: catch at `A_u` (−3) or `A_r` (−2), recovery (0), throw from
+//!   node 1 of path p (`α_ur→r` for p = 1, `α_ru→r` for p = 2) or from node 2 (`α_r→u`), and —
+//!   not in the paper — the planned throw α_plan (3) of issue 14, which tracks the online
+//!   planner's latest plan (see [`crate::plan`]).
 //! * `p ∈ {1, 2}`: the path, `A_ur → A_r → A_u` (1) or `A_ru → A_r → A_u` (2).
 //! * τ: the timer, reset to zero at every jump, flowing at rate 1.
 //!
@@ -16,7 +18,15 @@
 //! | −2 (κ_r) | `D_2^r`: V_r ≥ ĉ_r; then `S_r→u`: W_r ≤ c_r→u | q = 0; q = 2 |
 //! | 2 (α_r→u) | `D_3^c`: V_u ≤ c_u; then τ ≥ τ_r→u | q = −3; q = 0 |
 //! | 1 (α_ur→r, α_ru→r) | `D_2^c`: V_r ≤ c_r; then τ ≥ τ_1,p | q = −2; q = 0 |
-//! | 0 (κ0) | `D_3^c`, then `D_2^c`, then `S_ur→r` (p = 1), then `S_ru→r` (p = 2) | −3, −2, (1, 1), (1, 2) |
+//! | 0 (κ0) | `D_3^c`, then `S_plan`, then `D_2^c`, then `S_ur→r` (p = 1), then `S_ru→r` (p = 2) | −3, 3, −2, (1, 1), (1, 2) |
+//! | −2 (κ_r), planner on | `D_2^r`, then `S_plan`, then `S_r→u` | 0; 3; 2 |
+//! | 3 (α_plan) | `D_3^c`: V_u ≤ c_u; then the plan stale; then the tracking error out of the funnel; then τ ≥ τ_plan | −3; 0; 0; 0 |
+//!
+//! `S_plan` holds when a plan exists that is fresh (made from an estimate at most
+//! `max_age_s` old, and after the last planned throw was left), whose predicted end has
+//! `V_u ≤ land_fraction · c_u`, and whose trajectory at the present time is within half the
+//! funnel of x̂. Without a planner (or with `planner.enabled = false`) it never holds and the
+//! controller is exactly the paper's.
 //!
 //! After a throw misses — it times out, or the catch it landed in is lost within
 //! [`CATCH_HOLD_S`] — the next throw of the same kind uses the next member of its family
@@ -38,6 +48,7 @@
 
 use crate::laws::{Bootstrap, Stabilizer};
 use crate::observer::{Observer, ObserverGain};
+use crate::plan::{Plan, PlannerConfig};
 use crate::schedule::{Schedule, Tracking};
 use nalgebra::Vector2;
 use pendubot_model::{Equilibrium, State, Theta, delta, saturate};
@@ -137,12 +148,14 @@ pub struct HybridParams {
     pub schedules: Schedules,
     /// How the throw modes use their schedules (`throw.tracking`).
     pub tracking: Tracking,
+    /// The online planner and the planned throw (`[planner]`); None: the paper's controller.
+    pub planner: Option<PlannerConfig>,
 }
 
 /// The discrete part of ξ: the logic variables q and p.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Mode {
-    /// q ∈ {−3, −2, 0, 1, 2}.
+    /// q ∈ {−3, −2, 0, 1, 2, 3}.
     pub q: i8,
     /// p ∈ {1, 2}.
     pub p: u8,
@@ -161,6 +174,7 @@ impl Mode {
             (1, 1) => "throw ur->r",
             (1, _) => "throw ru->r",
             (2, _) => "throw r->u",
+            (3, _) => "planned throw (alpha_plan)",
             _ => "invalid",
         }
     }
@@ -222,6 +236,10 @@ pub struct Hybrid {
     streak: [u8; 3],
     a_ur: State,
     a_ru: State,
+    /// Periods since the first: the loop time of x̂ is `k · T_s`.
+    k: u64,
+    /// The loop time the last planned throw was left; plans made before it are not entered.
+    plan_left_at: f64,
 }
 
 impl Hybrid {
@@ -247,6 +265,8 @@ impl Hybrid {
             streak: [0; 3],
             a_ur: Equilibrium::UpRest.state(),
             a_ru: Equilibrium::RestUp.state(),
+            k: 0,
+            plan_left_at: f64::NEG_INFINITY,
         }
     }
 
@@ -263,6 +283,46 @@ impl Hybrid {
     /// The current estimate.
     pub fn x_hat(&self) -> State {
         self.observer.x_hat
+    }
+
+    /// The loop time of the current estimate, s (0 at the first period): the clock plans
+    /// carry in `Plan::t0`.
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.params.ts
+    }
+
+    /// Whether the planner has work: the planner is on and the mode is recovery, rest or the
+    /// planned throw (where a plan can be entered or refreshed).
+    pub fn wants_plan(&self) -> bool {
+        self.params.planner.is_some() && matches!(self.mode.q, 0 | -2 | 3)
+    }
+
+    /// `x ∈ S_plan` at loop time `t` with `plan` (see the module documentation).
+    pub fn in_s_plan(&self, x: &State, t: f64, plan: Option<&Plan>) -> bool {
+        let (Some(cfg), Some(plan)) = (self.params.planner, plan) else {
+            return false;
+        };
+        let r = &cfg.rules;
+        !plan.is_empty()
+            && plan.t0 > self.plan_left_at
+            && t - plan.t0 <= r.max_age_s
+            && t < plan.t_end()
+            && plan.v_end <= r.land_fraction * self.params.sets.c_u
+            && r.in_funnel(&plan.error(x, t), 0.5)
+    }
+
+    /// The planned throw's leaving sets at loop time `t`: the reason, if one holds.
+    fn plan_lost(&self, x: &State, t: f64, tau: f64, plan: Option<&Plan>) -> Option<&'static str> {
+        let cfg = self.params.planner?;
+        let r = &cfg.rules;
+        let plan = match plan {
+            Some(p) if !p.is_empty() && t - p.t0 <= r.max_age_s => p,
+            _ => return Some("D_r: plan stale"),
+        };
+        if !r.in_funnel(&plan.error(x, t), 1.0) {
+            return Some("D_r: tracking error out of the funnel");
+        }
+        (tau >= r.tau_plan_s).then_some("D_r: tau >= tau_plan")
     }
 
     /// `x ∈ S_ur→r`.
@@ -291,13 +351,32 @@ impl Hybrid {
     /// The jump (if any) from `mode` at `x̂` with timer `tau`: the sets D_t, D_c, D_r in the
     /// priority order of the module documentation.
     pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, &'static str)> {
+        self.jump_with_plan(mode, x, tau, self.time(), None)
+    }
+
+    /// [`Hybrid::jump_from`] with the planner's latest plan at loop time `t`.
+    pub fn jump_with_plan(
+        &self,
+        mode: Mode,
+        x: &State,
+        tau: f64,
+        t: f64,
+        plan: Option<&Plan>,
+    ) -> Option<(Mode, &'static str)> {
         let s = &self.params.sets;
         let v_u = self.params.kappa_u.v(x);
         let v_r = self.params.kappa_r.v(x);
         let p = mode.p;
+        let planned = |x: &State| self.in_s_plan(x, t, plan);
         match mode.q {
             -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, "D_r: V_u >= c^_u")),
             -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, "D_r: V_r >= c^_r")),
+            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, "D_t: x in S_plan")),
+            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            3 => self
+                .plan_lost(x, t, tau, plan)
+                .map(|why| (Mode { q: 0, p }, why)),
             -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, "D_t: W_r <= c_r->u")),
             2 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
             2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, "D_r: tau >= tau_r->u")),
@@ -308,7 +387,6 @@ impl Hybrid {
             1 if p == 2 && tau >= s.tau_ru_to_r => {
                 Some((Mode { q: 0, p }, "D_r: tau >= tau_ru->r"))
             }
-            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
             0 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
             0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, "D_t: x in S_ur->r")),
             0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, "D_t: x in S_ru->r")),
@@ -353,9 +431,26 @@ impl Hybrid {
     /// `κ_c(ξ)` of eq. (9), before saturation. In a throw mode, the schedule of the family
     /// member in use, tracked or replayed as `throw.tracking` says.
     pub fn law(&self, mode: Mode, x: &State, tau: f64) -> f64 {
+        self.law_with_plan(mode, x, tau, self.time(), None)
+    }
+
+    /// [`Hybrid::law`] with the planner's latest plan at loop time `t`: in the planned throw,
+    /// `u*(t) − K(t) (x̂ − x*(t))` of the plan (κ0 without one).
+    pub fn law_with_plan(
+        &self,
+        mode: Mode,
+        x: &State,
+        tau: f64,
+        t: f64,
+        plan: Option<&Plan>,
+    ) -> f64 {
         let p = &self.params;
         match (mode.q, Self::throw_index(mode)) {
             (-3, _) => p.kappa_u.u(x),
+            (3, _) => match plan {
+                Some(plan) if !plan.is_empty() => plan.law(x, t),
+                _ => p.kappa0.u(&p.theta, x),
+            },
             (-2, _) => p.kappa_r.u(x),
             (_, Some(i)) => {
                 let family = p.schedules.family(i);
@@ -371,11 +466,18 @@ impl Hybrid {
     /// One period: update the observer with the measured angles `y = [φ1, φ2]` (rad) and the
     /// input applied over the last period, take at most one jump, and return the new command.
     pub fn step(&mut self, y: Vector2<f64>) -> Output {
+        self.step_with_plan(y, None)
+    }
+
+    /// [`Hybrid::step`] with the planner's latest plan (None: no plan this period). Reading
+    /// the plan is all the loop does with it: no copy, no allocation.
+    pub fn step_with_plan(&mut self, y: Vector2<f64>, plan: Option<&Plan>) -> Output {
         let ts = self.params.ts;
         let mut jump = None;
         let x_hat = if self.started {
             self.tau += ts;
-            self.observer.l = if Self::throw_index(self.mode).is_some() {
+            self.k += 1;
+            self.observer.l = if Self::throw_index(self.mode).is_some() || self.mode.q == 3 {
                 self.l_throw
             } else {
                 self.l_catch
@@ -408,10 +510,14 @@ impl Hybrid {
                 fault: true,
             };
         }
+        let t = self.time();
         if let Some((to, reason)) = self
-            .jump_from(self.mode, &x_hat, self.tau)
+            .jump_with_plan(self.mode, &x_hat, self.tau, t, plan)
             .filter(|_| !first)
         {
+            if self.mode.q == 3 {
+                self.plan_left_at = t;
+            }
             jump = Some(Jump {
                 from: self.mode,
                 to,
@@ -447,7 +553,7 @@ impl Hybrid {
             self.landed_from = None;
         }
         let u = saturate(
-            self.law(self.mode, &x_hat, self.tau),
+            self.law_with_plan(self.mode, &x_hat, self.tau, t, plan),
             self.params.torque_limit_nm,
         );
         self.u_prev = u;
@@ -503,6 +609,7 @@ pub(crate) mod tests {
             },
             schedules: Schedules::single(sched(1.0), sched(2.0), sched(3.0)),
             tracking: Tracking::OpenLoop,
+            planner: None,
         }
     }
 

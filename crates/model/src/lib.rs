@@ -321,6 +321,42 @@ impl Theta {
     }
 }
 
+/// `(F, G) = (∂f/∂x, ∂f/∂u)` at `(x, u)`, by central differences.
+#[allow(non_snake_case)]
+pub fn jacobian(theta: &Theta, x: &State, u: f64) -> (Matrix4, InputVector) {
+    let mut F = Matrix4::zeros();
+    for j in 0..4 {
+        let h = 1e-6 * (1.0 + x[j].abs());
+        let mut xp = *x;
+        let mut xm = *x;
+        xp[j] += h;
+        xm[j] -= h;
+        let col = (theta.f(&xp, u) - theta.f(&xm, u)) / (2.0 * h);
+        F.set_column(j, &col);
+    }
+    let h = 1e-6 * (1.0 + u.abs());
+    let G = (theta.f(x, u + h) - theta.f(x, u - h)) / (2.0 * h);
+    (F, G)
+}
+
+/// `(A_d, B_d)`: the ZOH discretization of `(F, G)` over `ts`, by the fifth-order series.
+#[allow(non_snake_case)]
+pub fn zoh_series(F: &Matrix4, G: &InputVector, ts: f64) -> (Matrix4, InputVector) {
+    // A = Σ (F ts)^n / n!, B = Σ (F ts)^n / (n+1)! · G ts.
+    let Ft = F * ts;
+    let mut term = Matrix4::identity();
+    let mut a = Matrix4::identity();
+    let mut b_sum = Matrix4::identity();
+    let mut fact = 1.0;
+    for n in 1..=5 {
+        term *= Ft;
+        fact *= f64::from(n);
+        a += term / fact;
+        b_sum += term / (fact * f64::from(n + 1));
+    }
+    (a, b_sum * G * ts)
+}
+
 /// The four equilibria of the pendubot (section II).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Equilibrium {

@@ -18,7 +18,7 @@ pub mod grid;
 pub mod sim;
 
 use nalgebra::Vector2;
-use pendubot_control::{Hybrid, Output};
+use pendubot_control::{Hybrid, Output, Plan};
 use pendubot_daq::{Angles, Board, ErrorKind};
 
 /// Why a period could not complete.
@@ -76,11 +76,19 @@ impl<B: Board> ControlLoop<B> {
     /// One control period: read, estimate, decide, write, heartbeat.
     #[inline]
     pub fn period(&mut self) -> Result<Period, LoopFault<B::Error>> {
+        self.period_with_plan(None)
+    }
+
+    /// [`ControlLoop::period`] with the planner's latest plan (issue 14), read in place.
+    #[inline]
+    pub fn period_with_plan(&mut self, plan: Option<&Plan>) -> Result<Period, LoopFault<B::Error>> {
         let y = match self.board.read_angles() {
             Ok(y) => y,
             Err(e) => return Err(self.fail(LoopFault::Board(e))),
         };
-        let out = self.hybrid.step(Vector2::new(y.phi1, y.phi2));
+        let out = self
+            .hybrid
+            .step_with_plan(Vector2::new(y.phi1, y.phi2), plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
         }

@@ -6,6 +6,7 @@ use crate::{ControlLoop, Period};
 use pendubot_control::{Hybrid, HybridParams};
 use pendubot_daq::sim::{Pulse, Script, SimBoard, SimError, SimSettings};
 use pendubot_model::{State, wrap_state};
+use pendubot_planner::VirtualPlanner;
 use serde::Serialize;
 
 /// One run: where it starts, how long, which knocks.
@@ -124,6 +125,7 @@ pub fn simulate_scripted(
     let board =
         SimBoard::new(settings, ts, run.x0, run.pulses.clone())?.with_script(script.clone())?;
     let kappa_u = params.kappa_u.clone();
+    let mut planner = VirtualPlanner::of(&params);
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     let steps = (run.duration_s / ts).round() as u64;
     let mut transitions = Vec::new();
@@ -136,7 +138,8 @@ pub fn simulate_scripted(
     let mut fault = state_fault(&run.x0);
     let mut done = 0u64;
     while done < steps && fault.is_none() {
-        let period = match lp.period() {
+        let plan = planner.as_mut().and_then(|p| p.before(done));
+        let period = match lp.period_with_plan(plan) {
             Ok(p) => p,
             // A non-finite estimate on the simulator: the output is zero; report and stop.
             Err(e) => {
@@ -144,6 +147,9 @@ pub fn simulate_scripted(
                 break;
             }
         };
+        if let Some(p) = planner.as_mut() {
+            p.after(done, &lp.hybrid);
+        }
         done += 1;
         let t = period.k as f64 * ts;
         if let Some(j) = period.out.jump {
