@@ -1351,6 +1351,14 @@ fn validate_planner(
             1e3,
         ),
         tau_plan_s: num("tau_plan_s", p.tau_plan_s, dr.tau_plan_s, 0.01, 60.0),
+        max_misses: num(
+            "max_misses",
+            p.max_misses.map(f64::from),
+            f64::from(dr.max_misses),
+            1.0,
+            1000.0,
+        ) as u32,
+        backoff_s: num("backoff_s", p.backoff_s, dr.backoff_s, 0.0, 3600.0),
     };
     if let Some(e) = err {
         return Err(e);

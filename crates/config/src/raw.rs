@@ -52,6 +52,8 @@ pub struct RawPlanner {
     pub funnel_angle_rad: Option<f64>,
     pub funnel_rate_rad_s: Option<f64>,
     pub tau_plan_s: Option<f64>,
+    pub max_misses: Option<u32>,
+    pub backoff_s: Option<f64>,
 }
 
 /// `[throw]`.

@@ -50,9 +50,9 @@ impl Default for PlannerSettings {
     fn default() -> PlannerSettings {
         PlannerSettings {
             dt_s: 0.005,
-            horizon_s: 1.5,
+            horizon_s: 0.6,
             max_horizon_s: 3.0,
-            min_horizon_s: 0.3,
+            min_horizon_s: 0.2,
             iterations: 8,
             r: 0.01,
             w_height: 1.0,
@@ -78,6 +78,11 @@ pub struct PlanRules {
     pub funnel_rate_rad_s: f64,
     /// τ_plan: time-out of the planned throw, s.
     pub tau_plan_s: f64,
+    /// Planned throws missed in a row (left for recovery, or a catch lost within
+    /// `CATCH_HOLD_S`) before the planner is suspended.
+    pub max_misses: u32,
+    /// How long the planner is suspended after `max_misses`, s: the paper's path runs alone.
+    pub backoff_s: f64,
 }
 
 impl Default for PlanRules {
@@ -88,6 +93,8 @@ impl Default for PlanRules {
             funnel_angle_rad: 0.3,
             funnel_rate_rad_s: 3.0,
             tau_plan_s: 4.0,
+            max_misses: 3,
+            backoff_s: 6.0,
         }
     }
 }
@@ -249,7 +256,7 @@ mod tests {
         // Half-way through the second interval: 3.12 + 0.01 = 3.13 (below π, no wrap yet).
         assert!((p.x_at(2.015)[0] - 3.13).abs() < 1e-12);
         // x*[2] = 3.14 < π; the error of a state just across the wrap is small.
-        let across = State::new(-3.14, 1.0, 0.0, 0.0);
+        let across = State::new(3.145 - std::f64::consts::TAU, 1.0, 0.0, 0.0);
         let e = p.error(&across, 2.02);
         assert!(e[0].abs() < 0.01, "{e}");
         // After the end: the last knot and the last input.

@@ -240,6 +240,13 @@ pub struct Hybrid {
     k: u64,
     /// The loop time the last planned throw was left; plans made before it are not entered.
     plan_left_at: f64,
+    /// Planned throws missed in a row (left for recovery, or a catch lost within
+    /// [`CATCH_HOLD_S`]).
+    plan_misses: u32,
+    /// The present upright catch was landed by a planned throw.
+    landed_from_plan: bool,
+    /// No planned throw is entered before this loop time, s (the back-off after misses).
+    plan_suspended_until: f64,
 }
 
 impl Hybrid {
@@ -267,6 +274,9 @@ impl Hybrid {
             a_ru: Equilibrium::RestUp.state(),
             k: 0,
             plan_left_at: f64::NEG_INFINITY,
+            plan_misses: 0,
+            landed_from_plan: false,
+            plan_suspended_until: f64::NEG_INFINITY,
         }
     }
 
@@ -294,7 +304,26 @@ impl Hybrid {
     /// Whether the planner has work: the planner is on and the mode is recovery, rest or the
     /// planned throw (where a plan can be entered or refreshed).
     pub fn wants_plan(&self) -> bool {
-        self.params.planner.is_some() && matches!(self.mode.q, 0 | -2 | 3)
+        self.params.planner.is_some()
+            && matches!(self.mode.q, 0 | -2 | 3)
+            && self.time() >= self.plan_suspended_until
+    }
+
+    /// Whether planned throws are suspended (after `max_misses` misses in a row) at `t`.
+    pub fn plan_suspended(&self, t: f64) -> bool {
+        t < self.plan_suspended_until
+    }
+
+    /// A planned throw missed: after `max_misses` in a row the planner is suspended for
+    /// `backoff_s`, and the paper's path has the arm to itself.
+    fn plan_missed(&mut self, t: f64) {
+        self.plan_misses += 1;
+        if let Some(cfg) = self.params.planner
+            && self.plan_misses >= cfg.rules.max_misses
+        {
+            self.plan_misses = 0;
+            self.plan_suspended_until = t + cfg.rules.backoff_s;
+        }
     }
 
     /// `x ∈ S_plan` at loop time `t` with `plan` (see the module documentation).
@@ -304,6 +333,7 @@ impl Hybrid {
         };
         let r = &cfg.rules;
         !plan.is_empty()
+            && t >= self.plan_suspended_until
             && plan.t0 > self.plan_left_at
             && t - plan.t0 <= r.max_age_s
             && t < plan.t_end()
@@ -477,11 +507,12 @@ impl Hybrid {
         let x_hat = if self.started {
             self.tau += ts;
             self.k += 1;
-            self.observer.l = if Self::throw_index(self.mode).is_some() || self.mode.q == 3 {
-                self.l_throw
-            } else {
-                self.l_catch
-            };
+            // The fast gain in the throws, and — with the planner on — in recovery too, where the
+            // planner plans from x̂ and a planned throw may start at any period.
+            let fast = Self::throw_index(self.mode).is_some()
+                || self.mode.q == 3
+                || (self.mode.q == 0 && self.params.planner.is_some());
+            self.observer.l = if fast { self.l_throw } else { self.l_catch };
             self.observer.step(y, self.u_prev, ts)
         } else {
             // The first period starts the observer at the measured angles and reports the
@@ -517,7 +548,13 @@ impl Hybrid {
         {
             if self.mode.q == 3 {
                 self.plan_left_at = t;
+                if to.q == 0 {
+                    self.plan_missed(t);
+                }
+            } else if self.landed_from_plan && to.q == 0 && self.tau < CATCH_HOLD_S {
+                self.plan_missed(t);
             }
+            self.landed_from_plan = self.mode.q == 3 && to.q == -3;
             jump = Some(Jump {
                 from: self.mode,
                 to,
@@ -545,6 +582,10 @@ impl Hybrid {
             };
             self.mode = to;
             self.tau = 0.0;
+        }
+        if self.landed_from_plan && self.tau >= CATCH_HOLD_S {
+            self.landed_from_plan = false;
+            self.plan_misses = 0;
         }
         if let Some(i) = self.landed_from
             && self.tau >= CATCH_HOLD_S
@@ -839,6 +880,127 @@ pub(crate) mod tests {
         // A lost catch is a miss; member 0 is trusted, so it is kept for one retry.
         assert_eq!(h.members()[0], 0);
         assert_eq!(h.streak[0], 1, "the lost catch counts as a miss");
+    }
+
+    /// A plan of `n` knots of 10 ms that sits at `x` from loop time `t0`, ending with V_u = v_end.
+    fn still_plan(x: State, t0: f64, v_end: f64, n: usize) -> Plan {
+        let mut p = Plan::with_capacity(n, 0.01);
+        p.id = 1;
+        p.t0 = t0;
+        p.x0 = x;
+        p.x = vec![x; n + 1];
+        p.u = vec![0.5; n];
+        p.k = vec![nalgebra::RowVector4::new(1.0, 0.0, 0.0, 0.0); n];
+        p.v_end = v_end;
+        p
+    }
+
+    fn with_planner() -> HybridParams {
+        let mut p = paper_params();
+        p.planner = Some(PlannerConfig::default());
+        p
+    }
+
+    const PLANNED: Mode = Mode { q: 3, p: 1 };
+
+    #[test]
+    fn a_fresh_landing_plan_near_the_estimate_is_entered_from_recovery_and_rest() {
+        let h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let plan = still_plan(x0, 1.0, 10.0, 100);
+        let entry = Some((PLANNED, "D_t: x in S_plan"));
+        assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), entry);
+        let rest_mode = Mode { q: -2, p: 1 };
+        let near_rest = x(std::f64::consts::PI + 0.01, 0.0, 0.0, 0.0);
+        let at_rest = still_plan(near_rest, 1.0, 10.0, 100);
+        assert_eq!(
+            h.jump_with_plan(rest_mode, &near_rest, 0.0, 1.02, Some(&at_rest)),
+            entry
+        );
+        // Each condition of S_plan on its own.
+        assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, None), None, "no plan");
+        assert_eq!(
+            h.jump_with_plan(REC, &x0, 0.0, 1.2, Some(&plan)),
+            None,
+            "stale (older than max_age_s = 0.1 s)"
+        );
+        let far = still_plan(x0, 1.0, 0.6 * 14250.0, 100);
+        assert_eq!(
+            h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&far)),
+            None,
+            "its end is above land_fraction · c_u"
+        );
+        let off = x(2.0, 0.5 + 1.6, -1.0, 0.0);
+        assert_eq!(
+            h.jump_with_plan(REC, &off, 0.0, 1.02, Some(&plan)),
+            None,
+            "x̂ is more than half the funnel (1.5 rad/s) from x*"
+        );
+        // The planner off: the paper's controller, whatever plan is offered.
+        let paper = Hybrid::new(paper_params());
+        assert_eq!(paper.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), None);
+        assert!(!paper.in_s_plan(&x0, 1.02, Some(&plan)));
+    }
+
+    #[test]
+    fn the_planned_throw_catches_or_leaves_with_a_reason() {
+        let h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let plan = still_plan(x0, 1.0, 10.0, 100);
+        assert_eq!(h.jump_with_plan(PLANNED, &x0, 0.5, 1.05, Some(&plan)), None);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 0.5, 1.2, Some(&plan))
+                .unwrap(),
+            (REC, "D_r: plan stale")
+        );
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 0.5, 1.05, None).unwrap(),
+            (REC, "D_r: plan stale")
+        );
+        let off = x(2.0 + 0.31, 0.5, -1.0, 0.0);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &off, 0.5, 1.05, Some(&plan))
+                .unwrap(),
+            (REC, "D_r: tracking error out of the funnel")
+        );
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 4.0, 1.05, Some(&plan))
+                .unwrap(),
+            (REC, "D_r: tau >= tau_plan")
+        );
+        let up = x(0.001, 0.0, 0.0, 0.0);
+        let landed = still_plan(up, 1.0, 10.0, 100);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &up, 0.5, 1.05, Some(&landed))
+                .unwrap(),
+            (Q_U, "D_c: V_u <= c_u")
+        );
+        // The law tracks the plan: u* − K (x̂ − x*).
+        let u = h.law_with_plan(
+            PLANNED,
+            &(x0 + x(0.1, 0.0, 0.0, 0.0)),
+            0.5,
+            1.05,
+            Some(&plan),
+        );
+        assert!((u - (0.5 - 0.1)).abs() < 1e-12, "{u}");
+    }
+
+    #[test]
+    fn planned_misses_in_a_row_suspend_the_planner_for_the_back_off() {
+        let mut h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let rules = PlannerConfig::default().rules;
+        let plan = still_plan(x0, 1.5, 10.0, 100);
+        for _ in 1..rules.max_misses {
+            h.plan_missed(1.0);
+            assert!(!h.plan_suspended(1.0));
+            assert!(h.in_s_plan(&x0, 1.52, Some(&plan)));
+        }
+        h.plan_missed(2.0);
+        assert!(h.plan_suspended(2.0 + rules.backoff_s - 0.01));
+        assert!(!h.plan_suspended(2.0 + rules.backoff_s));
+        assert!(!h.in_s_plan(&x0, 1.52, Some(&plan)), "suspended");
     }
 
     #[test]

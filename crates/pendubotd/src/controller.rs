@@ -19,6 +19,7 @@ use pendubot_control::{Hybrid, Jump, Mode, Observer, Stabilizer};
 use pendubot_daq::{Angles, Board, BoardError};
 use pendubot_identify::excitation::Excitation;
 use pendubot_model::{State, Theta, saturate};
+use pendubot_planner::handoff::LoopSide;
 use pendubot_runner::{ControlLoop, LoopFault};
 
 /// One period's measurement, estimate and decision.
@@ -82,6 +83,8 @@ pub trait Controller {
 pub struct HybridMode<B: Board> {
     /// The wired control path.
     pub inner: ControlLoop<B>,
+    /// The loop's end of the planner hand-off (issue 14), when the planner is on.
+    planner: Option<LoopSide>,
 }
 
 impl<B: Board> HybridMode<B> {
@@ -89,6 +92,16 @@ impl<B: Board> HybridMode<B> {
     pub fn new(board: B, hybrid: Hybrid) -> Self {
         Self {
             inner: ControlLoop::new(board, hybrid),
+            planner: None,
+        }
+    }
+
+    /// Wires `board` and `hybrid` with the loop's end of a planner thread's hand-off: each
+    /// period reads the latest plan and publishes the estimate, both wait-free.
+    pub fn with_planner(board: B, hybrid: Hybrid, planner: LoopSide) -> Self {
+        Self {
+            inner: ControlLoop::new(board, hybrid),
+            planner: Some(planner),
         }
     }
 }
@@ -102,7 +115,12 @@ impl<B: Board> Controller for HybridMode<B> {
 
     #[inline]
     fn period(&mut self) -> Result<Step, PeriodFault> {
-        match self.inner.period() {
+        let plan = self.planner.as_mut().and_then(LoopSide::plan);
+        let result = self.inner.period_with_plan(plan);
+        if let (Some(side), Ok(_)) = (self.planner.as_mut(), &result) {
+            side.publish(&self.inner.hybrid);
+        }
+        match result {
             Ok(p) => Ok(Step {
                 y: p.y,
                 u: p.out.u,

@@ -44,7 +44,7 @@ pub mod signals;
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, anyhow};
@@ -362,7 +362,30 @@ fn with_controller<B: Board + Send + 'static>(
     match mode {
         RunMode::Hybrid => {
             let params = cfg.hybrid_params().map_err(Failure::config)?;
-            launch(HybridMode::new(board, Hybrid::new(params)), ctx)
+            let Some((loop_side, planner_side)) = pendubot_planner::handoff::channel(&params)
+            else {
+                return launch(HybridMode::new(board, Hybrid::new(params)), ctx);
+            };
+            // The planner on its own (not real-time) thread, a cycle every `every_periods`.
+            let every = params.planner.map_or(40, |p| p.settings.every_periods);
+            let period = Duration::from_secs_f64(params.ts * f64::from(every));
+            let stop = Arc::new(AtomicBool::new(false));
+            let thread = pendubot_planner::handoff::spawn(planner_side, period, Arc::clone(&stop))
+                .map_err(|e| Failure::start(anyhow!("cannot start the planner thread: {e}")))?;
+            let code = launch(
+                HybridMode::with_planner(board, Hybrid::new(params), loop_side),
+                ctx,
+            );
+            stop.store(true, Ordering::Relaxed);
+            if let Ok(stats) = thread.join() {
+                tracing::info!(
+                    cycles = stats.cycles,
+                    mean_ms = stats.mean_cycle_s * 1e3,
+                    max_ms = stats.max_cycle_s * 1e3,
+                    "planner thread stopped"
+                );
+            }
+            code
         }
         RunMode::Excite => {
             let ex = excitation(cfg)?;

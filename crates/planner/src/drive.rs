@@ -44,12 +44,17 @@ impl VirtualPlanner {
         })
     }
 
-    /// The plan the loop sees before period `k` runs (a pending plan due by then is released
-    /// first); None before the first.
-    pub fn before(&mut self, k: u64) -> Option<&Plan> {
+    /// The plan the loop sees before period `k` runs on `hybrid` (a pending plan due by then
+    /// is released first, if it still starts within half the funnel of the estimate); None
+    /// before the first.
+    pub fn before(&mut self, k: u64, hybrid: &Hybrid) -> Option<&Plan> {
         if self.release_at.is_some_and(|at| at <= k) {
-            self.current.assign(&self.pending);
             self.release_at = None;
+            let e = self.pending.error(&hybrid.x_hat(), hybrid.time());
+            if self.cfg.rules.in_funnel(&e, 0.5) {
+                self.current.assign(&self.pending);
+                self.published += 1;
+            }
         }
         (!self.current.is_empty()).then_some(&self.current)
     }
@@ -61,7 +66,7 @@ impl VirtualPlanner {
             return None;
         }
         let s = &self.cfg.settings;
-        if k % u64::from(s.every_periods) != 0 || self.release_at.is_some() {
+        if !k.is_multiple_of(u64::from(s.every_periods)) || self.release_at.is_some() {
             return None;
         }
         self.cycles += 1;
@@ -79,7 +84,6 @@ impl VirtualPlanner {
         );
         if self.pending.v_end <= self.land_level {
             self.release_at = Some(k + latency);
-            self.published += 1;
         }
         Some(c)
     }

@@ -7,8 +7,8 @@
 //! planner thread is doing. A plan carries the estimate and loop time it was made from, so the
 //! supervisor can tell a stale one.
 
-use crate::ilqr::{Cycle, Planner, Target};
-use pendubot_control::{Hybrid, HybridParams, Plan};
+use crate::ilqr::{Cycle, Hold, Planner, Target};
+use pendubot_control::{Hybrid, HybridParams, Plan, PlanRules};
 use pendubot_model::State;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -24,6 +24,8 @@ pub struct Estimate {
     pub x_hat: [f64; 4],
     /// Whether the supervisor wants a plan (recovery, rest, planned throw).
     pub wants: bool,
+    /// The supervisor's q (the law the loop applies until a new plan arrives).
+    pub q: i8,
     /// The period's index; 0: nothing published yet.
     pub seq: u64,
 }
@@ -51,6 +53,7 @@ impl LoopSide {
             t: hybrid.time(),
             x_hat: [x[0], x[1], x[2], x[3]],
             wants: hybrid.wants_plan(),
+            q: hybrid.mode().q,
             seq: self.seq,
         };
         self.estimate.publish();
@@ -71,6 +74,11 @@ pub struct PlannerSide {
     planner: Planner,
     land_level: f64,
     last_seq: u64,
+    /// The plan last published (what the loop tracks in the planned throw).
+    published: Plan,
+    rules: PlanRules,
+    lead_s: f64,
+    ts: f64,
 }
 
 impl std::fmt::Debug for PlannerSide {
@@ -82,9 +90,11 @@ impl std::fmt::Debug for PlannerSide {
 }
 
 impl PlannerSide {
-    /// One cycle: plan from the latest estimate if the supervisor wants a plan and the estimate
-    /// is new, and publish the plan if it lands. None when there was nothing to do.
-    pub fn cycle(&mut self) -> Option<Cycle> {
+    /// One cycle: if the supervisor wants a plan and the estimate is new, plan for the loop
+    /// time `lead_s` ahead (predicting the loop over the lead, as in virtual time), wait until
+    /// the loop reaches the plan's start (or `stop`), and publish the plan if it lands. None
+    /// when there was nothing to do.
+    pub fn cycle(&mut self, stop: &AtomicBool) -> Option<Cycle> {
         let e = *self.estimate.read();
         if e.seq == 0 || e.seq == self.last_seq {
             return None;
@@ -95,10 +105,25 @@ impl PlannerSide {
             return None;
         }
         let x = State::from(e.x_hat);
+        let hold = Hold::of(e.q, Some(&self.published));
         let out = self.plans.input_buffer_mut();
-        let c = self.planner.plan(&x, e.t, out);
+        let c = self.planner.plan_ahead(&x, e.t, hold, self.lead_s, out);
         if out.v_end <= self.land_level {
-            self.plans.publish();
+            let t0 = out.t0;
+            while !stop.load(Ordering::Relaxed) && self.estimate.read().t < t0 - 0.5 * self.ts {
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            // Published only if it still starts where the arm is: a plan that took longer than
+            // the lead, or whose prediction the loop's mode changed under, is dropped.
+            let now = *self.estimate.read();
+            let plan = self.plans.input_buffer_mut();
+            if self
+                .rules
+                .in_funnel(&plan.error(&State::from(now.x_hat), now.t), 0.5)
+            {
+                self.published.assign(plan);
+                self.plans.publish();
+            }
         }
         Some(c)
     }
@@ -111,6 +136,7 @@ pub fn channel(params: &HybridParams) -> Option<(LoopSide, PlannerSide)> {
     let planner = Planner::new(cfg.settings, Target::of(params));
     let empty = planner.empty_plan();
     let (plans_in, plans_out) = TripleBuffer::new(&empty).split();
+    let empty = planner.empty_plan();
     let (est_in, est_out) = TripleBuffer::new(&Estimate::default()).split();
     Some((
         LoopSide {
@@ -124,6 +150,10 @@ pub fn channel(params: &HybridParams) -> Option<(LoopSide, PlannerSide)> {
             planner,
             land_level: cfg.rules.land_fraction * params.sets.c_u,
             last_seq: 0,
+            published: empty,
+            rules: cfg.rules,
+            lead_s: f64::from(cfg.settings.latency_periods.saturating_sub(1)) * params.ts,
+            ts: params.ts,
         },
     ))
 }
@@ -154,7 +184,7 @@ pub fn spawn(
             let mut next = Instant::now();
             while !stop.load(Ordering::Relaxed) {
                 let start = Instant::now();
-                if side.cycle().is_some() {
+                if side.cycle(&stop).is_some() {
                     let d = start.elapsed().as_secs_f64();
                     stats.cycles += 1;
                     total += d;

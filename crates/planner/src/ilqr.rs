@@ -171,6 +171,11 @@ impl Planner {
         self.mu = MU_MIN;
     }
 
+    /// Whether the current trajectory ends in the catch set (`V_u ≤ c_u`; false if NaN).
+    fn lands(&self) -> bool {
+        self.v_u(&self.xs[self.n]) <= self.target.c_u
+    }
+
     fn v_u(&self, x: &State) -> f64 {
         let d = delta(x, &self.a_u);
         d.dot(&(self.target.p_u * d))
@@ -258,7 +263,7 @@ impl Planner {
             let Quu = luu + B.dot(&VxxB);
             let Qux: RowVector4<f64> = VxxB.transpose() * A;
             let Quu_reg = Quu + self.mu;
-            if !(Quu_reg > 0.0) {
+            if Quu_reg.is_nan() || Quu_reg <= 0.0 {
                 return false;
             }
             let mut kff = -Qu / Quu_reg;
@@ -462,7 +467,7 @@ impl Planner {
             // The previous plan's closed-loop policy from the new start, to the same end time,
             // or with the cold horizon again if it did not land.
             let shift = ((t0 - t_prev) / dt).round() as usize;
-            let lands = self.v_u(&self.xs[self.n]) <= self.target.c_u;
+            let lands = self.lands();
             let remaining = ((t_end - t0) / dt).round().max(0.0) as usize;
             let n = if lands {
                 remaining
@@ -474,14 +479,14 @@ impl Planner {
             self.n = n;
             self.accept();
             warm = true;
-            if !(self.v_u(&self.xs[n]) <= self.target.c_u) {
+            if !self.lands() {
                 // Stuck: let the cold starts compete with it.
                 let (it, c) = self.iterate(x0, self.s.iterations, cost);
                 iterations += it;
                 cost = c;
             }
         }
-        if !warm || !(self.v_u(&self.xs[self.n]) <= self.target.c_u) {
+        if !warm || !self.lands() {
             let (it, c, took) = self.cold(x0, cold_n, cost);
             iterations += it;
             cost = c;

@@ -8,7 +8,10 @@ use std::path::Path;
 
 fn main() {
     let seed: u64 = std::env::args().nth(1).map_or(1, |s| s.parse().unwrap());
-    let o = vec![Override::parse("planner.enabled=true").unwrap()];
+    let mut o = vec![Override::parse("planner.enabled=true").unwrap()];
+    for a in std::env::args().skip(2) {
+        o.push(Override::parse(&a).unwrap());
+    }
     let cfg = load(
         Path::new("config/pendubot.toml"),
         &o,
@@ -22,7 +25,7 @@ fn main() {
     let mut vp = VirtualPlanner::of(&params).unwrap();
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     for k in 0..(4.0 / ts) as u64 {
-        let plan = vp.before(k);
+        let plan = vp.before(k, &lp.hybrid);
         let info = plan.map(|p| {
             let t = lp.hybrid.time() + ts;
             let e = p.error(&lp.hybrid.x_hat(), t);

@@ -138,7 +138,7 @@ pub fn simulate_scripted(
     let mut fault = state_fault(&run.x0);
     let mut done = 0u64;
     while done < steps && fault.is_none() {
-        let plan = planner.as_mut().and_then(|p| p.before(done));
+        let plan = planner.as_mut().and_then(|p| p.before(done, &lp.hybrid));
         let period = match lp.period_with_plan(plan) {
             Ok(p) => p,
             // A non-finite estimate on the simulator: the output is zero; report and stop.

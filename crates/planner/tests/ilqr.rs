@@ -1,0 +1,88 @@
+//! The planner on the controller's own model (no observer, no board): receding-horizon plans
+//! tracked at T_s land in the upright catch set from random starts, inside the torque limit.
+
+use pendubot_config::{Override, ScheduleRequirement, load};
+use pendubot_control::{HybridParams, Plan};
+use pendubot_model::{State, rk4_step};
+use pendubot_planner::{Planner, Target};
+use std::path::Path;
+
+fn params(extra: &[&str]) -> HybridParams {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+    let mut o = vec![Override::parse("planner.enabled=true").unwrap()];
+    o.extend(extra.iter().map(|s| Override::parse(s).unwrap()));
+    load(&path, &o, ScheduleRequirement::Optional)
+        .unwrap()
+        .hybrid_params()
+        .unwrap()
+}
+
+/// Plans every 20 ms from the true state, tracks the latest plan at T_s on the model, and
+/// returns the time V_u first drops to c_u (None within 4 s) and the largest command.
+fn land(p: &HybridParams, x0: State) -> (Option<f64>, f64) {
+    let settings = p.planner.unwrap().settings;
+    let mut planner = Planner::new(settings, Target::of(p));
+    let mut plan: Plan = planner.empty_plan();
+    let mut x = x0;
+    let mut u_max: f64 = 0.0;
+    let steps = (4.0 / p.ts) as usize;
+    for k in 0..steps {
+        let t = k as f64 * p.ts;
+        if p.kappa_u.v(&x) <= p.sets.c_u {
+            return (Some(t), u_max);
+        }
+        if k % 40 == 0 {
+            planner.plan(&x, t, &mut plan);
+            assert!(plan.u.len() <= plan.u.capacity() && plan.x.len() == plan.u.len() + 1);
+        }
+        let u = plan.law(&x, t).clamp(-p.torque_limit_nm, p.torque_limit_nm);
+        u_max = u_max.max(plan.u.iter().fold(0.0, |m: f64, v| m.max(v.abs())));
+        x = rk4_step(&p.theta, &x, u, nalgebra::Vector2::zeros(), p.ts);
+    }
+    (None, u_max)
+}
+
+#[test]
+fn receding_horizon_plans_land_from_random_starts_within_the_torque_limit() {
+    let p = params(&[]);
+    let mut rng = fastrand::Rng::with_seed(14);
+    let pi = std::f64::consts::PI;
+    let mut times = Vec::new();
+    for i in 0..20 {
+        let x0 = State::new(
+            rng.f64() * 2.0 * pi - pi,
+            rng.f64() * 10.0 - 5.0,
+            rng.f64() * 2.0 * pi - pi,
+            rng.f64() * 10.0 - 5.0,
+        );
+        let (t, u_max) = land(&p, x0);
+        assert!(
+            u_max <= p.torque_limit_nm + 1e-12,
+            "u* beyond the limit: {u_max}"
+        );
+        times.push(t.unwrap_or_else(|| panic!("start {i} {x0:?} did not land in 4 s")));
+    }
+    times.sort_by(f64::total_cmp);
+    assert!(times[10] < 1.5, "median landing {} s", times[10]);
+}
+
+#[test]
+fn a_cycle_after_a_plan_starts_warm_and_a_reset_starts_cold() {
+    let p = params(&[]);
+    let mut planner = Planner::new(p.planner.unwrap().settings, Target::of(&p));
+    let mut plan = planner.empty_plan();
+    let x0 = State::new(pendubot_model::wrap_angle(3.0), 0.0, 0.2, 0.0);
+    let first = planner.plan(&x0, 0.0, &mut plan);
+    assert!(!first.warm);
+    assert_eq!(plan.t0, 0.0);
+    assert_eq!(plan.x[0], x0);
+    let x1 = plan.x_at(0.02);
+    let second = planner.plan(&x1, 0.02, &mut plan);
+    assert!(second.warm && second.cost.is_finite());
+    // Warm, it keeps the end time of the first plan (a shrinking horizon) when that landed.
+    if first.v_end <= p.sets.c_u {
+        assert!((plan.t_end() - (0.02 + plan.duration())).abs() < 1e-9);
+    }
+    planner.reset();
+    assert!(!planner.plan(&x1, 0.04, &mut plan).warm);
+}
