@@ -1,5 +1,6 @@
 //! The paper's three experiments (section IV), on the simulated board with the default
-//! configuration: each test asserts the sequence of modes, not only the end.
+//! configuration with the planner off (the paper's controller): each test asserts the sequence of
+//! modes, not only the end.
 
 use pendubot_model::State;
 use pendubot_runner::sim::{SimRun, Summary, simulate};
@@ -16,7 +17,7 @@ fn reasons(s: &Summary) -> Vec<&'static str> {
 
 #[test]
 fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
-    let c = config(&[]);
+    let c = config(&["planner.enabled=false"]);
     let pulses = vec![
         pulse(11.0, 1, 0.4, 0.05),
         pulse(13.0, 1, -0.4, 0.05),
@@ -82,7 +83,7 @@ fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
 
 #[test]
 fn experiment_2_a_knock_during_the_throw_is_detected_by_the_time_out() {
-    let c = config(&[]);
+    let c = config(&["planner.enabled=false"]);
     // Where does the throw start without a knock?
     let clean = run(&c, far_start(), 30.0, Vec::new());
     let throw = clean.transitions.iter().find(|t| t.q == 2).unwrap().t;
@@ -106,7 +107,7 @@ fn experiment_2_a_knock_during_the_throw_is_detected_by_the_time_out() {
 
 #[test]
 fn experiment_3_from_near_a_ur_and_near_a_ru() {
-    let c = config(&[]);
+    let c = config(&["planner.enabled=false"]);
     let pi = std::f64::consts::PI;
     for (x0, p) in [
         (State::new(0.02, 0.0, pi - 0.02, 0.0), 1u8),

@@ -434,7 +434,10 @@ fn leaves_of(layout: &Value) -> Vec<String> {
 
 /// Experiment 1 of the paper: a random start far from the equilibria, three small pulses
 /// on joint 1 that κ_u rejects, one large one that forces a recovery.
-const EXPERIMENT_1: [&str; 14] = [
+/// The paper's experiment 1, on the paper's controller (the planner off).
+const EXPERIMENT_1: [&str; 16] = [
+    "--set",
+    "planner.enabled=false",
     "--start",
     "random",
     "--seed",

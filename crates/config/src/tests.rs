@@ -767,3 +767,39 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
+    let f = Fixture::new();
+    // The repository's file turns the planner on; its settings are the defaults, and the
+    // tracking weights are κ_u's LQR weights.
+    let c = f.load(&[]).unwrap();
+    let p = c
+        .planner
+        .expect("planner on in the repository's configuration");
+    assert_eq!(p.rules, PlanRules::default());
+    assert_eq!(p.settings.horizon_s, PlannerSettings::default().horizon_s);
+    assert_eq!(p.settings.q_track, c.gains.lqr_q);
+    // Off: the paper's controller.
+    let off = f.load(&["planner.enabled=false"]).unwrap();
+    assert_eq!(off.planner, None);
+    // A bad value in the file: file, key and line.
+    f.edit(
+        "pendubot.toml",
+        "[planner]\nenabled = true",
+        "[planner]\nenabled = true\nhorizon_s = -1.0",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.horizon_s"), "{e}");
+    assert!(e.line.is_some(), "{e}");
+    assert!(e.to_string().contains("pendubot.toml"), "{e}");
+    // Cross-checks and unknown keys.
+    let e = f
+        .load(&["planner.horizon_s=0.6", "planner.max_horizon_s=0.5"])
+        .unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.horizon_s"), "{e}");
+    let e = f
+        .load(&["planner.horizon_s=0.6", "planner.speed=1"])
+        .unwrap_err();
+    assert!(e.to_string().contains("speed"), "{e}");
+}
