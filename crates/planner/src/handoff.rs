@@ -93,8 +93,8 @@ impl PlannerSide {
     /// One cycle: if the supervisor wants a plan and the estimate is new, plan for the loop
     /// time `lead_s` ahead (predicting the loop over the lead, as in virtual time), wait until
     /// the loop reaches the plan's start (or `stop`), and publish the plan if it lands. None
-    /// when there was nothing to do.
-    pub fn cycle(&mut self, stop: &AtomicBool) -> Option<Cycle> {
+    /// when there was nothing to do; else the cycle and its computing time (without the wait), s.
+    pub fn cycle(&mut self, stop: &AtomicBool) -> Option<(Cycle, f64)> {
         let e = *self.estimate.read();
         if e.seq == 0 || e.seq == self.last_seq {
             return None;
@@ -107,7 +107,9 @@ impl PlannerSide {
         let x = State::from(e.x_hat);
         let hold = Hold::of(e.q, Some(&self.published));
         let out = self.plans.input_buffer_mut();
+        let start = Instant::now();
         let c = self.planner.plan_ahead(&x, e.t, hold, self.lead_s, out);
+        let compute_s = start.elapsed().as_secs_f64();
         if out.v_end <= self.land_level {
             let t0 = out.t0;
             while !stop.load(Ordering::Relaxed) && self.estimate.read().t < t0 - 0.5 * self.ts {
@@ -125,7 +127,7 @@ impl PlannerSide {
                 self.plans.publish();
             }
         }
-        Some(c)
+        Some((c, compute_s))
     }
 }
 
@@ -163,9 +165,9 @@ pub fn channel(params: &HybridParams) -> Option<(LoopSide, PlannerSide)> {
 pub struct ThreadStats {
     /// Cycles run.
     pub cycles: u64,
-    /// The longest cycle, s.
+    /// The longest cycle's computing time (without the wait for the plan's start), s.
     pub max_cycle_s: f64,
-    /// Mean cycle, s.
+    /// Mean computing time of a cycle, s.
     pub mean_cycle_s: f64,
 }
 
@@ -183,9 +185,7 @@ pub fn spawn(
             let mut total = 0.0;
             let mut next = Instant::now();
             while !stop.load(Ordering::Relaxed) {
-                let start = Instant::now();
-                if side.cycle(&stop).is_some() {
-                    let d = start.elapsed().as_secs_f64();
+                if let Some((_, d)) = side.cycle(&stop) {
                     stats.cycles += 1;
                     total += d;
                     stats.max_cycle_s = stats.max_cycle_s.max(d);

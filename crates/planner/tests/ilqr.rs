@@ -86,3 +86,47 @@ fn a_cycle_after_a_plan_starts_warm_and_a_reset_starts_cold() {
     planner.reset();
     assert!(!planner.plan(&x1, 0.04, &mut plan).warm);
 }
+
+/// The daemon's arrangement on a real clock: the planner on its own thread, a loop stepping
+/// the controller every 0.5 ms on the model, estimates and plans through the triple buffers.
+#[test]
+fn the_planner_thread_feeds_plans_to_a_loop_on_the_real_clock() {
+    use pendubot_control::Hybrid;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::Duration;
+    let p = params(&[]);
+    let (mut loop_side, planner_side) = pendubot_planner::handoff::channel(&p).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let thread =
+        pendubot_planner::handoff::spawn(planner_side, Duration::from_millis(20), stop.clone())
+            .unwrap();
+    let mut h = Hybrid::new(p.clone());
+    let mut x = State::new(1.8, 2.0, -1.0, -3.0);
+    let mut u = 0.0;
+    let mut ids = Vec::new();
+    for _ in 0..4000 {
+        x = rk4_step(&p.theta, &x, u, nalgebra::Vector2::zeros(), p.ts);
+        let plan = loop_side.plan();
+        if let Some(plan) = plan
+            && ids.last() != Some(&plan.id)
+        {
+            ids.push(plan.id);
+        }
+        let out = h.step_with_plan(nalgebra::Vector2::new(x[0], x[2]), plan);
+        loop_side.publish(&h);
+        u = out.u;
+        if out.mode.q == -3 {
+            break;
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let stats = thread.join().unwrap();
+    assert!(stats.cycles >= 1, "the planner thread never ran a cycle");
+    assert!(!ids.is_empty(), "no plan reached the loop");
+    assert!(
+        ids.windows(2).all(|w| w[0] < w[1]),
+        "plans out of order: {ids:?}"
+    );
+}

@@ -42,6 +42,54 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(h.step(black_box(y))))
     });
 
+    // The controller during a planned throw (issue 14): a plan from a far start, the arm
+    // measured on it; each iteration steps a fresh copy of a controller that has just entered
+    // the planned throw, so every measured period tracks the plan.
+    let far = State::new(1.8, 2.0, -1.0, -3.0);
+    let mut planner = pendubot_planner::Planner::new(
+        params.planner.expect("the planner is on").settings,
+        pendubot_planner::Target::of(&params),
+    );
+    let mut plan = planner.empty_plan();
+    let mut h = Hybrid::new(params.clone());
+    h.step(Vector2::new(far[0], far[2]));
+    let land = params.planner.expect("on").rules.land_fraction * params.sets.c_u;
+    for _ in 0..20 {
+        // Warm cycles from the same estimate until the plan lands.
+        planner.plan(&h.x_hat(), h.time() + params.ts, &mut plan);
+        if plan.v_end <= land {
+            break;
+        }
+    }
+    let y = Vector2::new(plan.x[0][0], plan.x[0][2]);
+    let entered = (0..20).any(|_| h.step_with_plan(y, Some(&plan)).mode.q == 3);
+    assert!(entered, "the bench must run in the planned throw");
+    // Each measured period re-stamps the plan as made for that period, so the controller stays
+    // in the planned throw; copies of the controller are made outside the timing.
+    let ts = params.ts;
+    c.bench_function(
+        "controller period in a planned throw (Hybrid::step_with_plan)",
+        |b| {
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    let mut hh = h.clone();
+                    let n = (iters - done).min(1000);
+                    let start = std::time::Instant::now();
+                    for _ in 0..n {
+                        plan.t0 = hh.time() + ts;
+                        black_box(hh.step_with_plan(black_box(y), Some(&plan)));
+                    }
+                    total += start.elapsed();
+                    assert_eq!(hh.mode().q, 3, "left the planned throw");
+                    done += n;
+                }
+                total
+            })
+        },
+    );
+
     let board = SimBoard::new(
         config.sim.clone(),
         params.ts,
