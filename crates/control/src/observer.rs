@@ -76,6 +76,24 @@ impl Observer {
         self.y_prev = y;
         self.x_hat
     }
+
+    /// Advances `x̂` by `periods` periods of `ts` (more than one after skipped periods), the
+    /// input `u` held over all of them and the measurement `y` at the end: one step per period,
+    /// with the measurement interpolated linearly from the previous one, so the estimate
+    /// integrates the time that really passed.
+    #[inline]
+    pub fn step_periods(&mut self, y: Vector2<f64>, u: f64, ts: f64, periods: u32) -> State {
+        if periods <= 1 {
+            return self.step(y, u, ts);
+        }
+        let y0 = self.y_prev;
+        let dy = Vector2::new(wrap_angle(y[0] - y0[0]), wrap_angle(y[1] - y0[1]));
+        let n = f64::from(periods);
+        for i in 1..periods {
+            self.step(y0 + dy * (f64::from(i) / n), u, ts);
+        }
+        self.step(y, u, ts)
+    }
 }
 
 #[cfg(test)]
@@ -97,6 +115,39 @@ mod tests {
                 assert!(z.re < -1.0, "{e:?}: eigenvalue {z}");
             }
         }
+    }
+
+    #[test]
+    fn after_skipped_periods_the_estimate_integrates_the_time_that_passed() {
+        let th = Theta::PAPER;
+        let ts = 0.0005;
+        // The true arm falls from near the top; the observer is locked on it, then 9 periods
+        // pass unseen (a stall) and the 10th measurement arrives.
+        let mut x = State::new(0.3, 0.0, -0.2, 0.0);
+        let mut obs = Observer::new(th, L_PAPER, x);
+        for _ in 0..400 {
+            x = integrate(&th, &x, 0.0, Vector2::zeros(), ts, 4);
+            obs.step(Vector2::new(x[0], x[2]), 0.0, ts);
+        }
+        let mut once = obs.clone();
+        for _ in 0..10 {
+            x = integrate(&th, &x, 0.0, Vector2::zeros(), ts, 4);
+        }
+        let y = Vector2::new(x[0], x[2]);
+        let right = obs.step_periods(y, 0.0, ts, 10);
+        let wrong = once.step(y, 0.0, ts);
+        let err = |e: State| delta(&e, &x).norm();
+        assert!(
+            err(right) < 0.01,
+            "with the elapsed periods: {}",
+            err(right)
+        );
+        assert!(
+            err(wrong) > 5.0 * err(right),
+            "one period only: {} against {}",
+            err(wrong),
+            err(right)
+        );
     }
 
     #[test]

@@ -57,6 +57,10 @@ use pendubot_model::{Equilibrium, State, Theta, delta, saturate};
 /// of that throw's family member.
 pub const CATCH_HOLD_S: f64 = 1.0;
 
+/// The most periods [`Hybrid::step_elapsed`] integrates over (0.1 s at 2 kHz; the daemon
+/// faults on a gap longer than `rt.max_gap_ms` long before this).
+pub const MAX_ELAPSED_PERIODS: u32 = 200;
+
 /// The constants of the jump sets (section III-B, III-C; values of the paper in
 /// `config/sets.toml`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -502,18 +506,27 @@ impl Hybrid {
     /// [`Hybrid::step`] with the planner's latest plan (None: no plan this period). Reading
     /// the plan is all the loop does with it: no copy, no allocation.
     pub fn step_with_plan(&mut self, y: Vector2<f64>, plan: Option<&Plan>) -> Output {
+        self.step_elapsed(y, 1, plan)
+    }
+
+    /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
+    /// skipped ones, at most [`MAX_ELAPSED_PERIODS`]): τ, the loop time (and with them the
+    /// schedule and plan indices) and the observer advance by the time that really passed,
+    /// with the last command held over it, as the board held it.
+    pub fn step_elapsed(&mut self, y: Vector2<f64>, periods: u32, plan: Option<&Plan>) -> Output {
         let ts = self.params.ts;
+        let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
         let mut jump = None;
         let x_hat = if self.started {
-            self.tau += ts;
-            self.k += 1;
+            self.tau += ts * f64::from(n);
+            self.k += u64::from(n);
             // The fast gain in the throws, and — with the planner on — in recovery too, where the
             // planner plans from x̂ and a planned throw may start at any period.
             let fast = Self::throw_index(self.mode).is_some()
                 || self.mode.q == 3
                 || (self.mode.q == 0 && self.params.planner.is_some());
             self.observer.l = if fast { self.l_throw } else { self.l_catch };
-            self.observer.step(y, self.u_prev, ts)
+            self.observer.step_periods(y, self.u_prev, ts, n)
         } else {
             // The first period starts the observer at the measured angles and reports the
             // start; the jump sets are evaluated from the next period on.
@@ -811,6 +824,45 @@ pub(crate) mod tests {
         let third = h.step(y);
         assert!(third.jump.is_none());
         assert!((third.tau - 0.0005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn after_skipped_periods_tau_and_the_schedule_index_are_the_time_that_passed() {
+        // A throw whose u* is the sample index: after skips, the played sample must be the one
+        // of the time that really passed.
+        let mut p = paper_params();
+        p.schedules.r_to_u = vec![Schedule::open_loop(
+            (0..100).map(f64::from).collect(),
+            0.0005,
+        )];
+        p.torque_limit_nm = 1000.0;
+        let mut h = Hybrid::new(p.clone());
+        let mut skipping = Hybrid::new(p);
+        let y = Vector2::new(std::f64::consts::PI, 0.0);
+        for hy in [&mut h, &mut skipping] {
+            hy.step(y);
+            hy.step(y); // catch at rest
+            assert_eq!(hy.step(y).mode.q, 2, "throwing");
+        }
+        // 12 periods one by one, against 1 + 3 + 1 + 7 with two stalls.
+        let mut last = None;
+        for _ in 0..12 {
+            last = Some(h.step(y));
+        }
+        let mut out = None;
+        for n in [1, 3, 1, 7] {
+            out = Some(skipping.step_elapsed(y, n, None));
+        }
+        let (a, b) = (last.unwrap(), out.unwrap());
+        assert!(
+            (a.tau - b.tau).abs() < 1e-12,
+            "τ {} against {}",
+            a.tau,
+            b.tau
+        );
+        assert_eq!(a.u, b.u, "the schedule sample");
+        assert_eq!(a.u, 12.0);
+        assert!((h.time() - skipping.time()).abs() < 1e-12);
     }
 
     #[test]

@@ -82,13 +82,25 @@ impl<B: Board> ControlLoop<B> {
     /// [`ControlLoop::period`] with the planner's latest plan (issue 14), read in place.
     #[inline]
     pub fn period_with_plan(&mut self, plan: Option<&Plan>) -> Result<Period, LoopFault<B::Error>> {
+        self.period_elapsed(1, plan)
+    }
+
+    /// [`ControlLoop::period_with_plan`] after `periods` control periods (n after n − 1
+    /// skipped ones): the controller integrates the time that passed
+    /// (`Hybrid::step_elapsed`).
+    #[inline]
+    pub fn period_elapsed(
+        &mut self,
+        periods: u32,
+        plan: Option<&Plan>,
+    ) -> Result<Period, LoopFault<B::Error>> {
         let y = match self.board.read_angles() {
             Ok(y) => y,
             Err(e) => return Err(self.fail(LoopFault::Board(e))),
         };
         let out = self
             .hybrid
-            .step_with_plan(Vector2::new(y.phi1, y.phi2), plan);
+            .step_elapsed(Vector2::new(y.phi1, y.phi2), periods, plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
         }
