@@ -251,6 +251,8 @@ pub struct Hybrid {
     landed_from_plan: bool,
     /// No planned throw is entered before this loop time, s (the back-off after misses).
     plan_suspended_until: f64,
+    /// Back-offs since a planned throw last landed and held: each doubles the next one.
+    plan_backoffs: u32,
 }
 
 impl Hybrid {
@@ -281,6 +283,7 @@ impl Hybrid {
             plan_misses: 0,
             landed_from_plan: false,
             plan_suspended_until: f64::NEG_INFINITY,
+            plan_backoffs: 0,
         }
     }
 
@@ -319,14 +322,17 @@ impl Hybrid {
     }
 
     /// A planned throw missed: after `max_misses` in a row the planner is suspended for
-    /// `backoff_s`, and the paper's path has the arm to itself.
+    /// `backoff_s`, doubled for each back-off since a planned throw last landed and held (at
+    /// most 32×), and the paper's path has the arm to itself.
     fn plan_missed(&mut self, t: f64) {
         self.plan_misses += 1;
         if let Some(cfg) = self.params.planner
             && self.plan_misses >= cfg.rules.max_misses
         {
             self.plan_misses = 0;
-            self.plan_suspended_until = t + cfg.rules.backoff_s;
+            let factor = f64::from(1u32 << self.plan_backoffs.min(5));
+            self.plan_suspended_until = t + cfg.rules.backoff_s * factor;
+            self.plan_backoffs = self.plan_backoffs.saturating_add(1);
         }
     }
 
@@ -599,6 +605,7 @@ impl Hybrid {
         if self.landed_from_plan && self.tau >= CATCH_HOLD_S {
             self.landed_from_plan = false;
             self.plan_misses = 0;
+            self.plan_backoffs = 0;
         }
         if let Some(i) = self.landed_from
             && self.tau >= CATCH_HOLD_S
@@ -1053,6 +1060,12 @@ pub(crate) mod tests {
         assert!(h.plan_suspended(2.0 + rules.backoff_s - 0.01));
         assert!(!h.plan_suspended(2.0 + rules.backoff_s));
         assert!(!h.in_s_plan(&x0, 1.52, Some(&plan)), "suspended");
+        // The next back-off, with no planned catch held in between, is twice as long.
+        for _ in 0..rules.max_misses {
+            h.plan_missed(10.0);
+        }
+        assert!(h.plan_suspended(10.0 + 2.0 * rules.backoff_s - 0.01));
+        assert!(!h.plan_suspended(10.0 + 2.0 * rules.backoff_s));
     }
 
     #[test]
