@@ -129,7 +129,10 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     assert_eq!(c.gains.kappa0.lambda, 0.2);
     assert!(c.gains.l[3][1] > 0.0);
     assert!(c.schedules.is_none());
-    assert!(c.resolved_toml.contains("[gains.upright]") || c.resolved_toml.contains("gains"));
+    // The resolved configuration carries the gains and sets files as tables.
+    let resolved: toml::Table = c.resolved_toml.parse().unwrap();
+    assert!(resolved["gains"]["upright"]["k"].is_array(), "{}", c.resolved_toml);
+    assert!(resolved["sets"]["c_u"].is_float(), "{}", c.resolved_toml);
     assert!(c.log.dir.ends_with("../logs"));
 }
 

@@ -499,8 +499,14 @@ fn garbage_recordings_give_errors_not_panics() {
             r.u[n / 2] = f64::NAN;
         }
         for opts in [IdentifyOptions::default(), short] {
-            // Any outcome but a panic.
-            let _ = identify(&r, &opts);
+            // An error or a usable θ, never a panic, and never a non-finite or negative θ.
+            if let Ok(id) = identify(&r, &opts) {
+                let th = id.theta.to_array();
+                assert!(
+                    th.iter().all(|v| v.is_finite() && *v >= 0.0),
+                    "case {case}: identify returned θ = {th:?}"
+                );
+            }
         }
     }
 }
