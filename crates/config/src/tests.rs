@@ -131,7 +131,11 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     assert!(c.schedules.is_none());
     // The resolved configuration carries the gains and sets files as tables.
     let resolved: toml::Table = c.resolved_toml.parse().unwrap();
-    assert!(resolved["gains"]["upright"]["k"].is_array(), "{}", c.resolved_toml);
+    assert!(
+        resolved["gains"]["upright"]["k"].is_array(),
+        "{}",
+        c.resolved_toml
+    );
     assert!(resolved["sets"]["c_u"].is_float(), "{}", c.resolved_toml);
     assert!(c.log.dir.ends_with("../logs"));
 }

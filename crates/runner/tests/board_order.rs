@@ -1,0 +1,206 @@
+//! The control period's conversation with the board, checked against an expectation list: a
+//! board double that fails on any call it was not told to expect, or in another order, and on
+//! any expected call left unmade. The period must read, then write, then reload the watchdog;
+//! on any fault it must write zero and disable the amplifier before it returns the error.
+
+use pendubot_control::Hybrid;
+use pendubot_daq::{Angles, Board, BoardError, ErrorKind};
+use pendubot_runner::{ControlLoop, LoopFault};
+use std::collections::VecDeque;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scripted board failure")]
+struct Scripted;
+
+impl BoardError for Scripted {
+    fn kind(&self) -> ErrorKind {
+        ErrorKind::Fault
+    }
+}
+
+/// One expected call and what the double answers.
+#[derive(Debug, Clone, PartialEq)]
+enum Call {
+    Read(Result<Angles, Scripted>),
+    /// A write; `Some(v)`: it must be exactly `v` (zero on a stop), None: any finite value.
+    Write(Option<f64>, Result<(), Scripted>),
+    Heartbeat(Result<(), Scripted>),
+    Amplifier(bool),
+}
+
+#[derive(Debug, Default)]
+struct Expecting {
+    calls: VecDeque<Call>,
+    wrong: Vec<String>,
+}
+
+impl Expecting {
+    fn new(calls: impl IntoIterator<Item = Call>) -> Expecting {
+        Expecting {
+            calls: calls.into_iter().collect(),
+            wrong: Vec::new(),
+        }
+    }
+
+    fn next(&mut self, what: &str) -> Option<Call> {
+        let c = self.calls.pop_front();
+        if c.is_none() {
+            self.wrong
+                .push(format!("unexpected {what}: no call was expected"));
+        }
+        c
+    }
+
+    /// Every expected call was made, and nothing else.
+    fn done(&self) {
+        assert!(self.wrong.is_empty(), "wrong calls: {:?}", self.wrong);
+        assert!(self.calls.is_empty(), "calls not made: {:?}", self.calls);
+    }
+}
+
+impl Board for Expecting {
+    type Error = Scripted;
+
+    fn read_angles(&mut self) -> Result<Angles, Scripted> {
+        match self.next("read") {
+            Some(Call::Read(r)) => r,
+            other => {
+                self.wrong.push(format!("read, expected {other:?}"));
+                Err(Scripted)
+            }
+        }
+    }
+
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), Scripted> {
+        match self.next("write") {
+            Some(Call::Write(want, r)) => {
+                let ok = match want {
+                    Some(v) => tau_nm == v,
+                    None => tau_nm.is_finite(),
+                };
+                if !ok {
+                    self.wrong
+                        .push(format!("write {tau_nm}, expected {want:?}"));
+                }
+                r
+            }
+            other => {
+                self.wrong
+                    .push(format!("write {tau_nm}, expected {other:?}"));
+                Err(Scripted)
+            }
+        }
+    }
+
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), Scripted> {
+        match self.next("amplifier") {
+            Some(Call::Amplifier(want)) if want == enabled => Ok(()),
+            other => {
+                self.wrong
+                    .push(format!("amplifier {enabled}, expected {other:?}"));
+                Ok(())
+            }
+        }
+    }
+
+    fn torque_limit_nm(&self) -> f64 {
+        10.0
+    }
+
+    fn heartbeat(&mut self) -> Result<(), Scripted> {
+        match self.next("heartbeat") {
+            Some(Call::Heartbeat(r)) => r,
+            other => {
+                self.wrong.push(format!("heartbeat, expected {other:?}"));
+                Err(Scripted)
+            }
+        }
+    }
+}
+
+fn hybrid() -> Hybrid {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+    let c =
+        pendubot_config::load(&path, &[], pendubot_config::ScheduleRequirement::Required).unwrap();
+    Hybrid::new(c.hybrid_params().unwrap())
+}
+
+const AT_REST: Angles = Angles {
+    phi1: std::f64::consts::PI,
+    phi2: 0.0,
+};
+
+fn healthy() -> [Call; 3] {
+    [
+        Call::Read(Ok(AT_REST)),
+        Call::Write(None, Ok(())),
+        Call::Heartbeat(Ok(())),
+    ]
+}
+
+const STOP: [Call; 2] = [Call::Write(Some(0.0), Ok(())), Call::Amplifier(false)];
+
+#[test]
+fn a_healthy_period_reads_then_writes_then_reloads_the_watchdog() {
+    let calls: Vec<Call> = (0..3).flat_map(|_| healthy()).collect();
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    for k in 0..3 {
+        assert_eq!(lp.period().unwrap().k, k);
+    }
+    lp.board.done();
+}
+
+#[test]
+fn a_failed_read_stops_safely_without_writing_the_command() {
+    let mut calls: Vec<Call> = healthy().into();
+    calls.push(Call::Read(Err(Scripted)));
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    lp.period().unwrap();
+    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    lp.board.done();
+}
+
+#[test]
+fn a_failed_write_or_heartbeat_stops_safely() {
+    let mut calls: Vec<Call> = vec![Call::Read(Ok(AT_REST)), Call::Write(None, Err(Scripted))];
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    lp.board.done();
+
+    let mut calls: Vec<Call> = vec![
+        Call::Read(Ok(AT_REST)),
+        Call::Write(None, Ok(())),
+        Call::Heartbeat(Err(Scripted)),
+    ];
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    lp.board.done();
+}
+
+#[test]
+fn a_non_finite_estimate_stops_safely_instead_of_writing() {
+    let mut calls: Vec<Call> = healthy().into();
+    calls.push(Call::Read(Ok(Angles {
+        phi1: f64::NAN,
+        phi2: 0.0,
+    })));
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    lp.period().unwrap();
+    assert!(matches!(lp.period(), Err(LoopFault::Estimate)));
+    lp.board.done();
+}
+
+#[test]
+fn the_double_itself_fails_on_a_missing_or_extra_call() {
+    // Expected but not made.
+    let b = Expecting::new(healthy());
+    assert!(std::panic::catch_unwind(|| b.done()).is_err());
+    // Made but not expected.
+    let mut lp = ControlLoop::new(Expecting::new([]), hybrid());
+    let _ = lp.period();
+    assert!(std::panic::catch_unwind(move || lp.board.done()).is_err());
+}
