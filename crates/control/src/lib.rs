@@ -6,6 +6,8 @@
 //!   partial feedback linearization with PD outer loop used to design throws (III-C, eq. 8).
 //! * [`schedule`]: the throws α_r→u, α_ur→r, α_ru→r: nominal trajectories x*(τ), u*(τ) with a
 //!   time-varying LQR gain K(τ), tracked in closed loop (or replayed open-loop as in the paper).
+//! * [`excitation`]: the open-loop identification excitation of section III-A (it runs in the
+//!   loop, so it lives here; the fit of θ from its logs is `pendubot-identify`).
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
@@ -16,6 +18,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod excitation;
 pub mod laws;
 pub mod observer;
 pub mod plan;

@@ -9,9 +9,8 @@
 mod common;
 
 use common::{PATTERNS, perturbed, relative_errors, rest, simulate};
-use pendubot_identify::{
-    Excitation, ExcitationConfig, IdentifyOptions, Windows, WorkIntegral, identify,
-};
+use pendubot_control::excitation::{Excitation, ExcitationConfig};
+use pendubot_identify::{IdentifyOptions, Windows, WorkIntegral, identify};
 
 struct Case {
     name: &'static str,

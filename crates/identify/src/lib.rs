@@ -1,13 +1,14 @@
-//! Parameter identification of the pendubot (section III-A of the paper): the open-loop
-//! excitation that drives the plant, and the least-squares fit of θ1..θ7 from the energy
-//! theorem, eq. (3).
+//! Parameter identification of the pendubot (section III-A of the paper): the least-squares fit
+//! of θ1..θ7 from the energy theorem, eq. (3), on a log of the open-loop excitation.
 //!
 //! # Why it is shaped so
 //!
-//! The two halves run in different places. [`excitation`] runs inside the 2 kHz loop, so it
-//! is a small allocation-free struct with a `sample` method. [`identify`] runs offline on a
-//! [`Recording`] of that experiment; it allocates freely and reports every bad input as an
-//! [`IdentifyError`] instead of panicking, because recordings come from hardware.
+//! The two halves of the experiment run in different places. The excitation runs inside the
+//! 2 kHz loop, so it lives with the controller (`pendubot_control::excitation`: a small
+//! allocation-free struct with a `sample` method) and the daemon does not link this crate.
+//! [`identify`] runs offline on a [`Recording`] of that experiment; it allocates freely and
+//! reports every bad input as an [`IdentifyError`] instead of panicking, because recordings come
+//! from hardware.
 //!
 //! # The regression (eq. 3 over a window `[t_a, t_b]`)
 //!
@@ -22,7 +23,6 @@
 //! (state order, angles, units) are those of `pendubot_model`; `docs/identification.md`
 //! explains the choices (velocities, windows, solver) and the accuracy measured.
 
-pub mod excitation;
 pub mod nnls;
 pub mod savgol;
 
@@ -30,8 +30,6 @@ use nalgebra::{DMatrix, DVector};
 use pendubot_model::Theta;
 use std::f64::consts::PI;
 use thiserror::Error;
-
-pub use excitation::{DEFAULT_HOLD_S, Excitation, ExcitationConfig, ExcitationError};
 
 /// A recorded identification experiment, sampled at a uniform step.
 ///

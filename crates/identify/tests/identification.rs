@@ -7,9 +7,10 @@ mod common;
 use common::{
     COUNTS_PER_REV, PATTERNS, excitation, perturbed, relative_errors, rest, simulate, simulate_with,
 };
+use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_identify::{
-    Excitation, ExcitationConfig, IdentifyError, IdentifyOptions, Recording, Velocities,
-    VelocitySource, Windows, WorkIntegral, identify,
+    IdentifyError, IdentifyOptions, Recording, Velocities, VelocitySource, Windows, WorkIntegral,
+    identify,
 };
 use pendubot_model::{State, TS_PAPER, Theta};
 use std::alloc::{GlobalAlloc, Layout, System};

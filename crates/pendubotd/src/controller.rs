@@ -5,7 +5,7 @@
 //! Both read the board, estimate, decide, write and reload the watchdog in that order, and on any
 //! failure drive the output to zero and disable the amplifier before returning the error.
 //!
-//! In excite mode the command is the seeded `pendubot_identify::Excitation` (saturated at the
+//! In excite mode the command is the seeded `pendubot_control::excitation::Excitation` (saturated at the
 //! board's torque limit, so the log records what the board applies), and a plain
 //! `pendubot_control::Observer` runs on the same measurements and inputs as in hybrid mode, so
 //! the logged `x̂`, V_u, V_r and W_r mean the same thing in both modes. The supervisor does not
@@ -15,9 +15,9 @@
 //! is healthy; only building a fault's message allocates.
 
 use nalgebra::Vector2;
+use pendubot_control::excitation::Excitation;
 use pendubot_control::{Hybrid, Jump, Mode, Observer, Stabilizer};
 use pendubot_daq::{Angles, Board, BoardError};
-use pendubot_identify::excitation::Excitation;
 use pendubot_model::{State, Theta, saturate};
 use pendubot_planner::handoff::LoopSide;
 use pendubot_runner::{ControlLoop, LoopFault};

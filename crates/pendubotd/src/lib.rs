@@ -53,13 +53,13 @@ use pendubot_config::{
     BoardKind, Config, ConfigError, OnLogFailure, Override, ScheduleRequirement,
 };
 use pendubot_control::Hybrid;
+use pendubot_control::excitation::{Excitation, ExcitationConfig, ExcitationError};
 use pendubot_daq::Board;
 use pendubot_daq::comedi::ComediBoard;
 use pendubot_daq::config::BoardConfig;
 use pendubot_daq::quanser::QuanserBoard;
 use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::sim::SimBoard;
-use pendubot_identify::excitation::{Excitation, ExcitationConfig, ExcitationError};
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{ChannelSink, Compression, Level, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;

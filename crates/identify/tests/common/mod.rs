@@ -5,7 +5,8 @@
 #![allow(dead_code)]
 
 use nalgebra::Vector2;
-use pendubot_identify::{Excitation, ExcitationConfig, Recording};
+use pendubot_control::excitation::{Excitation, ExcitationConfig};
+use pendubot_identify::Recording;
 use pendubot_model::{State, TS_PAPER, Theta, integrate};
 use std::f64::consts::PI;
 

@@ -7,10 +7,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use pendubot_control::Hybrid;
+use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{SimBoard, SimError};
 use pendubot_daq::{Angles, Board};
-use pendubot_identify::excitation::{Excitation, ExcitationConfig};
 use pendubot_log::{ChannelSink, LogSink, Record, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
