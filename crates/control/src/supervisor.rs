@@ -184,6 +184,85 @@ impl Mode {
     }
 }
 
+/// Which set fired: a jump's reason as a value, printed in the paper's notation
+/// ([`Reason::as_str`]; the logs and the JSON summaries carry that text).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reason {
+    /// The first period: the observer starts at the measured angles.
+    Start,
+    /// `D_3^r`: V_u ≥ ĉ_u, κ_u is left.
+    LeaveUpright,
+    /// `D_2^r`: V_r ≥ ĉ_r, κ_r is left.
+    LeaveRest,
+    /// `S_r→u`: W_r ≤ c_r→u, α_r→u starts.
+    ThrowFromRest,
+    /// `D_3^c`: V_u ≤ c_u, caught by κ_u.
+    CatchUpright,
+    /// `D_2^c`: V_r ≤ c_r, caught by κ_r.
+    CatchRest,
+    /// τ ≥ τ_r→u: α_r→u timed out.
+    TimeOutRToU,
+    /// τ ≥ τ_ur→r: α_ur→r timed out.
+    TimeOutUrToR,
+    /// τ ≥ τ_ru→r: α_ru→r timed out.
+    TimeOutRuToR,
+    /// `S_ur→r`: α_ur→r starts.
+    ThrowFromUr,
+    /// `S_ru→r`: α_ru→r starts.
+    ThrowFromRu,
+    /// `S_plan`: the planned throw starts (issue 14).
+    PlanEntry,
+    /// The planned throw's plan went stale.
+    PlanStale,
+    /// The planned throw's tracking error left the funnel.
+    PlanFunnel,
+    /// τ ≥ τ_plan: the planned throw timed out.
+    PlanTimeOut,
+    /// The excitation of section III-A started (excite mode, no supervisor).
+    ExcitationStart,
+    /// The excitation ended; the output is zero from here on.
+    ExcitationDone,
+}
+
+impl Reason {
+    /// The reason in the paper's notation, e.g. `"D_c: V_u <= c_u"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Reason::Start => "start",
+            Reason::LeaveUpright => "D_r: V_u >= c^_u",
+            Reason::LeaveRest => "D_r: V_r >= c^_r",
+            Reason::ThrowFromRest => "D_t: W_r <= c_r->u",
+            Reason::CatchUpright => "D_c: V_u <= c_u",
+            Reason::CatchRest => "D_c: V_r <= c_r",
+            Reason::TimeOutRToU => "D_r: tau >= tau_r->u",
+            Reason::TimeOutUrToR => "D_r: tau >= tau_ur->r",
+            Reason::TimeOutRuToR => "D_r: tau >= tau_ru->r",
+            Reason::ThrowFromUr => "D_t: x in S_ur->r",
+            Reason::ThrowFromRu => "D_t: x in S_ru->r",
+            Reason::PlanEntry => "D_t: x in S_plan",
+            Reason::PlanStale => "D_r: plan stale",
+            Reason::PlanFunnel => "D_r: tracking error out of the funnel",
+            Reason::PlanTimeOut => "D_r: tau >= tau_plan",
+            Reason::ExcitationStart => "start: excitation",
+            Reason::ExcitationDone => "excitation done: zero torque",
+        }
+    }
+
+    /// Whether it is a throw's time-out (a recorded throw's or the planned throw's τ).
+    pub const fn is_time_out(self) -> bool {
+        matches!(
+            self,
+            Reason::TimeOutRToU | Reason::TimeOutUrToR | Reason::TimeOutRuToR | Reason::PlanTimeOut
+        )
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A jump of the supervisor, with the set that fired.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Jump {
@@ -191,8 +270,8 @@ pub struct Jump {
     pub from: Mode,
     /// The mode after.
     pub to: Mode,
-    /// Which jump set fired, e.g. `"D_c: V_u <= c_u"`.
-    pub reason: &'static str,
+    /// Which jump set fired.
+    pub reason: Reason,
 }
 
 /// What one period produced.
@@ -352,17 +431,17 @@ impl Hybrid {
     }
 
     /// The planned throw's leaving sets at loop time `t`: the reason, if one holds.
-    fn plan_lost(&self, x: &State, t: f64, tau: f64, plan: Option<&Plan>) -> Option<&'static str> {
+    fn plan_lost(&self, x: &State, t: f64, tau: f64, plan: Option<&Plan>) -> Option<Reason> {
         let cfg = self.params.planner?;
         let r = &cfg.rules;
         let plan = match plan {
             Some(p) if !p.is_empty() && t - p.t0 <= r.max_age_s => p,
-            _ => return Some("D_r: plan stale"),
+            _ => return Some(Reason::PlanStale),
         };
         if !r.in_funnel(&plan.error(x, t), 1.0) {
-            return Some("D_r: tracking error out of the funnel");
+            return Some(Reason::PlanFunnel);
         }
-        (tau >= r.tau_plan_s).then_some("D_r: tau >= tau_plan")
+        (tau >= r.tau_plan_s).then_some(Reason::PlanTimeOut)
     }
 
     /// `x ∈ S_ur→r`.
@@ -390,7 +469,7 @@ impl Hybrid {
 
     /// The jump (if any) from `mode` at `x̂` with timer `tau`: the sets D_t, D_c, D_r in the
     /// priority order of the module documentation.
-    pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, &'static str)> {
+    pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, Reason)> {
         self.jump_with_plan(mode, x, tau, self.time(), None)
     }
 
@@ -402,34 +481,30 @@ impl Hybrid {
         tau: f64,
         t: f64,
         plan: Option<&Plan>,
-    ) -> Option<(Mode, &'static str)> {
+    ) -> Option<(Mode, Reason)> {
         let s = &self.params.sets;
         let v_u = self.params.kappa_u.v(x);
         let v_r = self.params.kappa_r.v(x);
         let p = mode.p;
         let planned = |x: &State| self.in_s_plan(x, t, plan);
         match mode.q {
-            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, "D_r: V_u >= c^_u")),
-            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, "D_r: V_r >= c^_r")),
-            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
-            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, "D_t: x in S_plan")),
-            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, Reason::LeaveUpright)),
+            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, Reason::LeaveRest)),
+            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
+            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, Reason::PlanEntry)),
+            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
             3 => self
                 .plan_lost(x, t, tau, plan)
                 .map(|why| (Mode { q: 0, p }, why)),
-            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, "D_t: W_r <= c_r->u")),
-            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
-            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, "D_r: tau >= tau_r->u")),
-            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
-            1 if p == 1 && tau >= s.tau_ur_to_r => {
-                Some((Mode { q: 0, p }, "D_r: tau >= tau_ur->r"))
-            }
-            1 if p == 2 && tau >= s.tau_ru_to_r => {
-                Some((Mode { q: 0, p }, "D_r: tau >= tau_ru->r"))
-            }
-            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
-            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, "D_t: x in S_ur->r")),
-            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, "D_t: x in S_ru->r")),
+            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, Reason::ThrowFromRest)),
+            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
+            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, Reason::TimeOutRToU)),
+            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
+            1 if p == 1 && tau >= s.tau_ur_to_r => Some((Mode { q: 0, p }, Reason::TimeOutUrToR)),
+            1 if p == 2 && tau >= s.tau_ru_to_r => Some((Mode { q: 0, p }, Reason::TimeOutRuToR)),
+            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
+            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, Reason::ThrowFromUr)),
+            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, Reason::ThrowFromRu)),
             _ => None,
         }
     }
@@ -541,7 +616,7 @@ impl Hybrid {
             jump = Some(Jump {
                 from: self.mode,
                 to: self.mode,
-                reason: "start",
+                reason: Reason::Start,
             });
             self.observer.x_hat
         };
@@ -691,6 +766,38 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn every_reason_prints_its_own_text() {
+        use Reason::*;
+        let all = [
+            Start,
+            LeaveUpright,
+            LeaveRest,
+            ThrowFromRest,
+            CatchUpright,
+            CatchRest,
+            TimeOutRToU,
+            TimeOutUrToR,
+            TimeOutRuToR,
+            ThrowFromUr,
+            ThrowFromRu,
+            PlanEntry,
+            PlanStale,
+            PlanFunnel,
+            PlanTimeOut,
+            ExcitationStart,
+            ExcitationDone,
+        ];
+        let texts: std::collections::HashSet<&str> = all.iter().map(|r| r.as_str()).collect();
+        assert_eq!(texts.len(), all.len(), "two reasons print alike");
+        assert_eq!(CatchUpright.to_string(), "D_c: V_u <= c_u");
+        let timeouts: Vec<_> = all.iter().filter(|r| r.is_time_out()).collect();
+        assert_eq!(
+            timeouts,
+            [&TimeOutRToU, &TimeOutUrToR, &TimeOutRuToR, &PlanTimeOut]
+        );
+    }
+
+    #[test]
     fn recovery_catches_upright_before_rest_and_rest_before_throws() {
         let h = Hybrid::new(paper_params());
         let pi = std::f64::consts::PI;
@@ -700,7 +807,7 @@ pub(crate) mod tests {
         );
         // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
         let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
-        assert_eq!((to.q, why), (-2, "D_c: V_r <= c_r"));
+        assert_eq!((to.q, why), (-2, Reason::CatchRest));
         assert_eq!(
             h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0,
             Mode { q: 1, p: 1 }
@@ -737,7 +844,7 @@ pub(crate) mod tests {
         let a_r = Equilibrium::Rest.state();
         assert_eq!(
             h.jump_from(Q_R, &a_r, 0.0).unwrap(),
-            (THROW_RU, "D_t: W_r <= c_r->u")
+            (THROW_RU, Reason::ThrowFromRest)
         );
         let dir = x(0.1, 0.3, -0.05, 0.2);
         // Hysteresis: between c_r and ĉ_r nothing happens from either side.
@@ -760,7 +867,7 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(REC, &mid, 0.0), None, "no catch above c_u");
         assert_eq!(
             h.jump_from(Q_U, &at_level(k, dir, 15_001.0), 0.0).unwrap(),
-            (REC, "D_r: V_u >= c^_u")
+            (REC, Reason::LeaveUpright)
         );
         assert_eq!(
             h.jump_from(REC, &at_level(k, dir, 14_200.0), 0.0)
@@ -777,7 +884,7 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(THROW_RU, &away, 1.49), None);
         assert_eq!(
             h.jump_from(THROW_RU, &away, 1.5).unwrap(),
-            (REC, "D_r: tau >= tau_r->u")
+            (REC, Reason::TimeOutRToU)
         );
         // Landed at the time-out: the catch wins.
         let landed = x(0.01, 0.0, 0.0, 0.0);
@@ -789,11 +896,11 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(ur, &away, 1.9), None);
         assert_eq!(
             h.jump_from(ur, &away, 2.0).unwrap(),
-            (REC, "D_r: tau >= tau_ur->r")
+            (REC, Reason::TimeOutUrToR)
         );
         assert_eq!(
             h.jump_from(ru, &away, 2.0).unwrap(),
-            (Mode { q: 0, p: 2 }, "D_r: tau >= tau_ru->r")
+            (Mode { q: 0, p: 2 }, Reason::TimeOutRuToR)
         );
         assert_eq!(
             h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0,
@@ -818,10 +925,10 @@ pub(crate) mod tests {
         let mut h = Hybrid::new(paper_params());
         let y = Vector2::new(std::f64::consts::PI, 0.0);
         let start = h.step(y);
-        assert_eq!(start.jump.unwrap().reason, "start");
+        assert_eq!(start.jump.unwrap().reason, Reason::Start);
         assert_eq!(start.mode, REC);
         let first = h.step(y);
-        assert_eq!(first.jump.unwrap().reason, "D_c: V_r <= c_r");
+        assert_eq!(first.jump.unwrap().reason, Reason::CatchRest);
         assert_eq!(first.jump.unwrap().from, REC);
         assert_eq!(first.mode, Q_R);
         assert_eq!(first.tau, 0.0);
@@ -893,7 +1000,7 @@ pub(crate) mod tests {
         for _ in 0..200 {
             let o = h.step(y);
             if let Some(j) = o.jump {
-                if j.reason == "D_r: tau >= tau_r->u" {
+                if j.reason == Reason::TimeOutRToU {
                     timeouts += 1;
                 }
                 if j.to.q == 2 {
@@ -929,7 +1036,7 @@ pub(crate) mod tests {
         for _ in 0..50 {
             if h.step(far)
                 .jump
-                .is_some_and(|j| j.reason == "D_r: V_u >= c^_u")
+                .is_some_and(|j| j.reason == Reason::LeaveUpright)
             {
                 lost = true;
                 break;
@@ -967,7 +1074,7 @@ pub(crate) mod tests {
         let h = Hybrid::new(with_planner());
         let x0 = x(2.0, 0.5, -1.0, 0.0);
         let plan = still_plan(x0, 1.0, 10.0, 100);
-        let entry = Some((PLANNED, "D_t: x in S_plan"));
+        let entry = Some((PLANNED, Reason::PlanEntry));
         assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), entry);
         let rest_mode = Mode { q: -2, p: 1 };
         let near_rest = x(std::f64::consts::PI + 0.01, 0.0, 0.0, 0.0);
@@ -1010,29 +1117,29 @@ pub(crate) mod tests {
         assert_eq!(
             h.jump_with_plan(PLANNED, &x0, 0.5, 1.2, Some(&plan))
                 .unwrap(),
-            (REC, "D_r: plan stale")
+            (REC, Reason::PlanStale)
         );
         assert_eq!(
             h.jump_with_plan(PLANNED, &x0, 0.5, 1.05, None).unwrap(),
-            (REC, "D_r: plan stale")
+            (REC, Reason::PlanStale)
         );
         let off = x(2.0 + 0.31, 0.5, -1.0, 0.0);
         assert_eq!(
             h.jump_with_plan(PLANNED, &off, 0.5, 1.05, Some(&plan))
                 .unwrap(),
-            (REC, "D_r: tracking error out of the funnel")
+            (REC, Reason::PlanFunnel)
         );
         assert_eq!(
             h.jump_with_plan(PLANNED, &x0, 4.0, 1.05, Some(&plan))
                 .unwrap(),
-            (REC, "D_r: tau >= tau_plan")
+            (REC, Reason::PlanTimeOut)
         );
         let up = x(0.001, 0.0, 0.0, 0.0);
         let landed = still_plan(up, 1.0, 10.0, 100);
         assert_eq!(
             h.jump_with_plan(PLANNED, &up, 0.5, 1.05, Some(&landed))
                 .unwrap(),
-            (Q_U, "D_c: V_u <= c_u")
+            (Q_U, Reason::CatchUpright)
         );
         // The law tracks the plan: u* − K (x̂ − x*).
         let u = h.law_with_plan(

@@ -16,7 +16,7 @@
 
 use nalgebra::Vector2;
 use pendubot_control::excitation::Excitation;
-use pendubot_control::{Hybrid, Jump, Mode, Observer, Stabilizer};
+use pendubot_control::{Hybrid, Jump, Mode, Observer, Reason, Stabilizer};
 use pendubot_daq::{Angles, Board, BoardError};
 use pendubot_model::{State, Theta, saturate};
 use pendubot_planner::handoff::LoopSide;
@@ -215,7 +215,7 @@ impl<B: Board> Controller for ExciteMode<B> {
             jump = Some(Jump {
                 from: EXCITE_MODE,
                 to: EXCITE_MODE,
-                reason: "start: excitation",
+                reason: Reason::ExcitationStart,
             });
             self.observer.x_hat
         };
@@ -228,7 +228,7 @@ impl<B: Board> Controller for ExciteMode<B> {
             jump = Some(Jump {
                 from: EXCITE_MODE,
                 to: EXCITE_MODE,
-                reason: "excitation done: zero torque",
+                reason: Reason::ExcitationDone,
             });
         }
         if let Err(e) = self.board.write_torque(u) {

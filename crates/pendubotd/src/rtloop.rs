@@ -319,7 +319,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
                 from_q: j.from.q,
                 to_q: j.to.q,
                 p: j.to.p,
-                reason: j.reason,
+                reason: j.reason.as_str(),
             }));
         }
         self.shared.set_mode(step.mode.q, step.mode.p);

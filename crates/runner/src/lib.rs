@@ -147,7 +147,7 @@ pub fn log_records(
         from_q: j.from.q,
         to_q: j.to.q,
         p: j.to.p,
-        reason: j.reason,
+        reason: j.reason.as_str(),
     });
     (state, mode)
 }

@@ -157,12 +157,12 @@ pub fn simulate_scripted(
                 t,
                 q: j.to.q,
                 p: j.to.p,
-                reason: j.reason,
+                reason: j.reason.as_str(),
             });
             if j.to.q > 0 && j.from.q != j.to.q {
                 throws.attempted += 1;
             }
-            if j.reason.starts_with("D_r: tau") {
+            if j.reason.is_time_out() {
                 throws.timed_out += 1;
             }
             if j.to.q == -3 && j.from.q != -3 {
