@@ -91,6 +91,27 @@ pub struct Sets {
     pub tau_ru_to_r: f64,
 }
 
+/// `x ∈ S_r→u = {W_r ≤ c}` (section III-C): the throw set of α_r→u. The one definition, used by
+/// the supervisor and by the throw design's start sampling.
+#[inline]
+pub fn in_s_r_to_u(theta: &Theta, c: f64, x: &State) -> bool {
+    theta.w_r(x) <= c
+}
+
+/// `x ∈ S = {|W| ≤ c} ∩ box(A, ρ)` at a saddle `A` (`A_ur`: `S_ur→r` with `W_ur`; `A_ru`:
+/// `S_ru→r` with `W_ru`; see `docs/conventions.md`). The one definition, used by the supervisor
+/// and by the throw design. Any other node: false.
+#[inline]
+pub fn in_saddle_set(theta: &Theta, at: Equilibrium, c: f64, rho: f64, x: &State) -> bool {
+    let w = match at {
+        Equilibrium::UpRest => theta.w_ur(x),
+        Equilibrium::RestUp => theta.w_ru(x),
+        _ => return false,
+    };
+    let d = delta(x, &at.state());
+    w.abs() <= c && d[0].abs() <= rho && d[2].abs() <= rho
+}
+
 /// The three throws, each a non-empty family of recorded schedules. A family has one member
 /// where one throw covers the design's uncertainty box; after a time-out the supervisor moves on
 /// to the next member instead of repeating the miss (see [`Hybrid`]).
@@ -317,8 +338,6 @@ pub struct Hybrid {
     proven: [Option<usize>; 3],
     /// Per throw: misses in a row of the member in use.
     streak: [u8; 3],
-    a_ur: State,
-    a_ru: State,
     /// Periods since the first: the loop time of x̂ is `k · T_s`.
     k: u64,
     /// The loop time the last planned throw was left; plans made before it are not entered.
@@ -355,8 +374,6 @@ impl Hybrid {
             landed_from: None,
             proven: [Some(0); 3],
             streak: [0; 3],
-            a_ur: Equilibrium::UpRest.state(),
-            a_ru: Equilibrium::RestUp.state(),
             k: 0,
             plan_left_at: f64::NEG_INFINITY,
             plan_misses: 0,
@@ -447,24 +464,30 @@ impl Hybrid {
     /// `x ∈ S_ur→r`.
     pub fn in_s_ur_to_r(&self, x: &State) -> bool {
         let s = &self.params.sets;
-        let d = delta(x, &self.a_ur);
-        self.params.theta.w_ur(x).abs() <= s.c_ur_to_r
-            && d[0].abs() <= s.rho_ur
-            && d[2].abs() <= s.rho_ur
+        in_saddle_set(
+            &self.params.theta,
+            Equilibrium::UpRest,
+            s.c_ur_to_r,
+            s.rho_ur,
+            x,
+        )
     }
 
     /// `x ∈ S_ru→r`.
     pub fn in_s_ru_to_r(&self, x: &State) -> bool {
         let s = &self.params.sets;
-        let d = delta(x, &self.a_ru);
-        self.params.theta.w_ru(x).abs() <= s.c_ru_to_r
-            && d[0].abs() <= s.rho_ru
-            && d[2].abs() <= s.rho_ru
+        in_saddle_set(
+            &self.params.theta,
+            Equilibrium::RestUp,
+            s.c_ru_to_r,
+            s.rho_ru,
+            x,
+        )
     }
 
     /// `x ∈ S_r→u`.
     pub fn in_s_r_to_u(&self, x: &State) -> bool {
-        self.params.theta.w_r(x) <= self.params.sets.c_r_to_u
+        in_s_r_to_u(&self.params.theta, self.params.sets.c_r_to_u, x)
     }
 
     /// The jump (if any) from `mode` at `x̂` with timer `tau`: the sets D_t, D_c, D_r in the

@@ -19,8 +19,9 @@
 //!   hands over to the node's stabilizer κ (saturated) to confirm the catch holds.
 
 use nalgebra::Vector2;
+use pendubot_control::supervisor::{in_s_r_to_u, in_saddle_set};
 use pendubot_control::{Pfl, Stabilizer};
-use pendubot_model::{Equilibrium, State, Theta, delta, integrate, saturate};
+use pendubot_model::{Equilibrium, State, Theta, integrate, saturate};
 use std::f64::consts::PI;
 
 /// The three throws of the paper.
@@ -381,15 +382,13 @@ pub struct ThrowSet {
 }
 
 /// Whether `x` is in the throw set of `kind`.
+/// The sets are the supervisor's own (`pendubot_control::supervisor`), so the design samples
+/// the same S the supervisor tests.
 pub fn in_throw_set(theta: &Theta, kind: ThrowKind, set: &ThrowSet, x: &State) -> bool {
-    let d = delta(x, &kind.start().state());
     match kind {
-        ThrowKind::RToU => theta.w_r(x) <= set.c,
-        ThrowKind::UrToR => {
-            theta.w_ur(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho
-        }
-        ThrowKind::RuToR => {
-            theta.w_ru(x).abs() <= set.c && d[0].abs() <= set.rho && d[2].abs() <= set.rho
+        ThrowKind::RToU => in_s_r_to_u(theta, set.c, x),
+        ThrowKind::UrToR | ThrowKind::RuToR => {
+            in_saddle_set(theta, kind.start(), set.c, set.rho, x)
         }
     }
 }
