@@ -97,24 +97,20 @@ impl Override {
     }
 }
 
-/// Which board the daemon drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BoardKind {
-    /// The simulated board of `[sim]`.
-    Sim,
-    /// A Quanser board through the HIL SDK.
-    QuanserHil,
-    /// A Comedi board (e.g. the paper's MultiQ-3).
-    Comedi,
-}
+/// Which board the daemon drives (the daq crate's, one definition).
+pub use pendubot_daq::config::BoardKind;
 
-/// `[board]`: the kind and the backend's own tables, passed on to the backend.
+/// `[board]`, parsed and validated at load: the kind, the backend's typed tables, and for the
+/// hardware kinds the rig calibration (so a bad `[board.joint1]` fails the load, with its
+/// file, key and line, not the opening of the board).
 #[derive(Debug, Clone, PartialEq)]
-pub struct BoardConfig {
+pub struct BoardSection {
     /// `board.kind`.
     pub kind: BoardKind,
-    /// The whole `[board]` table as read, for the hardware backends.
-    pub table: toml::Table,
+    /// The typed `[board]` table (`quanser_hil`, `comedi`, `joint1`, `joint2`, `motor`).
+    pub spec: pendubot_daq::config::BoardConfig,
+    /// The joint and motor calibration; None on the simulated board.
+    pub rig: Option<pendubot_daq::config::RigCalibration>,
 }
 
 /// `[rt]`: the real-time loop.
@@ -264,7 +260,7 @@ pub struct Config {
     /// `[plant]`: the controller's model.
     pub plant: Theta,
     /// `[board]`.
-    pub board: BoardConfig,
+    pub board: BoardSection,
     /// `[sim]`: the simulated board, its true plant resolved.
     pub sim: SimSettings,
     /// `[rt]`.
@@ -316,16 +312,14 @@ impl Config {
             BoardKind::Sim => self.sim.torque_limit_nm,
             _ => self
                 .board
-                .table
-                .get("motor")
-                .and_then(|m| m.get("torque_limit_nm"))
-                .and_then(toml::Value::as_float)
-                .unwrap_or(self.sim.torque_limit_nm),
+                .rig
+                .as_ref()
+                .map_or(self.sim.torque_limit_nm, |r| r.motor.torque_limit_nm),
         }
     }
 
-    /// The hardware backends' `[board]` tables (`quanser_hil`, `comedi`, `joint1`, `joint2`,
-    /// `motor`), parsed and validated by the daq crate; errors name the main file and the key.
+    /// The hardware backends' `[board]` tables and the rig calibration, as validated at load;
+    /// an error naming `board.joint1` etc. on the simulated board, which has none.
     pub fn hardware(
         &self,
     ) -> Result<
@@ -335,22 +329,24 @@ impl Config {
         ),
         ConfigError,
     > {
-        let file = self.files.main.display().to_string();
-        let named = |key: String, message: String| ConfigError {
-            file: file.clone(),
-            key: Some(key),
-            line: None,
-            message,
+        let rig = match &self.board.rig {
+            Some(r) => r.clone(),
+            None => {
+                let e = self
+                    .board
+                    .spec
+                    .rig()
+                    .err()
+                    .unwrap_or_else(|| pendubot_daq::ConfigError::new("board", "no rig"));
+                return Err(ConfigError {
+                    file: self.files.main.display().to_string(),
+                    key: Some(e.key.clone()),
+                    line: None,
+                    message: e.message.clone(),
+                });
+            }
         };
-        let bc: pendubot_daq::config::BoardConfig = toml::Value::Table(self.board.table.clone())
-            .try_into()
-            .map_err(|e: toml::de::Error| named("board".into(), e.message().to_string()))?;
-        bc.validate()
-            .map_err(|e| named(e.key.clone(), e.message.clone()))?;
-        let rig = bc
-            .rig()
-            .map_err(|e| named(e.key.clone(), e.message.clone()))?;
-        Ok((bc, rig))
+        Ok((self.board.spec.clone(), rig))
     }
 
     /// The hybrid controller's parameters; an error if a schedule is missing.
@@ -872,7 +868,7 @@ fn validate_theta(src: &Source, at: &[&str], p: &raw::RawPlant) -> Result<Theta,
     Ok(theta)
 }
 
-fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardConfig, ConfigError> {
+fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSection, ConfigError> {
     let kind = match b.kind.as_str() {
         "sim" => BoardKind::Sim,
         "quanser-hil" => BoardKind::QuanserHil,
@@ -890,7 +886,20 @@ fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardConfig, Config
         .and_then(toml::Value::as_table)
         .cloned()
         .unwrap_or_default();
-    Ok(BoardConfig { kind, table })
+    let at = |k: &str| -> Vec<String> { k.split('.').map(str::to_string).collect() };
+    let spec: pendubot_daq::config::BoardConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| src.error(&key(&["board"]), e.message().to_string()))?;
+    spec.validate()
+        .map_err(|e| src.error(&at(&e.key), e.message.clone()))?;
+    let rig = match kind {
+        BoardKind::Sim => None,
+        _ => Some(
+            spec.rig()
+                .map_err(|e| src.error(&at(&e.key), e.message.clone()))?,
+        ),
+    };
+    Ok(BoardSection { kind, spec, rig })
 }
 
 fn validate_sim(src: &Source, s: &raw::RawSim, plant: Theta) -> Result<SimSettings, ConfigError> {

@@ -810,3 +810,78 @@ fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
         .unwrap_err();
     assert!(e.to_string().contains("speed"), "{e}");
 }
+
+#[test]
+fn a_bad_rig_table_fails_the_load_with_its_key_and_line() {
+    let f = Fixture::new();
+    let comedi = r#"[board]
+kind = "comedi"
+
+[board.comedi]
+device = "/dev/comedi0"
+encoder_subdevice = 4
+dac_subdevice = 1
+dac_channel = 0
+dac_range_index = 0
+aref = 0
+dio_subdevice = 3
+enable_line = { channel = 0, active_high = true }
+
+[board.joint1]
+encoder_channel = 0
+counts_per_rev = 4096
+sign = 1
+zero_offset_counts = 0
+counter_bits = 24
+counter_encoding = "offset_binary"
+
+[board.joint2]
+encoder_channel = 1
+counts_per_rev = 4096
+sign = 1
+zero_offset_counts = 0
+counter_bits = 24
+counter_encoding = "offset_binary"
+
+[board.motor]
+torque_to_volts = 2.0
+dac_range_v = 5.0
+torque_limit_nm = 1.5
+"#;
+    let main = f.path("pendubot.toml");
+    let text = std::fs::read_to_string(&main).unwrap();
+    let start = text.find("[board]").unwrap();
+    let end = start + text[start..].find("\n[sim]").unwrap();
+    std::fs::write(&main, format!("{}{comedi}{}", &text[..start], &text[end..])).unwrap();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.board.kind, BoardKind::Comedi);
+    assert_eq!(c.board.rig.as_ref().unwrap().motor.torque_limit_nm, 1.5);
+    assert_eq!(c.torque_limit_nm(), 1.5);
+    assert!(c.hardware().is_ok());
+    // Both joints on one encoder: refused at load, naming the key and its line.
+    f.edit(
+        "pendubot.toml",
+        "encoder_channel = 1\n",
+        "encoder_channel = 0\n",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert!(
+        e.key
+            .as_deref()
+            .is_some_and(|k| k.starts_with("board.joint")),
+        "{e}"
+    );
+    assert!(e.line.is_some(), "{e}");
+    // An unknown key in a rig table.
+    let e = f
+        .load(&[
+            "board.joint1.encoder_channel=0",
+            "board.joint2.encoder_channel=1",
+            "board.motor.volts=1",
+        ])
+        .unwrap_err();
+    assert!(e.to_string().contains("volts"), "{e}");
+    // The simulated board has no rig.
+    let sim = Fixture::new().load(&[]).unwrap();
+    assert!(sim.board.rig.is_none() && sim.hardware().is_err());
+}

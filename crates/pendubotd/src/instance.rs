@@ -84,22 +84,22 @@ fn sanitize(s: &str) -> String {
 
 /// The board's name for its lock file, or `None` for the simulated board (nothing to share).
 pub fn board_lock_name(cfg: &Config) -> Option<String> {
-    let table = &cfg.board.table;
-    let s = |t: &str, k: &str| {
-        table
-            .get(t)
-            .and_then(|v| v.get(k))
-            .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
-            .unwrap_or_default()
-    };
+    let spec = &cfg.board.spec;
     match cfg.board.kind {
         BoardKind::Sim => None,
-        BoardKind::QuanserHil => Some(format!(
-            "quanser-hil-{}-{}",
-            sanitize(&s("quanser_hil", "card_type")),
-            sanitize(&s("quanser_hil", "card_id"))
-        )),
-        BoardKind::Comedi => Some(format!("comedi-{}", sanitize(&s("comedi", "device")))),
+        BoardKind::QuanserHil => {
+            let (t, id) = spec
+                .quanser_hil
+                .as_ref()
+                .map_or((String::new(), String::new()), |h| {
+                    (h.card_type.clone(), h.card_id.to_string())
+                });
+            Some(format!("quanser-hil-{}-{}", sanitize(&t), sanitize(&id)))
+        }
+        BoardKind::Comedi => {
+            let dev = spec.comedi.as_ref().map_or("", |c| c.device.as_str());
+            Some(format!("comedi-{}", sanitize(dev)))
+        }
     }
 }
 
