@@ -3,10 +3,10 @@
 //! stderr, a short summary on stdout, the full report as JSON (`--json`) and a plot (`--plot`).
 //! See docs/cli.md for the JSON keys.
 
-use crate::bench_plot;
 use crate::common::{ConfigArgs, progress_bar};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use pendubot::plot::bench as bench_plot;
 use pendubot_config::{Config, ScheduleRequirement};
 use pendubot_runner::bench::{self, Bench, Failure, Quantiles};
 use serde::Serialize;
@@ -434,7 +434,7 @@ fn grid(
     );
     print_failures(&report.failures, "runs not upright")?;
     save(&p, common, wall_s, &report, |path| {
-        crate::grid_plot::heat_map(path, &report)
+        pendubot::plot::grid::heat_map(path, &report)
     })
 }
 
@@ -455,6 +455,7 @@ fn save(
     }
     if let Some(path) = &common.plot {
         plot(path)?;
+        errln!("wrote {}", path.display());
     }
     Ok(())
 }

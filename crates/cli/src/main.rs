@@ -7,11 +7,9 @@
 #[macro_use]
 mod common;
 mod bench_cmd;
-mod bench_plot;
 mod board_cmd;
 mod design_cmd;
 mod design_throws_cl;
-mod grid_plot;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;

@@ -1,7 +1,7 @@
 //! The heat map of `pendubot bench grid`: θ rows, scale-factor columns, each cell coloured by
 //! its upright rate and labelled `upright/runs`. Fonts as in `plot_cmd`.
 
-use crate::plot_cmd::{FAMILY, register_font};
+use super::{FAMILY, register_font};
 use anyhow::{Result, anyhow};
 use pendubot_runner::grid::GridReport;
 use plotters::prelude::*;
@@ -27,7 +27,6 @@ fn colour(rate: f64) -> RGBColor {
 pub fn heat_map(path: &Path, report: &GridReport) -> Result<()> {
     register_font()?;
     draw(path, report).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    errln!("wrote {}", path.display());
     Ok(())
 }
 

@@ -2,7 +2,7 @@
 //! (robustness) and a Figure-4-style strip of one episode with its resets shaded (knockdown).
 //! Fonts as in `plot_cmd` (bundled, no system fonts needed).
 
-use crate::plot_cmd::{FAMILY, display_wrap, register_font};
+use super::{DrawResult, FAMILY, display_wrap, register_font};
 use anyhow::{Result, anyhow};
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
@@ -14,7 +14,6 @@ use plotters::prelude::*;
 use std::path::Path;
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
-type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 const PASS: RGBColor = RGBColor(30, 150, 60);
 const FAIL: RGBColor = RGBColor(200, 40, 40);
@@ -24,7 +23,6 @@ const SHADE: RGBColor = RGBColor(235, 200, 120);
 
 fn finish(path: &Path, r: DrawResult) -> Result<()> {
     r.map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    errln!("wrote {}", path.display());
     Ok(())
 }
 
