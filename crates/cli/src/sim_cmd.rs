@@ -11,7 +11,7 @@ use pendubot_daq::Board;
 use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{ChannelSink, Record, StateSample, Tap, WriterHandle};
+use pendubot_log::{Record, RingSink, StateSample, Tap, WriterHandle};
 use pendubot_model::{Equilibrium, State};
 use pendubot_runner::sim::{
     ModeJson, SimRun, Summary, Throws, random_state, simulate_scripted, state_fault,
@@ -203,7 +203,7 @@ fn initial_state_inner(args: &SimArgs, seed: u64) -> Result<State> {
 enum LogOut {
     None,
     Mcap {
-        sink: ChannelSink,
+        sink: RingSink,
         handle: WriterHandle,
     },
     Csv(std::io::BufWriter<std::fs::File>),

@@ -4,8 +4,9 @@
 //! * [`records`]: the record types, all `Copy` and of fixed size, so the loop can send them
 //!   through a pre-allocated queue without allocating.
 //! * [`sink`]: the one narrow trait between the loop and the logger, [`LogSink::push`], and its
-//!   channel implementation [`ChannelSink`] (`try_send` on a bounded array queue; a full queue
-//!   drops and counts, and the count is itself logged).
+//!   implementation [`RingSink`] (a wait-free SPSC ring the writer drains on its own timer, so a
+//!   push never locks, never wakes anyone and makes no system call; a full ring drops and
+//!   counts, and the count is itself logged).
 //! * [`writer`]: the writer thread ([`spawn_writer`]) that turns records into the MCAP topics of
 //!   `architecture.md` (JSON messages with jsonschema schemas, a Foxglove scene, `foxglove.Log`),
 //!   closes a chunk and flushes at least every `flush_interval`, and stores the configuration.
@@ -30,8 +31,9 @@ pub use reader::{
     LogContents, LogLine, ModeRecord, ReadError, ReadOptions, read_log, read_log_with,
 };
 pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot};
-pub use sink::{ChannelSink, Dropped, Envelope, LogSink};
+pub use sink::{ChannelSink, Dropped, Envelope, LogSink, RingReceiver, RingSink};
 pub use writer::{
-    Compression, SceneOptions, Tap, WriterError, WriterHandle, WriterOptions, WriterProgress,
-    WriterStats, check_dir_writable, log_file_name, prepare_log_dir, spawn_writer,
+    Compression, DEFAULT_DRAIN_INTERVAL, SceneOptions, Tap, WriterError, WriterHandle,
+    WriterOptions, WriterProgress, WriterStats, check_dir_writable, log_file_name, prepare_log_dir,
+    spawn_writer,
 };

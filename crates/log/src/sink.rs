@@ -1,16 +1,23 @@
 //! The hand-off from the RT loop to the writer thread.
 //!
-//! [`LogSink`] is the only thing the loop knows about logging. [`ChannelSink`] implements it
-//! with `try_send` on a crossbeam `bounded` channel (the array flavour, allocated once when the
-//! writer is spawned): `push` never blocks and never allocates. When the queue is full the
-//! record is dropped and counted in a shared counter ([`ChannelSink::drops`]); the next record
-//! that gets through carries the number dropped before it ([`Envelope::dropped_before`]), so
-//! the writer logs the loss as a `/log` warning and the file says where the gap is.
+//! [`LogSink`] is the only thing the loop knows about logging. [`RingSink`] implements it with a
+//! wait-free single-producer single-consumer ring ([`rtrb`], allocated once when the writer is
+//! spawned): `push` is a few loads and one release store, with no lock, no allocation and no
+//! system call. In particular it never wakes the writer: the writer drains the ring on its own
+//! timer ([`WriterOptions::drain_interval`](crate::WriterOptions::drain_interval), 2 ms by
+//! default), so the loop thread never enters the kernel for logging.
+//!
+//! When the ring is full the record is dropped and counted in a shared counter
+//! ([`RingSink::drops`]); the next record that gets through carries the number dropped before
+//! it ([`Envelope::dropped_before`]), so the writer logs the loss as a `/log` warning and the
+//! file says where the gap is. Once the writer has gone (finished or failed and ended), every
+//! push is a counted [`Dropped::WriterGone`].
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
 
-use crossbeam_channel::{Sender, TrySendError};
+use rtrb::{Consumer, Producer, PushError, RingBuffer};
 
 use crate::records::Record;
 
@@ -30,8 +37,9 @@ pub enum Dropped {
 ///
 /// # Contract
 ///
-/// `push` returns at once: it never blocks, sleeps or allocates, whatever the consumer does.
-/// A record it cannot take is lost, and the loss is accounted for by the implementation.
+/// `push` returns at once: it never blocks, sleeps, allocates or makes a system call, whatever
+/// the consumer does. A record it cannot take is lost, and the loss is accounted for by the
+/// implementation.
 pub trait LogSink {
     /// Hands `r` off, or drops it.
     fn push(&mut self, r: &Record) -> Result<(), Dropped>;
@@ -46,58 +54,126 @@ pub struct Envelope {
     pub dropped_before: u64,
 }
 
-/// A [`LogSink`] over a bounded crossbeam channel; see the module docs.
+/// A [`LogSink`] over a wait-free SPSC ring; see the module docs.
 ///
-/// Cloning gives another producer on the same queue sharing the drop counter.
-#[derive(Debug, Clone)]
-pub struct ChannelSink {
-    tx: Sender<Envelope>,
+/// There is one producer per ring: the sink is `Send` (it moves to the loop thread) but not
+/// `Clone`.
+#[derive(Debug)]
+pub struct RingSink {
+    tx: Producer<Envelope>,
     drops: Arc<AtomicU64>,
     pending: u64,
 }
 
-impl ChannelSink {
-    /// A sink on `tx`, counting drops in `drops`.
-    pub fn new(tx: Sender<Envelope>, drops: Arc<AtomicU64>) -> Self {
-        Self {
-            tx,
-            drops,
-            pending: 0,
+/// The former name of [`RingSink`] (a crossbeam channel before the ring).
+pub type ChannelSink = RingSink;
+
+/// The writer's end of a [`RingSink`]'s ring: it polls, nothing ever wakes it.
+#[derive(Debug)]
+pub struct RingReceiver {
+    rx: Consumer<Envelope>,
+}
+
+impl RingReceiver {
+    /// The next record, if one is queued.
+    pub fn try_recv(&mut self) -> Option<Envelope> {
+        self.rx.pop().ok()
+    }
+
+    /// The records queued now, oldest first (ends when the ring is empty).
+    pub fn try_iter(&mut self) -> impl Iterator<Item = Envelope> + '_ {
+        std::iter::from_fn(move || self.try_recv())
+    }
+
+    /// Records queued now.
+    pub fn len(&self) -> usize {
+        self.rx.slots()
+    }
+
+    /// Whether nothing is queued now.
+    pub fn is_empty(&self) -> bool {
+        self.rx.is_empty()
+    }
+
+    /// Whether the sink has been dropped: nothing more will arrive after what is queued.
+    /// Read it *before* a final drain: everything pushed before the drop is then in the ring.
+    pub fn is_abandoned(&self) -> bool {
+        self.rx.is_abandoned()
+    }
+
+    /// The next record, polling every `poll` while the ring is empty; `None` once the sink has
+    /// been dropped and everything it pushed has been taken. For tests and tools, not the loop.
+    pub fn recv_polling(&mut self, poll: Duration) -> Option<Envelope> {
+        loop {
+            let abandoned = self.rx.is_abandoned();
+            if let Some(e) = self.try_recv() {
+                return Some(e);
+            }
+            if abandoned {
+                return None;
+            }
+            std::thread::sleep(poll);
         }
     }
+}
 
-    /// A sink with its own queue of `capacity` records (at least 1); returns the receiving end.
-    pub fn with_capacity(capacity: usize) -> (Self, crossbeam_channel::Receiver<Envelope>) {
-        let (tx, rx) = crossbeam_channel::bounded(capacity.max(1));
-        (Self::new(tx, Arc::new(AtomicU64::new(0))), rx)
+/// How long [`RingSink::push_blocking`] sleeps between two tries while the ring is full.
+const BLOCKING_RETRY: Duration = Duration::from_micros(200);
+
+impl RingSink {
+    /// A sink with its own ring of `capacity` records (at least 1), counting drops in `drops`;
+    /// returns the writer's end too.
+    pub fn with_counter(capacity: usize, drops: Arc<AtomicU64>) -> (Self, RingReceiver) {
+        let (tx, rx) = RingBuffer::new(capacity.max(1));
+        (
+            Self {
+                tx,
+                drops,
+                pending: 0,
+            },
+            RingReceiver { rx },
+        )
     }
 
-    /// The shared drop counter (all clones of this sink count into it).
+    /// A sink with its own ring of `capacity` records (at least 1) and its own drop counter;
+    /// returns the writer's end too.
+    pub fn with_capacity(capacity: usize) -> (Self, RingReceiver) {
+        Self::with_counter(capacity, Arc::new(AtomicU64::new(0)))
+    }
+
+    /// The shared drop counter.
     pub fn drops(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.drops)
     }
 
-    /// Records dropped so far by all clones of this sink.
+    /// Records dropped so far.
     pub fn drops_total(&self) -> u64 {
         self.drops.load(Ordering::Relaxed)
     }
 
-    /// Hands a record over, waiting while the queue is full: for off-line producers (the
-    /// simulator, tools) that must not lose a record and have no deadline. Never call it from
-    /// the real-time loop. Fails only when the writer is gone (counted as a drop).
+    /// Hands a record over, waiting (sleeping 200 µs at a time) while the ring is full: for
+    /// off-line producers (the simulator, tools) that must not lose a record and have no
+    /// deadline. Never call it from the real-time loop. Fails only when the writer is gone
+    /// (counted as a drop).
     pub fn push_blocking(&mut self, r: &Record) -> Result<(), Dropped> {
-        let env = Envelope {
+        let mut env = Envelope {
             record: *r,
             dropped_before: self.pending,
         };
-        match self.tx.send(env) {
-            Ok(()) => {
-                self.pending = 0;
-                Ok(())
-            }
-            Err(_) => {
+        loop {
+            if self.tx.is_abandoned() {
                 self.count_drop();
-                Err(Dropped::WriterGone)
+                return Err(Dropped::WriterGone);
+            }
+            match self.tx.push(env) {
+                Ok(()) => {
+                    self.pending = 0;
+                    return Ok(());
+                }
+                Err(PushError::Full(back)) => {
+                    env = back;
+                    std::thread::sleep(BLOCKING_RETRY);
+                }
             }
         }
     }
@@ -108,24 +184,26 @@ impl ChannelSink {
     }
 }
 
-impl LogSink for ChannelSink {
+impl LogSink for RingSink {
+    #[inline]
     fn push(&mut self, r: &Record) -> Result<(), Dropped> {
+        // One acquire load of a flag; the writer sets it when its end is dropped.
+        if self.tx.is_abandoned() {
+            self.count_drop();
+            return Err(Dropped::WriterGone);
+        }
         let env = Envelope {
             record: *r,
             dropped_before: self.pending,
         };
-        match self.tx.try_send(env) {
+        match self.tx.push(env) {
             Ok(()) => {
                 self.pending = 0;
                 Ok(())
             }
-            Err(TrySendError::Full(_)) => {
+            Err(PushError::Full(_)) => {
                 self.count_drop();
                 Err(Dropped::QueueFull)
-            }
-            Err(TrySendError::Disconnected(_)) => {
-                self.count_drop();
-                Err(Dropped::WriterGone)
             }
         }
     }
@@ -138,14 +216,22 @@ mod tests {
 
     #[test]
     fn push_blocking_waits_instead_of_dropping() {
-        let (mut sink, rx) = ChannelSink::with_capacity(2);
-        let reader = std::thread::spawn(move || rx.iter().count());
+        let (mut sink, mut rx) = RingSink::with_capacity(2);
+        let reader = std::thread::spawn(move || {
+            let mut n = 0u64;
+            let mut dropped = 0u64;
+            while let Some(e) = rx.recv_polling(Duration::from_micros(50)) {
+                n += 1;
+                dropped += e.dropped_before;
+            }
+            (n, dropped)
+        });
         for i in 0..1000 {
             sink.push_blocking(&state(f64::from(i))).unwrap();
         }
         let drops = sink.drops_total();
         drop(sink);
-        assert_eq!(reader.join().unwrap(), 1000);
+        assert_eq!(reader.join().unwrap(), (1000, 0));
         assert_eq!(drops, 0);
     }
 
@@ -158,28 +244,45 @@ mod tests {
 
     #[test]
     fn a_full_queue_drops_counts_and_the_next_push_carries_the_count() {
-        let (mut sink, rx) = ChannelSink::with_capacity(2);
+        let (mut sink, mut rx) = RingSink::with_capacity(2);
         assert_eq!(sink.push(&state(0.0)), Ok(()));
         assert_eq!(sink.push(&state(1.0)), Ok(()));
         assert_eq!(sink.push(&state(2.0)), Err(Dropped::QueueFull));
         assert_eq!(sink.push(&state(3.0)), Err(Dropped::QueueFull));
         assert_eq!(sink.drops_total(), 2);
-        assert_eq!(rx.recv().unwrap().dropped_before, 0);
+        assert_eq!(rx.len(), 2);
+        assert_eq!(rx.try_recv().unwrap().dropped_before, 0);
         assert_eq!(sink.push(&state(4.0)), Ok(()));
-        assert_eq!(rx.recv().unwrap().dropped_before, 0);
-        let e = rx.recv().unwrap();
+        assert_eq!(rx.try_recv().unwrap().dropped_before, 0);
+        let e = rx.try_recv().unwrap();
         assert_eq!(e.record, state(4.0));
         assert_eq!(e.dropped_before, 2);
+        assert!(rx.is_empty());
         assert_eq!(sink.push(&state(5.0)), Ok(()));
-        assert_eq!(rx.recv().unwrap().dropped_before, 0);
+        assert_eq!(rx.try_recv().unwrap().dropped_before, 0);
+        assert_eq!(rx.try_recv(), None);
     }
 
     #[test]
     fn a_gone_writer_is_a_counted_drop_not_a_hang() {
-        let (mut sink, rx) = ChannelSink::with_capacity(4);
+        let (mut sink, rx) = RingSink::with_capacity(4);
         drop(rx);
         assert_eq!(sink.push(&state(0.0)), Err(Dropped::WriterGone));
-        let clone = sink.clone();
-        assert_eq!(clone.drops_total(), 1);
+        assert_eq!(sink.push_blocking(&state(1.0)), Err(Dropped::WriterGone));
+        assert_eq!(sink.drops_total(), 2);
+    }
+
+    #[test]
+    fn the_receiver_sees_the_end_only_after_everything_pushed() {
+        let (mut sink, mut rx) = RingSink::with_capacity(8);
+        for i in 0..3 {
+            sink.push(&state(f64::from(i))).unwrap();
+        }
+        assert!(!rx.is_abandoned());
+        drop(sink);
+        assert!(rx.is_abandoned());
+        let ts: Vec<f64> = rx.try_iter().map(|e| e.record.t()).collect();
+        assert_eq!(ts, [0.0, 1.0, 2.0]);
+        assert_eq!(rx.recv_polling(Duration::from_millis(1)), None);
     }
 }

@@ -3,7 +3,8 @@
 //! [`spawn_writer`] creates the file (an error comes back at once, before the loop starts),
 //! writes the header, the schemas and channels of all five topics, the configuration (as the
 //! attachment `config.toml`; the `pendubot` metadata record holds the start time) and flushes; then a thread
-//! named `pendubot-log` takes records from the queue:
+//! named `pendubot-log` drains the ring every [`WriterOptions::drain_interval`] (2 ms by default)
+//! on its own timer — the loop's pushes never wake it — and writes each record:
 //!
 //! * `StateSample` → `/pendubot/state`, and every `1 / rate_hz` of sample time a
 //!   `foxglove.SceneUpdate` on `/pendubot/scene` drawing both links;
@@ -12,9 +13,9 @@
 //! * a record that arrives after drops → first a `/log` warning "N samples dropped".
 //!
 //! At least every `flush_interval` it closes the current chunk, flushes and `fdatasync`s the
-//! file, so a SIGKILL or power loss loses at most that much. When every sink is dropped, or on
-//! [`WriterHandle::stop`], it writes what is still queued and finishes the file (summary and
-//! footer). Any I/O error ends the thread and is returned by `join`/`stop`; the loop notices as
+//! file, so a SIGKILL or power loss loses at most that much. When the sink is dropped, or on
+//! [`WriterHandle::stop`] (or the handle being dropped), it writes what is still queued and
+//! finishes the file (summary and footer). Any I/O error ends the thread and is returned by `join`/`stop`; the loop notices as
 //! pushes failing with [`Dropped::WriterGone`](crate::Dropped::WriterGone).
 
 use std::fs::{File, OpenOptions};
@@ -25,13 +26,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use crossbeam_channel::{Receiver, Sender, TrySendError, select};
+use crossbeam_channel::{Receiver, Sender, TrySendError};
 use prost::Message;
 
 use crate::proto::{ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, Record};
 use crate::schema::{self, TOPICS};
-use crate::sink::{ChannelSink, Envelope};
+use crate::sink::{Envelope, RingReceiver, RingSink};
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -42,6 +43,9 @@ pub enum Compression {
     /// No compression.
     None,
 }
+
+/// How often the writer drains the queue unless told otherwise.
+pub const DEFAULT_DRAIN_INTERVAL: Duration = Duration::from_millis(2);
 
 /// The zstd level of the chunks (3 is zstd's default; see `docs/performance.md`).
 pub const ZSTD_LEVEL: u32 = 3;
@@ -78,6 +82,9 @@ pub struct WriterOptions {
     pub chunk_size: u64,
     /// Records the queue holds (allocated once, at spawn).
     pub queue_capacity: usize,
+    /// How often the writer thread wakes to drain the queue (default 2 ms; at least 100 µs).
+    /// The queue must hold more than this much of the loop's output.
+    pub drain_interval: Duration,
     /// The resolved configuration, stored in the file.
     pub config_toml: String,
     /// The scene drawing.
@@ -100,6 +107,7 @@ impl Default for WriterOptions {
             flush_interval: Duration::from_millis(500),
             chunk_size: 1024 * 1024,
             queue_capacity: 16 * 1024,
+            drain_interval: DEFAULT_DRAIN_INTERVAL,
             config_toml: String::new(),
             scene: SceneOptions::default(),
             start_time: SystemTime::now(),
@@ -226,6 +234,8 @@ pub struct WriterProgress {
 
 #[derive(Debug, Default)]
 struct SharedProgress {
+    /// Set by [`WriterHandle::stop`] (or its drop): drain, finish, end.
+    stop: AtomicBool,
     states_written: AtomicU64,
     states_flushed: AtomicU64,
     flushes: AtomicU64,
@@ -520,13 +530,22 @@ impl<W: Write + Seek> Core<W> {
     }
 }
 
-/// The running writer thread.
+/// The running writer thread. Dropping the handle without [`join`](Self::join) is a
+/// [`stop`](Self::stop) that does not wait.
 #[derive(Debug)]
 pub struct WriterHandle {
     thread: Option<JoinHandle<Result<WriterStats, WriterError>>>,
-    stop_tx: Option<Sender<()>>,
     progress: Arc<SharedProgress>,
     path: PathBuf,
+}
+
+impl Drop for WriterHandle {
+    fn drop(&mut self) {
+        if let Some(t) = self.thread.take() {
+            self.progress.stop.store(true, Ordering::Release);
+            t.thread().unpark();
+        }
+    }
 }
 
 impl WriterHandle {
@@ -568,20 +587,18 @@ impl WriterHandle {
 
     /// Waits until every sink has been dropped and the file is finished.
     pub fn join(mut self) -> Result<WriterStats, WriterError> {
-        let thread = self.thread.take();
-        let r = match thread {
+        match self.thread.take() {
             Some(t) => t.join().unwrap_or(Err(WriterError::Panicked)),
             None => Err(WriterError::Panicked),
-        };
-        drop(self.stop_tx.take());
-        r
+        }
     }
 
     /// Writes what is queued, finishes the file and returns, even while sinks still exist
     /// (their later pushes fail with `WriterGone`).
-    pub fn stop(mut self) -> Result<WriterStats, WriterError> {
-        if let Some(tx) = self.stop_tx.take() {
-            let _ = tx.send(());
+    pub fn stop(self) -> Result<WriterStats, WriterError> {
+        self.progress.stop.store(true, Ordering::Release);
+        if let Some(t) = &self.thread {
+            t.thread().unpark();
         }
         self.join()
     }
@@ -665,7 +682,7 @@ pub fn check_dir_writable(dir: impl AsRef<Path>) -> Result<(), WriterError> {
 pub fn spawn_writer(
     path: impl AsRef<Path>,
     mut opts: WriterOptions,
-) -> Result<(WriterHandle, ChannelSink), WriterError> {
+) -> Result<(WriterHandle, RingSink), WriterError> {
     let path = path.as_ref().to_path_buf();
     let file = OpenOptions::new()
         .write(true)
@@ -679,23 +696,24 @@ pub fn spawn_writer(
         path: path.clone(),
         source,
     })?;
-    let (tx, rx) = crossbeam_channel::bounded(opts.queue_capacity.max(1));
     let drops = Arc::new(AtomicU64::new(0));
     let core = Core::new(BufWriter::new(file), &path, &opts, Arc::clone(&drops))?;
-    let (stop_tx, stop_rx) = crossbeam_channel::bounded(1);
+    // The ring is allocated here, once; the loop's pushes only move records into it.
+    let (sink, rx) = RingSink::with_counter(opts.queue_capacity, Arc::clone(&drops));
     let progress = Arc::new(SharedProgress::default());
     let stall = opts.stall_until.take();
     let tap = opts.tap.take();
     let thread = {
         let progress = Arc::clone(&progress);
         let path = path.clone();
-        let interval = opts.flush_interval.max(Duration::from_millis(1));
+        let timing = Timing {
+            flush: opts.flush_interval.max(Duration::from_millis(1)),
+            drain: opts.drain_interval.max(Duration::from_micros(100)),
+        };
         std::thread::Builder::new()
             .name("pendubot-log".to_string())
             .spawn(move || {
-                let r = writer_loop(
-                    core, &path, sync_file, rx, stop_rx, stall, tap, interval, &progress,
-                );
+                let r = writer_loop(core, &path, sync_file, rx, stall, tap, timing, &progress);
                 progress.finished.store(true, Ordering::Release);
                 r
             })
@@ -704,11 +722,10 @@ pub fn spawn_writer(
     Ok((
         WriterHandle {
             thread: Some(thread),
-            stop_tx: Some(stop_tx),
             progress,
             path,
         },
-        ChannelSink::new(tx, drops),
+        sink,
     ))
 }
 
@@ -737,16 +754,24 @@ fn take(
     }
 }
 
+/// The writer thread's two periods.
+#[derive(Debug, Clone, Copy)]
+struct Timing {
+    /// Longest time between two flushes to disk.
+    flush: Duration,
+    /// Time between two drains of the queue.
+    drain: Duration,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn writer_loop(
     mut core: Core<BufWriter<File>>,
     path: &Path,
     sync_file: File,
-    rx: Receiver<Envelope>,
-    stop_rx: Receiver<()>,
+    mut rx: RingReceiver,
     stall: Option<Receiver<()>>,
     mut tap: Option<Tap>,
-    interval: Duration,
+    timing: Timing,
     progress: &SharedProgress,
 ) -> Result<WriterStats, WriterError> {
     if let Some(gate) = stall {
@@ -766,34 +791,29 @@ fn writer_loop(
     let mut failed: Option<WriterError> = None;
     let mut last_t = 0.0;
     let mut announced = false;
-    let mut next_flush = Instant::now() + interval;
+    let mut next_flush = Instant::now() + timing.flush;
     let mut dirty = false;
     loop {
-        let timeout = next_flush.saturating_duration_since(Instant::now());
-        let mut stop = false;
-        select! {
-            recv(rx) -> msg => match msg {
-                Ok(env) => {
-                    take(&mut core, &mut failed, &env, progress, &mut tap, &mut last_t);
-                    dirty = true;
-                }
-                Err(_) => stop = true,
-            },
-            recv(stop_rx) -> _ => {
-                // An explicit stop, or the handle was dropped: write what is queued, then end.
-                while let Ok(env) = rx.try_recv() {
-                    take(&mut core, &mut failed, &env, progress, &mut tap, &mut last_t);
-                }
-                stop = true;
-            },
-            default(timeout) => {},
+        // Read the end conditions before draining: whatever was pushed before them is then
+        // in the ring and gets written by this drain.
+        let stop = progress.stop.load(Ordering::Acquire) || rx.is_abandoned();
+        while let Some(env) = rx.try_recv() {
+            take(
+                &mut core,
+                &mut failed,
+                &env,
+                progress,
+                &mut tap,
+                &mut last_t,
+            );
+            dirty = true;
         }
         if failed.is_none() && Instant::now() >= next_flush {
             if dirty && let Err(e) = flush(&mut core) {
                 failed = Some(e);
             }
             dirty = false;
-            next_flush = Instant::now() + interval;
+            next_flush = Instant::now() + timing.flush;
         }
         if !announced && let Some(e) = &failed {
             announced = true;
@@ -810,7 +830,10 @@ fn writer_loop(
         if stop {
             break;
         }
+        // The writer's own timer: the loop never wakes it (a stop request may, by unpark).
+        std::thread::park_timeout(timing.drain);
     }
+    drop(rx);
     if let Some(e) = failed {
         // What was flushed stays readable (tolerantly); a full disk rarely takes a summary.
         let _ = core.finish();

@@ -329,7 +329,7 @@ fn a_stalled_writer_makes_pushes_drop_and_count_without_blocking() {
 
 #[test]
 fn push_allocates_nothing_whether_it_succeeds_or_drops() {
-    let (mut sink, rx) = pendubot_log::ChannelSink::with_capacity(256);
+    let (mut sink, mut rx) = pendubot_log::RingSink::with_capacity(256);
     let n = count_allocations(|| {
         let mut ok = 0u32;
         for k in 0..1_000 {
@@ -355,10 +355,10 @@ fn push_allocates_nothing_whether_it_succeeds_or_drops() {
     assert_eq!(rx.len(), 256);
     assert_eq!(sink.drops_total(), 1_000 - 256);
     // The first record after the drops carries the count.
-    let _ = rx.recv().unwrap();
+    let _ = rx.try_recv().unwrap();
     let n = count_allocations(|| sink.push(&Record::State(sample(0)))).unwrap();
     assert_eq!(n, 0);
-    let last = rx.iter().take(256).last().unwrap();
+    let last = rx.try_iter().take(256).last().unwrap();
     assert_eq!(last.dropped_before, 1_000 - 256);
 }
 

@@ -61,7 +61,7 @@ use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::sim::SimBoard;
 use pendubot_identify::excitation::{Excitation, ExcitationConfig, ExcitationError};
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{ChannelSink, Compression, Level, WriterOptions, spawn_writer};
+use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
 
@@ -395,7 +395,7 @@ fn log_path(dir: &std::path::Path, t: SystemTime) -> PathBuf {
         .unwrap_or(first)
 }
 
-type SinkHandOff = (ChannelSink, Arc<AtomicU64>);
+type SinkHandOff = (RingSink, Arc<AtomicU64>);
 
 fn launch<K: Controller + Send + 'static>(ctrl: K, ctx: Ctx<'_>) -> Result<i32, Failure>
 where

@@ -32,7 +32,7 @@ use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 use pendubot_daq::Board;
 use pendubot_daq::safety::SafetyMonitor;
 use pendubot_log::{
-    ChannelSink, Level, LogEvent, LogSink, ModeChange, Record, StateSample, Stats, TimingSnapshot,
+    Level, LogEvent, LogSink, ModeChange, Record, RingSink, StateSample, Stats, TimingSnapshot,
 };
 use pendubot_rt::{Clock, Cycle, Runner, StopReason, TimingTotals, TimingWindow};
 
@@ -159,7 +159,7 @@ impl std::fmt::Display for Fault {
 pub const STOPPED_MESSAGE: &str = "loop stopped; control periods run:";
 
 /// The loop body's state: controller (with its board), sink, monitor and counters.
-pub struct LoopCore<K: Controller, S: LogSink = ChannelSink> {
+pub struct LoopCore<K: Controller, S: LogSink = RingSink> {
     /// The controller and its board.
     pub ctrl: K,
     /// Where records go.

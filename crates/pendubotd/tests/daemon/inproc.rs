@@ -11,7 +11,7 @@ use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{SimBoard, SimError};
 use pendubot_daq::{Angles, Board};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
-use pendubot_log::{ChannelSink, LogSink, Record, WriterOptions, read_log, spawn_writer};
+use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
 use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
@@ -137,7 +137,7 @@ fn core<K: Controller, S: LogSink>(ctrl: K, sink: S) -> LoopCore<K, S> {
 
 /// Runs `core` for `warm` cycles, then counts this thread's allocations over `measured` more.
 fn allocations_in_steady_state<K: Controller>(
-    core: &mut LoopCore<K, ChannelSink>,
+    core: &mut LoopCore<K, RingSink>,
     warm: u64,
     measured: u64,
 ) -> u64 {
@@ -172,7 +172,7 @@ fn the_steady_state_loop_allocates_nothing() {
     let f = Fixture::new();
     let cfg = f.load(&[]);
     // Hybrid controller with the safety monitor; queue large enough never to fill.
-    let (sink, rx) = ChannelSink::with_capacity(1 << 15);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 15);
     let drops = sink.drops();
     let mut c = LoopCore::new(
         HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
@@ -206,7 +206,7 @@ fn the_steady_state_loop_allocates_nothing() {
     );
 
     // The excitation too.
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 15);
+    let (sink, _rx) = RingSink::with_capacity(1 << 15);
     let mut c = core(excite(sim_board(&cfg), &cfg, (-1.0, 1.0)), sink);
     assert_eq!(allocations_in_steady_state(&mut c, warm, measured), 0);
 }
@@ -338,7 +338,7 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
     let probe = Probe::new();
     let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
     board.panic_at = Some(300);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, _rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // As in the daemon: the loop thread by its name, with the daemon's panic hook (silent on
     // that thread, default elsewhere).
@@ -371,7 +371,7 @@ fn a_board_error_stops_with_zero_output_and_the_cause() {
     let probe = Probe::new();
     let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
     board.fail_at = Some(200);
-    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
     let r = rtloop::run(&mut runner, &mut c);
@@ -404,7 +404,7 @@ fn a_safety_trip_stops_with_zero_output() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 14);
+    let (sink, _rx) = RingSink::with_capacity(1 << 14);
     // The excitation swings the links faster than 0.5 rad/s within a second or so.
     let strict = SafetyConfig {
         max_joint_speed_rad_s: 100.0,
@@ -437,7 +437,7 @@ fn consecutive_overruns_stop_with_zero_output() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // From the 100th sleep on, every wake-up is 1.5 periods late: every cycle overruns.
     let clock = VirtualClock::new(0).with_wake_latency(|k, _| if k >= 100 { 750_000 } else { 0 });
@@ -482,7 +482,7 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, _rx) = RingSink::with_capacity(1 << 12);
     let shared = Shared::new();
     let mut c = LoopCore::new(
         excite(board, &cfg, (0.5, 1.0)),

@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Benchmark, not a test: counts the system calls of the daemon's loop thread (`pendubot-rt`).
+# Runs pendubotd on the simulated board (the repository's configuration, MCAP logging and the
+# live view as configured) for SECONDS + a few, attaches `strace -c` to the loop thread alone
+# for SECONDS and prints the counts. In steady state the loop should make only its clock sleep
+# (clock_nanosleep; clock_gettime is in the vDSO, so strace never sees it) and the board's own
+# I/O (none on the sim board): no futex, no write, no mmap.
+#   scripts/syscalls.sh [--seconds S] [--set KEY=VALUE]... [--no-build]
+# Installs strace with apt-get if it is missing (needs root, as does attaching to the thread
+# unless ptrace is allowed). Exits 1 if the loop thread made any futex call.
+set -euo pipefail
+
+SECS=10
+BUILD=1
+SETS=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --seconds) SECS="$2"; shift 2 ;;
+    --set) SETS+=(--set "$2"); shift 2 ;;
+    --no-build) BUILD=0; shift ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    *) echo "syscalls.sh: unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+WORK="$(mktemp -d /tmp/pendubot-syscalls.XXXXXX)"
+PID=
+cleanup() {
+  if [ -n "$PID" ] && kill -0 "$PID" 2>/dev/null; then kill -TERM "$PID" 2>/dev/null || true; wait "$PID" 2>/dev/null || true; fi
+  rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+if ! command -v strace >/dev/null; then
+  echo "== installing strace"
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq strace >/dev/null
+fi
+if [ "$BUILD" = 1 ]; then
+  echo "== building pendubotd (release)"
+  (cd "$ROOT" && cargo build --release -q -p pendubotd)
+fi
+cp "$ROOT/target/release/pendubotd" "$WORK/"
+cp -r "$ROOT/config" "$WORK/config"
+mkdir -p "$WORK/logs"
+
+echo "== machine"
+echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(nproc) cpus"
+echo "kernel: $(uname -r); clocksource: $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource 2>/dev/null || echo ?); load average: $(cut -d' ' -f1-3 /proc/loadavg)"
+
+"$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
+  --duration $((SECS + 6)) "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
+PID=$!
+
+# The loop thread, by name, once it runs; then a second of steady state before counting.
+TID=
+for _ in $(seq 1 100); do
+  for t in /proc/"$PID"/task/*; do
+    if [ "$(cat "$t/comm" 2>/dev/null)" = pendubot-rt ]; then TID=${t##*/}; fi
+  done
+  [ -n "$TID" ] && grep -q 'control loop running' "$WORK/pendubotd.stderr" 2>/dev/null && break
+  sleep 0.1
+done
+if [ -z "$TID" ]; then
+  echo "syscalls.sh: no pendubot-rt thread in pid $PID" >&2
+  cat "$WORK/pendubotd.stderr" >&2
+  exit 1
+fi
+sleep 1
+echo "== strace -c -f -p $TID (pendubot-rt of pid $PID) for ${SECS} s"
+# strace prints its summary when interrupted; -f also follows anything the thread would start.
+timeout -s INT "$SECS" strace -c -f -qq -o "$WORK/strace.txt" -p "$TID" || true
+cat "$WORK/strace.txt"
+set +e
+wait "$PID"
+RC=$?
+PID=
+set -e
+echo "== pendubotd exit code $RC"
+FUTEX=$(awk '$NF == "futex" { print $4 }' "$WORK/strace.txt")
+FUTEX=${FUTEX:-0}
+echo "futex calls from the loop thread: $FUTEX"
+[ "$RC" = 0 ] || { echo "FAIL: pendubotd exited $RC"; cat "$WORK/pendubotd.stderr" >&2; exit 1; }
+[ "$FUTEX" = 0 ] || { echo "FAIL: the loop thread made futex calls"; exit 1; }
+echo "PASS"
