@@ -4,7 +4,9 @@
 # live view as configured) for SECONDS + a few, attaches `strace -c` to the loop thread alone
 # for SECONDS and prints the counts. In steady state the loop should make only its clock sleep
 # (clock_nanosleep; clock_gettime is in the vDSO, so strace never sees it) and the board's own
-# I/O (none on the sim board): no futex, no write, no mmap.
+# I/O (none on the sim board): no futex, no write, no mmap. strace stops the thread for a
+# moment when it attaches and detaches, so the run allows a gap of up to 2 s between periods
+# (rt.max_gap_ms = 2000) instead of faulting on it as a stall.
 #   scripts/syscalls.sh [--seconds S] [--set KEY=VALUE]... [--no-build]
 # Installs strace with apt-get if it is missing (needs root, as does attaching to the thread
 # unless ptrace is allowed). Exits 1 if the loop thread made any futex call.
@@ -48,7 +50,7 @@ echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(np
 echo "kernel: $(uname -r); clocksource: $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource 2>/dev/null || echo ?); load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
-  --duration $((SECS + 6)) "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
+  --duration $((SECS + 6)) --set rt.max_gap_ms=2000 "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
 PID=$!
 
 # The loop thread, by name, once it runs; then a second of steady state before counting.
@@ -66,9 +68,10 @@ if [ -z "$TID" ]; then
   exit 1
 fi
 sleep 1
-echo "== strace -c -f -p $TID (pendubot-rt of pid $PID) for ${SECS} s"
-# strace prints its summary when interrupted; -f also follows anything the thread would start.
-timeout -s INT "$SECS" strace -c -f -qq -o "$WORK/strace.txt" -p "$TID" || true
+echo "== strace -c -p $TID (pendubot-rt of pid $PID, that thread alone) for ${SECS} s"
+# strace prints its summary when interrupted. No -f: with -f, -p attaches every thread of the
+# process, and the counts would be the logger's and the live view's too.
+timeout -s INT "$SECS" strace -c -qq -o "$WORK/strace.txt" -p "$TID" || true
 cat "$WORK/strace.txt"
 set +e
 wait "$PID"

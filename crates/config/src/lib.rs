@@ -147,6 +147,9 @@ pub struct LogConfig {
     pub queue_capacity: usize,
     /// `log.on_failure`: what the daemon does when writing the log fails (disk full).
     pub on_failure: OnLogFailure,
+    /// `log.rotate_minutes`: the daemon starts a new file every this many minutes of run time
+    /// (0: one file per run), which bounds the writer's in-memory MCAP index.
+    pub rotate_minutes: u32,
 }
 
 /// `log.on_failure`.
@@ -1110,6 +1113,7 @@ fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, 
         flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
         queue_capacity: l.queue_capacity.unwrap_or(8192),
         on_failure,
+        rotate_minutes: l.rotate_minutes.unwrap_or(10),
     };
     if log.compression != "zstd" && log.compression != "none" {
         return bad(
@@ -1132,6 +1136,15 @@ fn validate_log(src: &Source, l: &raw::RawLog, dir: &Path) -> Result<LogConfig, 
             format!(
                 "must be 16..={MAX_QUEUE_CAPACITY} records, got {}",
                 log.queue_capacity
+            ),
+        );
+    }
+    if log.rotate_minutes > 1440 {
+        return bad(
+            "rotate_minutes",
+            format!(
+                "must be 0..=1440 minutes (0: one file per run), got {}",
+                log.rotate_minutes
             ),
         );
     }

@@ -142,6 +142,7 @@ pub struct RawLog {
     pub flush_interval_ms: Option<u64>,
     pub queue_capacity: Option<usize>,
     pub on_failure: Option<String>,
+    pub rotate_minutes: Option<u32>,
 }
 
 /// `[live]`.

@@ -578,11 +578,21 @@ fn a_huge_queue_capacity_or_substeps_is_refused_naming_the_key() {
         ("rt.period_us=4000000000", "rt.period_us"),
         ("rt.max_gap_ms=0", "rt.max_gap_ms"),
         ("rt.max_gap_ms=1", "rt.max_gap_ms"),
+        ("log.rotate_minutes=1441", "log.rotate_minutes"),
+        ("log.rotate_minutes=-1", "log.rotate_minutes"),
     ] {
         let e = f.load(&[set]).unwrap_err();
         assert_eq!(e.key.as_deref(), Some(key), "{set}: {e}");
     }
     assert_eq!(f.load(&[]).unwrap().rt.max_gap_ms, 20);
+    assert_eq!(f.load(&[]).unwrap().log.rotate_minutes, 10);
+    assert_eq!(
+        f.load(&["log.rotate_minutes=0"])
+            .unwrap()
+            .log
+            .rotate_minutes,
+        0
+    );
 }
 
 #[test]
@@ -709,6 +719,7 @@ mod properties {
         "rt.max_gap_ms",
         "log.flush_interval_ms",
         "log.queue_capacity",
+        "log.rotate_minutes",
         "excite.u_min",
         "excite.u_max",
         "excite.hold_s",

@@ -160,6 +160,8 @@ pub struct ComediBoard {
     dac_maxdata: Lsampl,
     fault: Option<DaqError>,
     last_volts: f64,
+    /// Cleared on drop: the panic hook's handles then do nothing.
+    liveness: crate::emergency::Liveness,
 }
 
 // SAFETY: the device handle is only used through `&mut self` (one thread at a time).
@@ -216,6 +218,7 @@ impl ComediBoard {
             dac_maxdata,
             fault: None,
             last_volts: 0.0,
+            liveness: Default::default(),
         };
         // From here on a failure drops `board`, which zeroes the output and closes the device.
         if let (Some(sub), Some(line)) = (cfg.dio_subdevice, cfg.enable_line) {
@@ -454,6 +457,33 @@ impl Board for ComediBoard {
     fn torque_limit_nm(&self) -> f64 {
         self.motor.torque_limit_nm()
     }
+
+    /// The 0 V code (computed here, once) on the DAC channel, then the enable line off,
+    /// through the library's own function pointers and the open device: no lock, no
+    /// allocation, no message.
+    fn emergency_zero(&mut self) -> Option<crate::EmergencyZero> {
+        let mut rng = self.dac_range;
+        // SAFETY: a valid range struct (our copy) and the channel's maxdata.
+        let zero_code = unsafe { (self.api.from_phys)(0.0, &mut rng, self.dac_maxdata) };
+        let alive = self.liveness.arm();
+        let (data_write, dio_write) = (self.api.data_write, self.api.dio_write);
+        let dev = self.dev;
+        let c = &self.cfg;
+        let (sub, chan, range, aref) = (c.dac_subdevice, c.dac_channel, c.dac_range_index, c.aref);
+        let enable = c.dio_subdevice.zip(c.enable_line);
+        Some(crate::EmergencyZero::new(move || {
+            if !alive.load(std::sync::atomic::Ordering::Acquire) {
+                return;
+            }
+            // SAFETY: the device is open while `alive` is set (cleared in `Drop` before the
+            // close, on the board's own thread, the only one that fires this).
+            unsafe { data_write(dev, sub, chan, range, aref, zero_code) };
+            if let Some((dio, line)) = enable {
+                // SAFETY: as above; a checked subdevice and channel.
+                unsafe { dio_write(dev, dio, line.channel, c_uint::from(!line.active_high)) };
+            }
+        }))
+    }
 }
 
 impl RawEncoders for ComediBoard {
@@ -506,6 +536,7 @@ impl Describe for ComediBoard {
 
 impl Drop for ComediBoard {
     fn drop(&mut self) {
+        self.liveness.disarm();
         let _ = self.write_volts(0.0);
         let _ = self.write_enable(false);
         // SAFETY: a valid handle, closed exactly once here.

@@ -13,18 +13,24 @@
 //! is in [`config`], the counts/volts arithmetic in [`calibration`], the per-period
 //! [`safety::SafetyMonitor`] in [`safety`] and the `board check` / `board calibrate` functions in
 //! [`check`]. Wiring and calibration for users: `docs/hardware.md`.
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod calibration;
 pub mod check;
 pub mod comedi;
 pub mod config;
 mod dynlib;
+pub mod emergency;
 pub mod error;
 mod latch;
 pub mod quanser;
 pub mod safety;
 pub mod sim;
 
+pub use emergency::EmergencyZero;
 pub use error::{ConfigError, DaqError};
 
 /// What went wrong, in terms the loop can act on without knowing the backend.
@@ -105,6 +111,13 @@ pub trait Board {
         let z = self.zero();
         let a = self.set_amplifier(false);
         z.and(a)
+    }
+
+    /// A pre-armed zero-torque path for a panic hook ([`emergency`]): called once before the
+    /// loop starts, on the loop's thread. `None` where the backend has none (the hook then
+    /// relies on the safe stop after unwinding). Every backend of this crate has one.
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
+        None
     }
 }
 

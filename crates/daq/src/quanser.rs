@@ -209,6 +209,8 @@ pub struct QuanserBoard {
     watchdog_timeout_s: f64,
     fault: Option<DaqError>,
     last_volts: f64,
+    /// Cleared on drop: the panic hook's handles then do nothing.
+    liveness: crate::emergency::Liveness,
 }
 
 // SAFETY: the card handle is only used through `&mut self` (one thread at a time); the HIL
@@ -270,6 +272,7 @@ impl QuanserBoard {
             watchdog_timeout_s: 0.0,
             fault: None,
             last_volts: 0.0,
+            liveness: Default::default(),
         };
         // From here on a failure drops `board`, which zeroes the output and closes the card.
         board.configure(period)?;
@@ -506,6 +509,31 @@ impl Board for QuanserBoard {
         self.motor.torque_limit_nm()
     }
 
+    /// 0 V on the motor channel, then the enable line off, through the library's own function
+    /// pointers and the open card: no lock, no allocation, no message.
+    fn emergency_zero(&mut self) -> Option<crate::EmergencyZero> {
+        let alive = self.liveness.arm();
+        let (write_analog, write_digital) = (self.api.write_analog, self.api.write_digital);
+        let card = self.card;
+        let ch = [self.cfg.analog_channel];
+        let enable = self.cfg.enable_line;
+        Some(crate::EmergencyZero::new(move || {
+            if !alive.load(std::sync::atomic::Ordering::Acquire) {
+                return;
+            }
+            let zero = [0.0f64];
+            // SAFETY: the card is open while `alive` is set (cleared in `Drop` before the close,
+            // on the board's own thread, the only one that fires this); one channel, one value.
+            unsafe { write_analog(card, ch.as_ptr(), 1, zero.as_ptr()) };
+            if let Some(line) = enable {
+                let lines = [line.channel];
+                let level = [(!line.active_high) as c_char];
+                // SAFETY: as above; one line, one value.
+                unsafe { write_digital(card, lines.as_ptr(), 1, level.as_ptr()) };
+            }
+        }))
+    }
+
     fn heartbeat(&mut self) -> Result<(), DaqError> {
         if !self.watchdog_running {
             return Ok(());
@@ -576,6 +604,7 @@ impl Describe for QuanserBoard {
 
 impl Drop for QuanserBoard {
     fn drop(&mut self) {
+        self.liveness.disarm();
         let _ = self.write_volts(0.0);
         let _ = self.write_enable(false);
         // SAFETY: a valid card handle, closed exactly once here.

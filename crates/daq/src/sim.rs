@@ -217,6 +217,8 @@ pub struct SimBoard {
     script: Script,
     /// Whether a reset was active over the last simulated period.
     resetting: bool,
+    /// The panic hook's pre-armed zero ([`crate::emergency`]).
+    emergency: crate::emergency::SimLatch,
     rng: fastrand::Rng,
     torque_rng: fastrand::Rng,
 }
@@ -293,6 +295,7 @@ impl SimBoard {
             pulses,
             script: Script::default(),
             resetting: false,
+            emergency: Default::default(),
             rng,
             torque_rng,
         })
@@ -335,6 +338,22 @@ impl SimBoard {
     /// Simulated time of the last sample, s.
     pub fn time(&self) -> f64 {
         self.t
+    }
+
+    /// Whether the amplifier is enabled (a fired emergency zero disables it).
+    pub fn amplifier_enabled(&self) -> bool {
+        self.enabled
+    }
+
+    /// Applies a fired emergency zero: zero torque, amplifier off.
+    #[inline]
+    fn take_emergency(&mut self) {
+        if self.emergency.fired() {
+            self.emergency.reset();
+            self.enabled = false;
+            self.applied = 0.0;
+            self.motor_start = 0.0;
+        }
     }
 
     /// The torque the motor applies over the current period, N·m (zero while disabled; during
@@ -450,6 +469,7 @@ impl Board for SimBoard {
     type Error = SimError;
 
     fn read_angles(&mut self) -> Result<Angles, SimError> {
+        self.take_emergency();
         if self.started {
             // The disturbance and the reset window are sampled at the middle of the period.
             let tm = self.t + 0.5 * self.period_s;
@@ -489,6 +509,7 @@ impl Board for SimBoard {
     }
 
     fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+        self.take_emergency();
         let lim = self.settings.torque_limit_nm;
         let cmd = self.quantize_dac(saturate(tau_nm, lim));
         let k = self.settings.motor_response;
@@ -506,6 +527,7 @@ impl Board for SimBoard {
     }
 
     fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+        self.take_emergency();
         self.enabled = enabled;
         if !enabled {
             self.applied = 0.0;
@@ -516,6 +538,16 @@ impl Board for SimBoard {
 
     fn torque_limit_nm(&self) -> f64 {
         self.settings.torque_limit_nm
+    }
+
+    /// Sets a flag that the board reads at its next call, before anything else: the motor
+    /// applies zero from then on and the amplifier is disabled (as a rig's 0 V write and enable
+    /// line would have done at once).
+    fn emergency_zero(&mut self) -> Option<crate::EmergencyZero> {
+        let flag = self.emergency.arm();
+        Some(crate::EmergencyZero::new(move || {
+            flag.store(true, std::sync::atomic::Ordering::Relaxed)
+        }))
     }
 }
 
@@ -531,6 +563,33 @@ mod tests {
 
     fn board(settings: SimSettings, x0: State) -> SimBoard {
         SimBoard::new(settings, TS, x0, Vec::new()).unwrap()
+    }
+
+    #[test]
+    fn a_fired_emergency_zero_stops_the_motor_at_the_next_call_and_a_clone_is_not_armed() {
+        let mut b = board(SimSettings::default(), Equilibrium::Rest.state());
+        let ez = b.emergency_zero().unwrap();
+        let mut copy = b.clone();
+        b.read_angles().unwrap();
+        b.write_torque(2.0).unwrap();
+        copy.read_angles().unwrap();
+        copy.write_torque(2.0).unwrap();
+        assert_eq!(b.applied_torque(), 2.0);
+        ez.fire();
+        // The next step of the plant runs with zero torque, and the amplifier is off.
+        b.read_angles().unwrap();
+        assert_eq!(b.applied_torque(), 0.0);
+        assert!(!b.amplifier_enabled());
+        b.write_torque(2.0).unwrap();
+        assert_eq!(
+            b.applied_torque(),
+            0.0,
+            "disabled: commands do not reach the plant"
+        );
+        // The clone made before firing is another board: untouched.
+        copy.read_angles().unwrap();
+        assert_eq!(copy.applied_torque(), 2.0);
+        assert!(copy.amplifier_enabled());
     }
 
     #[test]

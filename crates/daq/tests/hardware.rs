@@ -815,3 +815,51 @@ fn the_configurations_in_docs_hardware_md_parse_and_validate() {
     use pendubot_daq::config::BoardKind;
     assert_eq!(kinds, [BoardKind::QuanserHil, BoardKind::Comedi]);
 }
+
+// ---- the panic hook's pre-armed zero ----
+
+#[test]
+fn hil_emergency_zero_writes_zero_volts_and_disables_the_amplifier_then_is_inert_after_drop() {
+    let (card, mut b) = open_hil("emergency", (0, 0));
+    let ez = b
+        .emergency_zero()
+        .expect("the HIL board has a pre-armed zero");
+    b.set_amplifier(true).unwrap();
+    b.write_torque(0.5).unwrap();
+    assert_eq!((card.analog(0), card.digital(0)), (1.0, 1));
+    // Fired while the board is still "in use" (as in a panic): no call through `b`.
+    ez.fire();
+    assert_eq!((card.analog(0), card.digital(0)), (0.0, 0));
+    b.set_amplifier(true).unwrap();
+    b.write_torque(0.5).unwrap();
+    drop(b);
+    let writes = card.output_writes();
+    ez.fire();
+    assert_eq!(
+        card.output_writes(),
+        writes,
+        "no write after the board was dropped"
+    );
+}
+
+#[test]
+fn comedi_emergency_zero_writes_the_zero_code_and_disables_the_amplifier_then_is_inert_after_drop()
+{
+    let (d, mut b) = open_multiq3("/dev/standin-emergency", (0, 0));
+    let ez = b
+        .emergency_zero()
+        .expect("the comedi board has a pre-armed zero");
+    b.set_amplifier(true).unwrap();
+    b.write_torque(0.5).unwrap();
+    assert_eq!((d.ao_code(), d.do_line()), (code(1.0), 1));
+    ez.fire();
+    assert_eq!((d.ao_code(), d.do_line()), (code(0.0), 0));
+    drop(b);
+    let writes = d.output_writes();
+    ez.fire();
+    assert_eq!(
+        d.output_writes(),
+        writes,
+        "no write after the board was dropped"
+    );
+}

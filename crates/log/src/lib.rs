@@ -16,6 +16,10 @@
 //!
 //! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
 //! plus the run's start as Unix time, in ns. Only the writer thread and the reader allocate.
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 pub mod integrity;
 #[cfg(feature = "live")]
@@ -34,6 +38,6 @@ pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, Timin
 pub use sink::{ChannelSink, Dropped, Envelope, LogSink, RingReceiver, RingSink};
 pub use writer::{
     Compression, DEFAULT_DRAIN_INTERVAL, SceneOptions, Tap, WriterError, WriterHandle,
-    WriterOptions, WriterProgress, WriterStats, check_dir_writable, log_file_name, prepare_log_dir,
-    spawn_writer,
+    WriterOptions, WriterProgress, WriterStats, check_dir_writable, log_file_name, part_path,
+    prepare_log_dir, spawn_writer,
 };

@@ -85,6 +85,11 @@ pub struct WriterOptions {
     /// How often the writer thread wakes to drain the queue (default 2 ms; at least 100 µs).
     /// The queue must hold more than this much of the loop's output.
     pub drain_interval: Duration,
+    /// Start a new file every this much sample time (`None`: one file for the whole run). Each
+    /// file is complete on its own (header, configuration, summary, footer); see [`part_path`].
+    /// It bounds the writer's memory: the MCAP summary's chunk index grows by one entry per
+    /// chunk (two a second at the default flush interval) until the file is finished.
+    pub rotate_after: Option<Duration>,
     /// The resolved configuration, stored in the file.
     pub config_toml: String,
     /// The scene drawing.
@@ -108,6 +113,7 @@ impl Default for WriterOptions {
             chunk_size: 1024 * 1024,
             queue_capacity: 16 * 1024,
             drain_interval: DEFAULT_DRAIN_INTERVAL,
+            rotate_after: None,
             config_toml: String::new(),
             scene: SceneOptions::default(),
             start_time: SystemTime::now(),
@@ -210,11 +216,25 @@ pub struct WriterStats {
     pub drops_seen: u64,
     /// Flushes to disk.
     pub flushes: u64,
-    /// Size of the finished file, bytes.
+    /// Size of the finished files, bytes.
     pub bytes: u64,
+    /// Files written (more than one when the log was rotated, `WriterOptions::rotate_after`).
+    pub files: u32,
 }
 
 impl WriterStats {
+    fn add(&mut self, o: &WriterStats) {
+        self.state += o.state;
+        self.mode += o.mode;
+        self.timing += o.timing;
+        self.scene += o.scene;
+        self.log += o.log;
+        self.drops_seen += o.drops_seen;
+        self.flushes += o.flushes;
+        self.bytes += o.bytes;
+        self.files += o.files;
+    }
+
     /// Messages on all topics.
     pub fn messages(&self) -> u64 {
         self.state + self.mode + self.timing + self.scene + self.log
@@ -334,11 +354,23 @@ const SCENE: usize = 3;
 const LOG: usize = 4;
 
 impl<W: Write + Seek> Core<W> {
+    #[cfg(test)]
     pub(crate) fn new(
         w: W,
         path: &Path,
         opts: &WriterOptions,
         drops_shared: Arc<AtomicU64>,
+    ) -> Result<Self, WriterError> {
+        Self::new_part(w, path, opts, drops_shared, 1)
+    }
+
+    /// The head of the `part`-th file of a log (the metadata record says which part).
+    pub(crate) fn new_part(
+        w: W,
+        path: &Path,
+        opts: &WriterOptions,
+        drops_shared: Arc<AtomicU64>,
+        part: u32,
     ) -> Result<Self, WriterError> {
         let werr = |source| WriterError::Write {
             path: path.to_path_buf(),
@@ -377,6 +409,7 @@ impl<W: Write + Seek> Core<W> {
         .map_err(werr)?;
         let mut meta = std::collections::BTreeMap::new();
         meta.insert("start_unix_ns".to_string(), start_ns.to_string());
+        meta.insert("part".to_string(), part.to_string());
         meta.insert(
             "writer".to_string(),
             concat!("pendubot-log ", env!("CARGO_PKG_VERSION")).to_string(),
@@ -677,6 +710,85 @@ pub fn check_dir_writable(dir: impl AsRef<Path>) -> Result<(), WriterError> {
     removed.map_err(err)
 }
 
+/// The name of part `part` (1, 2, …) of a log whose first file is `first`: the first part is
+/// `first` itself, later ones `STEM.partNNN.mcap` beside it (so `ls` lists them in order).
+pub fn part_path(first: &Path, part: u32) -> PathBuf {
+    if part <= 1 {
+        return first.to_path_buf();
+    }
+    let stem = first
+        .file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".mcap").to_string())
+        .unwrap_or_default();
+    first.with_file_name(format!("{stem}.part{part:03}.mcap"))
+}
+
+/// One open file of the log: the MCAP writing, a handle for syncing it, and its name.
+struct Part {
+    core: Core<BufWriter<File>>,
+    sync_file: File,
+    path: PathBuf,
+}
+
+impl Part {
+    /// Creates `path` (never overwriting a file) and writes the head of the log's `part`-th file.
+    fn create(
+        path: &Path,
+        part: u32,
+        opts: &WriterOptions,
+        drops: &Arc<AtomicU64>,
+    ) -> Result<Part, WriterError> {
+        let create = |source| WriterError::Create {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(create)?;
+        let sync_file = file.try_clone().map_err(create)?;
+        let core = Core::new_part(BufWriter::new(file), path, opts, Arc::clone(drops), part)?;
+        Ok(Part {
+            core,
+            sync_file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn sync_err(&self, source: io::Error) -> WriterError {
+        WriterError::Sync {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Closes the chunk, flushes and `fdatasync`s.
+    fn flush(&mut self) -> Result<(), WriterError> {
+        self.core.flush()?;
+        self.sync_file.sync_data().map_err(|e| self.sync_err(e))
+    }
+
+    /// Writes the summary and footer, syncs, and returns this file's figures.
+    fn finish(self) -> Result<WriterStats, WriterError> {
+        let Part {
+            core,
+            sync_file,
+            path,
+        } = self;
+        let sync = |source| WriterError::Sync {
+            path: path.clone(),
+            source,
+        };
+        let (mut w, mut stats) = core.finish()?;
+        w.flush().map_err(sync)?;
+        sync_file.sync_all().map_err(sync)?;
+        stats.bytes = sync_file.metadata().map(|m| m.len()).unwrap_or(0);
+        stats.files = 1;
+        Ok(stats)
+    }
+}
+
 /// Creates `path` (never overwriting an existing file), writes the file's head and starts the
 /// writer thread. Returns its handle and the sink for the loop.
 pub fn spawn_writer(
@@ -684,20 +796,8 @@ pub fn spawn_writer(
     mut opts: WriterOptions,
 ) -> Result<(WriterHandle, RingSink), WriterError> {
     let path = path.as_ref().to_path_buf();
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&path)
-        .map_err(|source| WriterError::Create {
-            path: path.clone(),
-            source,
-        })?;
-    let sync_file = file.try_clone().map_err(|source| WriterError::Create {
-        path: path.clone(),
-        source,
-    })?;
     let drops = Arc::new(AtomicU64::new(0));
-    let core = Core::new(BufWriter::new(file), &path, &opts, Arc::clone(&drops))?;
+    let first = Part::create(&path, 1, &opts, &drops)?;
     // The ring is allocated here, once; the loop's pushes only move records into it.
     let (sink, rx) = RingSink::with_counter(opts.queue_capacity, Arc::clone(&drops));
     let progress = Arc::new(SharedProgress::default());
@@ -705,15 +805,23 @@ pub fn spawn_writer(
     let tap = opts.tap.take();
     let thread = {
         let progress = Arc::clone(&progress);
-        let path = path.clone();
         let timing = Timing {
             flush: opts.flush_interval.max(Duration::from_millis(1)),
             drain: opts.drain_interval.max(Duration::from_micros(100)),
         };
+        let files = Files {
+            first: path.clone(),
+            rotate_s: opts
+                .rotate_after
+                .map(|d| d.as_secs_f64())
+                .filter(|s| *s > 0.0),
+            opts,
+            drops,
+        };
         std::thread::Builder::new()
             .name("pendubot-log".to_string())
             .spawn(move || {
-                let r = writer_loop(core, &path, sync_file, rx, stall, tap, timing, &progress);
+                let r = writer_loop(first, files, rx, stall, tap, timing, &progress);
                 progress.finished.store(true, Ordering::Release);
                 r
             })
@@ -729,31 +837,6 @@ pub fn spawn_writer(
     ))
 }
 
-/// Writes one record, or after a failure counts it as lost; then feeds the live view.
-fn take(
-    core: &mut Core<BufWriter<File>>,
-    failed: &mut Option<WriterError>,
-    env: &Envelope,
-    progress: &SharedProgress,
-    tap: &mut Option<Tap>,
-    last_t: &mut f64,
-) {
-    if failed.is_none() {
-        *last_t = env.record.t();
-        match core.write(env) {
-            Ok(()) => progress
-                .states_written
-                .store(core.stats().state, Ordering::Release),
-            Err(e) => *failed = Some(e),
-        }
-    } else {
-        progress.lost.fetch_add(1, Ordering::Relaxed);
-    }
-    if let Some(tap) = tap.as_mut() {
-        tap.offer(&env.record);
-    }
-}
-
 /// The writer thread's two periods.
 #[derive(Debug, Clone, Copy)]
 struct Timing {
@@ -763,33 +846,122 @@ struct Timing {
     drain: Duration,
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What the writer thread needs to start the next part.
+struct Files {
+    first: PathBuf,
+    rotate_s: Option<f64>,
+    opts: WriterOptions,
+    drops: Arc<AtomicU64>,
+}
+
+/// The writer thread's state.
+struct State<'a> {
+    part: Option<Part>,
+    part_no: u32,
+    /// Sample time at which the next part starts (rotation), s.
+    next_part_t: f64,
+    /// Figures of the parts already finished.
+    done: WriterStats,
+    failed: Option<WriterError>,
+    last_t: f64,
+    tap: Option<Tap>,
+    progress: &'a SharedProgress,
+    files: Files,
+}
+
+impl State<'_> {
+    fn total(&self) -> WriterStats {
+        let mut t = self.done;
+        if let Some(p) = &self.part {
+            t.add(&p.core.stats());
+        }
+        t
+    }
+
+    /// Finishes the current part and starts the next one, before the state sample at `t`.
+    fn rotate(&mut self, t: f64, every: f64) -> Result<(), WriterError> {
+        self.next_part_t = ((t / every).floor() + 1.0) * every;
+        if let Some(p) = self.part.take() {
+            let stats = p.finish()?;
+            self.done.add(&stats);
+        }
+        self.part_no += 1;
+        let path = part_path(&self.files.first, self.part_no);
+        self.part = Some(Part::create(
+            &path,
+            self.part_no,
+            &self.files.opts,
+            &self.files.drops,
+        )?);
+        Ok(())
+    }
+
+    /// Writes one record (rotating first if it is due), or after a failure counts it as lost;
+    /// then feeds the live view.
+    fn take(&mut self, env: &Envelope) {
+        if self.failed.is_none() {
+            let t = env.record.t();
+            self.last_t = t;
+            if let (Some(every), Record::State(_)) = (self.files.rotate_s, &env.record)
+                && t >= self.next_part_t
+                && let Err(e) = self.rotate(t, every)
+            {
+                self.failed = Some(e);
+            }
+        }
+        match (&self.failed, self.part.as_mut()) {
+            (None, Some(p)) => match p.core.write(env) {
+                Ok(()) => {
+                    let n = self.done.state + p.core.stats().state;
+                    self.progress.states_written.store(n, Ordering::Release);
+                }
+                Err(e) => self.failed = Some(e),
+            },
+            _ => {
+                self.progress.lost.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        if let Some(tap) = self.tap.as_mut() {
+            tap.offer(&env.record);
+        }
+    }
+
+    fn flush(&mut self) -> Result<(), WriterError> {
+        if let Some(p) = self.part.as_mut() {
+            p.flush()?;
+        }
+        let s = self.total();
+        self.progress
+            .states_flushed
+            .store(s.state, Ordering::Release);
+        self.progress.flushes.store(s.flushes, Ordering::Release);
+        Ok(())
+    }
+}
+
 fn writer_loop(
-    mut core: Core<BufWriter<File>>,
-    path: &Path,
-    sync_file: File,
+    first: Part,
+    files: Files,
     mut rx: RingReceiver,
     stall: Option<Receiver<()>>,
-    mut tap: Option<Tap>,
+    tap: Option<Tap>,
     timing: Timing,
     progress: &SharedProgress,
 ) -> Result<WriterStats, WriterError> {
     if let Some(gate) = stall {
         let _ = gate.recv();
     }
-    let flush = |core: &mut Core<BufWriter<File>>| -> Result<(), WriterError> {
-        core.flush()?;
-        sync_file.sync_data().map_err(|source| WriterError::Sync {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let s = core.stats();
-        progress.states_flushed.store(s.state, Ordering::Release);
-        progress.flushes.store(s.flushes, Ordering::Release);
-        Ok(())
+    let mut st = State {
+        part: Some(first),
+        part_no: 1,
+        next_part_t: files.rotate_s.unwrap_or(f64::INFINITY),
+        done: WriterStats::default(),
+        failed: None,
+        last_t: 0.0,
+        tap,
+        progress,
+        files,
     };
-    let mut failed: Option<WriterError> = None;
-    let mut last_t = 0.0;
     let mut announced = false;
     let mut next_flush = Instant::now() + timing.flush;
     let mut dirty = false;
@@ -798,34 +970,30 @@ fn writer_loop(
         // in the ring and gets written by this drain.
         let stop = progress.stop.load(Ordering::Acquire) || rx.is_abandoned();
         while let Some(env) = rx.try_recv() {
-            take(
-                &mut core,
-                &mut failed,
-                &env,
-                progress,
-                &mut tap,
-                &mut last_t,
-            );
+            st.take(&env);
             dirty = true;
         }
-        if failed.is_none() && Instant::now() >= next_flush {
-            if dirty && let Err(e) = flush(&mut core) {
-                failed = Some(e);
+        if st.failed.is_none() && Instant::now() >= next_flush {
+            if dirty && let Err(e) = st.flush() {
+                st.failed = Some(e);
             }
             dirty = false;
             next_flush = Instant::now() + timing.flush;
         }
-        if !announced && let Some(e) = &failed {
+        if !announced && let Some(e) = &st.failed {
             announced = true;
             let msg = format!("logging stopped: {e}");
             if let Ok(mut f) = progress.failure.lock() {
                 *f = Some(msg.clone());
             }
             // Where the disk still takes a few bytes, the file says so itself.
-            let lt = core.log_time(last_t);
-            let _ = core
-                .log_line(lt, Level::Error, &msg)
-                .and_then(|()| flush(&mut core));
+            if let Some(p) = st.part.as_mut() {
+                let lt = p.core.log_time(st.last_t);
+                let _ = p
+                    .core
+                    .log_line(lt, Level::Error, &msg)
+                    .and_then(|()| p.flush());
+            }
         }
         if stop {
             break;
@@ -834,21 +1002,17 @@ fn writer_loop(
         std::thread::park_timeout(timing.drain);
     }
     drop(rx);
-    if let Some(e) = failed {
+    if let Some(e) = st.failed {
         // What was flushed stays readable (tolerantly); a full disk rarely takes a summary.
-        let _ = core.finish();
+        if let Some(p) = st.part {
+            let _ = p.core.finish();
+        }
         return Err(e);
     }
-    let (mut w, mut stats) = core.finish()?;
-    w.flush().map_err(|source| WriterError::Sync {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    sync_file.sync_all().map_err(|source| WriterError::Sync {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    stats.bytes = sync_file.metadata().map(|m| m.len()).unwrap_or(0);
+    let mut stats = st.done;
+    if let Some(p) = st.part {
+        stats.add(&p.finish()?);
+    }
     progress
         .states_written
         .store(stats.state, Ordering::Release);

@@ -442,3 +442,73 @@ fn a_file_that_cannot_be_created_is_an_error_at_spawn() {
     assert!(e.to_string().contains("cannot create log file"), "{e}");
     assert_eq!(std::fs::read(&existing).unwrap(), b"precious");
 }
+
+#[test]
+fn rotation_starts_a_new_complete_file_every_period_of_sample_time_losing_nothing() {
+    let dir = TempDir::new("rotate");
+    let path = dir.file("run.mcap");
+    let opts = WriterOptions {
+        queue_capacity: 64 * 1024,
+        rotate_after: Some(Duration::from_secs(1)),
+        config_toml: "[rt]\nperiod_us = 500\n".into(),
+        ..WriterOptions::default()
+    };
+    let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+    // 3.5 s of samples at 2 kHz, a mode change in the second second, a timing snapshot a second.
+    let n = 7_000u64;
+    for k in 0..n {
+        sink.push_blocking(&Record::State(sample(k))).unwrap();
+        if k == 3_000 {
+            sink.push_blocking(&Record::Mode(ModeChange {
+                t: k as f64 * TS,
+                from_q: 1,
+                to_q: 2,
+                p: 0,
+                reason: "x",
+            }))
+            .unwrap();
+        }
+        if k % 2_000 == 1_999 {
+            let t = (k + 1) as f64 * TS;
+            sink.push_blocking(&Record::Timing(timing(t, 2_000, 0)))
+                .unwrap();
+        }
+    }
+    drop(sink);
+    let stats = handle.join().unwrap();
+    assert_eq!(stats.files, 4);
+    assert_eq!(stats.state, n);
+    assert_eq!(stats.mode, 1);
+    let parts: Vec<_> = (1..=4).map(|i| pendubot_log::part_path(&path, i)).collect();
+    assert_eq!(parts[0], path);
+    assert_eq!(parts[1], dir.file("run.part002.mcap"));
+    assert!(!pendubot_log::part_path(&path, 5).exists());
+    let mut states = Vec::new();
+    let mut bytes = 0;
+    for (i, p) in parts.iter().enumerate() {
+        // Each file is complete and strict-readable on its own, with the configuration.
+        let log = read_log(p).unwrap();
+        assert!(log.summary_present, "{}", p.display());
+        assert_eq!(log.config_toml.as_deref(), Some("[rt]\nperiod_us = 500\n"));
+        // Part i holds [i, i + 1) s of sample time.
+        assert_eq!(
+            log.states.len(),
+            [2_000, 2_000, 2_000, 1_000][i],
+            "part {}",
+            i + 1
+        );
+        let (lo, hi) = (i as f64, (i + 1) as f64);
+        assert!(
+            log.states
+                .iter()
+                .all(|s| s.t > lo - 1e-6 && s.t < hi + 1e-6)
+        );
+        assert_eq!(log.modes.len(), usize::from(i == 1));
+        bytes += std::fs::metadata(p).unwrap().len();
+        states.extend(log.states);
+    }
+    assert_eq!(states.len() as u64, n);
+    assert!(states.windows(2).all(|w| w[1].t > w[0].t));
+    assert_eq!(states[6_999], quantize_state(&sample(6_999)));
+    assert_eq!(stats.bytes, bytes);
+}

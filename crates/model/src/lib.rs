@@ -17,6 +17,10 @@
 //!
 //! Everything here works on fixed-size nalgebra types, allocates nothing and never panics on
 //! finite input, so it may be called from the control loop.
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use std::f64::consts::PI;

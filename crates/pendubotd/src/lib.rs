@@ -494,6 +494,8 @@ where
         },
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
         queue_capacity: cfg.log.queue_capacity,
+        rotate_after: (cfg.log.rotate_minutes > 0)
+            .then(|| Duration::from_secs(u64::from(cfg.log.rotate_minutes) * 60)),
         config_toml: cfg.resolved_toml.clone(),
         start_time,
         node_name: "pendubotd".into(),
@@ -567,7 +569,7 @@ where
             });
         }
     };
-    tracing::info!(file = %path.display(), states = stats.state, bytes = stats.bytes, "log finished");
+    tracing::info!(file = %path.display(), files = stats.files, states = stats.state, bytes = stats.bytes, "log finished");
     if ctx.bench {
         use std::io::Write;
         let json = bench_json(&result, &stats, drops.load(Ordering::Relaxed));

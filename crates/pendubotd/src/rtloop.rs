@@ -11,26 +11,31 @@
 //! 4. push a `StateSample`, and a `ModeChange` on a jump;
 //! 5. publish the heartbeat, mode and counters in [`Shared`] atomics for the notifier thread.
 //!
-//! [`run`] wraps the runner in `catch_unwind`: a panic anywhere in the loop drives the output
-//! to zero and disables the amplifier before the panic is turned into a fault. The daemon's
-//! panic hook ([`install_panic_hook`]) prints nothing for the loop thread (it only notes where
-//! the panic happened), so no terminal or journal I/O comes between the panic and the zero;
-//! the message and location are logged once the output is safe. On every exit
+//! [`run`] arms the board's pre-armed zero ([`pendubot_daq::EmergencyZero`]) on the loop thread
+//! and wraps the runner in `catch_unwind`. A panic anywhere in the loop, even inside a board
+//! call, first fires that zero from the daemon's panic hook ([`install_panic_hook`]): no lock,
+//! no allocation, no formatting comes before it. Only then does the hook note where the panic
+//! happened (in a thread-local, no lock; it prints nothing for the loop thread), and after the
+//! unwinding `run` safe-stops the board (zero, amplifier off) again through the board itself
+//! before the panic is turned into a fault; the message and location are logged once the
+//! output is safe. On every exit
 //! path the board is safe-stopped, a final partial timing window and a `/log` line saying why
 //! the loop stopped are pushed, and the sink is returned to be dropped (which lets the writer
 //! finish the file).
 //!
 //! Real-time contract: after [`LoopCore::new`], a cycle does not allocate, lock, log through
-//! `tracing` or do I/O other than the board, the clock and the lock-free `LogSink::push`
-//! (proved by the counting-allocator test). Faults allocate their message once.
+//! `tracing` or make a system call other than the board's and the clock sleep; the
+//! `LogSink::push` into the wait-free ring makes none (the counting-allocator test, and
+//! `scripts/syscalls.sh` for the system calls). Faults allocate their message once.
 
+use std::cell::RefCell;
 use std::ops::ControlFlow;
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
-use pendubot_daq::Board;
 use pendubot_daq::safety::SafetyMonitor;
+use pendubot_daq::{Board, EmergencyZero};
 use pendubot_log::{
     Level, LogEvent, LogSink, ModeChange, Record, RingSink, StateSample, Stats, TimingSnapshot,
 };
@@ -342,17 +347,52 @@ pub struct RunResult {
 /// The name of the loop thread (the panic hook recognizes it by name).
 pub const RT_THREAD: &str = "pendubot-rt";
 
-static RT_PANIC_AT: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+thread_local! {
+    /// The zero the panic hook fires first, armed by [`run`] on the loop thread.
+    static ARMED_ZERO: RefCell<Option<EmergencyZero>> = const { RefCell::new(None) };
+    /// Where the loop thread panicked, noted by the hook after the zero, read by [`run`].
+    static PANIC_AT: RefCell<Option<String>> = const { RefCell::new(None) };
+}
 
-/// Installs a panic hook that stays silent on the loop thread (noting only the location, for
-/// the fault message) and keeps the default behaviour on every other thread.
+/// Fires this thread's armed zero, if any; true if there was one. No lock (a thread-local
+/// `RefCell`, not borrowed at the time: only [`arm`] and [`disarm`] borrow it, outside a
+/// cycle), no allocation.
+fn fire_armed_zero() -> bool {
+    ARMED_ZERO
+        .try_with(|a| match a.try_borrow() {
+            Ok(z) => z.as_ref().map(EmergencyZero::fire).is_some(),
+            Err(_) => false,
+        })
+        .unwrap_or(false)
+}
+
+fn arm(zero: Option<EmergencyZero>) {
+    ARMED_ZERO.with(|a| *a.borrow_mut() = zero);
+    PANIC_AT.with(|p| *p.borrow_mut() = None);
+}
+
+fn disarm() {
+    // Taken out first, dropped after the borrow ends.
+    let zero = ARMED_ZERO.with(|a| a.borrow_mut().take());
+    drop(zero);
+}
+
+/// Installs a panic hook that, on a thread with an armed zero (the loop thread inside
+/// [`run`]), first writes zero torque through it and only then notes where the panic
+/// happened, printing nothing; every other thread keeps the default behaviour.
 pub fn install_panic_hook() {
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        if std::thread::current().name() == Some(RT_THREAD) {
+        // Nothing comes before this: the output goes to zero first.
+        let armed = fire_armed_zero();
+        if armed || std::thread::current().name() == Some(RT_THREAD) {
             if let Some(l) = info.location() {
-                let mut at = RT_PANIC_AT.lock().unwrap_or_else(|p| p.into_inner());
-                *at = Some(format!("{}:{}", l.file(), l.line()));
+                let at = format!("{}:{}", l.file(), l.line());
+                let _ = PANIC_AT.try_with(|p| {
+                    if let Ok(mut p) = p.try_borrow_mut() {
+                        *p = Some(at);
+                    }
+                });
             }
         } else {
             default(info);
@@ -368,7 +408,10 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
     } else {
         "non-string panic payload".to_string()
     };
-    let at = RT_PANIC_AT.lock().unwrap_or_else(|p| p.into_inner()).take();
+    let at = PANIC_AT
+        .try_with(|p| p.try_borrow_mut().ok().and_then(|mut p| p.take()))
+        .ok()
+        .flatten();
     match at {
         Some(at) => format!("{msg} (at {at})"),
         None => msg,
@@ -381,9 +424,12 @@ pub fn run<C: Clock, K: Controller, S: LogSink>(
     runner: &mut Runner<C>,
     core: &mut LoopCore<K, S>,
 ) -> RunResult {
+    // Armed before the first period, on this thread: the hook fires it on a panic.
+    arm(core.ctrl.board().emergency_zero());
     let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| runner.run(|c| core.cycle(c))));
     // Whatever happened, the output is zero and the amplifier off before anything else.
     core.safe_stop();
+    disarm();
     let stop = match outcome {
         Ok(out) => match out.reason {
             StopReason::Body(s) => s,

@@ -9,7 +9,7 @@ use std::time::Duration;
 use pendubot_control::Hybrid;
 use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{SimBoard, SimError};
-use pendubot_daq::{Angles, Board};
+use pendubot_daq::{Angles, Board, EmergencyZero};
 use pendubot_identify::excitation::{Excitation, ExcitationConfig};
 use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
@@ -62,6 +62,10 @@ struct Probe {
     last_u_bits: AtomicU64,
     amplifier_on: AtomicBool,
     reads: AtomicU64,
+    /// Calls of `write_torque` and `set_amplifier` through the board.
+    board_writes: AtomicU64,
+    /// `board_writes` when the pre-armed zero fired (`u64::MAX`: never).
+    writes_at_emergency: AtomicU64,
 }
 
 impl Probe {
@@ -70,6 +74,8 @@ impl Probe {
             last_u_bits: AtomicU64::new(0),
             amplifier_on: AtomicBool::new(true),
             reads: AtomicU64::new(0),
+            board_writes: AtomicU64::new(0),
+            writes_at_emergency: AtomicU64::new(u64::MAX),
         })
     }
 
@@ -113,6 +119,7 @@ impl Board for ProbeBoard {
     }
 
     fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+        self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.write_torque(tau_nm)?;
         self.probe
             .last_u_bits
@@ -121,6 +128,7 @@ impl Board for ProbeBoard {
     }
 
     fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+        self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.set_amplifier(enabled)?;
         self.probe.amplifier_on.store(enabled, Ordering::SeqCst);
         Ok(())
@@ -128,6 +136,16 @@ impl Board for ProbeBoard {
 
     fn torque_limit_nm(&self) -> f64 {
         self.inner.torque_limit_nm()
+    }
+
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
+        let inner = self.inner.emergency_zero()?;
+        let probe = Arc::clone(&self.probe);
+        Some(EmergencyZero::new(move || {
+            inner.fire();
+            let n = probe.board_writes.load(Ordering::SeqCst);
+            probe.writes_at_emergency.store(n, Ordering::SeqCst);
+        }))
     }
 }
 
@@ -359,6 +377,14 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
         r.stop
     );
     assert_eq!(r.periods, 300);
+    // The hook fired the pre-armed zero during the panic, inside `read_angles`: before the
+    // unwinding reached the safe stop, which then wrote zero and disabled the amplifier again.
+    let at_emergency = probe.writes_at_emergency.load(Ordering::SeqCst);
+    assert_eq!(
+        at_emergency, 300,
+        "one write per period, none after the panic yet"
+    );
+    assert!(probe.board_writes.load(Ordering::SeqCst) > at_emergency);
     assert_eq!(probe.last_u(), 0.0);
     assert!(!probe.amplifier_on.load(Ordering::SeqCst));
 }
