@@ -2,7 +2,8 @@
 # Soak test, not a unit test: runs pendubotd on the simulated board for N minutes with random
 # knocks (torque pulses on either joint, the hybrid controller must catch the pendubot again),
 # then reports RSS at the start and the end, drops, overruns, skipped periods, mode changes,
-# the log's size and bytes per sample, and whether the log reads back complete.
+# the log's size and bytes per sample, and whether the log reads back complete (every file of
+# it: the daemon starts a new one every log.rotate_minutes).
 #   scripts/soak.sh [--minutes N] [--knock-every S] [--seed K] [--set KEY=VALUE]... [--no-build]
 # Builds pendubotd and pendubot (release) unless --no-build, and copies both binaries into its
 # work directory first, so rebuilding the checkout during a soak does not disturb it.
@@ -84,16 +85,24 @@ wait "$PID"
 RC=$?
 set -e
 
-LOG=$(ls "$WORK"/logs/*.mcap | head -n1)
+# The run's files in order: the first, then its rotated parts (log.rotate_minutes).
+mapfile -t LOGS < <(ls "$WORK"/logs/*.mcap | sort)
 STOPPED=$(grep 'loop stopped' "$WORK/pendubotd.stderr" | tail -n1 || true)
 field() { echo "$STOPPED" | sed -n "s/.* $1=\([0-9]*\).*/\1/p"; }
-INFO=$("$WORK/pendubot" log info "$LOG" 2>&1 || true)
-SIZE=$(stat -c %s "$LOG")
-STATES=$(echo "$INFO" | sed -n 's|^ *\(/pendubot/state\) *\([0-9]*\)$|\2|p')
-MODES=$(echo "$INFO" | sed -n 's/^  mode changes: \([0-9]*\)/\1/p')
-FILE_LINE=$(echo "$INFO" | sed -n 's/^  file: //p')
-MISSING=$(echo "$INFO" | sed -n 's/.*; \([0-9]*\) periods missing.*/\1/p')
-UPRIGHT_AT_END=$(echo "$INFO" | grep -E 'q +-?[0-9]+ -> +-3' | tail -n1 || true)
+SIZE=0; STATES=0; MODES=0; MISSING=0; COMPLETE=0; FILE_LINE=
+for LOG in "${LOGS[@]}"; do
+  INFO=$("$WORK/pendubot" log info "$LOG" 2>&1 || true)
+  SIZE=$((SIZE + $(stat -c %s "$LOG")))
+  STATES=$((STATES + $(echo "$INFO" | sed -n 's|^ *\(/pendubot/state\) *\([0-9]*\)$|\2|p' | head -n1 | grep . || echo 0)))
+  MODES=$((MODES + $(echo "$INFO" | sed -n 's/^  mode changes: \([0-9]*\)/\1/p' | head -n1 | grep . || echo 0)))
+  MISSING=$((MISSING + $(echo "$INFO" | sed -n 's/.*; \([0-9]*\) periods missing.*/\1/p' | head -n1 | grep . || echo 0)))
+  LINE=$(echo "$INFO" | sed -n 's/^  file: //p')
+  case "$LINE" in complete*) COMPLETE=$((COMPLETE + 1)) ;; *) FILE_LINE="$LOG: ${LINE:-not readable}" ;; esac
+  UPRIGHT=$(echo "$INFO" | grep -E 'q +-?[0-9]+ -> +-3' | tail -n1 || true)
+  if [ -n "$UPRIGHT" ]; then UPRIGHT_AT_END="$UPRIGHT"; fi
+done
+if [ -z "$FILE_LINE" ]; then FILE_LINE="complete (all ${#LOGS[@]} files: summary present)"; fi
+LOG="${LOGS[0]} (+ $(( ${#LOGS[@]} - 1 )) rotated parts)"
 GROWTH=$((RSS_END - RSS_START))
 
 echo "== report"
@@ -106,8 +115,8 @@ echo "wake-up latency p99/max: $(field latency_p99_ns) / $(field latency_max_ns)
 echo "rss start/end/max:       ${RSS_START} / ${RSS_END} / ${RSS_MAX} KiB (growth ${GROWTH} KiB)"
 echo "mode changes:            ${MODES:-?}"
 echo "log file:                $LOG"
-echo "log size:                ${SIZE} bytes, ${STATES:-0} states, $(awk -v s="$SIZE" -v n="${STATES:-0}" 'BEGIN { if (n > 0) printf "%.1f", s / n; else print "?" }') bytes per state"
-echo "log reads back:          ${FILE_LINE:-not readable}; ${MISSING:-?} periods missing from the state stream"
+echo "log size:                ${SIZE} bytes in ${#LOGS[@]} files, ${STATES:-0} states, $(awk -v s="$SIZE" -v n="${STATES:-0}" 'BEGIN { if (n > 0) printf "%.1f", s / n; else print "?" }') bytes per state"
+echo "log reads back:          ${FILE_LINE}; ${COMPLETE} of ${#LOGS[@]} complete; ${MISSING:-?} periods missing from the state stream"
 echo "last catch at A_u:       ${UPRIGHT_AT_END:-none}"
 echo "faults and warnings:     $(grep -cE 'WARN|ERROR' "$WORK/pendubotd.stderr" || true) lines in $WORK/pendubotd.stderr"
 
@@ -115,6 +124,6 @@ FAIL=0
 [ "$RC" = 0 ] || { echo "FAIL: pendubotd exited $RC"; FAIL=1; }
 [ "$(field drops)" = 0 ] || { echo "FAIL: drops"; FAIL=1; }
 [ "$GROWTH" -le 1024 ] || { echo "FAIL: RSS grew by more than 1 MiB"; FAIL=1; }
-case "$FILE_LINE" in complete*) ;; *) echo "FAIL: the log is not complete"; FAIL=1 ;; esac
+[ "$COMPLETE" = "${#LOGS[@]}" ] || { echo "FAIL: the log is not complete: $FILE_LINE"; FAIL=1; }
 [ "$FAIL" = 0 ] && echo "PASS"
 exit "$FAIL"
