@@ -57,10 +57,13 @@ for s in r_to_u ur_to_r ru_to_r; do
   fi
 done
 
+# A benchmark measures the wake-ups it gets, stalls included: the stall and overrun faults
+# (which would end the run on a VM whose vCPU the host takes away for tens of ms) are lifted.
 echo "== pendubotd --bench-latency $SECONDS_EACH (sim board, hybrid controller, MCAP logging)"
 "$ROOT/target/release/pendubotd" --config "$WORK/pendubot.toml" --log-dir "$WORK/logs" \
   --set rt.require_realtime=false --set "rt.cpu=$CPU" --set "rt.priority=$PRIO" \
-  --set "rt.period_us=$PERIOD_US" --bench-latency "$SECONDS_EACH" \
+  --set "rt.period_us=$PERIOD_US" --set rt.max_gap_ms=10000 \
+  --set rt.max_consecutive_overruns=100000 --bench-latency "$SECONDS_EACH" \
   >"$WORK/daemon.json" 2>"$WORK/daemon.err" || { cat "$WORK/daemon.err" >&2; exit 1; }
 
 echo "== cyclictest -p $PRIO -a $CPU -i $PERIOD_US -D $SECONDS_EACH -m -q -h 2000"

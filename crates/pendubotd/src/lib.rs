@@ -10,8 +10,10 @@
 //! 3. start the loop thread `pendubot-rt`, which applies the real-time settings itself
 //!    (`apply_rt_settings`: with `rt.require_realtime = false` refusals are warnings, with
 //!    `true` the first refusal is the error and the daemon exits 3 before any log file exists);
-//! 4. start the MCAP writer (file named by the start time in `log.dir`, the resolved
-//!    configuration stored) and hand its sink to the loop, which then runs ([`rtloop`]);
+//! 4. move the main thread off the loop's core (the writer and live-view threads started after
+//!    it inherit that), start the MCAP writer (file named by the start time in `log.dir`, a new
+//!    file every `log.rotate_minutes`, the resolved configuration stored in each) and hand its
+//!    sink, a wait-free ring, to the loop, which then runs ([`rtloop`]);
 //! 5. supervise from the main thread: systemd notify ([`notify`]), STATUS about once a second
 //!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;
 //! 6. on SIGTERM, SIGINT, SIGHUP or SIGQUIT ([`signals`]) the loop writes zero torque and
@@ -468,6 +470,16 @@ where
                 fifo_priority = ?report.fifo_priority,
                 "real-time setup"
             );
+            // The writer, the live view and this thread stay off the loop's core (the threads
+            // started from here on inherit it), so the loop's wake-ups never wait for them.
+            if let Some(cpu) = report.pinned_cpu {
+                match pendubot_rt::keep_off_cpu(cpu) {
+                    Ok(moved) => {
+                        tracing::debug!(cpu, moved, "non-real-time threads off the loop's core")
+                    }
+                    Err(e) => tracing::warn!("cannot keep the other threads off cpu {cpu}: {e}"),
+                }
+            }
         }
         Ok(Err(e)) => {
             let _ = rt.join();

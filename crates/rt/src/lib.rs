@@ -28,4 +28,4 @@ pub mod setup;
 pub use clock::{Clock, ClockError, MonotonicClock, VirtualClock};
 pub use histogram::{Histogram, Stats};
 pub use runner::{Cycle, RunOutcome, Runner, RunnerConfig, StopReason, TimingTotals, TimingWindow};
-pub use setup::{RtError, RtReport, RtSettings, apply_rt_settings};
+pub use setup::{RtError, RtReport, RtSettings, apply_rt_settings, keep_off_cpu};

@@ -356,6 +356,26 @@ pub fn pin_to_cpu(cpu: usize) -> Result<(), RtError> {
     sched_setaffinity(Pid::from_raw(0), &set).map_err(fail)
 }
 
+/// Keeps the calling thread (and the threads it starts later, which inherit its affinity) off
+/// `cpu`, the loop's core: its affinity becomes the CPUs it may use now minus `cpu`. Returns
+/// whether it changed anything: not when `cpu` was not allowed anyway, nor when it is the only
+/// CPU allowed (the thread then stays where it is).
+pub fn keep_off_cpu(cpu: usize) -> Result<bool, RtError> {
+    let fail = |errno| RtError::Affinity {
+        cpu,
+        errno,
+        allowed: allowed_cpus(),
+    };
+    let mut set = sched_getaffinity(Pid::from_raw(0)).map_err(fail)?;
+    let others = (0..CpuSet::count()).any(|c| c != cpu && set.is_set(c).unwrap_or(false));
+    if !others || !set.is_set(cpu).unwrap_or(false) {
+        return Ok(false);
+    }
+    set.unset(cpu).map_err(fail)?;
+    sched_setaffinity(Pid::from_raw(0), &set).map_err(fail)?;
+    Ok(true)
+}
+
 /// Switches the calling thread to `SCHED_FIFO` at `priority`.
 pub fn set_fifo_priority(priority: i32) -> Result<(), RtError> {
     // SAFETY: plain queries without pointers.
@@ -387,6 +407,33 @@ pub fn set_fifo_priority(priority: i32) -> Result<(), RtError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn keep_off_cpu_removes_exactly_that_cpu_unless_it_is_the_only_one() {
+        // On a thread of its own, so the test harness's threads keep their affinity.
+        std::thread::spawn(|| {
+            let allowed = |set: &CpuSet| -> Vec<usize> {
+                (0..CpuSet::count())
+                    .filter(|&c| set.is_set(c).unwrap_or(false))
+                    .collect()
+            };
+            let before = allowed(&sched_getaffinity(Pid::from_raw(0)).unwrap());
+            let cpu = before[0];
+            let moved = keep_off_cpu(cpu).unwrap();
+            let after = allowed(&sched_getaffinity(Pid::from_raw(0)).unwrap());
+            if before.len() > 1 {
+                assert!(moved);
+                assert_eq!(after, before[1..].to_vec());
+                // Already off it: nothing to do.
+                assert!(!keep_off_cpu(cpu).unwrap());
+            } else {
+                assert!(!moved);
+                assert_eq!(after, before);
+            }
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn priority_refusal_names_the_capability_the_rlimit_and_systemd() {
