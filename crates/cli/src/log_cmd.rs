@@ -219,8 +219,15 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
     }
     let drops = log.timings.iter().map(|t| t.drops).max().unwrap_or(0);
     let overruns: u64 = log.timings.iter().map(|t| t.overruns).sum();
+    let skipped: u64 = log.timings.iter().map(|t| t.skipped).sum();
     outln!(
         "  drops: {drops} (reported by /pendubot/timing); {missing} periods missing from the state stream; {overruns} overruns"
+    );
+    // Why periods are missing: a late wake-up skips the deadlines it overslept (no sample is
+    // taken for them), and a drop loses a sample between the loop and the file.
+    outln!(
+        "  periods skipped by late wake-ups: {skipped} (reported by /pendubot/timing); missing − skipped − drops = {}",
+        missing as i64 - skipped as i64 - drops as i64
     );
     outln!("  mode changes: {}", log.modes.len());
     for m in &log.modes {
