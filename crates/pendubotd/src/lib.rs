@@ -87,6 +87,28 @@ pub const EXIT_LOG_FAILED: i32 = 4;
 /// until a signal).
 pub const MAX_DURATION_S: f64 = 1e7;
 
+/// The block size from which glibc's malloc always maps memory of its own (`M_MMAP_THRESHOLD`,
+/// glibc's initial default), returned to the system when freed.
+pub const MMAP_THRESHOLD_BYTES: i32 = 128 * 1024;
+
+/// Fixes glibc malloc's mmap threshold at [`MMAP_THRESHOLD_BYTES`] (which also fixes its trim
+/// threshold), instead of glibc's default of raising both each time a mapped block is freed.
+///
+/// Why: under `mlockall(MCL_FUTURE)` every page the heap ever touches stays resident. With the
+/// moving threshold, the large buffers of the start-up (configuration, schedules) and of each
+/// log file (zstd context, chunk buffers, the MCAP index) are reused from the heap once freed,
+/// and fragmentation kept about 3.6 MB more resident at every log rotation (measured:
+/// docs/performance.md, "Soak"); with it fixed they are mapped and unmapped, and the RSS stays
+/// flat. The loop thread allocates nothing, so it never sees these mappings. Call it first in
+/// `main`, before anything large is allocated. A no-op on other C libraries.
+pub fn fix_malloc_thresholds() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a parameter of the allocator; no memory is touched.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
+    }
+}
+
 /// Prints a line on stderr; a closed or full stderr loses it but never panics.
 pub fn print_err(line: std::fmt::Arguments<'_>) {
     use std::io::Write;

@@ -1,5 +1,5 @@
 //! `pendubotd`: install the signal handling (first, so no signal takes its default action),
-//! parse the command line, set up tracing to stderr (the journal), run.
+//! fix malloc's thresholds, parse the command line, set up tracing to stderr (the journal), run.
 
 use clap::Parser;
 
@@ -10,6 +10,8 @@ fn main() {
         ));
         std::process::exit(pendubotd::EXIT_START);
     }
+    // Before anything large is allocated (the configuration, the schedules).
+    pendubotd::fix_malloc_thresholds();
     tracing_subscriber::fmt()
         // A full or closed stderr loses the line but never panics (tracing ignores write
         // errors).
