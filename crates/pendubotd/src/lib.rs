@@ -10,8 +10,10 @@
 //! 3. start the loop thread `pendubot-rt`, which applies the real-time settings itself
 //!    (`apply_rt_settings`: with `rt.require_realtime = false` refusals are warnings, with
 //!    `true` the first refusal is the error and the daemon exits 3 before any log file exists);
-//! 4. start the MCAP writer (file named by the start time in `log.dir`, the resolved
-//!    configuration stored) and hand its sink to the loop, which then runs ([`rtloop`]);
+//! 4. move the main thread off the loop's core (the writer and live-view threads started after
+//!    it inherit that), start the MCAP writer (file named by the start time in `log.dir`, a new
+//!    file every `log.rotate_minutes`, the resolved configuration stored in each) and hand its
+//!    sink, a wait-free ring, to the loop, which then runs ([`rtloop`]);
 //! 5. supervise from the main thread: systemd notify ([`notify`]), STATUS about once a second
 //!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;
 //! 6. on SIGTERM, SIGINT, SIGHUP or SIGQUIT ([`signals`]) the loop writes zero torque and
@@ -61,7 +63,7 @@ use pendubot_daq::quanser::QuanserBoard;
 use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::sim::SimBoard;
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{ChannelSink, Compression, Level, WriterOptions, spawn_writer};
+use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
 
@@ -84,6 +86,28 @@ pub const EXIT_LOG_FAILED: i32 = 4;
 /// The longest `--duration` or `--bench-latency`, s (about 116 days; omit `--duration` to run
 /// until a signal).
 pub const MAX_DURATION_S: f64 = 1e7;
+
+/// The block size from which glibc's malloc always maps memory of its own (`M_MMAP_THRESHOLD`,
+/// glibc's initial default), returned to the system when freed.
+pub const MMAP_THRESHOLD_BYTES: i32 = 128 * 1024;
+
+/// Fixes glibc malloc's mmap threshold at [`MMAP_THRESHOLD_BYTES`] (which also fixes its trim
+/// threshold), instead of glibc's default of raising both each time a mapped block is freed.
+///
+/// Why: under `mlockall(MCL_FUTURE)` every page the heap ever touches stays resident. With the
+/// moving threshold, the large buffers of the start-up (configuration, schedules) and of each
+/// log file (zstd context, chunk buffers, the MCAP index) are reused from the heap once freed,
+/// and fragmentation kept about 3.6 MB more resident at every log rotation (measured:
+/// docs/performance.md, "Soak"); with it fixed they are mapped and unmapped, and the RSS stays
+/// flat. The loop thread allocates nothing, so it never sees these mappings. Call it first in
+/// `main`, before anything large is allocated. A no-op on other C libraries.
+pub fn fix_malloc_thresholds() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a parameter of the allocator; no memory is touched.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
+    }
+}
 
 /// Prints a line on stderr; a closed or full stderr loses it but never panics.
 pub fn print_err(line: std::fmt::Arguments<'_>) {
@@ -418,7 +442,7 @@ fn log_path(dir: &std::path::Path, t: SystemTime) -> PathBuf {
         .unwrap_or(first)
 }
 
-type SinkHandOff = (ChannelSink, Arc<AtomicU64>);
+type SinkHandOff = (RingSink, Arc<AtomicU64>);
 
 fn launch<K: Controller + Send + 'static>(ctrl: K, ctx: Ctx<'_>) -> Result<i32, Failure>
 where
@@ -491,6 +515,16 @@ where
                 fifo_priority = ?report.fifo_priority,
                 "real-time setup"
             );
+            // The writer, the live view and this thread stay off the loop's core (the threads
+            // started from here on inherit it), so the loop's wake-ups never wait for them.
+            if let Some(cpu) = report.pinned_cpu {
+                match pendubot_rt::keep_off_cpu(cpu) {
+                    Ok(moved) => {
+                        tracing::debug!(cpu, moved, "non-real-time threads off the loop's core")
+                    }
+                    Err(e) => tracing::warn!("cannot keep the other threads off cpu {cpu}: {e}"),
+                }
+            }
         }
         Ok(Err(e)) => {
             let _ = rt.join();
@@ -517,6 +551,8 @@ where
         },
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
         queue_capacity: cfg.log.queue_capacity,
+        rotate_after: (cfg.log.rotate_minutes > 0)
+            .then(|| Duration::from_secs(u64::from(cfg.log.rotate_minutes) * 60)),
         config_toml: cfg.resolved_toml.clone(),
         start_time,
         node_name: "pendubotd".into(),
@@ -590,7 +626,7 @@ where
             });
         }
     };
-    tracing::info!(file = %path.display(), states = stats.state, bytes = stats.bytes, "log finished");
+    tracing::info!(file = %path.display(), files = stats.files, states = stats.state, bytes = stats.bytes, "log finished");
     if ctx.bench {
         use std::io::Write;
         let json = bench_json(&result, &stats, drops.load(Ordering::Relaxed));

@@ -10,8 +10,8 @@ use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{SimBoard, SimError};
-use pendubot_daq::{Angles, Board};
-use pendubot_log::{ChannelSink, LogSink, Record, WriterOptions, read_log, spawn_writer};
+use pendubot_daq::{Angles, Board, EmergencyZero};
+use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
 use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
@@ -62,6 +62,10 @@ struct Probe {
     last_u_bits: AtomicU64,
     amplifier_on: AtomicBool,
     reads: AtomicU64,
+    /// Calls of `write_torque` and `set_amplifier` through the board.
+    board_writes: AtomicU64,
+    /// `board_writes` when the pre-armed zero fired (`u64::MAX`: never).
+    writes_at_emergency: AtomicU64,
 }
 
 impl Probe {
@@ -70,6 +74,8 @@ impl Probe {
             last_u_bits: AtomicU64::new(0),
             amplifier_on: AtomicBool::new(true),
             reads: AtomicU64::new(0),
+            board_writes: AtomicU64::new(0),
+            writes_at_emergency: AtomicU64::new(u64::MAX),
         })
     }
 
@@ -113,6 +119,7 @@ impl Board for ProbeBoard {
     }
 
     fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+        self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.write_torque(tau_nm)?;
         self.probe
             .last_u_bits
@@ -121,6 +128,7 @@ impl Board for ProbeBoard {
     }
 
     fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+        self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.set_amplifier(enabled)?;
         self.probe.amplifier_on.store(enabled, Ordering::SeqCst);
         Ok(())
@@ -128,6 +136,16 @@ impl Board for ProbeBoard {
 
     fn torque_limit_nm(&self) -> f64 {
         self.inner.torque_limit_nm()
+    }
+
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
+        let inner = self.inner.emergency_zero()?;
+        let probe = Arc::clone(&self.probe);
+        Some(EmergencyZero::new(move || {
+            inner.fire();
+            let n = probe.board_writes.load(Ordering::SeqCst);
+            probe.writes_at_emergency.store(n, Ordering::SeqCst);
+        }))
     }
 }
 
@@ -137,7 +155,7 @@ fn core<K: Controller, S: LogSink>(ctrl: K, sink: S) -> LoopCore<K, S> {
 
 /// Runs `core` for `warm` cycles, then counts this thread's allocations over `measured` more.
 fn allocations_in_steady_state<K: Controller>(
-    core: &mut LoopCore<K, ChannelSink>,
+    core: &mut LoopCore<K, RingSink>,
     warm: u64,
     measured: u64,
 ) -> u64 {
@@ -172,7 +190,7 @@ fn the_steady_state_loop_allocates_nothing() {
     let f = Fixture::new();
     let cfg = f.load(&[]);
     // Hybrid controller with the safety monitor; queue large enough never to fill.
-    let (sink, rx) = ChannelSink::with_capacity(1 << 15);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 15);
     let drops = sink.drops();
     let mut c = LoopCore::new(
         HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
@@ -206,7 +224,7 @@ fn the_steady_state_loop_allocates_nothing() {
     );
 
     // The excitation too.
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 15);
+    let (sink, _rx) = RingSink::with_capacity(1 << 15);
     let mut c = core(excite(sim_board(&cfg), &cfg, (-1.0, 1.0)), sink);
     assert_eq!(allocations_in_steady_state(&mut c, warm, measured), 0);
 }
@@ -338,7 +356,7 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
     let probe = Probe::new();
     let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
     board.panic_at = Some(300);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, _rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // As in the daemon: the loop thread by its name, with the daemon's panic hook (silent on
     // that thread, default elsewhere).
@@ -359,6 +377,14 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
         r.stop
     );
     assert_eq!(r.periods, 300);
+    // The hook fired the pre-armed zero during the panic, inside `read_angles`: before the
+    // unwinding reached the safe stop, which then wrote zero and disabled the amplifier again.
+    let at_emergency = probe.writes_at_emergency.load(Ordering::SeqCst);
+    assert_eq!(
+        at_emergency, 300,
+        "one write per period, none after the panic yet"
+    );
+    assert!(probe.board_writes.load(Ordering::SeqCst) > at_emergency);
     assert_eq!(probe.last_u(), 0.0);
     assert!(!probe.amplifier_on.load(Ordering::SeqCst));
 }
@@ -371,7 +397,7 @@ fn a_board_error_stops_with_zero_output_and_the_cause() {
     let probe = Probe::new();
     let mut board = ProbeBoard::new(sim_board(&cfg), &probe);
     board.fail_at = Some(200);
-    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
     let r = rtloop::run(&mut runner, &mut c);
@@ -404,7 +430,7 @@ fn a_safety_trip_stops_with_zero_output() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 14);
+    let (sink, _rx) = RingSink::with_capacity(1 << 14);
     // The excitation swings the links faster than 0.5 rad/s within a second or so.
     let strict = SafetyConfig {
         max_joint_speed_rad_s: 100.0,
@@ -437,7 +463,7 @@ fn consecutive_overruns_stop_with_zero_output() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, mut rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // From the 100th sleep on, every wake-up is 1.5 periods late: every cycle overruns.
     let clock = VirtualClock::new(0).with_wake_latency(|k, _| if k >= 100 { 750_000 } else { 0 });
@@ -482,7 +508,7 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
     let cfg = f.load(&[]);
     let probe = Probe::new();
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
-    let (sink, _rx) = ChannelSink::with_capacity(1 << 12);
+    let (sink, _rx) = RingSink::with_capacity(1 << 12);
     let shared = Shared::new();
     let mut c = LoopCore::new(
         excite(board, &cfg, (0.5, 1.0)),
