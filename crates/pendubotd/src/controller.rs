@@ -68,8 +68,10 @@ pub trait Controller {
     /// The board it drives.
     type Board: Board;
 
-    /// One period: read, estimate, decide, write, heartbeat.
-    fn period(&mut self) -> Result<Step, PeriodFault>;
+    /// One period: read, estimate, decide, write, heartbeat. `elapsed` is the number of
+    /// periods since the last one (1 normally, n after n − 1 skipped deadlines), so the
+    /// controller's time, timers and estimate advance by the time that really passed.
+    fn period(&mut self, elapsed: u32) -> Result<Step, PeriodFault>;
 
     /// The board (for the loop's safe stop).
     fn board(&mut self) -> &mut Self::Board;
@@ -114,9 +116,9 @@ impl<B: Board> Controller for HybridMode<B> {
     type Board = B;
 
     #[inline]
-    fn period(&mut self) -> Result<Step, PeriodFault> {
+    fn period(&mut self, elapsed: u32) -> Result<Step, PeriodFault> {
         let plan = self.planner.as_mut().and_then(LoopSide::plan);
-        let result = self.inner.period_with_plan(plan);
+        let result = self.inner.period_elapsed(elapsed, plan);
         if let (Some(side), Ok(_)) = (self.planner.as_mut(), &result) {
             side.publish(&self.inner.hybrid);
         }
@@ -200,7 +202,7 @@ impl<B: Board> Controller for ExciteMode<B> {
     type Board = B;
 
     #[inline]
-    fn period(&mut self) -> Result<Step, PeriodFault> {
+    fn period(&mut self, elapsed: u32) -> Result<Step, PeriodFault> {
         let y = match self.board.read_angles() {
             Ok(y) => y,
             Err(e) => return Err(self.fail(board_fault(&e))),
@@ -208,7 +210,13 @@ impl<B: Board> Controller for ExciteMode<B> {
         let yv = Vector2::new(y.phi1, y.phi2);
         let mut jump = None;
         let x_hat = if self.started {
-            self.observer.step(yv, self.u_prev, self.ts)
+            // The excitation's schedule keeps to the clock: the draws of skipped periods are
+            // passed over (the board held the last command through them).
+            for _ in 1..elapsed {
+                self.excitation.sample();
+            }
+            self.observer
+                .step_periods(yv, self.u_prev, self.ts, elapsed.max(1))
         } else {
             self.started = true;
             self.observer.reset(yv);

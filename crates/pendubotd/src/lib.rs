@@ -394,8 +394,22 @@ fn with_controller<B: Board + Send + 'static>(
             let every = params.planner.map_or(40, |p| p.settings.every_periods);
             let period = Duration::from_secs_f64(params.ts * f64::from(every));
             let stop = Arc::new(AtomicBool::new(false));
-            let thread = pendubot_planner::handoff::spawn(planner_side, period, Arc::clone(&stop))
-                .map_err(|e| Failure::start(anyhow!("cannot start the planner thread: {e}")))?;
+            // Off the loop's core: the planner computes for milliseconds at a time.
+            let loop_cpu = cfg.rt.cpu;
+            let off_loop_core = move || {
+                if let Some(cpu) = loop_cpu
+                    && let Err(e) = pendubot_rt::keep_off_cpu(cpu)
+                {
+                    tracing::warn!("cannot keep the planner thread off cpu {cpu}: {e}");
+                }
+            };
+            let thread = pendubot_planner::handoff::spawn(
+                planner_side,
+                period,
+                Arc::clone(&stop),
+                off_loop_core,
+            )
+            .map_err(|e| Failure::start(anyhow!("cannot start the planner thread: {e}")))?;
             let code = launch(
                 HybridMode::with_planner(board, Hybrid::new(params), loop_side),
                 ctx,

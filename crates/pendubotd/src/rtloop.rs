@@ -181,6 +181,8 @@ pub struct LoopCore<K: Controller, S: LogSink = RingSink> {
     periods: u64,
     overruns: u64,
     skipped: u64,
+    /// The deadline index of the last period run.
+    last_index: Option<u64>,
 }
 
 impl<K: Controller, S: LogSink> LoopCore<K, S> {
@@ -212,6 +214,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             periods: 0,
             overruns: 0,
             skipped: 0,
+            last_index: None,
         }
     }
 
@@ -294,7 +297,13 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             self.safe_stop();
             return ControlFlow::Break(Stop::Duration);
         }
-        let step = match self.ctrl.period() {
+        // The periods since the last one: 1, or n after n − 1 skipped deadlines (the first
+        // period counts as one).
+        let elapsed = self.last_index.map_or(1, |last| {
+            c.index.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
+        });
+        self.last_index = Some(c.index);
+        let step = match self.ctrl.period(elapsed) {
             Ok(s) => s,
             Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
         };

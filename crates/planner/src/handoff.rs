@@ -172,15 +172,18 @@ pub struct ThreadStats {
 }
 
 /// Runs `side` on a thread named `pendubot-plan` (not real-time), a cycle every `period`,
-/// until `stop` is set.
+/// until `stop` is set. `on_start` runs first on the new thread (the daemon moves it off the
+/// loop's core there).
 pub fn spawn(
     mut side: PlannerSide,
     period: Duration,
     stop: Arc<AtomicBool>,
+    on_start: impl FnOnce() + Send + 'static,
 ) -> std::io::Result<std::thread::JoinHandle<ThreadStats>> {
     std::thread::Builder::new()
         .name("pendubot-plan".into())
         .spawn(move || {
+            on_start();
             let mut stats = ThreadStats::default();
             let mut total = 0.0;
             let mut next = Instant::now();

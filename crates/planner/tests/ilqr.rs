@@ -98,9 +98,13 @@ fn the_planner_thread_feeds_plans_to_a_loop_on_the_real_clock() {
     let p = params(&[]);
     let (mut loop_side, planner_side) = pendubot_planner::handoff::channel(&p).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let thread =
-        pendubot_planner::handoff::spawn(planner_side, Duration::from_millis(20), stop.clone())
-            .unwrap();
+    let thread = pendubot_planner::handoff::spawn(
+        planner_side,
+        Duration::from_millis(20),
+        stop.clone(),
+        || {},
+    )
+    .unwrap();
     let mut h = Hybrid::new(p.clone());
     let mut x = State::new(1.8, 2.0, -1.0, -3.0);
     let mut u = 0.0;

@@ -537,3 +537,41 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
     assert_eq!(probe.last_u(), 0.0);
     assert!(!probe.amplifier_on.load(Ordering::SeqCst));
 }
+
+#[test]
+fn after_skipped_periods_the_controller_keeps_the_clocks_time() {
+    let _machine = super::shared();
+    let f = Fixture::new();
+    let cfg = f.load(&[]);
+    let (sink, _rx) = RingSink::with_capacity(1 << 14);
+    let mut c = LoopCore::new(
+        HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+        sink,
+        None,
+        Shared::new(),
+        PERIOD_NS,
+        Some(1.0),
+        None,
+    );
+    // Three wake-ups 2.5 periods late (at sleeps 300, 900 and 1500): each skips deadlines.
+    let clock = VirtualClock::new(0).with_wake_latency(|k, _| {
+        if [300, 900, 1500].contains(&k) {
+            1_250_000
+        } else {
+            0
+        }
+    });
+    let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
+    let r = rtloop::run(&mut runner, &mut c);
+    assert_eq!(r.stop, Stop::Duration);
+    let skipped = r.totals.window.skipped;
+    assert!(skipped >= 3, "the clock skipped {skipped} deadlines");
+    // The controller's time is the last deadline's, not the count of periods it ran.
+    let ran = r.periods;
+    let t_hybrid = c.ctrl.inner.hybrid.time();
+    let t_clock = (ran + skipped - 1) as f64 * TS;
+    assert!(
+        (t_hybrid - t_clock).abs() < 1e-9,
+        "controller time {t_hybrid} s, clock {t_clock} s ({ran} periods run, {skipped} skipped)"
+    );
+}
