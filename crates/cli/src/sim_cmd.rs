@@ -4,15 +4,14 @@
 use crate::common::{ConfigArgs, usage};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
-use nalgebra::Vector2;
 use pendubot_config::{Config, ScheduleRequirement};
-use pendubot_control::Observer;
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_daq::Board;
 use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{Record, RingSink, StateSample, Tap, WriterHandle};
+use pendubot_log::{Record, RingSink, Tap, WriterHandle};
 use pendubot_model::{Equilibrium, State};
+use pendubot_runner::excite::ExciteLoop;
 use pendubot_runner::sim::{
     ModeJson, SimRun, Summary, Throws, random_state, simulate_scripted, state_fault,
 };
@@ -523,13 +522,22 @@ fn run_excite(
         ts,
     };
     let settings_seed = settings.seed;
-    let mut excitation = Excitation::new(&excitation_config, settings.seed)
+    let excitation = Excitation::new(&excitation_config, settings.seed)
         .map_err(|e| anyhow!("excitation: {e}"))?;
-    let mut board = SimBoard::new(settings, ts, x0, pulses)?.with_script(script.clone())?;
-    let mut observer = Observer::new(config.plant, config.gains.l, x0);
+    let board = SimBoard::new(settings, ts, x0, pulses)?.with_script(script.clone())?;
+    // The daemon's excite period, on the simulated board.
+    let g = &config.gains;
+    let mut lp = ExciteLoop::new(
+        board,
+        excitation,
+        config.plant,
+        g.l,
+        g.kappa_u.clone(),
+        g.kappa_r.clone(),
+        ts,
+    );
     let steps = (args.duration / ts).round() as u64;
     let start = Instant::now();
-    let mut u_prev = 0.0;
     let mut max_abs_u: f64 = 0.0;
     let mut fault = state_fault(&x0);
     let mut done = 0u64;
@@ -541,36 +549,26 @@ fn run_excite(
         if args.realtime && k % 20 == 0 {
             pace(start, t);
         }
-        let y = board.read_angles()?;
-        let yv = Vector2::new(y.phi1, y.phi2);
-        let x_hat = if k == 0 {
-            observer.reset(yv);
-            observer.x_hat
-        } else {
-            observer.step(yv, u_prev, ts)
+        let p = match lp.period(1) {
+            Ok(p) => p,
+            Err(e) => {
+                fault = Some(format!("the control period failed: {e}"));
+                break;
+            }
         };
-        let u = pendubot_model::saturate(excitation.sample(), board.torque_limit_nm());
-        board.write_torque(u)?;
-        u_prev = u;
-        max_abs_u = max_abs_u.max(u.abs());
-        log.push(Record::State(StateSample {
-            t,
-            x_hat: [x_hat[0], x_hat[1], x_hat[2], x_hat[3]],
-            phi_meas: [y.phi1, y.phi2],
-            u,
-            q: 0,
-            p: 1,
-            tau: t,
-            v_u: config.gains.kappa_u.v(&x_hat),
-            v_r: config.gains.kappa_r.v(&x_hat),
-            w_r: config.plant.w_r(&x_hat),
-        }))?;
+        max_abs_u = max_abs_u.max(p.out.u.abs());
+        let (state, mode) = pendubot_runner::log_records(t, &p);
+        log.push(Record::State(state))?;
+        if let Some(m) = mode {
+            log.push(Record::Mode(m))?;
+        }
         if k % (1.0 / ts).round() as u64 == 0 {
             log.push(timing_record(t, k))?;
         }
         done += 1;
-        fault = state_fault(&board.true_state());
+        fault = state_fault(&lp.board.true_state());
     }
+    let mut board = lp.board;
     board.safe_stop()?;
     let x = pendubot_model::wrap_state(&board.true_state());
     if args.summary.as_deref() != Some("-") {
@@ -587,7 +585,7 @@ fn run_excite(
         seed: settings_seed,
         x0: [x0[0], x0[1], x0[2], x0[3]],
         final_state: [x[0], x[1], x[2], x[3]],
-        final_mode: ModeJson { q: 0, p: 1 },
+        final_mode: ModeJson { q: 0, p: 0 },
         upright: false,
         upright_since_s: None,
         transitions: Vec::new(),

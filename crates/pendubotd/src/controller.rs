@@ -5,22 +5,20 @@
 //! Both read the board, estimate, decide, write and reload the watchdog in that order, and on any
 //! failure drive the output to zero and disable the amplifier before returning the error.
 //!
-//! In excite mode the command is the seeded `pendubot_control::excitation::Excitation` (saturated at the
-//! board's torque limit, so the log records what the board applies), and a plain
-//! `pendubot_control::Observer` runs on the same measurements and inputs as in hybrid mode, so
-//! the logged `x̂`, V_u, V_r and W_r mean the same thing in both modes. The supervisor does not
-//! run: q = 0, p = 0 throughout, with a "start" and an "excitation done" mode record.
+//! Excite mode is `pendubot_runner::excite::ExciteLoop`, the same period `pendubot sim --mode
+//! excite` runs: the seeded excitation, a plain observer for the logged estimates, q = 0, p = 0
+//! throughout, with a "start" and an "excitation done" mode record.
 //!
 //! Real-time contract: [`Controller::period`] does not allocate, block or panic while the board
 //! is healthy; only building a fault's message allocates.
 
-use nalgebra::Vector2;
 use pendubot_control::excitation::Excitation;
-use pendubot_control::{Hybrid, Jump, Mode, Observer, Reason, Stabilizer};
+use pendubot_control::{Hybrid, Jump, Mode, Stabilizer};
 use pendubot_daq::{Angles, Board, BoardError};
-use pendubot_model::{State, Theta, saturate};
+use pendubot_model::{State, Theta};
 use pendubot_planner::handoff::LoopSide;
-use pendubot_runner::{ControlLoop, LoopFault};
+use pendubot_runner::excite::ExciteLoop;
+use pendubot_runner::{ControlLoop, LoopFault, Period};
 
 /// One period's measurement, estimate and decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,21 +120,7 @@ impl<B: Board> Controller for HybridMode<B> {
         if let (Some(side), Ok(_)) = (self.planner.as_mut(), &result) {
             side.publish(&self.inner.hybrid);
         }
-        match result {
-            Ok(p) => Ok(Step {
-                y: p.y,
-                u: p.out.u,
-                x_hat: p.out.x_hat,
-                mode: p.out.mode,
-                tau: p.out.tau,
-                jump: p.out.jump,
-                v_u: p.out.v_u,
-                v_r: p.out.v_r,
-                w_r: p.out.w_r,
-            }),
-            Err(LoopFault::Board(e)) => Err(board_fault(&e)),
-            Err(LoopFault::Estimate) => Err(PeriodFault::Estimate),
-        }
+        step(result)
     }
 
     fn board(&mut self) -> &mut B {
@@ -149,21 +133,14 @@ impl<B: Board> Controller for HybridMode<B> {
 }
 
 /// The mode logged in excite mode.
-pub const EXCITE_MODE: Mode = Mode { q: 0, p: 0 };
+pub use pendubot_runner::excite::EXCITE_MODE;
 
-/// Open-loop excitation with an observer for the logged estimates.
+/// Open-loop excitation with an observer for the logged estimates, through
+/// `pendubot_runner::excite::ExciteLoop` (the same period `pendubot sim --mode excite` runs).
 #[derive(Debug)]
 pub struct ExciteMode<B: Board> {
-    board: B,
-    observer: Observer,
-    excitation: Excitation,
-    theta: Theta,
-    kappa_u: Stabilizer,
-    kappa_r: Stabilizer,
-    ts: f64,
-    u_prev: f64,
-    started: bool,
-    done_reported: bool,
+    /// The wired excitation period.
+    pub inner: ExciteLoop<B>,
 }
 
 impl<B: Board> ExciteMode<B> {
@@ -179,22 +156,27 @@ impl<B: Board> ExciteMode<B> {
         ts: f64,
     ) -> Self {
         Self {
-            board,
-            observer: Observer::new(theta, l, State::zeros()),
-            excitation,
-            theta,
-            kappa_u,
-            kappa_r,
-            ts,
-            u_prev: 0.0,
-            started: false,
-            done_reported: false,
+            inner: ExciteLoop::new(board, excitation, theta, l, kappa_u, kappa_r, ts),
         }
     }
+}
 
-    fn fail(&mut self, f: PeriodFault) -> PeriodFault {
-        let _ = self.board.safe_stop();
-        f
+/// A period of the shared control path as the loop's [`Step`].
+fn step<E: BoardError>(r: Result<Period, LoopFault<E>>) -> Result<Step, PeriodFault> {
+    match r {
+        Ok(p) => Ok(Step {
+            y: p.y,
+            u: p.out.u,
+            x_hat: p.out.x_hat,
+            mode: p.out.mode,
+            tau: p.out.tau,
+            jump: p.out.jump,
+            v_u: p.out.v_u,
+            v_r: p.out.v_r,
+            w_r: p.out.w_r,
+        }),
+        Err(LoopFault::Board(e)) => Err(board_fault(&e)),
+        Err(LoopFault::Estimate) => Err(PeriodFault::Estimate),
     }
 }
 
@@ -203,64 +185,11 @@ impl<B: Board> Controller for ExciteMode<B> {
 
     #[inline]
     fn period(&mut self, elapsed: u32) -> Result<Step, PeriodFault> {
-        let y = match self.board.read_angles() {
-            Ok(y) => y,
-            Err(e) => return Err(self.fail(board_fault(&e))),
-        };
-        let yv = Vector2::new(y.phi1, y.phi2);
-        let mut jump = None;
-        let x_hat = if self.started {
-            // The excitation's schedule keeps to the clock: the draws of skipped periods are
-            // passed over (the board held the last command through them).
-            for _ in 1..elapsed {
-                self.excitation.sample();
-            }
-            self.observer
-                .step_periods(yv, self.u_prev, self.ts, elapsed.max(1))
-        } else {
-            self.started = true;
-            self.observer.reset(yv);
-            jump = Some(Jump {
-                from: EXCITE_MODE,
-                to: EXCITE_MODE,
-                reason: Reason::ExcitationStart,
-            });
-            self.observer.x_hat
-        };
-        if !x_hat.iter().all(|v| v.is_finite()) {
-            return Err(self.fail(PeriodFault::Estimate));
-        }
-        let u = saturate(self.excitation.sample(), self.board.torque_limit_nm());
-        if self.excitation.is_finished() && !self.done_reported {
-            self.done_reported = true;
-            jump = Some(Jump {
-                from: EXCITE_MODE,
-                to: EXCITE_MODE,
-                reason: Reason::ExcitationDone,
-            });
-        }
-        if let Err(e) = self.board.write_torque(u) {
-            return Err(self.fail(board_fault(&e)));
-        }
-        if let Err(e) = self.board.heartbeat() {
-            return Err(self.fail(board_fault(&e)));
-        }
-        self.u_prev = u;
-        Ok(Step {
-            y,
-            u,
-            x_hat,
-            mode: EXCITE_MODE,
-            tau: 0.0,
-            jump,
-            v_u: self.kappa_u.v(&x_hat),
-            v_r: self.kappa_r.v(&x_hat),
-            w_r: self.theta.w_r(&x_hat),
-        })
+        step(self.inner.period(elapsed))
     }
 
     fn board(&mut self) -> &mut B {
-        &mut self.board
+        &mut self.inner.board
     }
 
     fn mode(&self) -> Mode {

@@ -14,6 +14,7 @@
 )]
 
 pub mod bench;
+pub mod excite;
 pub mod grid;
 pub mod sim;
 
