@@ -36,6 +36,7 @@ fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
             x0: far_start(),
             duration_s: 40.0,
             pulses: pulses.clone(),
+            safety: None,
         },
         |p, _| {
             let t = p.k as f64 * ts;

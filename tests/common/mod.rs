@@ -33,6 +33,7 @@ pub fn run(config: &Config, x0: State, duration_s: f64, pulses: Vec<Pulse>) -> S
         x0,
         duration_s,
         pulses,
+        safety: None,
     };
     simulate(
         config.hybrid_params().unwrap(),
@@ -120,6 +121,7 @@ pub fn run_cases(
             x0: *x0,
             duration_s,
             pulses: Vec::new(),
+            safety: None,
         };
         simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
     })

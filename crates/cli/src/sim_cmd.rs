@@ -417,10 +417,12 @@ fn run_hybrid(
 ) -> Result<Summary> {
     let params = config.hybrid_params()?;
     let ts = params.ts;
+    // The daemon's safety monitor, when `[safety]` configures one.
     let run = SimRun {
         x0,
         duration_s: args.duration,
         pulses,
+        safety: config.safety,
     };
     let quiet = args.summary.as_deref() == Some("-");
     let start = Instant::now();

@@ -177,6 +177,8 @@ fn step<E: BoardError>(r: Result<Period, LoopFault<E>>) -> Result<Step, PeriodFa
         }),
         Err(LoopFault::Board(e)) => Err(board_fault(&e)),
         Err(LoopFault::Estimate) => Err(PeriodFault::Estimate),
+        // The daemon runs its monitor in the loop body (rtloop), not in the control path's.
+        Err(LoopFault::Safety(f)) => Err(PeriodFault::Board(format!("safety monitor: {f}"))),
     }
 }
 

@@ -108,6 +108,7 @@ fn bench(c: &mut Criterion) {
         x0: State::new(1.8, 2.0, -1.0, -3.0),
         duration_s: 30.0,
         pulses: Vec::new(),
+        safety: None,
     };
     g.bench_function("30 s simulated from a far start", |b| {
         b.iter(|| {

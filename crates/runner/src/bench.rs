@@ -226,6 +226,7 @@ pub fn global(
             x0: random_start(seed),
             duration_s: opts.duration_s,
             pulses: Vec::new(),
+            safety: None,
         };
         simulate_scripted(
             bench.params.clone(),
@@ -618,6 +619,7 @@ pub fn robustness(
             x0,
             duration_s: ROBUSTNESS_DURATION_S,
             pulses: Vec::new(),
+            safety: None,
         };
         simulate_scripted(
             bench.params.clone(),
@@ -825,6 +827,7 @@ fn knockdown_episode(
         x0: pendubot_model::Equilibrium::Rest.state(),
         duration_s: KNOCKDOWN_DURATION_S,
         pulses: Vec::new(),
+        safety: None,
     };
     let ts = bench.params.ts;
     let line = KNOCKDOWN_UP_FRACTION * (opts.l1_m + opts.l2_m);

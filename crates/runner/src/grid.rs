@@ -141,6 +141,7 @@ pub fn grid(
             x0: random_start(seed),
             duration_s: opts.duration_s,
             pulses: Vec::new(),
+            safety: None,
         };
         simulate(bench.params.clone(), settings, &run, |_, _| {})
     })

@@ -20,6 +20,7 @@ pub mod sim;
 
 use nalgebra::Vector2;
 use pendubot_control::{Hybrid, Output, Plan};
+use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::{Angles, Board, ErrorKind};
 
 /// Why a period could not complete.
@@ -31,6 +32,9 @@ pub enum LoopFault<E: std::error::Error + 'static> {
     /// The estimate became non-finite; the output was zeroed.
     #[error("the state estimate is not finite")]
     Estimate,
+    /// The safety monitor tripped (before the command was written); the output was zeroed.
+    #[error("safety monitor tripped: {0}")]
+    Safety(pendubot_daq::safety::Fault),
 }
 
 impl<E: pendubot_daq::BoardError> LoopFault<E> {
@@ -38,7 +42,7 @@ impl<E: pendubot_daq::BoardError> LoopFault<E> {
     pub fn kind(&self) -> ErrorKind {
         match self {
             LoopFault::Board(e) => e.kind(),
-            LoopFault::Estimate => ErrorKind::Fault,
+            LoopFault::Estimate | LoopFault::Safety(_) => ErrorKind::Fault,
         }
     }
 }
@@ -61,6 +65,8 @@ pub struct ControlLoop<B: Board> {
     pub board: B,
     /// The hybrid controller.
     pub hybrid: Hybrid,
+    /// The optional safety monitor (`[safety]`), checked every period before the write.
+    pub safety: Option<SafetyMonitor>,
     k: u64,
 }
 
@@ -70,8 +76,16 @@ impl<B: Board> ControlLoop<B> {
         ControlLoop {
             board,
             hybrid,
+            safety: None,
             k: 0,
         }
+    }
+
+    /// With the safety monitor `monitor`: a period whose measurement or estimate trips it
+    /// stops safely before writing its command.
+    pub fn with_safety(mut self, monitor: SafetyMonitor) -> ControlLoop<B> {
+        self.safety = Some(monitor);
+        self
     }
 
     /// One control period: read, estimate, decide, write, heartbeat.
@@ -104,6 +118,12 @@ impl<B: Board> ControlLoop<B> {
             .step_elapsed(Vector2::new(y.phi1, y.phi2), periods, plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
+        }
+        if let Some(mon) = self.safety.as_mut()
+            && let Err(f) = mon.check(&y, &out.x_hat)
+        {
+            let f = f.clone();
+            return Err(self.fail(LoopFault::Safety(f)));
         }
         if let Err(e) = self.board.write_torque(out.u) {
             return Err(self.fail(LoopFault::Board(e)));

@@ -4,6 +4,7 @@
 
 use crate::{ControlLoop, Period};
 use pendubot_control::{Hybrid, HybridParams};
+use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{Pulse, Script, SimBoard, SimError, SimSettings};
 use pendubot_model::{State, wrap_state};
 use pendubot_planner::VirtualPlanner;
@@ -18,6 +19,8 @@ pub struct SimRun {
     pub duration_s: f64,
     /// Torque pulses on the joints.
     pub pulses: Vec<Pulse>,
+    /// The safety monitor's limits (`[safety]`), as the daemon runs it; None: no monitor.
+    pub safety: Option<SafetyConfig>,
 }
 
 /// A mode change as reported in the summary.
@@ -127,6 +130,11 @@ pub fn simulate_scripted(
     let kappa_u = params.kappa_u.clone();
     let mut planner = VirtualPlanner::of(&params);
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
+    if let Some(cfg) = &run.safety {
+        let mon = SafetyMonitor::new(cfg, ts)
+            .map_err(|e| SimError::Settings(format!("[safety]: {}: {}", e.key, e.message)))?;
+        lp = lp.with_safety(mon);
+    }
     let steps = (run.duration_s / ts).round() as u64;
     let mut transitions = Vec::new();
     let mut throws = Throws {

@@ -204,3 +204,24 @@ fn the_double_itself_fails_on_a_missing_or_extra_call() {
     let _ = lp.period();
     assert!(std::panic::catch_unwind(move || lp.board.done()).is_err());
 }
+
+#[test]
+fn a_safety_trip_stops_safely_before_the_command_is_written() {
+    use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
+    let cfg = SafetyConfig {
+        max_joint_speed_rad_s: 60.0,
+        speed_limit_rad_s: 40.0,
+    };
+    let mon = SafetyMonitor::new(&cfg, 0.0005).unwrap();
+    let mut calls: Vec<Call> = healthy().into();
+    // An encoder jump of 1 rad in one period: far more than 60 rad/s × 0.5 ms.
+    calls.push(Call::Read(Ok(Angles {
+        phi1: std::f64::consts::PI - 1.0,
+        phi2: 0.0,
+    })));
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid()).with_safety(mon);
+    lp.period().unwrap();
+    assert!(matches!(lp.period(), Err(LoopFault::Safety(_))));
+    lp.board.done();
+}
