@@ -8,9 +8,10 @@
 //!   exceeding ĉ* — the catch level at which the supervisor's hysteresis (catch below c, leave
 //!   above ĉ) never abandons a catch that would have succeeded.
 
-use nalgebra::Vector2;
 use pendubot_control::Stabilizer;
-use pendubot_model::{State, Theta, integrate, saturate};
+use pendubot_model::{State, Theta};
+use pendubot_runner::stepper::Stepper;
+use std::ops::ControlFlow;
 
 /// How a basin is estimated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,26 +72,29 @@ pub fn boundary_sample(kappa: &Stabilizer, level: f64, rng: &mut fastrand::Rng) 
 /// Whether the saturated stabilizer brings `x0` to its node within the horizon.
 pub fn converges(setup: &BasinSetup, x0: &State, opts: &BasinOptions) -> bool {
     let v0 = setup.kappa.v(x0);
-    let mut x = *x0;
-    for _ in 0..(opts.horizon_s / setup.ts).round() as usize {
-        let u = saturate(setup.kappa.u(&x), setup.torque_limit_nm);
-        x = integrate(
-            &setup.plant,
-            &x,
-            u,
-            Vector2::zeros(),
-            setup.ts,
-            setup.substeps,
-        );
-        let v = setup.kappa.v(&x);
-        if !v.is_finite() || v > opts.max_growth * v0 {
-            return false;
-        }
-        if v < opts.converged_fraction * v0 {
-            return true;
-        }
-    }
-    false
+    let stepper = Stepper {
+        plant: setup.plant,
+        ts: setup.ts,
+        substeps: setup.substeps,
+        torque_limit_nm: setup.torque_limit_nm,
+    };
+    let periods = (opts.horizon_s / setup.ts).round() as usize;
+    let (verdict, _) = stepper.run(
+        x0,
+        periods,
+        |_, _, x| setup.kappa.u(x),
+        |_, _, x, _| {
+            let v = setup.kappa.v(x);
+            if !v.is_finite() || v > opts.max_growth * v0 {
+                ControlFlow::Break(false)
+            } else if v < opts.converged_fraction * v0 {
+                ControlFlow::Break(true)
+            } else {
+                ControlFlow::Continue(())
+            }
+        },
+    );
+    verdict.unwrap_or(false)
 }
 
 /// The fraction of boundary samples at `level` that converge.

@@ -17,6 +17,7 @@ pub mod bench;
 pub mod excite;
 pub mod grid;
 pub mod sim;
+pub mod stepper;
 
 use nalgebra::Vector2;
 use pendubot_control::{Hybrid, Output, Plan};

@@ -2,10 +2,11 @@
 //! throw sets S it starts from.
 
 use super::{Policy, ThrowKind};
-use nalgebra::Vector2;
 use pendubot_control::supervisor::{in_s_r_to_u, in_saddle_set};
 use pendubot_control::{Pfl, Stabilizer};
-use pendubot_model::{State, Theta, integrate, saturate};
+use pendubot_model::{State, Theta};
+use pendubot_runner::stepper::Stepper;
+use std::ops::ControlFlow;
 /// What a throw is designed against.
 #[derive(Debug, Clone)]
 pub struct ThrowSetup {
@@ -31,6 +32,18 @@ pub struct ThrowSetup {
     pub substeps: u32,
 }
 
+impl ThrowSetup {
+    /// The true plant as the design tools step it (the one "plant + law" stepper).
+    pub fn stepper(&self) -> Stepper {
+        Stepper {
+            plant: self.plant,
+            ts: self.ts,
+            substeps: self.substeps,
+            torque_limit_nm: self.torque_limit_nm,
+        }
+    }
+}
+
 /// A recorded throw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recording {
@@ -49,29 +62,24 @@ pub fn record(setup: &ThrowSetup, policy: &Policy, x0: &State) -> Recording {
     let pfl = Pfl { theta: setup.model };
     let n = (setup.tau / setup.ts).round() as usize;
     let mut u = Vec::with_capacity(n);
-    let mut x = *x0;
     let (mut min_v, mut t_min, mut t_land) = (f64::INFINITY, 0.0, None);
-    for k in 0..n {
-        let t = k as f64 * setup.ts;
-        let uk = saturate(pfl.u(&x, policy.v(&x, t)), setup.torque_limit_nm);
-        u.push(uk);
-        x = integrate(
-            &setup.plant,
-            &x,
-            uk,
-            Vector2::zeros(),
-            setup.ts,
-            setup.substeps,
-        );
-        let v = setup.target.v(&x);
-        if v < min_v {
-            min_v = v;
-            t_min = t + setup.ts;
-        }
-        if t_land.is_none() && v <= setup.c {
-            t_land = Some(t + setup.ts);
-        }
-    }
+    setup.stepper().run(
+        x0,
+        n,
+        |_, t, x| pfl.u(x, policy.v(x, t)),
+        |_, t_end, x, uk| {
+            u.push(uk);
+            let v = setup.target.v(x);
+            if v < min_v {
+                min_v = v;
+                t_min = t_end;
+            }
+            if t_land.is_none() && v <= setup.c {
+                t_land = Some(t_end);
+            }
+            ControlFlow::<()>::Continue(())
+        },
+    );
     Recording {
         u,
         min_v,
@@ -98,21 +106,30 @@ pub fn record_nominal(
     let n = (horizon_s / ts).round() as usize;
     let mut xs = Vec::with_capacity(n);
     let mut us = Vec::with_capacity(n);
-    let mut x = kind.start().state();
     let mut landed = false;
-    for k in 0..n {
-        let t = k as f64 * ts;
-        landed = landed || target.v(&x) <= c;
-        let u = if landed {
-            target.u(&x)
-        } else {
-            pfl.u(&x, policy.v(&x, t))
-        };
-        let u = saturate(u, limit_nm);
-        xs.push(x);
-        us.push(u);
-        x = integrate(theta, &x, u, Vector2::zeros(), ts, 4);
-    }
+    let model = Stepper {
+        plant: *theta,
+        ts,
+        substeps: 4,
+        torque_limit_nm: limit_nm,
+    };
+    model.run(
+        &kind.start().state(),
+        n,
+        |_, t, x| {
+            xs.push(*x);
+            landed = landed || target.v(x) <= c;
+            if landed {
+                target.u(x)
+            } else {
+                pfl.u(x, policy.v(x, t))
+            }
+        },
+        |_, _, _, u| {
+            us.push(u);
+            ControlFlow::<()>::Continue(())
+        },
+    );
     (xs, us)
 }
 
@@ -131,47 +148,40 @@ pub struct Replay {
 /// Replays a schedule open-loop from `x0` (as the supervisor would: until `V ≤ c` or τ), then,
 /// on landing, runs the saturated stabilizer for `catch_s` seconds.
 pub fn replay(setup: &ThrowSetup, u: &[f64], x0: &State, catch_s: f64) -> Replay {
-    let mut x = *x0;
-    let n = ((setup.tau / setup.ts).round() as usize).min(u.len().max(1));
+    let stepper = setup.stepper();
+    let n = ((setup.tau / setup.ts).round() as usize).min(u.len());
     let mut min_v = f64::INFINITY;
-    let mut landed = None;
-    for (k, uk) in u.iter().take(n).enumerate() {
-        x = integrate(
-            &setup.plant,
-            &x,
-            *uk,
-            Vector2::zeros(),
-            setup.ts,
-            setup.substeps,
-        );
-        let v = setup.target.v(&x);
-        min_v = min_v.min(v);
-        if v <= setup.c {
-            landed = Some((k + 1) as f64 * setup.ts);
-            break;
-        }
-    }
+    let (landed, x) = stepper.run(
+        x0,
+        n,
+        |k, _, _| u[k],
+        |_, t_end, x, _| {
+            let v = setup.target.v(x);
+            min_v = min_v.min(v);
+            if v <= setup.c {
+                ControlFlow::Break(t_end)
+            } else {
+                ControlFlow::Continue(())
+            }
+        },
+    );
     let mut caught = false;
     if landed.is_some() && catch_s > 0.0 {
         let v_land = setup.target.v(&x);
-        caught = true;
-        for _ in 0..(catch_s / setup.ts).round() as usize {
-            let uk = saturate(setup.target.u(&x), setup.torque_limit_nm);
-            x = integrate(
-                &setup.plant,
-                &x,
-                uk,
-                Vector2::zeros(),
-                setup.ts,
-                setup.substeps,
-            );
-            let v = setup.target.v(&x);
-            if v.is_nan() || v >= setup.c_hat {
-                caught = false;
-                break;
-            }
-        }
-        caught = caught && setup.target.v(&x) < v_land;
+        let (lost, x) = stepper.run(
+            &x,
+            (catch_s / setup.ts).round() as usize,
+            |_, _, x| setup.target.u(x),
+            |_, _, x, _| {
+                let v = setup.target.v(x);
+                if v.is_nan() || v >= setup.c_hat {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            },
+        );
+        caught = lost.is_none() && setup.target.v(&x) < v_land;
     }
     Replay {
         landed_s: landed,
