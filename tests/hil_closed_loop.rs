@@ -87,9 +87,9 @@ fn the_hybrid_controller_swings_up_through_the_hil_backend() {
     for _ in 0..(20.0 / params.ts) as usize {
         let p = lp.period().unwrap();
         if let Some(j) = p.out.jump
-            && qs.last() != Some(&j.to.q)
+            && qs.last() != Some(&j.to.q.value())
         {
-            qs.push(j.to.q);
+            qs.push(j.to.q.value());
         }
     }
     assert_eq!(qs, vec![0, -2, 2, -3], "modes through the HIL backend");

@@ -33,7 +33,7 @@ fn a_swing_up_allocates_nothing_in_the_loop() {
             if let Some(j) = p.out.jump
                 && n_jumps < qs.len()
             {
-                qs[n_jumps] = j.to.q;
+                qs[n_jumps] = j.to.q.value();
                 n_jumps += 1;
             }
         }

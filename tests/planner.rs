@@ -62,7 +62,7 @@ fn planned_throws_allocate_nothing_in_the_loop() {
         if let Some(j) = p.out.jump
             && n < qs.len()
         {
-            qs[n] = j.to.q;
+            qs[n] = j.to.q.value();
             n += 1;
         }
         let (_, b) = count_allocations_with(|| planner.after(k, &lp.hybrid)).unwrap();

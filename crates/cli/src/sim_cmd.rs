@@ -438,7 +438,7 @@ fn run_hybrid(
             && !quiet
             && out_error.is_none()
         {
-            let to = pendubot_control::Mode { q: m.to_q, p: m.p };
+            let to = period.out.mode;
             if let Err(e) = crate::common::out_line(format_args!(
                 "{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})",
                 m.to_q,

@@ -29,4 +29,4 @@ pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
 pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};
 pub use schedule::{Schedule, Tracking};
-pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Reason, Sets};
+pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Q, Reason, Sets};

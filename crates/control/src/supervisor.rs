@@ -177,30 +177,95 @@ pub struct HybridParams {
     pub planner: Option<PlannerConfig>,
 }
 
+/// The logic variable q of section III-F (and q = 3, the planned throw of issue 14), with the
+/// paper's values ([`Q::value`]; the logs and summaries carry the number).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(i8)]
+pub enum Q {
+    /// −3: caught at `A_u` by κ_u.
+    CatchUpright = -3,
+    /// −2: caught at `A_r` by κ_r.
+    CatchRest = -2,
+    /// 0: recovery by κ0.
+    Recovery = 0,
+    /// 1: a throw from node 1 of path p (α_ur→r for p = 1, α_ru→r for p = 2).
+    ThrowFromSaddle = 1,
+    /// 2: the throw α_r→u from node 2.
+    ThrowRToU = 2,
+    /// 3: the planned throw α_plan (not in the paper).
+    Planned = 3,
+}
+
+impl Q {
+    /// The paper's number.
+    pub const fn value(self) -> i8 {
+        self as i8
+    }
+
+    /// The q of a number; None for a value the supervisor does not have.
+    pub const fn from_value(q: i8) -> Option<Q> {
+        match q {
+            -3 => Some(Q::CatchUpright),
+            -2 => Some(Q::CatchRest),
+            0 => Some(Q::Recovery),
+            1 => Some(Q::ThrowFromSaddle),
+            2 => Some(Q::ThrowRToU),
+            3 => Some(Q::Planned),
+            _ => None,
+        }
+    }
+}
+
+impl From<Q> for i8 {
+    fn from(q: Q) -> i8 {
+        q.value()
+    }
+}
+
+impl PartialEq<i8> for Q {
+    fn eq(&self, other: &i8) -> bool {
+        self.value() == *other
+    }
+}
+
+impl PartialOrd<i8> for Q {
+    fn partial_cmp(&self, other: &i8) -> Option<std::cmp::Ordering> {
+        self.value().partial_cmp(other)
+    }
+}
+
+impl std::fmt::Display for Q {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.value())
+    }
+}
+
 /// The discrete part of ξ: the logic variables q and p.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Mode {
     /// q ∈ {−3, −2, 0, 1, 2, 3}.
-    pub q: i8,
+    pub q: Q,
     /// p ∈ {1, 2}.
     pub p: u8,
 }
 
 impl Mode {
     /// Recovery on path 1: the initial mode.
-    pub const START: Mode = Mode { q: 0, p: 1 };
+    pub const START: Mode = Mode {
+        q: Q::Recovery,
+        p: 1,
+    };
 
     /// A human name for the mode: "catch upright", "throw r->u", …
     pub fn name(self) -> &'static str {
         match (self.q, self.p) {
-            (-3, _) => "catch upright (kappa_u)",
-            (-2, _) => "catch rest (kappa_r)",
-            (0, _) => "recovery (kappa_0)",
-            (1, 1) => "throw ur->r",
-            (1, _) => "throw ru->r",
-            (2, _) => "throw r->u",
-            (3, _) => "planned throw (alpha_plan)",
-            _ => "invalid",
+            (Q::CatchUpright, _) => "catch upright (kappa_u)",
+            (Q::CatchRest, _) => "catch rest (kappa_r)",
+            (Q::Recovery, _) => "recovery (kappa_0)",
+            (Q::ThrowFromSaddle, 1) => "throw ur->r",
+            (Q::ThrowFromSaddle, _) => "throw ru->r",
+            (Q::ThrowRToU, _) => "throw r->u",
+            (Q::Planned, _) => "planned throw (alpha_plan)",
         }
     }
 }
@@ -408,7 +473,7 @@ impl Hybrid {
     /// planned throw (where a plan can be entered or refreshed).
     pub fn wants_plan(&self) -> bool {
         self.params.planner.is_some()
-            && matches!(self.mode.q, 0 | -2 | 3)
+            && matches!(self.mode.q, Q::Recovery | Q::CatchRest | Q::Planned)
             && self.time() >= self.plan_suspended_until
     }
 
@@ -511,23 +576,69 @@ impl Hybrid {
         let p = mode.p;
         let planned = |x: &State| self.in_s_plan(x, t, plan);
         match mode.q {
-            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, Reason::LeaveUpright)),
-            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, Reason::LeaveRest)),
-            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
-            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, Reason::PlanEntry)),
-            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
-            3 => self
+            Q::CatchUpright if v_u >= s.c_hat_u => {
+                Some((Mode { q: Q::Recovery, p }, Reason::LeaveUpright))
+            }
+            Q::CatchRest if v_r >= s.c_hat_r => {
+                Some((Mode { q: Q::Recovery, p }, Reason::LeaveRest))
+            }
+            Q::Recovery if v_u <= s.c_u => Some((
+                Mode {
+                    q: Q::CatchUpright,
+                    p,
+                },
+                Reason::CatchUpright,
+            )),
+            Q::CatchRest | Q::Recovery if planned(x) => {
+                Some((Mode { q: Q::Planned, p }, Reason::PlanEntry))
+            }
+            Q::Planned if v_u <= s.c_u => Some((
+                Mode {
+                    q: Q::CatchUpright,
+                    p,
+                },
+                Reason::CatchUpright,
+            )),
+            Q::Planned => self
                 .plan_lost(x, t, tau, plan)
-                .map(|why| (Mode { q: 0, p }, why)),
-            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, Reason::ThrowFromRest)),
-            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
-            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, Reason::TimeOutRToU)),
-            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
-            1 if p == 1 && tau >= s.tau_ur_to_r => Some((Mode { q: 0, p }, Reason::TimeOutUrToR)),
-            1 if p == 2 && tau >= s.tau_ru_to_r => Some((Mode { q: 0, p }, Reason::TimeOutRuToR)),
-            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
-            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, Reason::ThrowFromUr)),
-            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, Reason::ThrowFromRu)),
+                .map(|why| (Mode { q: Q::Recovery, p }, why)),
+            Q::CatchRest if self.in_s_r_to_u(x) => {
+                Some((Mode { q: Q::ThrowRToU, p }, Reason::ThrowFromRest))
+            }
+            Q::ThrowRToU if v_u <= s.c_u => Some((
+                Mode {
+                    q: Q::CatchUpright,
+                    p,
+                },
+                Reason::CatchUpright,
+            )),
+            Q::ThrowRToU if tau >= s.tau_r_to_u => {
+                Some((Mode { q: Q::Recovery, p }, Reason::TimeOutRToU))
+            }
+            Q::ThrowFromSaddle if v_r <= s.c_r => {
+                Some((Mode { q: Q::CatchRest, p }, Reason::CatchRest))
+            }
+            Q::ThrowFromSaddle if p == 1 && tau >= s.tau_ur_to_r => {
+                Some((Mode { q: Q::Recovery, p }, Reason::TimeOutUrToR))
+            }
+            Q::ThrowFromSaddle if p == 2 && tau >= s.tau_ru_to_r => {
+                Some((Mode { q: Q::Recovery, p }, Reason::TimeOutRuToR))
+            }
+            Q::Recovery if v_r <= s.c_r => Some((Mode { q: Q::CatchRest, p }, Reason::CatchRest)),
+            Q::Recovery if self.in_s_ur_to_r(x) => Some((
+                Mode {
+                    q: Q::ThrowFromSaddle,
+                    p: 1,
+                },
+                Reason::ThrowFromUr,
+            )),
+            Q::Recovery if self.in_s_ru_to_r(x) => Some((
+                Mode {
+                    q: Q::ThrowFromSaddle,
+                    p: 2,
+                },
+                Reason::ThrowFromRu,
+            )),
             _ => None,
         }
     }
@@ -535,9 +646,9 @@ impl Hybrid {
     /// The throw family index of a throw mode (0: r→u, 1: ur→r, 2: ru→r).
     fn throw_index(mode: Mode) -> Option<usize> {
         match (mode.q, mode.p) {
-            (2, _) => Some(0),
-            (1, 1) => Some(1),
-            (1, _) => Some(2),
+            (Q::ThrowRToU, _) => Some(0),
+            (Q::ThrowFromSaddle, 1) => Some(1),
+            (Q::ThrowFromSaddle, _) => Some(2),
             _ => None,
         }
     }
@@ -584,12 +695,12 @@ impl Hybrid {
     ) -> f64 {
         let p = &self.params;
         match (mode.q, Self::throw_index(mode)) {
-            (-3, _) => p.kappa_u.u(x),
-            (3, _) => match plan {
+            (Q::CatchUpright, _) => p.kappa_u.u(x),
+            (Q::Planned, _) => match plan {
                 Some(plan) if !plan.is_empty() => plan.law(x, t),
                 _ => p.kappa0.u(&p.theta, x),
             },
-            (-2, _) => p.kappa_r.u(x),
+            (Q::CatchRest, _) => p.kappa_r.u(x),
             (_, Some(i)) => {
                 let family = p.schedules.family(i);
                 family
@@ -772,10 +883,22 @@ pub(crate) mod tests {
         }
     }
 
-    const Q_U: Mode = Mode { q: -3, p: 1 };
-    const Q_R: Mode = Mode { q: -2, p: 1 };
-    const REC: Mode = Mode { q: 0, p: 1 };
-    const THROW_RU: Mode = Mode { q: 2, p: 1 };
+    const Q_U: Mode = Mode {
+        q: Q::CatchUpright,
+        p: 1,
+    };
+    const Q_R: Mode = Mode {
+        q: Q::CatchRest,
+        p: 1,
+    };
+    const REC: Mode = Mode {
+        q: Q::Recovery,
+        p: 1,
+    };
+    const THROW_RU: Mode = Mode {
+        q: Q::ThrowRToU,
+        p: 1,
+    };
 
     fn x(a: f64, b: f64, c: f64, d: f64) -> State {
         State::new(a, b, c, d)
@@ -830,14 +953,20 @@ pub(crate) mod tests {
         );
         // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
         let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
-        assert_eq!((to.q, why), (-2, Reason::CatchRest));
+        assert_eq!((to.q, why), (Q::CatchRest, Reason::CatchRest));
         assert_eq!(
             h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0,
-            Mode { q: 1, p: 1 }
+            Mode {
+                q: Q::ThrowFromSaddle,
+                p: 1
+            }
         );
         assert_eq!(
             h.jump_from(REC, &x(pi, 0.0, pi, 0.0), 0.0).unwrap().0,
-            Mode { q: 1, p: 2 }
+            Mode {
+                q: Q::ThrowFromSaddle,
+                p: 2
+            }
         );
         // Far from everything: stay in recovery.
         assert_eq!(h.jump_from(REC, &x(1.5, 3.0, -1.0, 2.0), 0.0), None);
@@ -914,8 +1043,14 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(THROW_RU, &landed, 1.6).unwrap().0, Q_U);
         // A throw from A_r starts inside D_2^c: it must not be caught back at rest.
         assert_eq!(h.jump_from(THROW_RU, &Equilibrium::Rest.state(), 0.0), None);
-        let ur = Mode { q: 1, p: 1 };
-        let ru = Mode { q: 1, p: 2 };
+        let ur = Mode {
+            q: Q::ThrowFromSaddle,
+            p: 1,
+        };
+        let ru = Mode {
+            q: Q::ThrowFromSaddle,
+            p: 2,
+        };
         assert_eq!(h.jump_from(ur, &away, 1.9), None);
         assert_eq!(
             h.jump_from(ur, &away, 2.0).unwrap(),
@@ -923,11 +1058,20 @@ pub(crate) mod tests {
         );
         assert_eq!(
             h.jump_from(ru, &away, 2.0).unwrap(),
-            (Mode { q: 0, p: 2 }, Reason::TimeOutRuToR)
+            (
+                Mode {
+                    q: Q::Recovery,
+                    p: 2
+                },
+                Reason::TimeOutRuToR
+            )
         );
         assert_eq!(
             h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0,
-            Mode { q: -2, p: 2 }
+            Mode {
+                q: Q::CatchRest,
+                p: 2
+            }
         );
     }
 
@@ -937,8 +1081,28 @@ pub(crate) mod tests {
         let x0 = x(0.02, 0.1, -0.01, 0.0);
         assert_eq!(h.law(Q_U, &x0, 0.0), h.params().kappa_u.u(&x0));
         assert_eq!(h.law(THROW_RU, &x0, 0.0), 1.0);
-        assert_eq!(h.law(Mode { q: 1, p: 1 }, &x0, 0.0), 2.0);
-        assert_eq!(h.law(Mode { q: 1, p: 2 }, &x0, 0.0), 3.0);
+        assert_eq!(
+            h.law(
+                Mode {
+                    q: Q::ThrowFromSaddle,
+                    p: 1
+                },
+                &x0,
+                0.0
+            ),
+            2.0
+        );
+        assert_eq!(
+            h.law(
+                Mode {
+                    q: Q::ThrowFromSaddle,
+                    p: 2
+                },
+                &x0,
+                0.0
+            ),
+            3.0
+        );
         assert_eq!(h.law(THROW_RU, &x0, 1.0), 0.0, "after the recording ends");
         assert!((h.law(REC, &x0, 0.0) + 0.2 * 0.1).abs() < 1e-12);
     }
@@ -1090,7 +1254,10 @@ pub(crate) mod tests {
         p
     }
 
-    const PLANNED: Mode = Mode { q: 3, p: 1 };
+    const PLANNED: Mode = Mode {
+        q: Q::Planned,
+        p: 1,
+    };
 
     #[test]
     fn a_fresh_landing_plan_near_the_estimate_is_entered_from_recovery_and_rest() {
@@ -1099,7 +1266,10 @@ pub(crate) mod tests {
         let plan = still_plan(x0, 1.0, 10.0, 100);
         let entry = Some((PLANNED, Reason::PlanEntry));
         assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), entry);
-        let rest_mode = Mode { q: -2, p: 1 };
+        let rest_mode = Mode {
+            q: Q::CatchRest,
+            p: 1,
+        };
         let near_rest = x(std::f64::consts::PI + 0.01, 0.0, 0.0, 0.0);
         let at_rest = still_plan(near_rest, 1.0, 10.0, 100);
         assert_eq!(

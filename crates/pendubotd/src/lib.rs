@@ -720,7 +720,8 @@ fn supervise(
     let status = |hb: u64| {
         let (q, p) = shared.mode();
         let name = match mode {
-            RunMode::Hybrid => pendubot_control::Mode { q, p }.name(),
+            RunMode::Hybrid => pendubot_control::Q::from_value(q)
+                .map_or("invalid mode", |q| pendubot_control::Mode { q, p }.name()),
             RunMode::Excite => "identification excitation",
         };
         format!(

@@ -200,7 +200,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         let period_ns = period_ns.max(1);
         let ts = period_ns as f64 * 1e-9;
         let end_index = duration_s.map(|d| (d.max(0.0) / ts).round() as u64);
-        shared.set_mode(ctrl.mode().q, ctrl.mode().p);
+        shared.set_mode(ctrl.mode().q.value(), ctrl.mode().p);
         Self {
             ctrl,
             sink,
@@ -320,7 +320,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             x_hat: [step.x_hat[0], step.x_hat[1], step.x_hat[2], step.x_hat[3]],
             phi_meas: [step.y.phi1, step.y.phi2],
             u: step.u,
-            q: step.mode.q,
+            q: step.mode.q.value(),
             p: step.mode.p,
             tau: step.tau,
             v_u: step.v_u,
@@ -330,13 +330,13 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         if let Some(j) = step.jump {
             self.push(Record::Mode(ModeChange {
                 t,
-                from_q: j.from.q,
-                to_q: j.to.q,
+                from_q: j.from.q.value(),
+                to_q: j.to.q.value(),
                 p: j.to.p,
                 reason: j.reason.as_str(),
             }));
         }
-        self.shared.set_mode(step.mode.q, step.mode.p);
+        self.shared.set_mode(step.mode.q.value(), step.mode.p);
         self.shared.heartbeat.store(self.periods, Ordering::Relaxed);
         ControlFlow::Continue(())
     }

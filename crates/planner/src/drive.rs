@@ -74,7 +74,7 @@ impl VirtualPlanner {
         // The plan starts where the loop will be when it reads it: at period k + latency, one
         // period's estimate after this one's.
         let lead = (latency - 1) as f64 * hybrid.params().ts;
-        let hold = Hold::of(hybrid.mode().q, Some(&self.current));
+        let hold = Hold::of(hybrid.mode().q.value(), Some(&self.current));
         let c = self.planner.plan_ahead(
             &hybrid.x_hat(),
             hybrid.time(),

@@ -53,7 +53,7 @@ impl LoopSide {
             t: hybrid.time(),
             x_hat: [x[0], x[1], x[2], x[3]],
             wants: hybrid.wants_plan(),
-            q: hybrid.mode().q,
+            q: hybrid.mode().q.value(),
             seq: self.seq,
         };
         self.estimate.publish();

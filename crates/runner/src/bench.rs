@@ -857,7 +857,7 @@ fn knockdown_episode(
                 t,
                 phi: [wrap_angle(x[0]), wrap_angle(x[2])],
                 height: h / (opts.l1_m + opts.l2_m),
-                q: p.out.mode.q,
+                q: p.out.mode.q.value(),
             });
         }
     })?;

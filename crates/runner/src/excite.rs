@@ -15,12 +15,15 @@
 use crate::{LoopFault, Period};
 use nalgebra::Vector2;
 use pendubot_control::excitation::Excitation;
-use pendubot_control::{Jump, Mode, Observer, Output, Reason, Stabilizer};
+use pendubot_control::{Jump, Mode, Observer, Output, Q, Reason, Stabilizer};
 use pendubot_daq::Board;
 use pendubot_model::{State, Theta, saturate};
 
 /// The mode logged in excite mode.
-pub const EXCITE_MODE: Mode = Mode { q: 0, p: 0 };
+pub const EXCITE_MODE: Mode = Mode {
+    q: Q::Recovery,
+    p: 0,
+};
 
 /// The excitation, its observer and the board.
 #[derive(Debug)]

@@ -157,7 +157,7 @@ pub fn log_records(
         x_hat: [o.x_hat[0], o.x_hat[1], o.x_hat[2], o.x_hat[3]],
         phi_meas: [p.y.phi1, p.y.phi2],
         u: o.u,
-        q: o.mode.q,
+        q: o.mode.q.value(),
         p: o.mode.p,
         tau: o.tau,
         v_u: o.v_u,
@@ -166,8 +166,8 @@ pub fn log_records(
     };
     let mode = o.jump.map(|j| pendubot_log::ModeChange {
         t,
-        from_q: j.from.q,
-        to_q: j.to.q,
+        from_q: j.from.q.value(),
+        to_q: j.to.q.value(),
         p: j.to.p,
         reason: j.reason.as_str(),
     });

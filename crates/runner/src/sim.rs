@@ -163,7 +163,7 @@ pub fn simulate_scripted(
         if let Some(j) = period.out.jump {
             transitions.push(Transition {
                 t,
-                q: j.to.q,
+                q: j.to.q.value(),
                 p: j.to.p,
                 reason: j.reason.as_str(),
             });
@@ -193,7 +193,7 @@ pub fn simulate_scripted(
         x0: [run.x0[0], run.x0[1], run.x0[2], run.x0[3]],
         final_state: [w[0], w[1], w[2], w[3]],
         final_mode: ModeJson {
-            q: mode.q,
+            q: mode.q.value(),
             p: mode.p,
         },
         upright,
