@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Benchmark, not a test: the daemon's loop against cyclictest, one after the other, at the same
 # period, SCHED_FIFO priority and core; then the logger's sustained throughput into MCAP.
-#   scripts/latency-compare.sh [--seconds S] [--cpu N] [--priority P] [--no-logger]
+#   scripts/latency-compare.sh [--seconds S] [--cpu N] [--priority P] [--no-logger] [--daemon-arg ARG]...
+# (--daemon-arg passes ARG on to pendubotd, e.g. --daemon-arg --disturb --daemon-arg 2:1:3:0.2 for
+# knocks that keep the planner thread busy, or --daemon-arg --set --daemon-arg planner.enabled=false.)
 # Needs root (SCHED_FIFO, mlockall) for meaningful figures; installs rt-tests with apt-get if
 # cyclictest is missing. Prints wake-up latency (min, p50, p99, p99.9, max, in µs) of both and
 # the ratio daemon/cyclictest, then samples/s and bytes per sample of the MCAP writer.
@@ -11,13 +13,15 @@ SECONDS_EACH=10
 CPU=1
 PRIO=80
 LOGGER=1
+DAEMON_ARGS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) SECONDS_EACH="$2"; shift 2 ;;
     --cpu) CPU="$2"; shift 2 ;;
     --priority) PRIO="$2"; shift 2 ;;
     --no-logger) LOGGER=0; shift ;;
-    -h|--help) sed -n '2,8p' "$0"; exit 0 ;;
+    --daemon-arg) DAEMON_ARGS+=("$2"); shift 2 ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
     *) echo "latency-compare.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -64,6 +68,7 @@ echo "== pendubotd --bench-latency $SECONDS_EACH (sim board, hybrid controller, 
   --set rt.require_realtime=false --set "rt.cpu=$CPU" --set "rt.priority=$PRIO" \
   --set "rt.period_us=$PERIOD_US" --set rt.max_gap_ms=10000 \
   --set rt.max_consecutive_overruns=100000 --bench-latency "$SECONDS_EACH" \
+  ${DAEMON_ARGS[@]+"${DAEMON_ARGS[@]}"} \
   >"$WORK/daemon.json" 2>"$WORK/daemon.err" || { cat "$WORK/daemon.err" >&2; exit 1; }
 
 echo "== cyclictest -p $PRIO -a $CPU -i $PERIOD_US -D $SECONDS_EACH -m -q -h 2000"
