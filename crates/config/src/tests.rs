@@ -129,7 +129,14 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     assert_eq!(c.gains.kappa0.lambda, 0.2);
     assert!(c.gains.l[3][1] > 0.0);
     assert!(c.schedules.is_none());
-    assert!(c.resolved_toml.contains("[gains.upright]") || c.resolved_toml.contains("gains"));
+    // The resolved configuration carries the gains and sets files as tables.
+    let resolved: toml::Table = c.resolved_toml.parse().unwrap();
+    assert!(
+        resolved["gains"]["upright"]["k"].is_array(),
+        "{}",
+        c.resolved_toml
+    );
+    assert!(resolved["sets"]["c_u"].is_float(), "{}", c.resolved_toml);
     assert!(c.log.dir.ends_with("../logs"));
 }
 
@@ -777,4 +784,115 @@ mod properties {
             }
         }
     }
+}
+
+#[test]
+fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
+    let f = Fixture::new();
+    // The repository's file turns the planner on; its settings are the defaults, and the
+    // tracking weights are κ_u's LQR weights.
+    let c = f.load(&[]).unwrap();
+    let p = c
+        .planner
+        .expect("planner on in the repository's configuration");
+    assert_eq!(p.rules, PlanRules::default());
+    assert_eq!(p.settings.horizon_s, PlannerSettings::default().horizon_s);
+    assert_eq!(p.settings.q_track, c.gains.lqr_q);
+    // Off: the paper's controller.
+    let off = f.load(&["planner.enabled=false"]).unwrap();
+    assert_eq!(off.planner, None);
+    // A bad value in the file: file, key and line.
+    f.edit(
+        "pendubot.toml",
+        "[planner]\nenabled = true",
+        "[planner]\nenabled = true\nhorizon_s = -1.0",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.horizon_s"), "{e}");
+    assert!(e.line.is_some(), "{e}");
+    assert!(e.to_string().contains("pendubot.toml"), "{e}");
+    // Cross-checks and unknown keys.
+    let e = f
+        .load(&["planner.horizon_s=0.6", "planner.max_horizon_s=0.5"])
+        .unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.horizon_s"), "{e}");
+    let e = f
+        .load(&["planner.horizon_s=0.6", "planner.speed=1"])
+        .unwrap_err();
+    assert!(e.to_string().contains("speed"), "{e}");
+}
+
+#[test]
+fn a_bad_rig_table_fails_the_load_with_its_key_and_line() {
+    let f = Fixture::new();
+    let comedi = r#"[board]
+kind = "comedi"
+
+[board.comedi]
+device = "/dev/comedi0"
+encoder_subdevice = 4
+dac_subdevice = 1
+dac_channel = 0
+dac_range_index = 0
+aref = 0
+dio_subdevice = 3
+enable_line = { channel = 0, active_high = true }
+
+[board.joint1]
+encoder_channel = 0
+counts_per_rev = 4096
+sign = 1
+zero_offset_counts = 0
+counter_bits = 24
+counter_encoding = "offset_binary"
+
+[board.joint2]
+encoder_channel = 1
+counts_per_rev = 4096
+sign = 1
+zero_offset_counts = 0
+counter_bits = 24
+counter_encoding = "offset_binary"
+
+[board.motor]
+torque_to_volts = 2.0
+dac_range_v = 5.0
+torque_limit_nm = 1.5
+"#;
+    let main = f.path("pendubot.toml");
+    let text = std::fs::read_to_string(&main).unwrap();
+    let start = text.find("[board]").unwrap();
+    let end = start + text[start..].find("\n[sim]").unwrap();
+    std::fs::write(&main, format!("{}{comedi}{}", &text[..start], &text[end..])).unwrap();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.board.kind, BoardKind::Comedi);
+    assert_eq!(c.board.rig.as_ref().unwrap().motor.torque_limit_nm, 1.5);
+    assert_eq!(c.torque_limit_nm(), 1.5);
+    assert!(c.hardware().is_ok());
+    // Both joints on one encoder: refused at load, naming the key and its line.
+    f.edit(
+        "pendubot.toml",
+        "encoder_channel = 1\n",
+        "encoder_channel = 0\n",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert!(
+        e.key
+            .as_deref()
+            .is_some_and(|k| k.starts_with("board.joint")),
+        "{e}"
+    );
+    assert!(e.line.is_some(), "{e}");
+    // An unknown key in a rig table.
+    let e = f
+        .load(&[
+            "board.joint1.encoder_channel=0",
+            "board.joint2.encoder_channel=1",
+            "board.motor.volts=1",
+        ])
+        .unwrap_err();
+    assert!(e.to_string().contains("volts"), "{e}");
+    // The simulated board has no rig.
+    let sim = Fixture::new().load(&[]).unwrap();
+    assert!(sim.board.rig.is_none() && sim.hardware().is_err());
 }

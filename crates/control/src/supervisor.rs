@@ -57,6 +57,10 @@ use pendubot_model::{Equilibrium, State, Theta, delta, saturate};
 /// of that throw's family member.
 pub const CATCH_HOLD_S: f64 = 1.0;
 
+/// The most periods [`Hybrid::step_elapsed`] integrates over (0.1 s at 2 kHz; the daemon
+/// faults on a gap longer than `rt.max_gap_ms` long before this).
+pub const MAX_ELAPSED_PERIODS: u32 = 200;
+
 /// The constants of the jump sets (section III-B, III-C; values of the paper in
 /// `config/sets.toml`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,6 +89,27 @@ pub struct Sets {
     pub tau_ur_to_r: f64,
     /// τ_ru→r: time-out of α_ru→r, s.
     pub tau_ru_to_r: f64,
+}
+
+/// `x ∈ S_r→u = {W_r ≤ c}` (section III-C): the throw set of α_r→u. The one definition, used by
+/// the supervisor and by the throw design's start sampling.
+#[inline]
+pub fn in_s_r_to_u(theta: &Theta, c: f64, x: &State) -> bool {
+    theta.w_r(x) <= c
+}
+
+/// `x ∈ S = {|W| ≤ c} ∩ box(A, ρ)` at a saddle `A` (`A_ur`: `S_ur→r` with `W_ur`; `A_ru`:
+/// `S_ru→r` with `W_ru`; see `docs/conventions.md`). The one definition, used by the supervisor
+/// and by the throw design. Any other node: false.
+#[inline]
+pub fn in_saddle_set(theta: &Theta, at: Equilibrium, c: f64, rho: f64, x: &State) -> bool {
+    let w = match at {
+        Equilibrium::UpRest => theta.w_ur(x),
+        Equilibrium::RestUp => theta.w_ru(x),
+        _ => return false,
+    };
+    let d = delta(x, &at.state());
+    w.abs() <= c && d[0].abs() <= rho && d[2].abs() <= rho
 }
 
 /// The three throws, each a non-empty family of recorded schedules. A family has one member
@@ -180,6 +205,85 @@ impl Mode {
     }
 }
 
+/// Which set fired: a jump's reason as a value, printed in the paper's notation
+/// ([`Reason::as_str`]; the logs and the JSON summaries carry that text).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reason {
+    /// The first period: the observer starts at the measured angles.
+    Start,
+    /// `D_3^r`: V_u ≥ ĉ_u, κ_u is left.
+    LeaveUpright,
+    /// `D_2^r`: V_r ≥ ĉ_r, κ_r is left.
+    LeaveRest,
+    /// `S_r→u`: W_r ≤ c_r→u, α_r→u starts.
+    ThrowFromRest,
+    /// `D_3^c`: V_u ≤ c_u, caught by κ_u.
+    CatchUpright,
+    /// `D_2^c`: V_r ≤ c_r, caught by κ_r.
+    CatchRest,
+    /// τ ≥ τ_r→u: α_r→u timed out.
+    TimeOutRToU,
+    /// τ ≥ τ_ur→r: α_ur→r timed out.
+    TimeOutUrToR,
+    /// τ ≥ τ_ru→r: α_ru→r timed out.
+    TimeOutRuToR,
+    /// `S_ur→r`: α_ur→r starts.
+    ThrowFromUr,
+    /// `S_ru→r`: α_ru→r starts.
+    ThrowFromRu,
+    /// `S_plan`: the planned throw starts (issue 14).
+    PlanEntry,
+    /// The planned throw's plan went stale.
+    PlanStale,
+    /// The planned throw's tracking error left the funnel.
+    PlanFunnel,
+    /// τ ≥ τ_plan: the planned throw timed out.
+    PlanTimeOut,
+    /// The excitation of section III-A started (excite mode, no supervisor).
+    ExcitationStart,
+    /// The excitation ended; the output is zero from here on.
+    ExcitationDone,
+}
+
+impl Reason {
+    /// The reason in the paper's notation, e.g. `"D_c: V_u <= c_u"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Reason::Start => "start",
+            Reason::LeaveUpright => "D_r: V_u >= c^_u",
+            Reason::LeaveRest => "D_r: V_r >= c^_r",
+            Reason::ThrowFromRest => "D_t: W_r <= c_r->u",
+            Reason::CatchUpright => "D_c: V_u <= c_u",
+            Reason::CatchRest => "D_c: V_r <= c_r",
+            Reason::TimeOutRToU => "D_r: tau >= tau_r->u",
+            Reason::TimeOutUrToR => "D_r: tau >= tau_ur->r",
+            Reason::TimeOutRuToR => "D_r: tau >= tau_ru->r",
+            Reason::ThrowFromUr => "D_t: x in S_ur->r",
+            Reason::ThrowFromRu => "D_t: x in S_ru->r",
+            Reason::PlanEntry => "D_t: x in S_plan",
+            Reason::PlanStale => "D_r: plan stale",
+            Reason::PlanFunnel => "D_r: tracking error out of the funnel",
+            Reason::PlanTimeOut => "D_r: tau >= tau_plan",
+            Reason::ExcitationStart => "start: excitation",
+            Reason::ExcitationDone => "excitation done: zero torque",
+        }
+    }
+
+    /// Whether it is a throw's time-out (a recorded throw's or the planned throw's τ).
+    pub const fn is_time_out(self) -> bool {
+        matches!(
+            self,
+            Reason::TimeOutRToU | Reason::TimeOutUrToR | Reason::TimeOutRuToR | Reason::PlanTimeOut
+        )
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A jump of the supervisor, with the set that fired.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Jump {
@@ -187,8 +291,8 @@ pub struct Jump {
     pub from: Mode,
     /// The mode after.
     pub to: Mode,
-    /// Which jump set fired, e.g. `"D_c: V_u <= c_u"`.
-    pub reason: &'static str,
+    /// Which jump set fired.
+    pub reason: Reason,
 }
 
 /// What one period produced.
@@ -234,12 +338,19 @@ pub struct Hybrid {
     proven: [Option<usize>; 3],
     /// Per throw: misses in a row of the member in use.
     streak: [u8; 3],
-    a_ur: State,
-    a_ru: State,
     /// Periods since the first: the loop time of x̂ is `k · T_s`.
     k: u64,
     /// The loop time the last planned throw was left; plans made before it are not entered.
     plan_left_at: f64,
+    /// Planned throws missed in a row (left for recovery, or a catch lost within
+    /// [`CATCH_HOLD_S`]).
+    plan_misses: u32,
+    /// The present upright catch was landed by a planned throw.
+    landed_from_plan: bool,
+    /// No planned throw is entered before this loop time, s (the back-off after misses).
+    plan_suspended_until: f64,
+    /// Back-offs since a planned throw last landed and held: each doubles the next one.
+    plan_backoffs: u32,
 }
 
 impl Hybrid {
@@ -263,10 +374,12 @@ impl Hybrid {
             landed_from: None,
             proven: [Some(0); 3],
             streak: [0; 3],
-            a_ur: Equilibrium::UpRest.state(),
-            a_ru: Equilibrium::RestUp.state(),
             k: 0,
             plan_left_at: f64::NEG_INFINITY,
+            plan_misses: 0,
+            landed_from_plan: false,
+            plan_suspended_until: f64::NEG_INFINITY,
+            plan_backoffs: 0,
         }
     }
 
@@ -294,7 +407,29 @@ impl Hybrid {
     /// Whether the planner has work: the planner is on and the mode is recovery, rest or the
     /// planned throw (where a plan can be entered or refreshed).
     pub fn wants_plan(&self) -> bool {
-        self.params.planner.is_some() && matches!(self.mode.q, 0 | -2 | 3)
+        self.params.planner.is_some()
+            && matches!(self.mode.q, 0 | -2 | 3)
+            && self.time() >= self.plan_suspended_until
+    }
+
+    /// Whether planned throws are suspended (after `max_misses` misses in a row) at `t`.
+    pub fn plan_suspended(&self, t: f64) -> bool {
+        t < self.plan_suspended_until
+    }
+
+    /// A planned throw missed: after `max_misses` in a row the planner is suspended for
+    /// `backoff_s`, doubled for each back-off since a planned throw last landed and held (at
+    /// most 32×), and the paper's path has the arm to itself.
+    fn plan_missed(&mut self, t: f64) {
+        self.plan_misses += 1;
+        if let Some(cfg) = self.params.planner
+            && self.plan_misses >= cfg.rules.max_misses
+        {
+            self.plan_misses = 0;
+            let factor = f64::from(1u32 << self.plan_backoffs.min(5));
+            self.plan_suspended_until = t + cfg.rules.backoff_s * factor;
+            self.plan_backoffs = self.plan_backoffs.saturating_add(1);
+        }
     }
 
     /// `x ∈ S_plan` at loop time `t` with `plan` (see the module documentation).
@@ -304,6 +439,7 @@ impl Hybrid {
         };
         let r = &cfg.rules;
         !plan.is_empty()
+            && t >= self.plan_suspended_until
             && plan.t0 > self.plan_left_at
             && t - plan.t0 <= r.max_age_s
             && t < plan.t_end()
@@ -312,45 +448,51 @@ impl Hybrid {
     }
 
     /// The planned throw's leaving sets at loop time `t`: the reason, if one holds.
-    fn plan_lost(&self, x: &State, t: f64, tau: f64, plan: Option<&Plan>) -> Option<&'static str> {
+    fn plan_lost(&self, x: &State, t: f64, tau: f64, plan: Option<&Plan>) -> Option<Reason> {
         let cfg = self.params.planner?;
         let r = &cfg.rules;
         let plan = match plan {
             Some(p) if !p.is_empty() && t - p.t0 <= r.max_age_s => p,
-            _ => return Some("D_r: plan stale"),
+            _ => return Some(Reason::PlanStale),
         };
         if !r.in_funnel(&plan.error(x, t), 1.0) {
-            return Some("D_r: tracking error out of the funnel");
+            return Some(Reason::PlanFunnel);
         }
-        (tau >= r.tau_plan_s).then_some("D_r: tau >= tau_plan")
+        (tau >= r.tau_plan_s).then_some(Reason::PlanTimeOut)
     }
 
     /// `x ∈ S_ur→r`.
     pub fn in_s_ur_to_r(&self, x: &State) -> bool {
         let s = &self.params.sets;
-        let d = delta(x, &self.a_ur);
-        self.params.theta.w_ur(x).abs() <= s.c_ur_to_r
-            && d[0].abs() <= s.rho_ur
-            && d[2].abs() <= s.rho_ur
+        in_saddle_set(
+            &self.params.theta,
+            Equilibrium::UpRest,
+            s.c_ur_to_r,
+            s.rho_ur,
+            x,
+        )
     }
 
     /// `x ∈ S_ru→r`.
     pub fn in_s_ru_to_r(&self, x: &State) -> bool {
         let s = &self.params.sets;
-        let d = delta(x, &self.a_ru);
-        self.params.theta.w_ru(x).abs() <= s.c_ru_to_r
-            && d[0].abs() <= s.rho_ru
-            && d[2].abs() <= s.rho_ru
+        in_saddle_set(
+            &self.params.theta,
+            Equilibrium::RestUp,
+            s.c_ru_to_r,
+            s.rho_ru,
+            x,
+        )
     }
 
     /// `x ∈ S_r→u`.
     pub fn in_s_r_to_u(&self, x: &State) -> bool {
-        self.params.theta.w_r(x) <= self.params.sets.c_r_to_u
+        in_s_r_to_u(&self.params.theta, self.params.sets.c_r_to_u, x)
     }
 
     /// The jump (if any) from `mode` at `x̂` with timer `tau`: the sets D_t, D_c, D_r in the
     /// priority order of the module documentation.
-    pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, &'static str)> {
+    pub fn jump_from(&self, mode: Mode, x: &State, tau: f64) -> Option<(Mode, Reason)> {
         self.jump_with_plan(mode, x, tau, self.time(), None)
     }
 
@@ -362,34 +504,30 @@ impl Hybrid {
         tau: f64,
         t: f64,
         plan: Option<&Plan>,
-    ) -> Option<(Mode, &'static str)> {
+    ) -> Option<(Mode, Reason)> {
         let s = &self.params.sets;
         let v_u = self.params.kappa_u.v(x);
         let v_r = self.params.kappa_r.v(x);
         let p = mode.p;
         let planned = |x: &State| self.in_s_plan(x, t, plan);
         match mode.q {
-            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, "D_r: V_u >= c^_u")),
-            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, "D_r: V_r >= c^_r")),
-            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
-            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, "D_t: x in S_plan")),
-            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
+            -3 if v_u >= s.c_hat_u => Some((Mode { q: 0, p }, Reason::LeaveUpright)),
+            -2 if v_r >= s.c_hat_r => Some((Mode { q: 0, p }, Reason::LeaveRest)),
+            0 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
+            -2 | 0 if planned(x) => Some((Mode { q: 3, p }, Reason::PlanEntry)),
+            3 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
             3 => self
                 .plan_lost(x, t, tau, plan)
                 .map(|why| (Mode { q: 0, p }, why)),
-            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, "D_t: W_r <= c_r->u")),
-            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, "D_c: V_u <= c_u")),
-            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, "D_r: tau >= tau_r->u")),
-            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
-            1 if p == 1 && tau >= s.tau_ur_to_r => {
-                Some((Mode { q: 0, p }, "D_r: tau >= tau_ur->r"))
-            }
-            1 if p == 2 && tau >= s.tau_ru_to_r => {
-                Some((Mode { q: 0, p }, "D_r: tau >= tau_ru->r"))
-            }
-            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, "D_c: V_r <= c_r")),
-            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, "D_t: x in S_ur->r")),
-            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, "D_t: x in S_ru->r")),
+            -2 if self.in_s_r_to_u(x) => Some((Mode { q: 2, p }, Reason::ThrowFromRest)),
+            2 if v_u <= s.c_u => Some((Mode { q: -3, p }, Reason::CatchUpright)),
+            2 if tau >= s.tau_r_to_u => Some((Mode { q: 0, p }, Reason::TimeOutRToU)),
+            1 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
+            1 if p == 1 && tau >= s.tau_ur_to_r => Some((Mode { q: 0, p }, Reason::TimeOutUrToR)),
+            1 if p == 2 && tau >= s.tau_ru_to_r => Some((Mode { q: 0, p }, Reason::TimeOutRuToR)),
+            0 if v_r <= s.c_r => Some((Mode { q: -2, p }, Reason::CatchRest)),
+            0 if self.in_s_ur_to_r(x) => Some((Mode { q: 1, p: 1 }, Reason::ThrowFromUr)),
+            0 if self.in_s_ru_to_r(x) => Some((Mode { q: 1, p: 2 }, Reason::ThrowFromRu)),
             _ => None,
         }
     }
@@ -472,17 +610,27 @@ impl Hybrid {
     /// [`Hybrid::step`] with the planner's latest plan (None: no plan this period). Reading
     /// the plan is all the loop does with it: no copy, no allocation.
     pub fn step_with_plan(&mut self, y: Vector2<f64>, plan: Option<&Plan>) -> Output {
+        self.step_elapsed(y, 1, plan)
+    }
+
+    /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
+    /// skipped ones, at most [`MAX_ELAPSED_PERIODS`]): τ, the loop time (and with them the
+    /// schedule and plan indices) and the observer advance by the time that really passed,
+    /// with the last command held over it, as the board held it.
+    pub fn step_elapsed(&mut self, y: Vector2<f64>, periods: u32, plan: Option<&Plan>) -> Output {
         let ts = self.params.ts;
+        let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
         let mut jump = None;
         let x_hat = if self.started {
-            self.tau += ts;
-            self.k += 1;
-            self.observer.l = if Self::throw_index(self.mode).is_some() || self.mode.q == 3 {
-                self.l_throw
-            } else {
-                self.l_catch
-            };
-            self.observer.step(y, self.u_prev, ts)
+            self.tau += ts * f64::from(n);
+            self.k += u64::from(n);
+            // The fast gain in the throws, and — with the planner on — in recovery too, where the
+            // planner plans from x̂ and a planned throw may start at any period.
+            let fast = Self::throw_index(self.mode).is_some()
+                || self.mode.q == 3
+                || (self.mode.q == 0 && self.params.planner.is_some());
+            self.observer.l = if fast { self.l_throw } else { self.l_catch };
+            self.observer.step_periods(y, self.u_prev, ts, n)
         } else {
             // The first period starts the observer at the measured angles and reports the
             // start; the jump sets are evaluated from the next period on.
@@ -491,7 +639,7 @@ impl Hybrid {
             jump = Some(Jump {
                 from: self.mode,
                 to: self.mode,
-                reason: "start",
+                reason: Reason::Start,
             });
             self.observer.x_hat
         };
@@ -517,7 +665,13 @@ impl Hybrid {
         {
             if self.mode.q == 3 {
                 self.plan_left_at = t;
+                if to.q == 0 {
+                    self.plan_missed(t);
+                }
+            } else if self.landed_from_plan && to.q == 0 && self.tau < CATCH_HOLD_S {
+                self.plan_missed(t);
             }
+            self.landed_from_plan = self.mode.q == 3 && to.q == -3;
             jump = Some(Jump {
                 from: self.mode,
                 to,
@@ -545,6 +699,11 @@ impl Hybrid {
             };
             self.mode = to;
             self.tau = 0.0;
+        }
+        if self.landed_from_plan && self.tau >= CATCH_HOLD_S {
+            self.landed_from_plan = false;
+            self.plan_misses = 0;
+            self.plan_backoffs = 0;
         }
         if let Some(i) = self.landed_from
             && self.tau >= CATCH_HOLD_S
@@ -630,6 +789,38 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn every_reason_prints_its_own_text() {
+        use Reason::*;
+        let all = [
+            Start,
+            LeaveUpright,
+            LeaveRest,
+            ThrowFromRest,
+            CatchUpright,
+            CatchRest,
+            TimeOutRToU,
+            TimeOutUrToR,
+            TimeOutRuToR,
+            ThrowFromUr,
+            ThrowFromRu,
+            PlanEntry,
+            PlanStale,
+            PlanFunnel,
+            PlanTimeOut,
+            ExcitationStart,
+            ExcitationDone,
+        ];
+        let texts: std::collections::HashSet<&str> = all.iter().map(|r| r.as_str()).collect();
+        assert_eq!(texts.len(), all.len(), "two reasons print alike");
+        assert_eq!(CatchUpright.to_string(), "D_c: V_u <= c_u");
+        let timeouts: Vec<_> = all.iter().filter(|r| r.is_time_out()).collect();
+        assert_eq!(
+            timeouts,
+            [&TimeOutRToU, &TimeOutUrToR, &TimeOutRuToR, &PlanTimeOut]
+        );
+    }
+
+    #[test]
     fn recovery_catches_upright_before_rest_and_rest_before_throws() {
         let h = Hybrid::new(paper_params());
         let pi = std::f64::consts::PI;
@@ -639,7 +830,7 @@ pub(crate) mod tests {
         );
         // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
         let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
-        assert_eq!((to.q, why), (-2, "D_c: V_r <= c_r"));
+        assert_eq!((to.q, why), (-2, Reason::CatchRest));
         assert_eq!(
             h.jump_from(REC, &x(0.0, 0.0, pi, 0.0), 0.0).unwrap().0,
             Mode { q: 1, p: 1 }
@@ -676,7 +867,7 @@ pub(crate) mod tests {
         let a_r = Equilibrium::Rest.state();
         assert_eq!(
             h.jump_from(Q_R, &a_r, 0.0).unwrap(),
-            (THROW_RU, "D_t: W_r <= c_r->u")
+            (THROW_RU, Reason::ThrowFromRest)
         );
         let dir = x(0.1, 0.3, -0.05, 0.2);
         // Hysteresis: between c_r and ĉ_r nothing happens from either side.
@@ -699,7 +890,7 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(REC, &mid, 0.0), None, "no catch above c_u");
         assert_eq!(
             h.jump_from(Q_U, &at_level(k, dir, 15_001.0), 0.0).unwrap(),
-            (REC, "D_r: V_u >= c^_u")
+            (REC, Reason::LeaveUpright)
         );
         assert_eq!(
             h.jump_from(REC, &at_level(k, dir, 14_200.0), 0.0)
@@ -716,7 +907,7 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(THROW_RU, &away, 1.49), None);
         assert_eq!(
             h.jump_from(THROW_RU, &away, 1.5).unwrap(),
-            (REC, "D_r: tau >= tau_r->u")
+            (REC, Reason::TimeOutRToU)
         );
         // Landed at the time-out: the catch wins.
         let landed = x(0.01, 0.0, 0.0, 0.0);
@@ -728,11 +919,11 @@ pub(crate) mod tests {
         assert_eq!(h.jump_from(ur, &away, 1.9), None);
         assert_eq!(
             h.jump_from(ur, &away, 2.0).unwrap(),
-            (REC, "D_r: tau >= tau_ur->r")
+            (REC, Reason::TimeOutUrToR)
         );
         assert_eq!(
             h.jump_from(ru, &away, 2.0).unwrap(),
-            (Mode { q: 0, p: 2 }, "D_r: tau >= tau_ru->r")
+            (Mode { q: 0, p: 2 }, Reason::TimeOutRuToR)
         );
         assert_eq!(
             h.jump_from(ru, &Equilibrium::Rest.state(), 0.3).unwrap().0,
@@ -757,10 +948,10 @@ pub(crate) mod tests {
         let mut h = Hybrid::new(paper_params());
         let y = Vector2::new(std::f64::consts::PI, 0.0);
         let start = h.step(y);
-        assert_eq!(start.jump.unwrap().reason, "start");
+        assert_eq!(start.jump.unwrap().reason, Reason::Start);
         assert_eq!(start.mode, REC);
         let first = h.step(y);
-        assert_eq!(first.jump.unwrap().reason, "D_c: V_r <= c_r");
+        assert_eq!(first.jump.unwrap().reason, Reason::CatchRest);
         assert_eq!(first.jump.unwrap().from, REC);
         assert_eq!(first.mode, Q_R);
         assert_eq!(first.tau, 0.0);
@@ -770,6 +961,45 @@ pub(crate) mod tests {
         let third = h.step(y);
         assert!(third.jump.is_none());
         assert!((third.tau - 0.0005).abs() < 1e-15);
+    }
+
+    #[test]
+    fn after_skipped_periods_tau_and_the_schedule_index_are_the_time_that_passed() {
+        // A throw whose u* is the sample index: after skips, the played sample must be the one
+        // of the time that really passed.
+        let mut p = paper_params();
+        p.schedules.r_to_u = vec![Schedule::open_loop(
+            (0..100).map(f64::from).collect(),
+            0.0005,
+        )];
+        p.torque_limit_nm = 1000.0;
+        let mut h = Hybrid::new(p.clone());
+        let mut skipping = Hybrid::new(p);
+        let y = Vector2::new(std::f64::consts::PI, 0.0);
+        for hy in [&mut h, &mut skipping] {
+            hy.step(y);
+            hy.step(y); // catch at rest
+            assert_eq!(hy.step(y).mode.q, 2, "throwing");
+        }
+        // 12 periods one by one, against 1 + 3 + 1 + 7 with two stalls.
+        let mut last = None;
+        for _ in 0..12 {
+            last = Some(h.step(y));
+        }
+        let mut out = None;
+        for n in [1, 3, 1, 7] {
+            out = Some(skipping.step_elapsed(y, n, None));
+        }
+        let (a, b) = (last.unwrap(), out.unwrap());
+        assert!(
+            (a.tau - b.tau).abs() < 1e-12,
+            "τ {} against {}",
+            a.tau,
+            b.tau
+        );
+        assert_eq!(a.u, b.u, "the schedule sample");
+        assert_eq!(a.u, 12.0);
+        assert!((h.time() - skipping.time()).abs() < 1e-12);
     }
 
     #[test]
@@ -793,7 +1023,7 @@ pub(crate) mod tests {
         for _ in 0..200 {
             let o = h.step(y);
             if let Some(j) = o.jump {
-                if j.reason == "D_r: tau >= tau_r->u" {
+                if j.reason == Reason::TimeOutRToU {
                     timeouts += 1;
                 }
                 if j.to.q == 2 {
@@ -829,7 +1059,7 @@ pub(crate) mod tests {
         for _ in 0..50 {
             if h.step(far)
                 .jump
-                .is_some_and(|j| j.reason == "D_r: V_u >= c^_u")
+                .is_some_and(|j| j.reason == Reason::LeaveUpright)
             {
                 lost = true;
                 break;
@@ -839,6 +1069,133 @@ pub(crate) mod tests {
         // A lost catch is a miss; member 0 is trusted, so it is kept for one retry.
         assert_eq!(h.members()[0], 0);
         assert_eq!(h.streak[0], 1, "the lost catch counts as a miss");
+    }
+
+    /// A plan of `n` knots of 10 ms that sits at `x` from loop time `t0`, ending with V_u = v_end.
+    fn still_plan(x: State, t0: f64, v_end: f64, n: usize) -> Plan {
+        let mut p = Plan::with_capacity(n, 0.01);
+        p.id = 1;
+        p.t0 = t0;
+        p.x0 = x;
+        p.x = vec![x; n + 1];
+        p.u = vec![0.5; n];
+        p.k = vec![nalgebra::RowVector4::new(1.0, 0.0, 0.0, 0.0); n];
+        p.v_end = v_end;
+        p
+    }
+
+    fn with_planner() -> HybridParams {
+        let mut p = paper_params();
+        p.planner = Some(PlannerConfig::default());
+        p
+    }
+
+    const PLANNED: Mode = Mode { q: 3, p: 1 };
+
+    #[test]
+    fn a_fresh_landing_plan_near_the_estimate_is_entered_from_recovery_and_rest() {
+        let h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let plan = still_plan(x0, 1.0, 10.0, 100);
+        let entry = Some((PLANNED, Reason::PlanEntry));
+        assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), entry);
+        let rest_mode = Mode { q: -2, p: 1 };
+        let near_rest = x(std::f64::consts::PI + 0.01, 0.0, 0.0, 0.0);
+        let at_rest = still_plan(near_rest, 1.0, 10.0, 100);
+        assert_eq!(
+            h.jump_with_plan(rest_mode, &near_rest, 0.0, 1.02, Some(&at_rest)),
+            entry
+        );
+        // Each condition of S_plan on its own.
+        assert_eq!(h.jump_with_plan(REC, &x0, 0.0, 1.02, None), None, "no plan");
+        assert_eq!(
+            h.jump_with_plan(REC, &x0, 0.0, 1.2, Some(&plan)),
+            None,
+            "stale (older than max_age_s = 0.1 s)"
+        );
+        let far = still_plan(x0, 1.0, 0.6 * 14250.0, 100);
+        assert_eq!(
+            h.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&far)),
+            None,
+            "its end is above land_fraction · c_u"
+        );
+        let off = x(2.0, 0.5 + 1.6, -1.0, 0.0);
+        assert_eq!(
+            h.jump_with_plan(REC, &off, 0.0, 1.02, Some(&plan)),
+            None,
+            "x̂ is more than half the funnel (1.5 rad/s) from x*"
+        );
+        // The planner off: the paper's controller, whatever plan is offered.
+        let paper = Hybrid::new(paper_params());
+        assert_eq!(paper.jump_with_plan(REC, &x0, 0.0, 1.02, Some(&plan)), None);
+        assert!(!paper.in_s_plan(&x0, 1.02, Some(&plan)));
+    }
+
+    #[test]
+    fn the_planned_throw_catches_or_leaves_with_a_reason() {
+        let h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let plan = still_plan(x0, 1.0, 10.0, 100);
+        assert_eq!(h.jump_with_plan(PLANNED, &x0, 0.5, 1.05, Some(&plan)), None);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 0.5, 1.2, Some(&plan))
+                .unwrap(),
+            (REC, Reason::PlanStale)
+        );
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 0.5, 1.05, None).unwrap(),
+            (REC, Reason::PlanStale)
+        );
+        let off = x(2.0 + 0.31, 0.5, -1.0, 0.0);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &off, 0.5, 1.05, Some(&plan))
+                .unwrap(),
+            (REC, Reason::PlanFunnel)
+        );
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &x0, 4.0, 1.05, Some(&plan))
+                .unwrap(),
+            (REC, Reason::PlanTimeOut)
+        );
+        let up = x(0.001, 0.0, 0.0, 0.0);
+        let landed = still_plan(up, 1.0, 10.0, 100);
+        assert_eq!(
+            h.jump_with_plan(PLANNED, &up, 0.5, 1.05, Some(&landed))
+                .unwrap(),
+            (Q_U, Reason::CatchUpright)
+        );
+        // The law tracks the plan: u* − K (x̂ − x*).
+        let u = h.law_with_plan(
+            PLANNED,
+            &(x0 + x(0.1, 0.0, 0.0, 0.0)),
+            0.5,
+            1.05,
+            Some(&plan),
+        );
+        assert!((u - (0.5 - 0.1)).abs() < 1e-12, "{u}");
+    }
+
+    #[test]
+    fn planned_misses_in_a_row_suspend_the_planner_for_the_back_off() {
+        let mut h = Hybrid::new(with_planner());
+        let x0 = x(2.0, 0.5, -1.0, 0.0);
+        let rules = PlannerConfig::default().rules;
+        let plan = still_plan(x0, 1.5, 10.0, 100);
+        for _ in 1..rules.max_misses {
+            h.plan_missed(1.0);
+            assert!(!h.plan_suspended(1.0));
+            assert!(h.in_s_plan(&x0, 1.52, Some(&plan)));
+        }
+        h.plan_missed(2.0);
+        assert!(h.plan_suspended(2.0 + rules.backoff_s - 0.01));
+        assert!(!h.plan_suspended(2.0 + rules.backoff_s));
+        assert!(!h.in_s_plan(&x0, 1.52, Some(&plan)), "suspended");
+        // The next back-off, with no planned catch held in between, is twice as long.
+        for _ in 0..rules.max_misses {
+            h.plan_missed(10.0);
+        }
+        assert!(h.plan_suspended(10.0 + 2.0 * rules.backoff_s - 0.01));
+        assert!(!h.plan_suspended(10.0 + 2.0 * rules.backoff_s));
     }
 
     #[test]

@@ -138,7 +138,7 @@ pub fn simulate_scripted(
     let mut fault = state_fault(&run.x0);
     let mut done = 0u64;
     while done < steps && fault.is_none() {
-        let plan = planner.as_mut().and_then(|p| p.before(done));
+        let plan = planner.as_mut().and_then(|p| p.before(done, &lp.hybrid));
         let period = match lp.period_with_plan(plan) {
             Ok(p) => p,
             // A non-finite estimate on the simulator: the output is zero; report and stop.
@@ -157,12 +157,12 @@ pub fn simulate_scripted(
                 t,
                 q: j.to.q,
                 p: j.to.p,
-                reason: j.reason,
+                reason: j.reason.as_str(),
             });
             if j.to.q > 0 && j.from.q != j.to.q {
                 throws.attempted += 1;
             }
-            if j.reason.starts_with("D_r: tau") {
+            if j.reason.is_time_out() {
                 throws.timed_out += 1;
             }
             if j.to.q == -3 && j.from.q != -3 {
