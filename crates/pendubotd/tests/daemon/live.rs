@@ -30,8 +30,13 @@ const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 
 /// Starts the daemon and waits for the live view's address in its log (a hang guard of 30 s).
 /// Returns the daemon, the address and a receiver of the rest of its stderr lines.
+/// These tests are about the feed, not the stall fault: a host stall of this VM (27–89 ms seen
+/// during test runs) must not end the run, so the gap allowed between periods is 1 s here.
+const STALL_TOLERANT: [&str; 2] = ["--set", "rt.max_gap_ms=1000"];
+
 fn start(f: &Fixture, extra: &[&str]) -> (Daemon, String, mpsc::Receiver<String>) {
-    let mut d = Daemon::start(f, extra);
+    let args: Vec<&str> = STALL_TOLERANT.iter().chain(extra).copied().collect();
+    let mut d = Daemon::start(f, &args);
     let stderr = d.child.stderr.take().unwrap();
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -313,7 +318,11 @@ fn a_stalled_and_a_vanished_client_leave_the_loop_and_the_file_unchanged() {
             "logs-alone"
         });
         std::fs::create_dir_all(&logs).unwrap();
-        let mut d0 = Daemon::start_in(&f, &logs, &["--duration", "4"]);
+        let mut d0 = Daemon::start_in(
+            &f,
+            &logs,
+            &[STALL_TOLERANT[0], STALL_TOLERANT[1], "--duration", "4"],
+        );
         let stderr = d0.child.stderr.take().unwrap();
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
