@@ -181,6 +181,8 @@ pub struct LoopCore<K: Controller, S: LogSink = RingSink> {
     periods: u64,
     overruns: u64,
     skipped: u64,
+    /// The deadline index of the last period run.
+    last_index: Option<u64>,
 }
 
 impl<K: Controller, S: LogSink> LoopCore<K, S> {
@@ -198,7 +200,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         let period_ns = period_ns.max(1);
         let ts = period_ns as f64 * 1e-9;
         let end_index = duration_s.map(|d| (d.max(0.0) / ts).round() as u64);
-        shared.set_mode(ctrl.mode().q, ctrl.mode().p);
+        shared.set_mode(ctrl.mode().q.value(), ctrl.mode().p);
         Self {
             ctrl,
             sink,
@@ -212,6 +214,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             periods: 0,
             overruns: 0,
             skipped: 0,
+            last_index: None,
         }
     }
 
@@ -294,7 +297,13 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             self.safe_stop();
             return ControlFlow::Break(Stop::Duration);
         }
-        let step = match self.ctrl.period() {
+        // The periods since the last one: 1, or n after n − 1 skipped deadlines (the first
+        // period counts as one).
+        let elapsed = self.last_index.map_or(1, |last| {
+            c.index.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
+        });
+        self.last_index = Some(c.index);
+        let step = match self.ctrl.period(elapsed) {
             Ok(s) => s,
             Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
         };
@@ -311,7 +320,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             x_hat: [step.x_hat[0], step.x_hat[1], step.x_hat[2], step.x_hat[3]],
             phi_meas: [step.y.phi1, step.y.phi2],
             u: step.u,
-            q: step.mode.q,
+            q: step.mode.q.value(),
             p: step.mode.p,
             tau: step.tau,
             v_u: step.v_u,
@@ -321,13 +330,13 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         if let Some(j) = step.jump {
             self.push(Record::Mode(ModeChange {
                 t,
-                from_q: j.from.q,
-                to_q: j.to.q,
+                from_q: j.from.q.value(),
+                to_q: j.to.q.value(),
                 p: j.to.p,
                 reason: j.reason.as_str(),
             }));
         }
-        self.shared.set_mode(step.mode.q, step.mode.p);
+        self.shared.set_mode(step.mode.q.value(), step.mode.p);
         self.shared.heartbeat.store(self.periods, Ordering::Relaxed);
         ControlFlow::Continue(())
     }

@@ -14,11 +14,14 @@
 )]
 
 pub mod bench;
+pub mod excite;
 pub mod grid;
 pub mod sim;
+pub mod stepper;
 
 use nalgebra::Vector2;
 use pendubot_control::{Hybrid, Output, Plan};
+use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::{Angles, Board, ErrorKind};
 
 /// Why a period could not complete.
@@ -30,6 +33,9 @@ pub enum LoopFault<E: std::error::Error + 'static> {
     /// The estimate became non-finite; the output was zeroed.
     #[error("the state estimate is not finite")]
     Estimate,
+    /// The safety monitor tripped (before the command was written); the output was zeroed.
+    #[error("safety monitor tripped: {0}")]
+    Safety(pendubot_daq::safety::Fault),
 }
 
 impl<E: pendubot_daq::BoardError> LoopFault<E> {
@@ -37,7 +43,7 @@ impl<E: pendubot_daq::BoardError> LoopFault<E> {
     pub fn kind(&self) -> ErrorKind {
         match self {
             LoopFault::Board(e) => e.kind(),
-            LoopFault::Estimate => ErrorKind::Fault,
+            LoopFault::Estimate | LoopFault::Safety(_) => ErrorKind::Fault,
         }
     }
 }
@@ -60,6 +66,8 @@ pub struct ControlLoop<B: Board> {
     pub board: B,
     /// The hybrid controller.
     pub hybrid: Hybrid,
+    /// The optional safety monitor (`[safety]`), checked every period before the write.
+    pub safety: Option<SafetyMonitor>,
     k: u64,
 }
 
@@ -69,8 +77,16 @@ impl<B: Board> ControlLoop<B> {
         ControlLoop {
             board,
             hybrid,
+            safety: None,
             k: 0,
         }
+    }
+
+    /// With the safety monitor `monitor`: a period whose measurement or estimate trips it
+    /// stops safely before writing its command.
+    pub fn with_safety(mut self, monitor: SafetyMonitor) -> ControlLoop<B> {
+        self.safety = Some(monitor);
+        self
     }
 
     /// One control period: read, estimate, decide, write, heartbeat.
@@ -104,6 +120,12 @@ impl<B: Board> ControlLoop<B> {
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
         }
+        if let Some(mon) = self.safety.as_mut()
+            && let Err(f) = mon.check(&y, &out.x_hat)
+        {
+            let f = f.clone();
+            return Err(self.fail(LoopFault::Safety(f)));
+        }
         if let Err(e) = self.board.write_torque(out.u) {
             return Err(self.fail(LoopFault::Board(e)));
         }
@@ -135,7 +157,7 @@ pub fn log_records(
         x_hat: [o.x_hat[0], o.x_hat[1], o.x_hat[2], o.x_hat[3]],
         phi_meas: [p.y.phi1, p.y.phi2],
         u: o.u,
-        q: o.mode.q,
+        q: o.mode.q.value(),
         p: o.mode.p,
         tau: o.tau,
         v_u: o.v_u,
@@ -144,8 +166,8 @@ pub fn log_records(
     };
     let mode = o.jump.map(|j| pendubot_log::ModeChange {
         t,
-        from_q: j.from.q,
-        to_q: j.to.q,
+        from_q: j.from.q.value(),
+        to_q: j.to.q.value(),
         p: j.to.p,
         reason: j.reason.as_str(),
     });
