@@ -12,10 +12,9 @@
 //! Real-time contract: [`Controller::period`] does not allocate, block or panic while the board
 //! is healthy; only building a fault's message allocates.
 
-use pendubot_control::excitation::Excitation;
-use pendubot_control::{Hybrid, Jump, Mode, Stabilizer};
+use pendubot_control::{Hybrid, Jump, Mode};
 use pendubot_daq::{Angles, Board, BoardError};
-use pendubot_model::{State, Theta};
+use pendubot_model::State;
 use pendubot_planner::handoff::LoopSide;
 use pendubot_runner::excite::ExciteLoop;
 use pendubot_runner::{ControlLoop, LoopFault, Period};
@@ -144,20 +143,9 @@ pub struct ExciteMode<B: Board> {
 }
 
 impl<B: Board> ExciteMode<B> {
-    /// Excitation `excitation` on `board`; the observer runs on `theta` with gain `l`, and
-    /// `kappa_u`, `kappa_r` give the logged V_u, V_r.
-    pub fn new(
-        board: B,
-        excitation: Excitation,
-        theta: Theta,
-        l: [[f64; 2]; 4],
-        kappa_u: Stabilizer,
-        kappa_r: Stabilizer,
-        ts: f64,
-    ) -> Self {
-        Self {
-            inner: ExciteLoop::new(board, excitation, theta, l, kappa_u, kappa_r, ts),
-        }
+    /// The loop's controller for the excite period `inner`.
+    pub fn new(inner: ExciteLoop<B>) -> Self {
+        Self { inner }
     }
 }
 

@@ -428,7 +428,7 @@ fn with_controller<B: Board + Send + 'static>(
         RunMode::Excite => {
             let ex = excitation(cfg)?;
             let g = &cfg.gains;
-            let ctrl = ExciteMode::new(
+            let ctrl = ExciteMode::new(pendubot_runner::excite::ExciteLoop::new(
                 board,
                 ex,
                 cfg.plant,
@@ -436,7 +436,7 @@ fn with_controller<B: Board + Send + 'static>(
                 g.kappa_u.clone(),
                 g.kappa_r.clone(),
                 cfg.ts(),
-            );
+            ));
             launch(ctrl, ctx)
         }
     }

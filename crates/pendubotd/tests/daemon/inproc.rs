@@ -15,6 +15,7 @@ use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_wri
 use pendubot_model::Equilibrium;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
 use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
+use pendubot_runner::excite::ExciteLoop;
 use pendubotd::controller::{Controller, ExciteMode, HybridMode};
 use pendubotd::rtloop::{self, Fault, LoopCore, Shared, Stop};
 
@@ -45,7 +46,7 @@ fn excite<B: Board>(board: B, cfg: &pendubot_config::Config, u: (f64, f64)) -> E
         ts: TS,
         ..ExcitationConfig::PAPER
     };
-    ExciteMode::new(
+    ExciteMode::new(ExciteLoop::new(
         board,
         Excitation::new(&ec, 1).unwrap(),
         cfg.plant,
@@ -53,7 +54,7 @@ fn excite<B: Board>(board: B, cfg: &pendubot_config::Config, u: (f64, f64)) -> E
         cfg.gains.kappa_u.clone(),
         cfg.gains.kappa_r.clone(),
         TS,
-    )
+    ))
 }
 
 /// What a [`ProbeBoard`] was last told.
