@@ -144,6 +144,31 @@ if command -v ps >/dev/null; then
   else warn "competing RT threads" "$(echo "$others" | tr '\n' ';')"; fi
 fi
 
+# 11. Device interrupts on the core: each one delays the loop's wake-up by its handler. A
+# managed IRQ (virtio-blk, NVMe queues) cannot be moved; choose another rt.cpu then.
+irqs_here=""
+for d in /proc/irq/[0-9]*; do
+  [ -r "$d/effective_affinity_list" ] || continue
+  eff="$(cat "$d/effective_affinity_list" 2>/dev/null)"
+  [ -n "$eff" ] && in_list "$CPU" "$eff" || continue
+  n="${d##*/}"
+  name="$(awk -v n="$n:" '$1 == n { print $NF }' /proc/interrupts)"
+  count="$(awk -v n="$n:" -v col=$((CPU + 2)) '$1 == n { print $col }' /proc/interrupts)"
+  [ "${count:-0}" -gt 100 ] 2>/dev/null && irqs_here="$irqs_here $n:$name($count)"
+done
+if [ -z "$irqs_here" ]; then pass "device IRQs on cpu $CPU" "none active"
+else warn "device IRQs on cpu $CPU" "active:$irqs_here; move them (/proc/irq/N/smp_affinity_list, irqaffinity=) or choose another rt.cpu"; fi
+
+# 12. The PM QoS device the daemon holds (rt.cpu_dma_latency_us): root's, unless the udev rule
+# of scripts/install.sh gives it to the group pendubot.
+dma=/dev/cpu_dma_latency
+if [ ! -e "$dma" ]; then warn "cpu_dma_latency" "$dma missing: idle CPUs may wake late"
+elif [ "$(stat -c %G "$dma")" = pendubot ] && [ "$(( 0$(stat -c %a "$dma") & 020 ))" != 0 ]; then
+  pass "cpu_dma_latency" "$dma writable by group pendubot"
+else
+  warn "cpu_dma_latency" "$dma is $(stat -c '%U:%G %a' "$dma"): the unit's user cannot hold it; install the udev rule (scripts/install.sh)"
+fi
+
 echo
 if [ "$FAILS" -gt 0 ]; then
   echo "$FAILS item(s) FAIL: this host is not ready for the rig (sim runs still work)."

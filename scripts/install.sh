@@ -3,6 +3,7 @@
 #   release build → /usr/local/bin/pendubotd
 #   config/      → /etc/pendubot/   (existing files are kept: a lab's calibration survives)
 #   unit         → /etc/systemd/system/pendubotd.service
+#   udev rule    → /etc/udev/rules.d/ (the group pendubot may hold /dev/cpu_dma_latency)
 #   user/group `pendubot`, log directory /var/log/pendubot, docs → /usr/local/share/doc/pendubot
 # Idempotent: running it again rebuilds and reinstalls the binary and unit, and changes nothing
 # else. --dry-run prints what it would do and does nothing.
@@ -67,6 +68,16 @@ done < <(find "$ROOT/config" -type f -name '*.toml' -print0)
 
 echo "== log directory $LOGDIR"
 run install -d -m 0750 -o pendubot -g pendubot "$LOGDIR"
+
+echo "== udev rule: /dev/cpu_dma_latency for the group pendubot (rt.cpu_dma_latency_us)"
+run install -D -m 0644 "$ROOT/systemd/60-pendubot-cpu-dma-latency.rules" \
+  /etc/udev/rules.d/60-pendubot-cpu-dma-latency.rules
+if command -v udevadm >/dev/null && [ -d /run/udev ]; then
+  run udevadm control --reload
+  run udevadm trigger --action=change --sysname-match=cpu_dma_latency
+else
+  echo "udev is not running here: the rule applies from the next boot"
+fi
 
 echo "== systemd unit"
 run install -D -m 0644 "$ROOT/systemd/pendubotd.service" "$UNITDIR/pendubotd.service"

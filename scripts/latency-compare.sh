@@ -63,6 +63,13 @@ done
 
 # A benchmark measures the wake-ups it gets, stalls included: the stall and overrun faults
 # (which would end the run on a VM whose vCPU the host takes away for tens of ms) are lifted.
+# Device interrupts on the loop's core delay its wake-ups (the log writer's disk completions,
+# for one); they are counted over the daemon's run and listed below.
+irq_snapshot() {
+  awk -v col=$((CPU + 2)) '$1 ~ /^[0-9]+:$/ { print $1 " " $NF "\t" $col }' /proc/interrupts 2>/dev/null
+}
+irq_snapshot >"$WORK/irq.before"
+
 echo "== pendubotd --bench-latency $SECONDS_EACH (sim board, hybrid controller, MCAP logging)"
 "$ROOT/target/release/pendubotd" --config "$WORK/pendubot.toml" --log-dir "$WORK/logs" \
   --set rt.require_realtime=false --set "rt.cpu=$CPU" --set "rt.priority=$PRIO" \
@@ -70,6 +77,12 @@ echo "== pendubotd --bench-latency $SECONDS_EACH (sim board, hybrid controller, 
   --set rt.max_consecutive_overruns=100000 --bench-latency "$SECONDS_EACH" \
   ${DAEMON_ARGS[@]+"${DAEMON_ARGS[@]}"} \
   >"$WORK/daemon.json" 2>"$WORK/daemon.err" || { cat "$WORK/daemon.err" >&2; exit 1; }
+
+irq_snapshot >"$WORK/irq.after"
+echo "device interrupts on cpu $CPU during the daemon's run:"
+join -t "$(printf '\t')" <(sort "$WORK/irq.before") <(sort "$WORK/irq.after") \
+  | awk -F'\t' '$3 - $2 > 0 { printf "  %-28s %d\n", $1, $3 - $2; any = 1 }
+                END { if (!any) print "  none" }'
 
 echo "== cyclictest -p $PRIO -a $CPU -i $PERIOD_US -D $SECONDS_EACH -m -q -h 2000"
 cyclictest -p "$PRIO" -a "$CPU" -t 1 -i "$PERIOD_US" -D "$SECONDS_EACH" -m -q -h 2000 \

@@ -73,6 +73,10 @@ pub struct RtConfig {
     /// `rt.max_gap_ms`: a gap of more than this between two periods is a stall, a fault
     /// (default 20 ms).
     pub max_gap_ms: u32,
+    /// `rt.cpu_dma_latency_us`: the CPU wake-up latency the daemon holds through
+    /// `/dev/cpu_dma_latency` while it runs (default 0: idle CPUs poll); None (the key set to
+    /// −1) leaves power management alone.
+    pub cpu_dma_latency_us: Option<u32>,
 }
 
 /// `[log]`: the MCAP logger.

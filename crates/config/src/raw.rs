@@ -158,6 +158,7 @@ pub struct RawRt {
     pub max_consecutive_overruns: Option<u32>,
     pub lock_memory: Option<bool>,
     pub max_gap_ms: Option<u32>,
+    pub cpu_dma_latency_us: Option<i64>,
 }
 
 /// `[log]`.

@@ -587,11 +587,17 @@ fn a_huge_queue_capacity_or_substeps_is_refused_naming_the_key() {
         ("rt.max_gap_ms=1", "rt.max_gap_ms"),
         ("log.rotate_minutes=1441", "log.rotate_minutes"),
         ("log.rotate_minutes=-1", "log.rotate_minutes"),
+        ("rt.cpu_dma_latency_us=-2", "rt.cpu_dma_latency_us"),
+        ("rt.cpu_dma_latency_us=2000001", "rt.cpu_dma_latency_us"),
     ] {
         let e = f.load(&[set]).unwrap_err();
         assert_eq!(e.key.as_deref(), Some(key), "{set}: {e}");
     }
     assert_eq!(f.load(&[]).unwrap().rt.max_gap_ms, 20);
+    assert_eq!(f.load(&[]).unwrap().rt.cpu_dma_latency_us, Some(0));
+    let dma = |v: &str| f.load(&[v]).unwrap().rt.cpu_dma_latency_us;
+    assert_eq!(dma("rt.cpu_dma_latency_us=-1"), None);
+    assert_eq!(dma("rt.cpu_dma_latency_us=20"), Some(20));
     assert_eq!(f.load(&[]).unwrap().log.rotate_minutes, 10);
     assert_eq!(
         f.load(&["log.rotate_minutes=0"])
@@ -724,6 +730,7 @@ mod properties {
         "rt.max_consecutive_overruns",
         "rt.lock_memory",
         "rt.max_gap_ms",
+        "rt.cpu_dma_latency_us",
         "log.flush_interval_ms",
         "log.queue_capacity",
         "log.rotate_minutes",

@@ -202,8 +202,11 @@ pub(crate) fn validate_sim(
     Ok(settings)
 }
 
+/// The largest `rt.cpu_dma_latency_us`: 2 s, far above any idle state's exit latency.
+const MAX_CPU_DMA_LATENCY_US: u32 = 2_000_000;
+
 pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
-    let rt = RtConfig {
+    let mut rt = RtConfig {
         period_us: r.period_us.unwrap_or(500),
         cpu: r.cpu.or(Some(1)),
         priority: r.priority.unwrap_or(80),
@@ -211,8 +214,23 @@ pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, Conf
         max_consecutive_overruns: r.max_consecutive_overruns.unwrap_or(10),
         lock_memory: r.lock_memory.unwrap_or(true),
         max_gap_ms: r.max_gap_ms.unwrap_or(20),
+        cpu_dma_latency_us: None,
     };
     let bad = |k: &str, m: String| Err(src.error(&key(&["rt", k]), m));
+    let dma = r.cpu_dma_latency_us.unwrap_or(0);
+    rt.cpu_dma_latency_us = match dma {
+        -1 => None,
+        us if (0..=i64::from(MAX_CPU_DMA_LATENCY_US)).contains(&us) => Some(us as u32),
+        _ => {
+            return bad(
+                "cpu_dma_latency_us",
+                format!(
+                    "must be 0..={MAX_CPU_DMA_LATENCY_US} µs, or -1 to leave power management \
+                     alone, got {dma}"
+                ),
+            );
+        }
+    };
     if !(MIN_PERIOD_US..=MAX_PERIOD_US).contains(&rt.period_us) {
         return bad(
             "period_us",

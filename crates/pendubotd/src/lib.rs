@@ -478,6 +478,31 @@ where
     };
     signals::install()
         .map_err(|e| Failure::start(anyhow!("cannot install signal handlers: {e}")))?;
+    // Held until this function returns, after the loop has ended: idle CPUs wake within
+    // rt.cpu_dma_latency_us (a halted vCPU on haltpoll costs about 15 µs per wake-up).
+    let _cpu_dma_latency = match cfg
+        .rt
+        .cpu_dma_latency_us
+        .map(|us| pendubot_rt::hold_cpu_dma_latency(i32::try_from(us).unwrap_or(i32::MAX)))
+    {
+        None => None,
+        Some(Ok(held)) => {
+            tracing::info!(
+                us = held.us(),
+                "holding the CPU wake-up latency (rt.cpu_dma_latency_us)"
+            );
+            Some(held)
+        }
+        Some(Err(e)) if cfg.rt.require_realtime => {
+            return Err(Failure::start(anyhow!(
+                "real-time setup refused (rt.require_realtime = true): {e}"
+            )));
+        }
+        Some(Err(e)) => {
+            tracing::warn!("real-time setup degraded (rt.require_realtime = false): {e}");
+            None
+        }
+    };
     let shared = Shared::new();
     let (setup_tx, setup_rx) = std::sync::mpsc::channel();
     let (sink_tx, sink_rx) = std::sync::mpsc::channel::<SinkHandOff>();

@@ -7,8 +7,8 @@
 //! * [`runner`]: the periodic [`Runner`] with absolute, phase-keeping deadlines, the overrun
 //!   policy and the timing windows.
 //! * [`histogram`]: fixed-size latency histograms (no allocation after construction).
-//! * [`setup`]: real-time thread setup (mlockall, stack prefault, affinity, SCHED_FIFO) with
-//!   errors that name the missing capability.
+//! * [`setup`]: real-time thread setup (mlockall, stack prefault, affinity, SCHED_FIFO, the
+//!   PM QoS wake-up latency) with errors that name the missing capability.
 //! * [`alloc_count`]: a counting global allocator that tests install to prove a loop allocates
 //!   nothing.
 //!
@@ -28,4 +28,7 @@ pub mod setup;
 pub use clock::{Clock, ClockError, MonotonicClock, VirtualClock};
 pub use histogram::{Histogram, Stats};
 pub use runner::{Cycle, RunOutcome, Runner, RunnerConfig, StopReason, TimingTotals, TimingWindow};
-pub use setup::{RtError, RtReport, RtSettings, apply_rt_settings, keep_off_cpu};
+pub use setup::{
+    CpuDmaLatency, RtError, RtReport, RtSettings, apply_rt_settings, hold_cpu_dma_latency,
+    keep_off_cpu,
+};

@@ -113,6 +113,13 @@ pub enum RtError {
         /// `RLIMIT_RTPRIO` when it failed.
         rtprio: Option<Limit>,
     },
+    /// `/dev/cpu_dma_latency` could not be opened or written.
+    CpuDmaLatency {
+        /// The latency asked for, µs.
+        us: i32,
+        /// The errno.
+        errno: Errno,
+    },
 }
 
 impl fmt::Display for RtError {
@@ -175,6 +182,12 @@ impl fmt::Display for RtError {
                 }
                 write!(f, "; with systemd set LimitRTPRIO={priority}")
             }
+            RtError::CpuDmaLatency { us, errno } => write!(
+                f,
+                "cannot hold {CPU_DMA_LATENCY} at {us} µs ({errno:?}): the device is root's \
+                 (mode 0600); run the daemon as root or with a udev rule that lets its group \
+                 write it, or set rt.cpu_dma_latency_us = -1 to leave power management alone"
+            ),
         }
     }
 }
@@ -343,6 +356,57 @@ fn format_cpu_list(cpus: &[usize]) -> String {
     }
 }
 
+/// The kernel's PM QoS device for the CPU wake-up latency.
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// A held PM QoS request on [`CPU_DMA_LATENCY`]: while it is open, no CPU enters an idle state
+/// whose exit latency is above the value asked for. With 0 the idle CPUs poll instead of halting
+/// (cyclictest does the same unless `--laptop`); on this VM's `haltpoll` driver a halted vCPU
+/// wakes about 15 µs later. Dropping it closes the file, which withdraws the request.
+#[derive(Debug)]
+pub struct CpuDmaLatency {
+    /// Open for as long as the request holds.
+    _file: std::fs::File,
+    us: i32,
+}
+
+impl CpuDmaLatency {
+    /// The latency held, µs.
+    pub fn us(&self) -> i32 {
+        self.us
+    }
+
+    /// The latency the kernel now enforces over every request, µs (read back from the device).
+    pub fn effective_us(&self) -> Result<i32, RtError> {
+        use std::io::Read;
+        let fail = |e: std::io::Error| RtError::CpuDmaLatency {
+            us: self.us,
+            errno: Errno::from_raw(e.raw_os_error().unwrap_or(0)),
+        };
+        let mut f = std::fs::File::open(CPU_DMA_LATENCY).map_err(fail)?;
+        let mut buf = [0u8; 4];
+        f.read_exact(&mut buf).map_err(fail)?;
+        Ok(i32::from_ne_bytes(buf))
+    }
+}
+
+/// Holds a PM QoS request for a CPU wake-up latency of at most `us` µs until the returned value
+/// is dropped (see [`CpuDmaLatency`]).
+pub fn hold_cpu_dma_latency(us: i32) -> Result<CpuDmaLatency, RtError> {
+    use std::io::Write;
+    let fail = |e: std::io::Error| RtError::CpuDmaLatency {
+        us,
+        errno: Errno::from_raw(e.raw_os_error().unwrap_or(0)),
+    };
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .open(CPU_DMA_LATENCY)
+        .map_err(fail)?;
+    // The device takes the value as a binary s32.
+    file.write_all(&us.to_ne_bytes()).map_err(fail)?;
+    Ok(CpuDmaLatency { _file: file, us })
+}
+
 /// Pins the calling thread to `cpu` (`sched_setaffinity`).
 pub fn pin_to_cpu(cpu: usize) -> Result<(), RtError> {
     let fail = |errno| RtError::Affinity {
@@ -407,6 +471,22 @@ pub fn set_fifo_priority(priority: i32) -> Result<(), RtError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cpu_dma_latency_is_held_while_open_or_refused_with_its_reason() {
+        match hold_cpu_dma_latency(0) {
+            Ok(held) => {
+                assert_eq!(held.us(), 0);
+                assert_eq!(held.effective_us().unwrap(), 0);
+            }
+            Err(e) => {
+                // Not root (or no such device): the message says what to do.
+                let msg = e.to_string();
+                assert!(msg.contains(CPU_DMA_LATENCY) && msg.contains("cpu_dma_latency_us"));
+                assert!(matches!(e, RtError::CpuDmaLatency { us: 0, .. }));
+            }
+        }
+    }
 
     #[test]
     fn keep_off_cpu_removes_exactly_that_cpu_unless_it_is_the_only_one() {
