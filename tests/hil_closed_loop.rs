@@ -2,43 +2,20 @@
 //! exactly as on a rig — against the stand-in `libhil.so` (whose card simulates the pendubot),
 //! and ends upright as on the simulated board.
 //!
-//! The stand-in is built like the daq crate's hardware tests build it: with its own target
-//! directory (so it cannot wait on the lock the outer `cargo test` holds), or taken from
-//! `PENDUBOT_STANDIN_DIR`.
+//! The stand-in is found or built by `pendubot-standin-probe`, as for the backends' own hardware
+//! tests: with its own target directory (so it cannot wait on the lock the outer `cargo test`
+//! holds), or taken from `PENDUBOT_STANDIN_DIR`.
 
 use pendubot_control::Hybrid;
 use pendubot_daq::config::{
     CounterEncoding, EnableLine, JointCalibration, MotorConfig, QuanserHilConfig, RigCalibration,
 };
-use pendubot_daq::quanser::QuanserBoard;
+use pendubot_quanser::QuanserBoard;
 use pendubot_runner::ControlLoop;
 use std::ffi::{CString, c_char};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 use system_tests::config;
-
-fn standin_dir() -> PathBuf {
-    if let Some(d) = std::env::var_os("PENDUBOT_STANDIN_DIR") {
-        return PathBuf::from(d);
-    }
-    let ws = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let target = ws.join("target/standin");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = std::process::Command::new(cargo)
-        .args([
-            "build",
-            "--quiet",
-            "-p",
-            "pendubot-standin-hil",
-            "--target-dir",
-        ])
-        .arg(&target)
-        .current_dir(ws)
-        .status()
-        .expect("run cargo to build the stand-in library");
-    assert!(status.success(), "building the stand-in library failed");
-    target.join("debug")
-}
 
 fn joint(channel: u32) -> JointCalibration {
     JointCalibration {
@@ -53,7 +30,7 @@ fn joint(channel: u32) -> JointCalibration {
 
 #[test]
 fn the_hybrid_controller_swings_up_through_the_hil_backend() {
-    let lib_path = standin_dir().join("libhil.so");
+    let lib_path = PathBuf::from(pendubot_standin_probe::hil_path());
     let c = config(&[]);
     let params = c.hybrid_params().unwrap();
     // The stand-in's motor gives 1 N·m per volt; the same 10 N·m limit as the simulated board.

@@ -1,16 +1,15 @@
 //! `pendubot board check` and `pendubot board calibrate-zero`: what a lab runs first on a new
-//! rig (docs/hardware.md). Both open the board named by `board.kind` and never enable the
-//! amplifier.
+//! rig (docs/hardware.md). Both open the board named by `board.kind` through the opener the
+//! daemon uses (`pendubot_runner::boards`) and never enable the amplifier; the tools themselves
+//! are [`pendubot::board_check`].
 
 use crate::common::ConfigArgs;
 use anyhow::{Result, anyhow, bail};
 use clap::Subcommand;
+use pendubot::board_check::{ZeroOffsets, board_check, calibrate_zero};
 use pendubot_config::{BoardKind, Config, ScheduleRequirement, update_file};
-use pendubot_daq::check::{Describe, board_check, calibrate_zero};
-use pendubot_daq::comedi::ComediBoard;
-use pendubot_daq::quanser::QuanserBoard;
-use pendubot_daq::sim::SimBoard;
 use pendubot_model::Equilibrium;
+use pendubot_runner::boards::{self, OpenedBoard, WithBoard};
 use std::time::Duration;
 
 #[derive(Subcommand, Debug)]
@@ -34,7 +33,7 @@ pub enum BoardCommand {
     },
 }
 
-fn check<B: pendubot_daq::Board + Describe>(board: &mut B, seconds: f64) -> Result<()> {
+fn check<B: OpenedBoard>(board: &mut B, seconds: f64) -> Result<()> {
     let report = board_check(
         board,
         Duration::from_secs_f64(seconds),
@@ -47,35 +46,40 @@ fn check<B: pendubot_daq::Board + Describe>(board: &mut B, seconds: f64) -> Resu
     }
 }
 
-/// Opens the Quanser board of `[board.quanser_hil]`.
-fn open_quanser(c: &Config) -> Result<QuanserBoard> {
-    let (bc, rig) = c.hardware()?;
-    let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
-        anyhow!(
-            "{}: key `board.quanser_hil`: missing",
-            c.files.main.display()
-        )
-    })?;
-    let period = Duration::from_micros(u64::from(c.rt.period_us));
-    QuanserBoard::open(hil, &rig, period).map_err(|e| {
-        anyhow::Error::new(crate::common::Refused(format!(
-            "opening the Quanser board: {e}"
-        )))
-    })
+/// `board check` on whichever board was opened.
+struct Check {
+    seconds: f64,
 }
 
-/// Opens the comedi board of `[board.comedi]`.
-fn open_comedi(c: &Config) -> Result<ComediBoard> {
-    let (bc, rig) = c.hardware()?;
-    let cc = bc
-        .comedi
-        .as_ref()
-        .ok_or_else(|| anyhow!("{}: key `board.comedi`: missing", c.files.main.display()))?;
-    ComediBoard::open(cc, &rig).map_err(|e| {
-        anyhow::Error::new(crate::common::Refused(format!(
-            "opening the comedi board: {e}"
-        )))
-    })
+impl WithBoard for Check {
+    type Output = Result<()>;
+    fn with<B: OpenedBoard>(self, mut board: B) -> Result<()> {
+        check(&mut board, self.seconds)
+    }
+}
+
+/// `board calibrate-zero` on whichever board was opened.
+struct Calibrate;
+
+impl WithBoard for Calibrate {
+    type Output = Result<ZeroOffsets>;
+    fn with<B: OpenedBoard>(self, mut board: B) -> Result<ZeroOffsets> {
+        calibrate_zero(&mut board).map_err(|e| anyhow!("{e}"))
+    }
+}
+
+/// Opens the board of `[board]` through the opener the daemon uses, and runs `tool` on it. A
+/// board that cannot be opened is a refusal (exit 3), with the opener's message.
+fn with_board<V: WithBoard>(c: &Config, tool: V) -> Result<V::Output> {
+    boards::open(
+        &c.board,
+        &c.sim,
+        c.ts(),
+        Equilibrium::Rest.state(),
+        Vec::new(),
+        tool,
+    )
+    .map_err(|e| anyhow::Error::new(crate::common::Refused(e.to_string())))
 }
 
 pub fn run(cmd: &BoardCommand) -> Result<()> {
@@ -85,41 +89,14 @@ pub fn run(cmd: &BoardCommand) -> Result<()> {
                 return Err(crate::common::usage("--seconds must be positive"));
             }
             let c = config.load(ScheduleRequirement::Ignored)?;
-            match c.board.kind {
-                BoardKind::Sim => {
-                    let mut b = SimBoard::new(
-                        c.sim.clone(),
-                        c.ts(),
-                        Equilibrium::Rest.state(),
-                        Vec::new(),
-                    )?;
-                    check(&mut b, *seconds)
-                }
-                BoardKind::QuanserHil => {
-                    let mut b = open_quanser(&c)?;
-                    check(&mut b, *seconds)
-                }
-                BoardKind::Comedi => {
-                    let mut b = open_comedi(&c)?;
-                    check(&mut b, *seconds)
-                }
-            }
+            with_board(&c, Check { seconds: *seconds })?
         }
         BoardCommand::CalibrateZero { write, config } => {
             let c = config.load(ScheduleRequirement::Ignored)?;
-            let offsets = match c.board.kind {
-                BoardKind::Sim => {
-                    bail!("board.kind = \"sim\": the simulated board needs no calibration")
-                }
-                BoardKind::QuanserHil => {
-                    let mut b = open_quanser(&c)?;
-                    calibrate_zero(&mut b).map_err(|e| anyhow!("{e}"))?
-                }
-                BoardKind::Comedi => {
-                    let mut b = open_comedi(&c)?;
-                    calibrate_zero(&mut b).map_err(|e| anyhow!("{e}"))?
-                }
-            };
+            if c.board.kind() == BoardKind::Sim {
+                bail!("board.kind = \"sim\": the simulated board needs no calibration")
+            }
+            let offsets = with_board(&c, Calibrate)??;
             {
                 use std::io::Write;
                 std::io::stdout()

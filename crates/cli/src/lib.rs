@@ -1,4 +1,6 @@
-//! The library half of the `pendubot` command line: its plots ([`plot`]), usable without the
-//! binary (e.g. from a notebook's Rust kernel or another tool).
+//! The library half of the `pendubot` command line: its plots ([`plot`]) and the interactive
+//! board tools behind `pendubot board check` / `calibrate-zero` ([`board_check`]), usable
+//! without the binary (e.g. from a notebook's Rust kernel or another tool).
 
+pub mod board_check;
 pub mod plot;

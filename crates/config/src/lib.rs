@@ -39,21 +39,10 @@ use serde::de::DeserializeOwned;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Which board the daemon drives (the daq crate's, one definition).
-pub use pendubot_daq::config::BoardKind;
-
-/// `[board]`, parsed and validated at load: the kind, the backend's typed tables, and for the
-/// hardware kinds the rig calibration (so a bad `[board.joint1]` fails the load, with its
-/// file, key and line, not the opening of the board).
-#[derive(Debug, Clone, PartialEq)]
-pub struct BoardSection {
-    /// `board.kind`.
-    pub kind: BoardKind,
-    /// The typed `[board]` table (`quanser_hil`, `comedi`, `joint1`, `joint2`, `motor`).
-    pub spec: pendubot_daq::config::BoardConfig,
-    /// The joint and motor calibration; None on the simulated board.
-    pub rig: Option<pendubot_daq::config::RigCalibration>,
-}
+/// Which board the daemon drives, and everything its backend needs (the daq crate's, one
+/// definition): `[board]` parsed and validated at load, so a bad `[board.joint1]` fails the
+/// load, with its file, key and line, not the opening of the board.
+pub use pendubot_daq::config::{BoardKind, BoardSpec};
 
 /// `[rt]`: the real-time loop.
 #[derive(Debug, Clone, PartialEq)]
@@ -208,8 +197,8 @@ pub struct Config {
     pub files: Files,
     /// `[plant]`: the controller's model.
     pub plant: Theta,
-    /// `[board]`.
-    pub board: BoardSection,
+    /// `[board]`, typed and validated.
+    pub board: BoardSpec,
     /// `[sim]`: the simulated board, its true plant resolved.
     pub sim: SimSettings,
     /// `[rt]`.
@@ -219,7 +208,7 @@ pub struct Config {
     /// `[live]`.
     pub live: LiveConfig,
     /// `[safety]`: the limits of the daemon's safety monitor, when given.
-    pub safety: Option<pendubot_daq::safety::SafetyConfig>,
+    pub safety: Option<pendubot_control::safety::SafetyConfig>,
     /// `[excite]`, with defaults.
     pub excite: ExciteConfig,
     /// `[throw]`, with defaults.
@@ -257,45 +246,9 @@ impl Config {
     /// The torque limit the controller saturates at: the simulated board's, or the hardware
     /// motor table's `torque_limit_nm`.
     pub fn torque_limit_nm(&self) -> f64 {
-        match self.board.kind {
-            BoardKind::Sim => self.sim.torque_limit_nm,
-            _ => self
-                .board
-                .rig
-                .as_ref()
-                .map_or(self.sim.torque_limit_nm, |r| r.motor.torque_limit_nm),
-        }
-    }
-
-    /// The hardware backends' `[board]` tables and the rig calibration, as validated at load;
-    /// an error naming `board.joint1` etc. on the simulated board, which has none.
-    pub fn hardware(
-        &self,
-    ) -> Result<
-        (
-            pendubot_daq::config::BoardConfig,
-            pendubot_daq::config::RigCalibration,
-        ),
-        ConfigError,
-    > {
-        let rig = match &self.board.rig {
-            Some(r) => r.clone(),
-            None => {
-                let e = self
-                    .board
-                    .spec
-                    .rig()
-                    .err()
-                    .unwrap_or_else(|| pendubot_daq::ConfigError::new("board", "no rig"));
-                return Err(ConfigError {
-                    file: self.files.main.display().to_string(),
-                    key: Some(e.key.clone()),
-                    line: None,
-                    message: e.message.clone(),
-                });
-            }
-        };
-        Ok((self.board.spec.clone(), rig))
+        self.board
+            .rig()
+            .map_or(self.sim.torque_limit_nm, |r| r.motor.torque_limit_nm)
     }
 
     /// The hybrid controller's parameters; an error if a schedule is missing.
@@ -410,8 +363,8 @@ pub fn load(
     }
 
     let ts = f64::from(rt.period_us) * 1e-6;
-    let limit = match board.kind {
-        BoardKind::Sim => sim.torque_limit_nm,
+    let limit = match board {
+        BoardSpec::Sim => sim.torque_limit_nm,
         _ => f64::INFINITY,
     };
     let mut schedule_tables = toml::Table::new();

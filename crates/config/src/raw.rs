@@ -20,7 +20,7 @@ pub struct RawMain {
     pub live: RawLive,
     /// `[safety]`: the daemon's per-period safety monitor (optional).
     #[serde(default)]
-    pub safety: Option<pendubot_daq::safety::SafetyConfig>,
+    pub safety: Option<pendubot_control::safety::SafetyConfig>,
     /// `[excite]`: the identification excitation (`--mode excite`).
     #[serde(default)]
     pub excite: RawExcite,

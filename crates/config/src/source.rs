@@ -191,14 +191,19 @@ impl Source {
     }
 
     pub(crate) fn deserialize<T: DeserializeOwned>(&self) -> Result<T, ConfigError> {
-        let value = toml::Value::Table(self.table.clone());
+        self.deserialize_at(&[], toml::Value::Table(self.table.clone()))
+    }
+
+    /// Deserializes `value`, the table at the dotted key `at` of this source; an error names the
+    /// full key (`at` and the path inside `value`) and its line.
+    pub(crate) fn deserialize_at<T: DeserializeOwned>(
+        &self,
+        at: &[&str],
+        value: toml::Value,
+    ) -> Result<T, ConfigError> {
         serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
-            let mut key: Vec<String> = e
-                .path()
-                .iter()
-                .map(|s| s.to_string())
-                .filter(|s| s != "?")
-                .collect();
+            let mut key: Vec<String> = at.iter().map(|s| s.to_string()).collect();
+            key.extend(e.path().iter().map(|s| s.to_string()).filter(|s| s != "?"));
             let message = e.inner().message().to_string();
             // serde may name the unknown or missing key only in the message.
             let named = ["unknown field `", "missing field `"]

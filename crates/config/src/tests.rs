@@ -120,7 +120,8 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     let c = f.load(&[]).unwrap();
     assert_eq!(c.plant, Theta::PAPER);
     assert_eq!(c.sim.plant, Theta::PAPER);
-    assert_eq!(c.board.kind, BoardKind::Sim);
+    assert_eq!(c.board, BoardSpec::Sim);
+    assert_eq!(c.board.kind(), BoardKind::Sim);
     assert!((c.ts() - 0.0005).abs() < 1e-15);
     // ĉ_u is twice the paper's 15000 (Coulomb friction limit cycle, docs/deviations.md).
     assert_eq!(c.sets.c_hat_u, 30000.0);
@@ -872,10 +873,40 @@ torque_limit_nm = 1.5
     let end = start + text[start..].find("\n[sim]").unwrap();
     std::fs::write(&main, format!("{}{comedi}{}", &text[..start], &text[end..])).unwrap();
     let c = f.load(&[]).unwrap();
-    assert_eq!(c.board.kind, BoardKind::Comedi);
-    assert_eq!(c.board.rig.as_ref().unwrap().motor.torque_limit_nm, 1.5);
+    assert_eq!(c.board.kind(), BoardKind::Comedi);
+    let BoardSpec::Comedi { comedi, rig } = &c.board else {
+        panic!("expected a comedi spec, got {:?}", c.board);
+    };
+    assert_eq!(
+        (comedi.encoder_subdevice, comedi.dio_subdevice),
+        (4, Some(3))
+    );
+    assert_eq!(rig.joint1.counter_bits, 24);
+    assert_eq!(rig.motor.torque_limit_nm, 1.5);
     assert_eq!(c.torque_limit_nm(), 1.5);
-    assert!(c.hardware().is_ok());
+    // A misspelt key in [board.joint1], written in the file: refused at load with file, the
+    // full key and its line.
+    f.edit(
+        "pendubot.toml",
+        "counter_bits = 24\n",
+        "counter_bits = 24\nsing = -1\n",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("board.joint1.sing"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("pendubot.toml", "sing = -1")), "{e}");
+    assert!(
+        e.file.ends_with("pendubot.toml") && e.message.contains("sing"),
+        "{e}"
+    );
+    f.edit("pendubot.toml", "sing = -1\n", "");
+    // A value out of range in [board.joint2]: its key and line.
+    let j2 = "encoder_channel = 1\ncounts_per_rev = 4096\nsign = ";
+    f.edit("pendubot.toml", &format!("{j2}1\n"), &format!("{j2}2\n"));
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("board.joint2.sign"), "{e}");
+    assert_eq!(e.line, Some(f.line_of("pendubot.toml", "sign = 2")), "{e}");
+    f.edit("pendubot.toml", &format!("{j2}2\n"), &format!("{j2}1\n"));
+    assert!(f.load(&[]).is_ok());
     // Both joints on one encoder: refused at load, naming the key and its line.
     f.edit(
         "pendubot.toml",
@@ -901,5 +932,39 @@ torque_limit_nm = 1.5
     assert!(e.to_string().contains("volts"), "{e}");
     // The simulated board has no rig.
     let sim = Fixture::new().load(&[]).unwrap();
-    assert!(sim.board.rig.is_none() && sim.hardware().is_err());
+    assert!(sim.board.rig().is_none());
+    // The kind's own table missing: named, at load.
+    let e = Fixture::new()
+        .load(&["board.kind=\"quanser-hil\""])
+        .unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("board.quanser_hil"), "{e}");
+}
+
+#[test]
+fn the_configurations_in_docs_hardware_md_parse_and_validate() {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Top {
+        board: pendubot_daq::config::BoardConfig,
+        safety: Option<pendubot_control::safety::SafetyConfig>,
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/hardware.md");
+    let doc = std::fs::read_to_string(path).unwrap();
+    let blocks: Vec<&str> = doc
+        .split("```toml")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap())
+        .collect();
+    assert_eq!(blocks.len(), 2, "a Q8-USB and a MultiQ-3 example");
+    let mut kinds = Vec::new();
+    for b in blocks {
+        let t: Top = toml::from_str(b).unwrap_or_else(|e| panic!("{e}\n{b}"));
+        let spec = t.board.spec().unwrap_or_else(|e| panic!("{e}\n{b}"));
+        assert!(spec.rig().is_some(), "{b}");
+        if let Some(s) = t.safety {
+            s.validate().unwrap();
+        }
+        kinds.push(spec.kind());
+    }
+    assert_eq!(kinds, [BoardKind::QuanserHil, BoardKind::Comedi]);
 }

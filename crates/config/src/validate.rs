@@ -59,38 +59,28 @@ pub(crate) fn validate_theta(
     Ok(theta)
 }
 
-pub(crate) fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSection, ConfigError> {
-    let kind = match b.kind.as_str() {
-        "sim" => BoardKind::Sim,
-        "quanser-hil" => BoardKind::QuanserHil,
-        "comedi" => BoardKind::Comedi,
-        other => {
-            return Err(src.error(
-                &key(&["board", "kind"]),
-                format!("unknown board kind \"{other}\" (expected \"sim\", \"quanser-hil\" or \"comedi\")"),
-            ));
-        }
-    };
+pub(crate) fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSpec, ConfigError> {
+    if !["sim", "quanser-hil", "comedi"].contains(&b.kind.as_str()) {
+        return Err(src.error(
+            &key(&["board", "kind"]),
+            format!(
+                "unknown board kind \"{}\" (expected \"sim\", \"quanser-hil\" or \"comedi\")",
+                b.kind
+            ),
+        ));
+    }
     let table = src
         .table
         .get("board")
         .and_then(toml::Value::as_table)
         .cloned()
         .unwrap_or_default();
-    let at = |k: &str| -> Vec<String> { k.split('.').map(str::to_string).collect() };
-    let spec: pendubot_daq::config::BoardConfig = toml::Value::Table(table)
-        .try_into()
-        .map_err(|e: toml::de::Error| src.error(&key(&["board"]), e.message().to_string()))?;
-    spec.validate()
-        .map_err(|e| src.error(&at(&e.key), e.message.clone()))?;
-    let rig = match kind {
-        BoardKind::Sim => None,
-        _ => Some(
-            spec.rig()
-                .map_err(|e| src.error(&at(&e.key), e.message.clone()))?,
-        ),
-    };
-    Ok(BoardSection { kind, spec, rig })
+    let table: pendubot_daq::config::BoardConfig =
+        src.deserialize_at(&["board"], toml::Value::Table(table))?;
+    table.spec().map_err(|e| {
+        let at: Vec<String> = e.key.split('.').map(str::to_string).collect();
+        src.error(&at, e.message.clone())
+    })
 }
 
 pub(crate) fn validate_sim(

@@ -8,6 +8,7 @@
 //!   time-varying LQR gain K(τ), tracked in closed loop (or replayed open-loop as in the paper).
 //! * [`excitation`]: the open-loop identification excitation of section III-A (it runs in the
 //!   loop, so it lives here; the fit of θ from its logs is `pendubot-identify`).
+//! * [`safety`]: the latching per-period safety monitor of the loop (`[safety]`).
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
@@ -22,6 +23,7 @@ pub mod excitation;
 pub mod laws;
 pub mod observer;
 pub mod plan;
+pub mod safety;
 pub mod schedule;
 pub mod supervisor;
 

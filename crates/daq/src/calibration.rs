@@ -23,8 +23,9 @@
 //!
 //! Everything here is plain integer and float arithmetic: no allocation, no panics.
 
+use crate::DaqError;
 use crate::config::{CounterEncoding, JointCalibration, MotorConfig};
-use crate::{BoardError, saturate};
+use crate::saturate;
 use std::f64::consts::{PI, TAU};
 
 /// `v` wrapped into the signed range of a `bits`-bit counter, `[−2^(bits−1), 2^(bits−1))`.
@@ -148,14 +149,11 @@ impl MotorScale {
     }
 }
 
-/// Boards that can report raw encoder counts, for [`crate::check::calibrate_zero`].
+/// Boards that can report raw encoder counts, for `pendubot board calibrate-zero`.
 pub trait RawEncoders {
-    /// The backend's error type.
-    type Error: BoardError;
-
     /// Both joints' counts decoded into the counters' signed frames (not unwrapped), i.e. the
     /// values `zero_offset_counts` is written in.
-    fn read_raw_counts(&mut self) -> Result<[i64; 2], Self::Error>;
+    fn read_raw_counts(&mut self) -> Result<[i64; 2], DaqError>;
 }
 
 #[cfg(test)]

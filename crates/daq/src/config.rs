@@ -51,34 +51,35 @@ pub struct BoardConfig {
 }
 
 impl BoardConfig {
-    /// Checks that the table for `kind` is there and that every value in it is usable.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// The typed, validated [`BoardSpec`]: the table for `kind` must be there, every value in it
+    /// usable, and for the hardware kinds the joint and motor tables too.
+    pub fn spec(&self) -> Result<BoardSpec, ConfigError> {
         match self.kind {
-            BoardKind::Sim => Ok(()),
+            BoardKind::Sim => Ok(BoardSpec::Sim),
             BoardKind::QuanserHil => {
                 let hil = self
                     .quanser_hil
-                    .as_ref()
+                    .clone()
                     .ok_or_else(|| missing("board.quanser_hil", "quanser-hil"))?;
-                hil.validate_with(&self.rig()?)
+                let rig = self.rig()?;
+                hil.validate_with(&rig)?;
+                Ok(BoardSpec::QuanserHil { hil, rig })
             }
             BoardKind::Comedi => {
-                let c = self
+                let comedi = self
                     .comedi
-                    .as_ref()
+                    .clone()
                     .ok_or_else(|| missing("board.comedi", "comedi"))?;
-                c.validate_with(&self.rig()?)
+                let rig = self.rig()?;
+                comedi.validate_with(&rig)?;
+                Ok(BoardSpec::Comedi { comedi, rig })
             }
         }
     }
 
     /// The joint and motor calibration, validated.
-    pub fn rig(&self) -> Result<RigCalibration, ConfigError> {
-        let kind = match self.kind {
-            BoardKind::Sim => "sim",
-            BoardKind::QuanserHil => "quanser-hil",
-            BoardKind::Comedi => "comedi",
-        };
+    fn rig(&self) -> Result<RigCalibration, ConfigError> {
+        let kind = self.kind.name();
         let rig = RigCalibration {
             joint1: self
                 .joint1
@@ -95,6 +96,59 @@ impl BoardConfig {
         };
         rig.validate()?;
         Ok(rig)
+    }
+}
+
+impl BoardKind {
+    /// The value of `board.kind` that selects it.
+    pub fn name(self) -> &'static str {
+        match self {
+            BoardKind::Sim => "sim",
+            BoardKind::QuanserHil => "quanser-hil",
+            BoardKind::Comedi => "comedi",
+        }
+    }
+}
+
+/// The board `[board]` selects, with everything its backend needs, validated: what the
+/// configuration's `load()` produces and the one opener (`pendubot_runner::boards::open`)
+/// opens.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BoardSpec {
+    /// `kind = "sim"`: the simulated board (its settings are `[sim]`).
+    Sim,
+    /// `kind = "quanser-hil"`: `[board.quanser_hil]` and the rig calibration.
+    QuanserHil {
+        /// `[board.quanser_hil]`.
+        hil: QuanserHilConfig,
+        /// `[board.joint1]`, `[board.joint2]`, `[board.motor]`.
+        rig: RigCalibration,
+    },
+    /// `kind = "comedi"`: `[board.comedi]` and the rig calibration.
+    Comedi {
+        /// `[board.comedi]`.
+        comedi: ComediConfig,
+        /// `[board.joint1]`, `[board.joint2]`, `[board.motor]`.
+        rig: RigCalibration,
+    },
+}
+
+impl BoardSpec {
+    /// Which backend.
+    pub fn kind(&self) -> BoardKind {
+        match self {
+            BoardSpec::Sim => BoardKind::Sim,
+            BoardSpec::QuanserHil { .. } => BoardKind::QuanserHil,
+            BoardSpec::Comedi { .. } => BoardKind::Comedi,
+        }
+    }
+
+    /// The joint and motor calibration of a hardware board; `None` on the simulated board.
+    pub fn rig(&self) -> Option<&RigCalibration> {
+        match self {
+            BoardSpec::Sim => None,
+            BoardSpec::QuanserHil { rig, .. } | BoardSpec::Comedi { rig, .. } => Some(rig),
+        }
     }
 }
 
@@ -483,12 +537,14 @@ mod tests {
 
     #[test]
     fn a_q8_usb_table_parses_with_defaults_and_validates() {
-        let b = q8();
-        b.validate().unwrap();
-        let hil = b.quanser_hil.unwrap();
+        let BoardSpec::QuanserHil { hil, rig } = q8().spec().unwrap() else {
+            panic!("not a quanser-hil spec");
+        };
         assert_eq!(hil.card_id, "0");
         assert_eq!(hil.watchdog_periods, 10);
-        assert_eq!(b.joint2.unwrap().counter_bits, 32);
+        assert_eq!(rig.joint2.counter_bits, 32);
+        assert_eq!(rig.joint1.zero_offset_counts, 12);
+        assert_eq!(q8().spec().unwrap().kind(), BoardKind::QuanserHil);
     }
 
     #[test]
@@ -502,7 +558,7 @@ mod tests {
     fn errors_name_the_key_and_the_value() {
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().card_type = "q9".into();
-        let e = b.validate().unwrap_err();
+        let e = b.spec().unwrap_err();
         assert_eq!(e.key, "board.quanser_hil.card_type");
         assert!(
             e.message.contains("\"q9\"") && e.message.contains("q8_usb"),
@@ -512,35 +568,32 @@ mod tests {
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().analog_channel = 8;
         assert_eq!(
-            b.validate().unwrap_err().key,
+            b.spec().unwrap_err().key,
             "board.quanser_hil.analog_channel"
         );
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 9;
-        let e = b.validate().unwrap_err();
+        let e = b.spec().unwrap_err();
         assert_eq!(e.key, "board.joint2.encoder_channel");
         assert!(e.to_string().contains("channel 9"), "{e}");
 
         let mut b = q8();
         b.joint1.as_mut().unwrap().sign = 0;
-        assert_eq!(b.validate().unwrap_err().key, "board.joint1.sign");
+        assert_eq!(b.spec().unwrap_err().key, "board.joint1.sign");
 
         let mut b = q8();
         b.motor.as_mut().unwrap().torque_limit_nm = f64::NAN;
-        assert_eq!(b.validate().unwrap_err().key, "board.motor.torque_limit_nm");
+        assert_eq!(b.spec().unwrap_err().key, "board.motor.torque_limit_nm");
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 0;
-        assert_eq!(
-            b.validate().unwrap_err().key,
-            "board.joint2.encoder_channel"
-        );
+        assert_eq!(b.spec().unwrap_err().key, "board.joint2.encoder_channel");
 
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().watchdog_periods = 1;
         assert_eq!(
-            b.validate().unwrap_err().key,
+            b.spec().unwrap_err().key,
             "board.quanser_hil.watchdog_periods"
         );
     }
@@ -563,10 +616,11 @@ mod tests {
     fn a_missing_table_for_the_kind_is_named() {
         let mut b = q8();
         b.motor = None;
-        assert_eq!(b.validate().unwrap_err().key, "board.motor");
+        assert_eq!(b.spec().unwrap_err().key, "board.motor");
         b.kind = BoardKind::Comedi;
-        assert_eq!(b.validate().unwrap_err().key, "board.comedi");
+        assert_eq!(b.spec().unwrap_err().key, "board.comedi");
         b.kind = BoardKind::Sim;
-        b.validate().unwrap();
+        assert_eq!(b.spec().unwrap(), BoardSpec::Sim);
+        assert!(b.spec().unwrap().rig().is_none());
     }
 }

@@ -7,7 +7,7 @@ use libloading::Library;
 
 /// Loads the first of `candidates` that opens. A candidate with a `/` is a path; one without is
 /// looked up by the dynamic loader (`LD_LIBRARY_PATH`, the ld.so cache, the default dirs).
-pub(crate) fn load(what: &str, candidates: &[String]) -> Result<Library, DaqError> {
+pub fn load(what: &str, candidates: &[String]) -> Result<Library, DaqError> {
     let mut tried = Vec::with_capacity(candidates.len());
     for c in candidates {
         // SAFETY: loading a shared library runs its initialisers; the vendor libraries this
@@ -34,7 +34,7 @@ pub(crate) fn load(what: &str, candidates: &[String]) -> Result<Library, DaqErro
 }
 
 /// The candidates: the configured one alone, else the defaults.
-pub(crate) fn candidates(configured: Option<&str>, defaults: &[&str]) -> Vec<String> {
+pub fn candidates(configured: Option<&str>, defaults: &[&str]) -> Vec<String> {
     match configured {
         Some(c) => vec![c.to_string()],
         None => defaults.iter().map(|s| s.to_string()).collect(),
@@ -46,7 +46,7 @@ pub(crate) fn candidates(configured: Option<&str>, defaults: &[&str]) -> Vec<Str
 /// # Safety
 ///
 /// `T` must be the symbol's true C signature.
-pub(crate) unsafe fn symbol<T: Copy>(lib: &Library, what: &str, name: &str) -> Result<T, DaqError> {
+pub unsafe fn symbol<T: Copy>(lib: &Library, what: &str, name: &str) -> Result<T, DaqError> {
     // SAFETY: the caller guarantees the type; the pointer is copied out and used only while
     // `lib` is kept alive next to it.
     match unsafe { lib.get::<T>(name) } {

@@ -45,11 +45,11 @@ impl fmt::Debug for EmergencyZero {
 /// Whether the board behind an [`EmergencyZero`] still lives: set while it does, cleared by the
 /// board's `Drop`. A clone of a board starts without one (it is a new board, not armed).
 #[derive(Debug, Default)]
-pub(crate) struct Liveness(Option<Arc<AtomicBool>>);
+pub struct Liveness(Option<Arc<AtomicBool>>);
 
 impl Liveness {
     /// A fresh flag for a new handle (replacing any older one, whose handles then do nothing).
-    pub(crate) fn arm(&mut self) -> Arc<AtomicBool> {
+    pub fn arm(&mut self) -> Arc<AtomicBool> {
         if let Some(old) = self.0.take() {
             old.store(false, Ordering::Release);
         }
@@ -59,7 +59,7 @@ impl Liveness {
     }
 
     /// The board is going away: every handle becomes a no-op.
-    pub(crate) fn disarm(&mut self) {
+    pub fn disarm(&mut self) {
         if let Some(f) = self.0.take() {
             f.store(false, Ordering::Release);
         }

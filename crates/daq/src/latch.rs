@@ -8,7 +8,7 @@ use crate::calibration::MotorScale;
 use crate::error::DaqError;
 
 /// A hardware backend with a fault latch.
-pub(crate) trait Latched {
+pub trait Latched {
     /// The latched fault, as an error to return, if the board has faulted.
     fn faulted_error(&self) -> Option<DaqError>;
     /// Writes `v` volts to the motor's analog output.

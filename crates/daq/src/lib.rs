@@ -8,26 +8,25 @@
 //!
 //! Backends are chosen once at start-up and used through generics (no `dyn` in the loop).
 //!
-//! The hardware backends, [`quanser::QuanserBoard`] and [`comedi::ComediBoard`], load their
-//! vendor C libraries at run time (so nothing here links against an SDK); their configuration
-//! is in [`config`], the counts/volts arithmetic in [`calibration`], the per-period
-//! [`safety::SafetyMonitor`] in [`safety`] and the `board check` / `board calibrate` functions in
-//! [`check`]. Wiring and calibration for users: `docs/hardware.md`.
+//! The hardware backends are crates of their own, `pendubot-quanser` (`QuanserBoard`) and
+//! `pendubot-comedi` (`ComediBoard`); they load their vendor C libraries at run time (so nothing
+//! links against an SDK) and share what is here: their configuration ([`config`], parsed into a
+//! [`config::BoardSpec`] by the configuration's `load()`), the counts/volts arithmetic
+//! ([`calibration`]), the fault latch ([`latch`]), the library loader ([`dynlib`]) and the one
+//! error type, [`DaqError`] (the simulated board's too). The per-period safety monitor is in
+//! `pendubot_control::safety`, the `board check` / `board calibrate-zero` tools in the CLI.
+//! Wiring and calibration for users: `docs/hardware.md`.
 #![cfg_attr(
     not(test),
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
 pub mod calibration;
-pub mod check;
-pub mod comedi;
 pub mod config;
-mod dynlib;
+pub mod dynlib;
 pub mod emergency;
 pub mod error;
-mod latch;
-pub mod quanser;
-pub mod safety;
+pub mod latch;
 pub mod sim;
 
 pub use emergency::EmergencyZero;
@@ -57,6 +56,14 @@ pub trait BoardError: std::error::Error + Send + Sync + 'static {
     fn kind(&self) -> ErrorKind;
 }
 
+/// Boards that can say how they are wired (for `pendubot board check`).
+pub trait Describe {
+    /// A few lines: the card, and which channel each joint, the motor and the enable line use.
+    fn describe(&self) -> String {
+        "no wiring description for this board".to_string()
+    }
+}
+
 /// Measured joint angles in the model's convention, rad.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Angles {
@@ -64,6 +71,13 @@ pub struct Angles {
     pub phi1: f64,
     /// φ2: link 2 relative to link 1.
     pub phi2: f64,
+}
+
+impl From<Angles> for [f64; 2] {
+    /// `[φ1, φ2]`.
+    fn from(a: Angles) -> [f64; 2] {
+        [a.phi1, a.phi2]
+    }
 }
 
 /// A DAQ board wired to a pendubot.

@@ -32,7 +32,7 @@
 //! With every one of these effects at its default (and no script), the board behaves exactly
 //! (bit for bit) as it did before they existed; the paper's experiments are tested on it.
 
-use crate::{Angles, Board, BoardError, ErrorKind};
+use crate::{Angles, Board, DaqError, ErrorKind};
 use nalgebra::Vector2;
 use pendubot_model::{State, Theta, integrate, rk4_step_by, saturate, wrap_angle};
 
@@ -173,24 +173,10 @@ impl Default for SimSettings {
     }
 }
 
-/// An error of the simulated board.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum SimError {
-    /// A non-finite torque was commanded (zero was applied instead).
-    #[error("non-finite torque command {0}")]
-    NonFinite(f64),
-    /// Settings out of range.
-    #[error("simulated board: {0}")]
-    Settings(String),
-}
-
-impl BoardError for SimError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            SimError::NonFinite(_) => ErrorKind::OutOfRange,
-            SimError::Settings(_) => ErrorKind::Config,
-        }
-    }
+/// A settings error of the simulated board: [`ErrorKind::Config`], the message prefixed with
+/// `simulated board: `. (The board's errors are the one [`DaqError`] of every backend.)
+pub fn settings_error(message: impl std::fmt::Display) -> DaqError {
+    DaqError::new(ErrorKind::Config, format!("simulated board: {message}"))
 }
 
 /// The seed offset of the torque-noise generator, so that turning torque noise on leaves the
@@ -223,11 +209,11 @@ pub struct SimBoard {
     torque_rng: fastrand::Rng,
 }
 
-fn check_joint(joint: u8, what: &str) -> Result<(), SimError> {
+fn check_joint(joint: u8, what: &str) -> Result<(), DaqError> {
     if joint == 1 || joint == 2 {
         Ok(())
     } else {
-        Err(SimError::Settings(format!(
+        Err(settings_error(format!(
             "{what} on joint {joint} (must be 1 or 2)"
         )))
     }
@@ -240,39 +226,39 @@ impl SimBoard {
         period_s: f64,
         x0: State,
         pulses: Vec<Pulse>,
-    ) -> Result<SimBoard, SimError> {
+    ) -> Result<SimBoard, DaqError> {
         if settings.delay_steps > MAX_DELAY_STEPS {
-            return Err(SimError::Settings(format!(
+            return Err(settings_error(format!(
                 "delay_steps = {} exceeds the maximum {MAX_DELAY_STEPS}",
                 settings.delay_steps
             )));
         }
         if !(period_s > 0.0 && period_s.is_finite()) {
-            return Err(SimError::Settings(format!(
+            return Err(settings_error(format!(
                 "period {period_s} s is not positive"
             )));
         }
         if !x0.iter().all(|v| v.is_finite()) {
-            return Err(SimError::Settings("initial state is not finite".into()));
+            return Err(settings_error("initial state is not finite"));
         }
         if let Some(c) = settings
             .coulomb_friction_nm
             .iter()
             .find(|c| !(c.is_finite() && **c >= 0.0))
         {
-            return Err(SimError::Settings(format!(
+            return Err(settings_error(format!(
                 "coulomb_friction_nm {c} must be finite and >= 0"
             )));
         }
         let sigma = settings.torque_noise_nm;
         if !(sigma.is_finite() && sigma >= 0.0) {
-            return Err(SimError::Settings(format!(
+            return Err(settings_error(format!(
                 "torque_noise_nm {sigma} must be finite and >= 0"
             )));
         }
         let k = settings.motor_response;
         if !(k > 0.0 && k <= MAX_MOTOR_RESPONSE) {
-            return Err(SimError::Settings(format!(
+            return Err(settings_error(format!(
                 "motor_response {k} must be in (0, {MAX_MOTOR_RESPONSE}]"
             )));
         }
@@ -302,7 +288,7 @@ impl SimBoard {
     }
 
     /// The same board with scripted Gaussian pulses and resets.
-    pub fn with_script(mut self, script: Script) -> Result<SimBoard, SimError> {
+    pub fn with_script(mut self, script: Script) -> Result<SimBoard, DaqError> {
         for g in &script.gaussian_pulses {
             check_joint(g.joint, "Gaussian pulse")?;
             let valid = g.sigma_s > 0.0
@@ -310,7 +296,7 @@ impl SimBoard {
                 && g.peak_nm.is_finite()
                 && g.t_center_s.is_finite();
             if !valid {
-                return Err(SimError::Settings(format!(
+                return Err(settings_error(format!(
                     "Gaussian pulse {g:?}: needs a finite time and peak and a width > 0"
                 )));
             }
@@ -321,7 +307,7 @@ impl SimBoard {
                 && r.t_start_s.is_finite()
                 && r.target.iter().all(|a| a.is_finite());
             if !valid {
-                return Err(SimError::Settings(format!(
+                return Err(settings_error(format!(
                     "reset {r:?}: needs a finite start and target and a duration > 0"
                 )));
             }
@@ -466,9 +452,9 @@ impl SimBoard {
 }
 
 impl Board for SimBoard {
-    type Error = SimError;
+    type Error = DaqError;
 
-    fn read_angles(&mut self) -> Result<Angles, SimError> {
+    fn read_angles(&mut self) -> Result<Angles, DaqError> {
         self.take_emergency();
         if self.started {
             // The disturbance and the reset window are sampled at the middle of the period.
@@ -508,7 +494,7 @@ impl Board for SimBoard {
         Ok(self.measured[(self.head + 1) % (n + 1)])
     }
 
-    fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), DaqError> {
         self.take_emergency();
         let lim = self.settings.torque_limit_nm;
         let cmd = self.quantize_dac(saturate(tau_nm, lim));
@@ -522,11 +508,14 @@ impl Board for SimBoard {
         if tau_nm.is_finite() {
             Ok(())
         } else {
-            Err(SimError::NonFinite(tau_nm))
+            Err(DaqError::new(
+                ErrorKind::OutOfRange,
+                format!("non-finite torque command {tau_nm}"),
+            ))
         }
     }
 
-    fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), DaqError> {
         self.take_emergency();
         self.enabled = enabled;
         if !enabled {
@@ -552,7 +541,16 @@ impl Board for SimBoard {
 }
 
 /// `pendubot board check` describes the simulated board with the default text.
-impl crate::check::Describe for SimBoard {}
+impl crate::Describe for SimBoard {}
+
+/// The simulated board has no encoder counters: nothing to calibrate.
+impl crate::calibration::RawEncoders for SimBoard {
+    fn read_raw_counts(&mut self) -> Result<[i64; 2], DaqError> {
+        Err(settings_error(
+            "it has no encoder counters and needs no calibration",
+        ))
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -14,7 +14,7 @@ use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 
-use pendubot_config::{BoardKind, Config};
+use pendubot_config::{BoardSpec, Config};
 
 /// A held lock; dropping it releases the lock.
 #[derive(Debug)]
@@ -84,22 +84,14 @@ fn sanitize(s: &str) -> String {
 
 /// The board's name for its lock file, or `None` for the simulated board (nothing to share).
 pub fn board_lock_name(cfg: &Config) -> Option<String> {
-    let spec = &cfg.board.spec;
-    match cfg.board.kind {
-        BoardKind::Sim => None,
-        BoardKind::QuanserHil => {
-            let (t, id) = spec
-                .quanser_hil
-                .as_ref()
-                .map_or((String::new(), String::new()), |h| {
-                    (h.card_type.clone(), h.card_id.to_string())
-                });
-            Some(format!("quanser-hil-{}-{}", sanitize(&t), sanitize(&id)))
-        }
-        BoardKind::Comedi => {
-            let dev = spec.comedi.as_ref().map_or("", |c| c.device.as_str());
-            Some(format!("comedi-{}", sanitize(dev)))
-        }
+    match &cfg.board {
+        BoardSpec::Sim => None,
+        BoardSpec::QuanserHil { hil, .. } => Some(format!(
+            "quanser-hil-{}-{}",
+            sanitize(&hil.card_type),
+            sanitize(&hil.card_id)
+        )),
+        BoardSpec::Comedi { comedi, .. } => Some(format!("comedi-{}", sanitize(&comedi.device))),
     }
 }
 

@@ -5,8 +5,10 @@
 //! 1. load and validate the configuration (an error names file, key and line: exit 2, nothing
 //!    starts); create `log.dir` if missing and check it is writable (else exit 3);
 //! 2. build the controller (hybrid, or the identification excitation with `--mode excite`) and
-//!    open the board named by `board.kind` (sim: `SimBoard`, its true plant stepped once per
-//!    period of the daemon's own real-time loop; quanser-hil, comedi: the daq backends);
+//!    open the board named by `board.kind` through the opener it shares with `pendubot board`
+//!    (`pendubot_runner::boards`; sim: `SimBoard`, its true plant stepped once per period of the
+//!    daemon's own real-time loop; quanser-hil, comedi: the `pendubot-quanser` and
+//!    `pendubot-comedi` backends);
 //! 3. start the loop thread `pendubot-rt`, which applies the real-time settings itself
 //!    (`apply_rt_settings`: with `rt.require_realtime = false` refusals are warnings, with
 //!    `true` the first refusal is the error and the daemon exits 3 before any log file exists);
@@ -56,16 +58,13 @@ use pendubot_config::{
 };
 use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationConfig, ExcitationError};
+use pendubot_control::safety::SafetyMonitor;
 use pendubot_daq::Board;
-use pendubot_daq::comedi::ComediBoard;
-use pendubot_daq::config::BoardConfig;
-use pendubot_daq::quanser::QuanserBoard;
-use pendubot_daq::safety::SafetyMonitor;
-use pendubot_daq::sim::SimBoard;
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
+use pendubot_runner::boards::{self, OpenedBoard, WithBoard};
 
 use crate::controller::{Controller, ExciteMode, HybridMode};
 use crate::notify::Notifier;
@@ -240,7 +239,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
             code: EXIT_CONFIG,
             error: anyhow!(e),
         })?;
-    if !pulses.is_empty() && cfg.board.kind != BoardKind::Sim {
+    if !pulses.is_empty() && cfg.board.kind() != BoardKind::Sim {
         return Err(Failure {
             code: EXIT_CONFIG,
             error: anyhow!("--disturb needs board.kind = \"sim\""),
@@ -266,39 +265,31 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         bench: args.bench_latency.is_some(),
         mode: args.mode,
     };
-    match cfg.board.kind {
-        BoardKind::Sim => {
-            let x0 = Equilibrium::Rest.state();
-            let board = SimBoard::new(cfg.sim.clone(), ts, x0, pulses)
-                .map_err(|e| Failure::start(anyhow!("cannot set up the simulated board: {e}")))?;
-            with_controller(board, args.mode, ctx)
-        }
-        BoardKind::QuanserHil => {
-            let (bc, rig) = board_config(&cfg)?;
-            let hil = bc.quanser_hil.as_ref().ok_or_else(|| {
-                Failure::config(anyhow!(
-                    "{}: key `board.quanser_hil`: missing",
-                    main_file(&cfg)
-                ))
-            })?;
-            let board = QuanserBoard::open(
-                hil,
-                &rig,
-                Duration::from_micros(u64::from(cfg.rt.period_us)),
-            )
-            .map_err(|e| Failure::start(anyhow!("cannot open the Quanser board: {e}")))?;
-            with_controller(board, args.mode, ctx)
-        }
-        BoardKind::Comedi => {
-            let (bc, rig) = board_config(&cfg)?;
-            let c = bc.comedi.as_ref().ok_or_else(|| {
-                Failure::config(anyhow!("{}: key `board.comedi`: missing", main_file(&cfg)))
-            })?;
-            let board = ComediBoard::open(c, &rig)
-                .map_err(|e| Failure::start(anyhow!("cannot open the comedi board: {e}")))?;
-            with_controller(board, args.mode, ctx)
+    // The one opener (shared with `pendubot board`): the loop's controller is built around
+    // whichever board `[board]` names.
+    struct Start<'a> {
+        mode: RunMode,
+        ctx: Ctx<'a>,
+    }
+    impl WithBoard for Start<'_> {
+        type Output = Result<i32, Failure>;
+        fn with<B: OpenedBoard>(self, board: B) -> Result<i32, Failure> {
+            with_controller(board, self.mode, self.ctx)
         }
     }
+    let start = Start {
+        mode: args.mode,
+        ctx,
+    };
+    boards::open(
+        &cfg.board,
+        &cfg.sim,
+        ts,
+        Equilibrium::Rest.state(),
+        pulses,
+        start,
+    )
+    .map_err(|e| Failure::start(anyhow!("{e}")))?
 }
 
 /// Parses `T:JOINT:TORQUE:DURATION` (`--disturb`).
@@ -341,13 +332,6 @@ pub fn parse_pulse(s: &str) -> Result<pendubot_daq::sim::Pulse, String> {
 
 fn main_file(cfg: &Config) -> String {
     cfg.files.main.display().to_string()
-}
-
-/// The `[board]` table parsed and validated by the daq crate.
-fn board_config(
-    cfg: &Config,
-) -> Result<(BoardConfig, pendubot_daq::config::RigCalibration), Failure> {
-    cfg.hardware().map_err(|e| Failure::config(anyhow!("{e}")))
 }
 
 struct Ctx<'a> {

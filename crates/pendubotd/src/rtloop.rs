@@ -34,7 +34,7 @@ use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
-use pendubot_daq::safety::SafetyMonitor;
+use pendubot_control::safety::SafetyMonitor;
 use pendubot_daq::{Board, EmergencyZero};
 use pendubot_log::{
     Level, LogEvent, LogSink, ModeChange, Record, RingSink, StateSample, Stats, TimingSnapshot,
@@ -308,7 +308,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
         };
         if let Some(mon) = self.safety.as_mut()
-            && let Err(fault) = mon.check(&step.y, &step.x_hat)
+            && let Err(fault) = mon.check(step.y.into(), &step.x_hat)
         {
             let msg = fault.to_string();
             self.safe_stop();

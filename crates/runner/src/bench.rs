@@ -17,7 +17,8 @@
 
 use crate::sim::{SimRun, Summary, random_state, simulate_scripted};
 use pendubot_control::HybridParams;
-use pendubot_daq::sim::{GaussianPulse, Reset, Script, SimError, SimSettings};
+use pendubot_daq::DaqError;
+use pendubot_daq::sim::{GaussianPulse, Reset, Script, SimSettings};
 use pendubot_model::{State, wrap_angle};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -217,7 +218,7 @@ pub fn global(
     bench: &Bench,
     opts: &GlobalOptions,
     done: &(dyn Fn(usize) + Sync),
-) -> Result<GlobalReport, SimError> {
+) -> Result<GlobalReport, DaqError> {
     let results = par_map(opts.runs, bench.jobs, done, |i| {
         let seed = run_seed(opts.seed, i);
         let mut settings = bench.sim.clone();
@@ -610,7 +611,7 @@ pub fn robustness(
     bench: &Bench,
     opts: &RobustnessOptions,
     done: &(dyn Fn(usize) + Sync),
-) -> Result<RobustnessReport, SimError> {
+) -> Result<RobustnessReport, DaqError> {
     let eps = episodes(bench, opts);
     let x0 = pendubot_model::Equilibrium::Rest.state();
     let ok = par_map(eps.len(), bench.jobs, done, |i| {
@@ -815,7 +816,7 @@ fn knockdown_episode(
     opts: &KnockdownOptions,
     seed: u64,
     mut trace: Option<(&mut Vec<TracePoint>, u64)>,
-) -> Result<KnockdownEpisode, SimError> {
+) -> Result<KnockdownEpisode, DaqError> {
     let resets = knockdown_resets(seed);
     let script = Script {
         resets: resets.clone(),
@@ -911,7 +912,7 @@ pub fn knockdown(
     bench: &Bench,
     opts: &KnockdownOptions,
     done: &(dyn Fn(usize) + Sync),
-) -> Result<KnockdownReport, SimError> {
+) -> Result<KnockdownReport, DaqError> {
     let episodes = par_map(opts.runs, bench.jobs, done, |i| {
         knockdown_episode(bench, opts, run_seed(opts.seed, i), None)
     })
@@ -950,7 +951,7 @@ pub fn knockdown_trace(
     opts: &KnockdownOptions,
     seed: u64,
     decimate: u64,
-) -> Result<(KnockdownEpisode, Vec<Reset>, Vec<TracePoint>), SimError> {
+) -> Result<(KnockdownEpisode, Vec<Reset>, Vec<TracePoint>), DaqError> {
     let mut points = Vec::new();
     let e = knockdown_episode(bench, opts, seed, Some((&mut points, decimate.max(1))))?;
     Ok((e, knockdown_resets(seed), points))

@@ -5,7 +5,7 @@
 
 use crate::bench::{Bench, Failure, par_map, random_start, run_seed};
 use crate::sim::{SimRun, simulate};
-use pendubot_daq::sim::SimError;
+use pendubot_daq::DaqError;
 use pendubot_model::Theta;
 use serde::Serialize;
 
@@ -118,7 +118,7 @@ pub fn grid(
     bench: &Bench,
     opts: &GridOptions,
     done: &(dyn Fn(usize) + Sync),
-) -> Result<GridReport, SimError> {
+) -> Result<GridReport, DaqError> {
     let cells: Vec<(usize, f64)> = opts
         .thetas
         .iter()

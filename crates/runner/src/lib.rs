@@ -14,14 +14,15 @@
 )]
 
 pub mod bench;
+pub mod boards;
 pub mod excite;
 pub mod grid;
 pub mod sim;
 pub mod stepper;
 
 use nalgebra::Vector2;
+use pendubot_control::safety::SafetyMonitor;
 use pendubot_control::{Hybrid, Output, Plan};
-use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::{Angles, Board, ErrorKind};
 
 /// Why a period could not complete.
@@ -35,7 +36,7 @@ pub enum LoopFault<E: std::error::Error + 'static> {
     Estimate,
     /// The safety monitor tripped (before the command was written); the output was zeroed.
     #[error("safety monitor tripped: {0}")]
-    Safety(pendubot_daq::safety::Fault),
+    Safety(pendubot_control::safety::Fault),
 }
 
 impl<E: pendubot_daq::BoardError> LoopFault<E> {
@@ -121,7 +122,7 @@ impl<B: Board> ControlLoop<B> {
             return Err(self.fail(LoopFault::Estimate));
         }
         if let Some(mon) = self.safety.as_mut()
-            && let Err(f) = mon.check(&y, &out.x_hat)
+            && let Err(f) = mon.check(y.into(), &out.x_hat)
         {
             let f = f.clone();
             return Err(self.fail(LoopFault::Safety(f)));

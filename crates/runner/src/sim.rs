@@ -3,9 +3,10 @@
 //! --summary` (see `docs/cli.md`).
 
 use crate::{ControlLoop, Period};
+use pendubot_control::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_control::{Hybrid, HybridParams};
-use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
-use pendubot_daq::sim::{Pulse, Script, SimBoard, SimError, SimSettings};
+use pendubot_daq::DaqError;
+use pendubot_daq::sim::{Pulse, Script, SimBoard, SimSettings};
 use pendubot_model::{State, wrap_state};
 use pendubot_planner::VirtualPlanner;
 use serde::Serialize;
@@ -110,7 +111,7 @@ pub fn simulate(
     settings: SimSettings,
     run: &SimRun,
     on_period: impl FnMut(&Period, &SimBoard),
-) -> Result<Summary, SimError> {
+) -> Result<Summary, DaqError> {
     simulate_scripted(params, settings, run, &Script::default(), on_period)
 }
 
@@ -121,7 +122,7 @@ pub fn simulate_scripted(
     run: &SimRun,
     script: &Script,
     mut on_period: impl FnMut(&Period, &SimBoard),
-) -> Result<Summary, SimError> {
+) -> Result<Summary, DaqError> {
     let ts = params.ts;
     let c_hat_u = params.sets.c_hat_u;
     let seed = settings.seed;
@@ -131,8 +132,9 @@ pub fn simulate_scripted(
     let mut planner = VirtualPlanner::of(&params);
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     if let Some(cfg) = &run.safety {
-        let mon = SafetyMonitor::new(cfg, ts)
-            .map_err(|e| SimError::Settings(format!("[safety]: {}: {}", e.key, e.message)))?;
+        let mon = SafetyMonitor::new(cfg, ts).map_err(|e| {
+            pendubot_daq::sim::settings_error(format!("[safety]: {}: {}", e.key, e.message))
+        })?;
         lp = lp.with_safety(mon);
     }
     let steps = (run.duration_s / ts).round() as u64;

@@ -207,7 +207,7 @@ fn the_double_itself_fails_on_a_missing_or_extra_call() {
 
 #[test]
 fn a_safety_trip_stops_safely_before_the_command_is_written() {
-    use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
+    use pendubot_control::safety::{SafetyConfig, SafetyMonitor};
     let cfg = SafetyConfig {
         max_joint_speed_rad_s: 60.0,
         speed_limit_rad_s: 40.0,

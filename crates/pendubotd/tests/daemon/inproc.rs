@@ -8,8 +8,9 @@ use std::time::Duration;
 
 use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
-use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
-use pendubot_daq::sim::{SimBoard, SimError};
+use pendubot_control::safety::{SafetyConfig, SafetyMonitor};
+use pendubot_daq::DaqError;
+use pendubot_daq::sim::{SimBoard, settings_error};
 use pendubot_daq::{Angles, Board, EmergencyZero};
 use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
@@ -106,20 +107,20 @@ impl ProbeBoard {
 }
 
 impl Board for ProbeBoard {
-    type Error = SimError;
+    type Error = DaqError;
 
-    fn read_angles(&mut self) -> Result<Angles, SimError> {
+    fn read_angles(&mut self) -> Result<Angles, DaqError> {
         let n = self.probe.reads.fetch_add(1, Ordering::SeqCst);
         if Some(n) == self.panic_at {
             panic!("injected panic in read_angles");
         }
         if Some(n) == self.fail_at {
-            return Err(SimError::Settings("injected read failure".into()));
+            return Err(settings_error("injected read failure"));
         }
         self.inner.read_angles()
     }
 
-    fn write_torque(&mut self, tau_nm: f64) -> Result<(), SimError> {
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), DaqError> {
         self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.write_torque(tau_nm)?;
         self.probe
@@ -128,7 +129,7 @@ impl Board for ProbeBoard {
         Ok(())
     }
 
-    fn set_amplifier(&mut self, enabled: bool) -> Result<(), SimError> {
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), DaqError> {
         self.probe.board_writes.fetch_add(1, Ordering::SeqCst);
         self.inner.set_amplifier(enabled)?;
         self.probe.amplifier_on.store(enabled, Ordering::SeqCst);

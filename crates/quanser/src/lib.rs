@@ -11,7 +11,7 @@
 //!   enable line inactive) and starts the watchdog with a timeout of `watchdog_periods` control
 //!   periods;
 //! * per period: [`read_angles`](Board::read_angles) (`hil_read_encoder`, unwrapped and scaled,
-//!   see [`crate::calibration`]), [`write_torque`](Board::write_torque) (`hil_write_analog`),
+//!   see [`pendubot_daq::calibration`]), [`write_torque`](Board::write_torque) (`hil_write_analog`),
 //!   [`heartbeat`](Board::heartbeat) (`hil_watchdog_reload`);
 //! * on any library error in those calls the board latches a fault: it writes 0 V, disables the
 //!   amplifier and from then on writes only 0 V and refuses to enable the amplifier;
@@ -22,15 +22,19 @@
 //! # Real-time contract
 //!
 //! The per-period calls do not allocate unless they fail (building the error message does).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
-use crate::calibration::{Joint, JointScale, MotorScale, RawEncoders};
-use crate::check::Describe;
-use crate::config::{QuanserHilConfig, RigCalibration};
-use crate::dynlib;
-use crate::error::DaqError;
-use crate::latch::Latched;
-use crate::{Angles, Board, ErrorKind};
 use libloading::Library;
+use pendubot_daq::DaqError;
+use pendubot_daq::Describe;
+use pendubot_daq::calibration::{Joint, JointScale, MotorScale, RawEncoders};
+use pendubot_daq::config::{QuanserHilConfig, RigCalibration};
+use pendubot_daq::dynlib;
+use pendubot_daq::latch::Latched;
+use pendubot_daq::{Angles, Board, EmergencyZero, ErrorKind};
 use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 use std::time::Duration;
 
@@ -210,7 +214,7 @@ pub struct QuanserBoard {
     fault: Option<DaqError>,
     last_volts: f64,
     /// Cleared on drop: the panic hook's handles then do nothing.
-    liveness: crate::emergency::Liveness,
+    liveness: pendubot_daq::emergency::Liveness,
 }
 
 // SAFETY: the card handle is only used through `&mut self` (one thread at a time); the HIL
@@ -371,7 +375,7 @@ impl QuanserBoard {
 /// them (`hil_get_integer_property`); a driver that does not is checked against [`HIL_CARDS`]
 /// only (done in validation).
 ///
-/// [`HIL_CARDS`]: crate::config::HIL_CARDS
+/// [`HIL_CARDS`]: pendubot_daq::config::HIL_CARDS
 fn check_channel_counts(
     api: &HilApi,
     card: TCard,
@@ -511,13 +515,13 @@ impl Board for QuanserBoard {
 
     /// 0 V on the motor channel, then the enable line off, through the library's own function
     /// pointers and the open card: no lock, no allocation, no message.
-    fn emergency_zero(&mut self) -> Option<crate::EmergencyZero> {
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
         let alive = self.liveness.arm();
         let (write_analog, write_digital) = (self.api.write_analog, self.api.write_digital);
         let card = self.card;
         let ch = [self.cfg.analog_channel];
         let enable = self.cfg.enable_line;
-        Some(crate::EmergencyZero::new(move || {
+        Some(EmergencyZero::new(move || {
             if !alive.load(std::sync::atomic::Ordering::Acquire) {
                 return;
             }
@@ -560,8 +564,6 @@ impl Board for QuanserBoard {
 }
 
 impl RawEncoders for QuanserBoard {
-    type Error = DaqError;
-
     fn read_raw_counts(&mut self) -> Result<[i64; 2], DaqError> {
         let raw = self.read_raw()?;
         Ok([

@@ -3,7 +3,6 @@
 //!
 //! It trips on, in this order of checking:
 //!
-//! * a board I/O error ([`SafetyMonitor::board_error`]);
 //! * a measured angle that moved more in one period than the joint can physically move,
 //!   `|Δφ| > max_joint_speed_rad_s · T_s` (a miscounting encoder, a loose connector);
 //! * a non-finite component of the estimated state `x̂ = [φ1, φ̇1, φ2, φ̇2]`;
@@ -14,14 +13,39 @@
 //!
 //! # Real-time contract
 //!
-//! [`check`](SafetyMonitor::check) does not allocate, block or panic; tripping on a board error
-//! copies the error's message (once).
+//! [`check`](SafetyMonitor::check) does not allocate, block or panic.
+//!
+//! The monitor knows nothing of boards: it is given the measured angles `[φ1, φ2]` as plain
+//! values (a board's `Angles` converts into them). A board I/O error is the loop's to handle
+//! (it stops safely on it without asking the monitor).
 
-use crate::error::ConfigError;
-use crate::{Angles, BoardError, ErrorKind};
 use pendubot_model::{State, wrap_angle};
 use serde::Deserialize;
 use std::fmt;
+
+/// A `[safety]` value out of range: the dotted key and what is wrong with it (the configuration
+/// crate adds the file and line).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LimitError {
+    /// The dotted key, e.g. `safety.speed_limit_rad_s`.
+    pub key: &'static str,
+    /// What is wrong with it, quoting the value.
+    pub message: String,
+}
+
+impl LimitError {
+    fn new(key: &'static str, message: String) -> LimitError {
+        LimitError { key, message }
+    }
+}
+
+impl fmt::Display for LimitError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.key, self.message)
+    }
+}
+
+impl std::error::Error for LimitError {}
 
 /// `[safety]`: the limits of the monitor.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -37,20 +61,20 @@ pub struct SafetyConfig {
 impl SafetyConfig {
     /// Checks both limits are finite and positive, and the speed limit is below the physical
     /// maximum.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), LimitError> {
         for (key, v) in [
             ("safety.max_joint_speed_rad_s", self.max_joint_speed_rad_s),
             ("safety.speed_limit_rad_s", self.speed_limit_rad_s),
         ] {
             if !v.is_finite() || v <= 0.0 {
-                return Err(ConfigError::new(
+                return Err(LimitError::new(
                     key,
                     format!("must be finite and positive, got {v}"),
                 ));
             }
         }
         if self.speed_limit_rad_s > self.max_joint_speed_rad_s {
-            return Err(ConfigError::new(
+            return Err(LimitError::new(
                 "safety.speed_limit_rad_s",
                 format!(
                     "{} is above safety.max_joint_speed_rad_s = {}",
@@ -88,13 +112,6 @@ pub enum FaultCause {
         /// The limit, rad/s.
         limit_rad_s: f64,
     },
-    /// The board reported an error.
-    BoardIo {
-        /// The error's kind.
-        kind: ErrorKind,
-        /// The error's message.
-        message: String,
-    },
 }
 
 /// A latched fault: its cause and the period (count of [`SafetyMonitor::check`] calls) it
@@ -129,7 +146,6 @@ impl fmt::Display for Fault {
                 f,
                 "joint {joint} estimated at {speed_rad_s:.2} rad/s, above the limit {limit_rad_s:.2} rad/s"
             ),
-            FaultCause::BoardIo { kind, message } => write!(f, "board error ({kind:?}): {message}"),
         }?;
         write!(f, " (period {})", self.period)
     }
@@ -142,17 +158,17 @@ impl std::error::Error for Fault {}
 pub struct SafetyMonitor {
     max_step_rad: f64,
     speed_limit_rad_s: f64,
-    last: Option<Angles>,
+    last: Option<[f64; 2]>,
     period: u64,
     fault: Option<Fault>,
 }
 
 impl SafetyMonitor {
     /// A monitor for the control period `period_s`.
-    pub fn new(cfg: &SafetyConfig, period_s: f64) -> Result<SafetyMonitor, ConfigError> {
+    pub fn new(cfg: &SafetyConfig, period_s: f64) -> Result<SafetyMonitor, LimitError> {
         cfg.validate()?;
         if !period_s.is_finite() || period_s <= 0.0 {
-            return Err(ConfigError::new(
+            return Err(LimitError::new(
                 "rt.period_us",
                 format!("must be positive, got {period_s} s"),
             ));
@@ -166,9 +182,9 @@ impl SafetyMonitor {
         })
     }
 
-    /// Checks one period's measurement and estimate. `Ok` while healthy; the (first) fault once
-    /// tripped.
-    pub fn check(&mut self, measured: &Angles, estimate: &State) -> Result<(), &Fault> {
+    /// Checks one period's measured angles `[φ1, φ2]` and estimate. `Ok` while healthy; the
+    /// (first) fault once tripped.
+    pub fn check(&mut self, measured: [f64; 2], estimate: &State) -> Result<(), &Fault> {
         let period = self.period;
         self.period += 1;
         if self.fault.is_none()
@@ -176,16 +192,16 @@ impl SafetyMonitor {
         {
             self.fault = Some(Fault { cause, period });
         }
-        self.last = Some(*measured);
+        self.last = Some(measured);
         match &self.fault {
             Some(f) => Err(f),
             None => Ok(()),
         }
     }
 
-    fn find(&self, m: &Angles, x: &State) -> Option<FaultCause> {
+    fn find(&self, m: [f64; 2], x: &State) -> Option<FaultCause> {
         if let Some(last) = self.last {
-            for (joint, now, before) in [(1u8, m.phi1, last.phi1), (2, m.phi2, last.phi2)] {
+            for (joint, now, before) in [(1u8, m[0], last[0]), (2, m[1], last[1])] {
                 let d = wrap_angle(now - before);
                 // A NaN reading trips too.
                 if d.is_nan() || d.abs() > self.max_step_rad {
@@ -196,9 +212,9 @@ impl SafetyMonitor {
                     });
                 }
             }
-        } else if !(m.phi1.is_finite() && m.phi2.is_finite()) {
+        } else if !(m[0].is_finite() && m[1].is_finite()) {
             return Some(FaultCause::EncoderJump {
-                joint: if m.phi1.is_finite() { 2 } else { 1 },
+                joint: if m[0].is_finite() { 2 } else { 1 },
                 delta_rad: f64::NAN,
                 max_rad: self.max_step_rad,
             });
@@ -218,18 +234,6 @@ impl SafetyMonitor {
         None
     }
 
-    /// Trips on a board error (a no-op if already tripped); returns the latched fault.
-    pub fn board_error<E: BoardError>(&mut self, e: &E) -> &Fault {
-        let period = self.period;
-        self.fault.get_or_insert_with(|| Fault {
-            cause: FaultCause::BoardIo {
-                kind: e.kind(),
-                message: e.to_string(),
-            },
-            period,
-        })
-    }
-
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<&Fault> {
         self.fault.as_ref()
@@ -244,7 +248,6 @@ impl SafetyMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::error::DaqError;
 
     const TS: f64 = 0.0005;
 
@@ -256,8 +259,8 @@ mod tests {
         SafetyMonitor::new(&cfg, TS).unwrap()
     }
 
-    fn a(phi1: f64, phi2: f64) -> Angles {
-        Angles { phi1, phi2 }
+    fn a(phi1: f64, phi2: f64) -> [f64; 2] {
+        [phi1, phi2]
     }
 
     fn x(v: [f64; 4]) -> State {
@@ -270,7 +273,7 @@ mod tests {
         let step = 0.9 * 60.0 * TS;
         let mut phi = 3.1;
         for _ in 0..100 {
-            m.check(&a(wrap_angle(phi), 0.0), &x([phi, 54.0 * 0.5, 0.0, 0.0]))
+            m.check(a(wrap_angle(phi), 0.0), &x([phi, 54.0 * 0.5, 0.0, 0.0]))
                 .unwrap();
             phi += step;
         }
@@ -280,9 +283,9 @@ mod tests {
     #[test]
     fn an_encoder_jump_trips_and_names_the_joint() {
         let mut m = monitor();
-        m.check(&a(0.0, 0.0), &x([0.0; 4])).unwrap();
-        m.check(&a(0.0, 0.0), &x([0.0; 4])).unwrap();
-        let f = m.check(&a(0.0, 0.05), &x([0.0; 4])).unwrap_err().clone();
+        m.check(a(0.0, 0.0), &x([0.0; 4])).unwrap();
+        m.check(a(0.0, 0.0), &x([0.0; 4])).unwrap();
+        let f = m.check(a(0.0, 0.05), &x([0.0; 4])).unwrap_err().clone();
         assert_eq!(f.period, 2);
         match f.cause {
             FaultCause::EncoderJump {
@@ -302,9 +305,9 @@ mod tests {
     #[test]
     fn the_fault_latches_and_keeps_its_first_cause() {
         let mut m = monitor();
-        m.check(&a(0.0, 0.0), &x([0.0; 4])).unwrap();
+        m.check(a(0.0, 0.0), &x([0.0; 4])).unwrap();
         let first = m
-            .check(&a(0.0, 0.0), &x([0.0, 41.0, 0.0, 0.0]))
+            .check(a(0.0, 0.0), &x([0.0, 41.0, 0.0, 0.0]))
             .unwrap_err()
             .clone();
         assert!(matches!(
@@ -313,40 +316,24 @@ mod tests {
         ));
         // everything healthy again: still faulted, same fault
         for _ in 0..10 {
-            assert_eq!(m.check(&a(0.0, 0.0), &x([0.0; 4])).unwrap_err(), &first);
+            assert_eq!(m.check(a(0.0, 0.0), &x([0.0; 4])).unwrap_err(), &first);
         }
-        let e = DaqError::new(ErrorKind::Timeout, "late");
-        assert_eq!(m.board_error(&e), &first);
+        assert_eq!(m.fault(), Some(&first));
     }
 
     #[test]
     fn a_non_finite_estimate_trips() {
         let mut m = monitor();
         let f = m
-            .check(&a(0.0, 0.0), &x([0.0, 0.0, f64::NAN, 0.0]))
+            .check(a(0.0, 0.0), &x([0.0, 0.0, f64::NAN, 0.0]))
             .unwrap_err();
         assert_eq!(f.cause, FaultCause::NonFiniteEstimate { index: 2 });
         let mut m = monitor();
-        m.check(&a(0.0, 0.0), &x([0.0; 4])).unwrap();
+        m.check(a(0.0, 0.0), &x([0.0; 4])).unwrap();
         assert!(matches!(
-            m.check(&a(f64::NAN, 0.0), &x([0.0; 4])).unwrap_err().cause,
+            m.check(a(f64::NAN, 0.0), &x([0.0; 4])).unwrap_err().cause,
             FaultCause::EncoderJump { joint: 1, .. }
         ));
-    }
-
-    #[test]
-    fn a_board_error_trips_with_its_kind_and_message() {
-        let mut m = monitor();
-        let e = DaqError::new(ErrorKind::Disconnected, "usb gone");
-        let f = m.board_error(&e).clone();
-        assert_eq!(
-            f.cause,
-            FaultCause::BoardIo {
-                kind: ErrorKind::Disconnected,
-                message: "usb gone".into()
-            }
-        );
-        assert!(m.check(&a(0.0, 0.0), &x([0.0; 4])).is_err());
     }
 
     #[test]

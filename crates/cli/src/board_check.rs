@@ -1,22 +1,14 @@
-//! Library functions behind `pendubot board check` and `pendubot board calibrate`: a live view
-//! of the encoders with the amplifier disabled, and recording the zero offsets with the arm
-//! hanging at rest.
+//! Library functions behind `pendubot board check` and `pendubot board calibrate-zero`: a live
+//! view of the encoders with the amplifier disabled, and recording the zero offsets with the
+//! arm hanging at rest. They take any board the opener (`pendubot_runner::boards`) opens.
 //!
 //! Neither runs in the control loop; they sleep and allocate freely. Both keep the hardware
 //! watchdog alive by calling [`Board::heartbeat`] every millisecond.
 
-use crate::calibration::RawEncoders;
-use crate::{Angles, Board};
+use pendubot_daq::calibration::RawEncoders;
+use pendubot_daq::{Angles, Board, DaqError, Describe};
 use std::io::{self, Write};
 use std::time::{Duration, Instant};
-
-/// Boards that can say how they are wired (for `board check`).
-pub trait Describe {
-    /// A few lines: the card, and which channel each joint, the motor and the enable line use.
-    fn describe(&self) -> String {
-        "no wiring description for this board".to_string()
-    }
-}
 
 /// How often the checks touch the board (and reload the watchdog).
 const POLL: Duration = Duration::from_millis(1);
@@ -194,9 +186,9 @@ impl ZeroOffsets {
 
 /// Why [`calibrate_zero`] failed.
 #[derive(Debug)]
-pub enum CalibrateError<E> {
+pub enum CalibrateError {
     /// The board failed.
-    Board(E),
+    Board(DaqError),
     /// The arm moved by more than `tolerance_counts` while the offsets were sampled.
     Moving {
         /// 1 or 2.
@@ -206,7 +198,7 @@ pub enum CalibrateError<E> {
     },
 }
 
-impl<E: std::fmt::Display> std::fmt::Display for CalibrateError<E> {
+impl std::fmt::Display for CalibrateError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             CalibrateError::Board(e) => write!(f, "board error while calibrating: {e}"),
@@ -221,14 +213,14 @@ impl<E: std::fmt::Display> std::fmt::Display for CalibrateError<E> {
     }
 }
 
-impl<E: std::error::Error> std::error::Error for CalibrateError<E> {}
+impl std::error::Error for CalibrateError {}
 
 /// Samples both encoders for half a second with the amplifier disabled and the arm hanging at
 /// rest, and returns their counts as the zero offsets. Fails if either count spreads by more
 /// than 2 counts (the arm was still swinging).
-pub fn calibrate_zero<B>(board: &mut B) -> Result<ZeroOffsets, CalibrateError<<B as Board>::Error>>
+pub fn calibrate_zero<B>(board: &mut B) -> Result<ZeroOffsets, CalibrateError>
 where
-    B: Board + RawEncoders<Error = <B as Board>::Error>,
+    B: Board<Error = DaqError> + RawEncoders,
 {
     const SAMPLES: usize = 500;
     const TOLERANCE: i64 = 2;

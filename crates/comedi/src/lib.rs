@@ -9,19 +9,23 @@
 //!
 //! Comedi has no hardware watchdog: [`heartbeat`](Board::heartbeat) does nothing, and a hung
 //! process leaves the last output on the DAC (see `docs/hardware.md` for an external watchdog).
-//! Faults latch as in [`crate::quanser`]. Errors carry `comedi_strerror(comedi_errno())`.
+//! Faults latch as in `pendubot-quanser`. Errors carry `comedi_strerror(comedi_errno())`.
 //!
 //! A DAC code is `comedi_from_phys(V)`, so 0 V is written as the code nearest 0 V (on a 12-bit
 //! ±5 V DAC, 2048 = +1.2 mV).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
-use crate::calibration::{Joint, JointScale, MotorScale, RawEncoders};
-use crate::check::Describe;
-use crate::config::{ComediConfig, RigCalibration};
-use crate::dynlib;
-use crate::error::DaqError;
-use crate::latch::Latched;
-use crate::{Angles, Board, ErrorKind};
 use libloading::Library;
+use pendubot_daq::DaqError;
+use pendubot_daq::Describe;
+use pendubot_daq::calibration::{Joint, JointScale, MotorScale, RawEncoders};
+use pendubot_daq::config::{ComediConfig, RigCalibration};
+use pendubot_daq::dynlib;
+use pendubot_daq::latch::Latched;
+use pendubot_daq::{Angles, Board, EmergencyZero, ErrorKind};
 use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 
 /// `comedi_t *`.
@@ -161,7 +165,7 @@ pub struct ComediBoard {
     fault: Option<DaqError>,
     last_volts: f64,
     /// Cleared on drop: the panic hook's handles then do nothing.
-    liveness: crate::emergency::Liveness,
+    liveness: pendubot_daq::emergency::Liveness,
 }
 
 // SAFETY: the device handle is only used through `&mut self` (one thread at a time).
@@ -461,7 +465,7 @@ impl Board for ComediBoard {
     /// The 0 V code (computed here, once) on the DAC channel, then the enable line off,
     /// through the library's own function pointers and the open device: no lock, no
     /// allocation, no message.
-    fn emergency_zero(&mut self) -> Option<crate::EmergencyZero> {
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
         let mut rng = self.dac_range;
         // SAFETY: a valid range struct (our copy) and the channel's maxdata.
         let zero_code = unsafe { (self.api.from_phys)(0.0, &mut rng, self.dac_maxdata) };
@@ -471,7 +475,7 @@ impl Board for ComediBoard {
         let c = &self.cfg;
         let (sub, chan, range, aref) = (c.dac_subdevice, c.dac_channel, c.dac_range_index, c.aref);
         let enable = c.dio_subdevice.zip(c.enable_line);
-        Some(crate::EmergencyZero::new(move || {
+        Some(EmergencyZero::new(move || {
             if !alive.load(std::sync::atomic::Ordering::Acquire) {
                 return;
             }
@@ -487,8 +491,6 @@ impl Board for ComediBoard {
 }
 
 impl RawEncoders for ComediBoard {
-    type Error = DaqError;
-
     fn read_raw_counts(&mut self) -> Result<[i64; 2], DaqError> {
         let raw = self.read_raw()?;
         Ok([self.joints[0].decode(raw[0]), self.joints[1].decode(raw[1])])
