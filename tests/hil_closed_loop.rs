@@ -8,25 +8,15 @@
 
 use pendubot_control::Hybrid;
 use pendubot_daq::config::{
-    CounterEncoding, EnableLine, JointCalibration, MotorConfig, QuanserHilConfig, RigCalibration,
+    CounterEncoding, EnableLine, MotorConfig, QuanserHilConfig, RigCalibration,
 };
 use pendubot_quanser::QuanserBoard;
 use pendubot_runner::ControlLoop;
+use pendubot_standin_probe::joint;
 use std::ffi::{CString, c_char};
 use std::path::PathBuf;
 use std::time::Duration;
 use system_tests::config;
-
-fn joint(channel: u32) -> JointCalibration {
-    JointCalibration {
-        encoder_channel: channel,
-        counts_per_rev: 4096,
-        sign: 1,
-        zero_offset_counts: 0,
-        counter_bits: 32,
-        counter_encoding: CounterEncoding::TwosComplement,
-    }
-}
 
 #[test]
 fn the_hybrid_controller_swings_up_through_the_hil_backend() {
@@ -35,8 +25,8 @@ fn the_hybrid_controller_swings_up_through_the_hil_backend() {
     let params = c.hybrid_params().unwrap();
     // The stand-in's motor gives 1 N·m per volt; the same 10 N·m limit as the simulated board.
     let rig = RigCalibration {
-        joint1: joint(0),
-        joint2: joint(1),
+        joint1: joint(0, 0, 32, CounterEncoding::TwosComplement),
+        joint2: joint(1, 0, 32, CounterEncoding::TwosComplement),
         motor: MotorConfig {
             torque_to_volts: 1.0,
             dac_range_v: 10.0,

@@ -4,7 +4,7 @@
 
 use pendubot::board_check::{CalibrateError, board_check, calibrate_zero};
 use pendubot_quanser::QuanserBoard;
-use pendubot_standin_probe::{Card, hil_cfg, rig};
+use pendubot_standin_probe::{Card, hil_at_rest};
 use std::f64::consts::{PI, TAU};
 use std::time::Duration;
 
@@ -12,10 +12,8 @@ const TS: Duration = Duration::from_micros(500);
 const Q: f64 = TAU / 4096.0; // one count
 
 fn open_hil(id: &str, rest: (i64, i64)) -> (Card, QuanserBoard) {
-    let card = Card::new(id);
-    card.set_encoders(rest.0, rest.1);
-    let b = QuanserBoard::open(&hil_cfg(id), &rig(rest.0, rest.1), TS).unwrap();
-    (card, b)
+    let (card, cfg, rig) = hil_at_rest(id, rest);
+    (card, QuanserBoard::open(&cfg, &rig, TS).unwrap())
 }
 
 #[test]

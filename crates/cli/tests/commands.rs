@@ -129,3 +129,36 @@ fn board_check_runs_on_the_simulated_board_and_calibration_refuses_it() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs no calibration"));
 }
+
+#[test]
+fn board_tools_refuse_a_hardware_board_whose_library_is_missing_with_exit_3() {
+    let mut sets = vec![
+        "board.kind=\"quanser-hil\"".to_string(),
+        "board.quanser_hil.library=\"/nonexistent/libhil.so\"".into(),
+        "board.quanser_hil.card_type=\"q8_usb\"".into(),
+        "board.quanser_hil.analog_channel=0".into(),
+        "board.motor.torque_to_volts=2.0".into(),
+        "board.motor.dac_range_v=10.0".into(),
+        "board.motor.torque_limit_nm=1.5".into(),
+    ];
+    for (j, ch) in [(1, 0), (2, 1)] {
+        sets.push(format!("board.joint{j}.encoder_channel={ch}"));
+        sets.push(format!("board.joint{j}.counts_per_rev=4096"));
+        sets.push(format!("board.joint{j}.sign=1"));
+    }
+    for tool in [&["check", "--seconds", "0.2"][..], &["calibrate-zero"]] {
+        let mut args = vec!["board"];
+        args.extend_from_slice(tool);
+        for s in &sets {
+            args.extend(["--set", s.as_str()]);
+        }
+        let out = run(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{tool:?}: {err}");
+        assert!(
+            err.contains("cannot open the Quanser board: cannot load the")
+                && err.contains("/nonexistent/libhil.so"),
+            "{tool:?}: {err}"
+        );
+    }
+}

@@ -6,7 +6,7 @@ use pendubot_daq::calibration::RawEncoders;
 use pendubot_daq::config::EnableLine;
 use pendubot_daq::{Board, BoardError, DaqError, ErrorKind};
 use pendubot_quanser::QuanserBoard;
-use pendubot_standin_probe::{Card, hil_cfg, rig};
+use pendubot_standin_probe::{Card, hil_at_rest, hil_cfg, rig};
 use std::f64::consts::{PI, TAU};
 use std::time::Duration;
 
@@ -14,10 +14,8 @@ const TS: Duration = Duration::from_micros(500);
 const Q: f64 = TAU / 4096.0; // one count
 
 fn open_hil(id: &str, rest: (i64, i64)) -> (Card, QuanserBoard) {
-    let card = Card::new(id);
-    card.set_encoders(rest.0, rest.1);
-    let b = QuanserBoard::open(&hil_cfg(id), &rig(rest.0, rest.1), TS).unwrap();
-    (card, b)
+    let (card, cfg, rig) = hil_at_rest(id, rest);
+    (card, QuanserBoard::open(&cfg, &rig, TS).unwrap())
 }
 
 fn close(a: f64, b: f64, tol: f64) -> bool {

@@ -1,5 +1,5 @@
 //! A stand-in for comedilib, built as `libcomedi.so` with the real symbol names, simulating a
-//! MultiQ-3 wired to a pendubot, so `pendubot-daq` is tested through the same dynamic-loading
+//! MultiQ-3 wired to a pendubot, so `pendubot-comedi` is tested through the same dynamic-loading
 //! path as on a rig.
 //!
 //! Each device is identified by its file name (`comedi_open("/dev/…")`, any name works); its

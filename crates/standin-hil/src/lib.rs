@@ -1,5 +1,5 @@
 //! A stand-in for the Quanser HIL library, built as `libhil.so` with the real symbol names, so
-//! `pendubot-daq` is tested through the same dynamic-loading path as on a rig.
+//! `pendubot-quanser` is tested through the same dynamic-loading path as on a rig.
 //!
 //! Each card is identified by its card identifier string (`hil_open(type, id, …)`); its state
 //! lives in a process-wide registry and outlives `hil_close`, so tests can inspect what a board

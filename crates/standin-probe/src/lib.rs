@@ -325,3 +325,11 @@ pub fn multiq3_cfg(device: &str) -> ComediConfig {
         }),
     }
 }
+
+/// A stand-in Q8-USB card `id` resting at the encoder counts `rest`, with the configuration and
+/// rig ([`hil_cfg`], [`rig`]) that open it.
+pub fn hil_at_rest(id: &str, rest: (i64, i64)) -> (Card, QuanserHilConfig, RigCalibration) {
+    let card = Card::new(id);
+    card.set_encoders(rest.0, rest.1);
+    (card, hil_cfg(id), rig(rest.0, rest.1))
+}
