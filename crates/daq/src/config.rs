@@ -1,6 +1,8 @@
 //! The `[board.*]` configuration of the hardware backends: serde types (parsed with
 //! `deny_unknown_fields`) and their validation, whose errors name the dotted key and quote the
-//! value.
+//! value. [`BoardConfig::spec`] turns the raw table into the typed, validated [`BoardSpec`]
+//! (`Sim`, `QuanserHil`, `Comedi`), which the configuration's `load()` produces (adding file and
+//! line to the errors) and the one opener (`pendubot_runner::boards::open`) opens.
 //!
 //! ```toml
 //! [board]
