@@ -53,7 +53,7 @@ fn planned_throws_allocate_nothing_in_the_loop() {
     let mut qs = [0i8; 8];
     let mut n = 0usize;
     for k in 0..10_000u64 {
-        let plan = planner.before(k, &lp.hybrid);
+        let plan = planner.before(k, &lp.law);
         // Only the control period itself is counted here: read, estimate, decide (with the
         // plan read in place), write.
         let (p, a) = count_allocations_with(|| lp.period_with_plan(plan)).unwrap();
@@ -65,7 +65,7 @@ fn planned_throws_allocate_nothing_in_the_loop() {
             qs[n] = j.to.q.value();
             n += 1;
         }
-        let (_, b) = count_allocations_with(|| planner.after(k, &lp.hybrid)).unwrap();
+        let (_, b) = count_allocations_with(|| planner.after(k, &lp.law)).unwrap();
         planner_allocations += b;
     }
     assert!(

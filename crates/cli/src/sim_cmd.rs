@@ -5,13 +5,13 @@ use crate::common::{ConfigArgs, usage};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use pendubot_config::{Config, ScheduleRequirement};
+use pendubot_control::Excite;
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_daq::Board;
 use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Record, RingSink, Tap, WriterHandle};
 use pendubot_model::{Equilibrium, State};
-use pendubot_runner::excite::ExciteLoop;
 use pendubot_runner::sim::{
     ModeJson, SimRun, Summary, Throws, random_state, simulate_scripted, state_fault,
 };
@@ -529,15 +529,22 @@ fn run_excite(
     let board = SimBoard::new(settings, ts, x0, pulses)?.with_script(script.clone())?;
     // The daemon's excite period, on the simulated board.
     let g = &config.gains;
-    let mut lp = ExciteLoop::new(
-        board,
+    let limit = board.torque_limit_nm();
+    let law = Excite::new(
         excitation,
         config.plant,
         g.l,
         g.kappa_u.clone(),
         g.kappa_r.clone(),
         ts,
+        limit,
     );
+    let mut lp = pendubot_runner::ControlLoop::new(board, law);
+    if let Some(s) = &config.safety {
+        let mon = pendubot_daq::safety::SafetyMonitor::new(s, ts)
+            .map_err(|e| anyhow!("[safety]: {}: {}", e.key, e.message))?;
+        lp = lp.with_safety(mon);
+    }
     let steps = (args.duration / ts).round() as u64;
     let start = Instant::now();
     let mut max_abs_u: f64 = 0.0;
@@ -551,7 +558,7 @@ fn run_excite(
         if args.realtime && k % 20 == 0 {
             pace(start, t);
         }
-        let p = match lp.period(1) {
+        let p = match lp.period_elapsed(1, None) {
             Ok(p) => p,
             Err(e) => {
                 fault = Some(format!("the control period failed: {e}"));

@@ -7,7 +7,10 @@
 //! * [`schedule`]: the throws α_r→u, α_ur→r, α_ru→r: nominal trajectories x*(τ), u*(τ) with a
 //!   time-varying LQR gain K(τ), tracked in closed loop (or replayed open-loop as in the paper).
 //! * [`excitation`]: the open-loop identification excitation of section III-A (it runs in the
-//!   loop, so it lives here; the fit of θ from its logs is `pendubot-identify`).
+//!   loop, so it lives here; the fit of θ from its logs is `pendubot-identify`), and
+//!   [`excite`], that excitation with its observer as a loop law.
+//! * [`law`]: the [`Law`] trait the one control path (`pendubot_runner::ControlLoop`) runs:
+//!   [`Hybrid`] and [`Excite`].
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
@@ -19,12 +22,16 @@
 )]
 
 pub mod excitation;
+pub mod excite;
+pub mod law;
 pub mod laws;
 pub mod observer;
 pub mod plan;
 pub mod schedule;
 pub mod supervisor;
 
+pub use excite::{EXCITE_MODE, Excite};
+pub use law::Law;
 pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
 pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};

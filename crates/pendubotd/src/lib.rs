@@ -38,7 +38,6 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
-pub mod controller;
 pub mod instance;
 pub mod notify;
 pub mod rtloop;
@@ -54,8 +53,8 @@ use clap::{Parser, ValueEnum};
 use pendubot_config::{
     BoardKind, Config, ConfigError, OnLogFailure, Override, ScheduleRequirement,
 };
-use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationConfig, ExcitationError};
+use pendubot_control::{Excite, Hybrid, Law};
 use pendubot_daq::Board;
 use pendubot_daq::comedi::ComediBoard;
 use pendubot_daq::config::BoardConfig;
@@ -65,9 +64,10 @@ use pendubot_daq::sim::SimBoard;
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
+use pendubot_planner::handoff::LoopSide;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
+use pendubot_runner::ControlLoop;
 
-use crate::controller::{Controller, ExciteMode, HybridMode};
 use crate::notify::Notifier;
 use crate::rtloop::{LoopCore, RunResult, Shared, Stop};
 
@@ -388,7 +388,7 @@ fn with_controller<B: Board + Send + 'static>(
             let params = cfg.hybrid_params().map_err(Failure::config)?;
             let Some((loop_side, planner_side)) = pendubot_planner::handoff::channel(&params)
             else {
-                return launch(HybridMode::new(board, Hybrid::new(params)), ctx);
+                return launch(ControlLoop::new(board, Hybrid::new(params)), None, ctx);
             };
             // The planner on its own (not real-time) thread, a cycle every `every_periods`.
             let every = params.planner.map_or(40, |p| p.settings.every_periods);
@@ -411,7 +411,8 @@ fn with_controller<B: Board + Send + 'static>(
             )
             .map_err(|e| Failure::start(anyhow!("cannot start the planner thread: {e}")))?;
             let code = launch(
-                HybridMode::with_planner(board, Hybrid::new(params), loop_side),
+                ControlLoop::new(board, Hybrid::new(params)),
+                Some(loop_side),
                 ctx,
             );
             stop.store(true, Ordering::Relaxed);
@@ -428,16 +429,17 @@ fn with_controller<B: Board + Send + 'static>(
         RunMode::Excite => {
             let ex = excitation(cfg)?;
             let g = &cfg.gains;
-            let ctrl = ExciteMode::new(pendubot_runner::excite::ExciteLoop::new(
-                board,
+            let limit = board.torque_limit_nm();
+            let law = Excite::new(
                 ex,
                 cfg.plant,
                 g.l,
                 g.kappa_u.clone(),
                 g.kappa_r.clone(),
                 cfg.ts(),
-            ));
-            launch(ctrl, ctx)
+                limit,
+            );
+            launch(ControlLoop::new(board, law), None, ctx)
         }
     }
 }
@@ -458,9 +460,16 @@ fn log_path(dir: &std::path::Path, t: SystemTime) -> PathBuf {
 
 type SinkHandOff = (RingSink, Arc<AtomicU64>);
 
-fn launch<K: Controller + Send + 'static>(ctrl: K, ctx: Ctx<'_>) -> Result<i32, Failure>
+/// Runs the control path `ctrl` (with the planner's hand-off `planner`, if it runs) on the
+/// real-time thread, with the log writer, the live view and the notifier around it.
+fn launch<B, L>(
+    ctrl: ControlLoop<B, L>,
+    planner: Option<LoopSide>,
+    ctx: Ctx<'_>,
+) -> Result<i32, Failure>
 where
-    K::Board: Send,
+    B: Board + Send + 'static,
+    L: Law + Send + 'static,
 {
     let cfg = ctx.cfg;
     let period_ns = u64::from(cfg.rt.period_us) * 1_000;
@@ -522,15 +531,14 @@ where
             }
             let (sink, drops) = sink_rx.recv().ok()?;
             let mut runner = Runner::new(MonotonicClock, runner_cfg);
-            let mut core = LoopCore::new(
-                ctrl,
-                sink,
-                safety,
-                loop_shared,
-                period_ns,
-                duration,
-                Some(drops),
-            );
+            let ctrl = match safety {
+                Some(monitor) => ctrl.with_safety(monitor),
+                None => ctrl,
+            };
+            let mut core = LoopCore::new(ctrl, sink, loop_shared, period_ns, duration, Some(drops));
+            if let Some(side) = planner {
+                core = core.with_planner(side);
+            }
             if degraded > 0 {
                 core.log_event(
                     0.0,

@@ -5,10 +5,12 @@
 //! 1. if a timing window closed, push a `TimingSnapshot` (with the sink's drop counter);
 //! 2. if a stop was asked for (signal) or the `--duration` is reached: zero torque, amplifier off,
 //!    stop — so a SIGTERM takes effect within one period;
-//! 3. one control period ([`Controller::period`]), then the optional `SafetyMonitor` on the
-//!    measurement and estimate (a trip zeroes the output in the same cycle, microseconds after
-//!    the write);
-//! 4. push a `StateSample`, and a `ModeChange` on a jump;
+//! 3. one period of the one control path, `pendubot_runner::ControlLoop::period_elapsed`
+//!    (read, the law — hybrid or excitation —, the optional `SafetyMonitor`, which trips before
+//!    the command is written, write, heartbeat; any fault zeroes the output first), with the
+//!    planner's latest plan when the planner runs, after which the estimate goes to the planner;
+//! 4. push the period's `StateSample`, and a `ModeChange` on a jump
+//!    (`pendubot_runner::log_records`, as `pendubot sim` logs them);
 //! 5. publish the heartbeat, mode and counters in [`Shared`] atomics for the notifier thread.
 //!
 //! [`run`] arms the board's pre-armed zero ([`pendubot_daq::EmergencyZero`]) on the loop thread
@@ -34,14 +36,12 @@ use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
-use pendubot_daq::safety::SafetyMonitor;
+use pendubot_control::Law;
 use pendubot_daq::{Board, EmergencyZero};
-use pendubot_log::{
-    Level, LogEvent, LogSink, ModeChange, Record, RingSink, StateSample, Stats, TimingSnapshot,
-};
+use pendubot_log::{Level, LogEvent, LogSink, Record, RingSink, Stats, TimingSnapshot};
+use pendubot_planner::handoff::LoopSide;
 use pendubot_rt::{Clock, Cycle, Runner, StopReason, TimingTotals, TimingWindow};
-
-use crate::controller::{Controller, PeriodFault};
+use pendubot_runner::{ControlLoop, LoopFault};
 
 /// Counters the loop publishes for the non-real-time threads (notifier, status), all updated
 /// with relaxed atomic stores: no locks between the loop and its observers.
@@ -97,6 +97,24 @@ impl Stop {
     }
 }
 
+/// Why a control period failed; the output is already zero and the amplifier off.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PeriodFault {
+    /// The board failed.
+    Board(String),
+    /// The estimate became non-finite.
+    Estimate,
+}
+
+impl std::fmt::Display for PeriodFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PeriodFault::Board(m) => write!(f, "board error: {m}"),
+            PeriodFault::Estimate => f.write_str("the state estimate is not finite"),
+        }
+    }
+}
+
 /// A fault that stopped the loop.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
@@ -119,6 +137,18 @@ pub enum Fault {
     Clock(String),
     /// The loop panicked.
     Panic(String),
+}
+
+impl<E: std::error::Error> From<LoopFault<E>> for Fault {
+    /// The control path's fault as the daemon reports it (the message is built here, once,
+    /// after the output is already zero).
+    fn from(f: LoopFault<E>) -> Fault {
+        match f {
+            LoopFault::Board(e) => Fault::Period(PeriodFault::Board(e.to_string())),
+            LoopFault::Estimate => Fault::Period(PeriodFault::Estimate),
+            LoopFault::Safety(f) => Fault::Safety(f.to_string()),
+        }
+    }
 }
 
 impl Fault {
@@ -163,14 +193,15 @@ impl std::fmt::Display for Fault {
 /// The `/log` message of the final line, followed by the number of control periods run.
 pub const STOPPED_MESSAGE: &str = "loop stopped; control periods run:";
 
-/// The loop body's state: controller (with its board), sink, monitor and counters.
-pub struct LoopCore<K: Controller, S: LogSink = RingSink> {
-    /// The controller and its board.
-    pub ctrl: K,
+/// The loop body's state: the control path (board, law, safety monitor), the planner's
+/// hand-off, the sink and the counters.
+pub struct LoopCore<B: Board, L: Law, S: LogSink = RingSink> {
+    /// The one control path: board, law and the optional safety monitor.
+    pub ctrl: ControlLoop<B, L>,
+    /// The loop's end of the planner's hand-off (issue 14), when the planner runs.
+    pub planner: Option<LoopSide>,
     /// Where records go.
     pub sink: S,
-    /// The optional safety monitor.
-    pub safety: Option<SafetyMonitor>,
     /// Counters for the notifier.
     pub shared: Arc<Shared>,
     ts: f64,
@@ -185,13 +216,12 @@ pub struct LoopCore<K: Controller, S: LogSink = RingSink> {
     last_index: Option<u64>,
 }
 
-impl<K: Controller, S: LogSink> LoopCore<K, S> {
+impl<B: Board, L: Law, S: LogSink> LoopCore<B, L, S> {
     /// A loop body for period `period_ns`, stopping after `duration_s` if given. `drops` is the
     /// sink's shared drop counter, reported in every timing snapshot.
     pub fn new(
-        ctrl: K,
+        ctrl: ControlLoop<B, L>,
         sink: S,
-        safety: Option<SafetyMonitor>,
         shared: Arc<Shared>,
         period_ns: u64,
         duration_s: Option<f64>,
@@ -200,11 +230,12 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
         let period_ns = period_ns.max(1);
         let ts = period_ns as f64 * 1e-9;
         let end_index = duration_s.map(|d| (d.max(0.0) / ts).round() as u64);
-        shared.set_mode(ctrl.mode().q.value(), ctrl.mode().p);
+        let mode = ctrl.law.mode();
+        shared.set_mode(mode.q.value(), mode.p);
         Self {
             ctrl,
+            planner: None,
             sink,
-            safety,
             shared,
             ts,
             period_ns,
@@ -216,6 +247,14 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             skipped: 0,
             last_index: None,
         }
+    }
+
+    /// With the loop's end of a planner thread's hand-off: each period reads the latest plan
+    /// and publishes the estimate, both wait-free. Only a law with a hybrid controller
+    /// (`Law::hybrid`) publishes.
+    pub fn with_planner(mut self, side: LoopSide) -> Self {
+        self.planner = Some(side);
+        self
     }
 
     /// Control periods run so far (one state sample each).
@@ -274,7 +313,7 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
     }
 
     fn safe_stop(&mut self) {
-        let _ = self.ctrl.board().safe_stop();
+        let _ = self.ctrl.board.safe_stop();
     }
 
     /// One cycle of the loop (see the module docs).
@@ -303,39 +342,21 @@ impl<K: Controller, S: LogSink> LoopCore<K, S> {
             c.index.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
         });
         self.last_index = Some(c.index);
-        let step = match self.ctrl.period(elapsed) {
-            Ok(s) => s,
-            Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
+        let plan = self.planner.as_mut().and_then(LoopSide::plan);
+        let period = match self.ctrl.period_elapsed(elapsed, plan) {
+            Ok(p) => p,
+            Err(f) => return ControlFlow::Break(Stop::Fault(f.into())),
         };
-        if let Some(mon) = self.safety.as_mut()
-            && let Err(fault) = mon.check(&step.y, &step.x_hat)
-        {
-            let msg = fault.to_string();
-            self.safe_stop();
-            return ControlFlow::Break(Stop::Fault(Fault::Safety(msg)));
+        if let (Some(side), Some(h)) = (self.planner.as_mut(), self.ctrl.law.hybrid()) {
+            side.publish(h);
         }
         self.periods += 1;
-        self.push(Record::State(StateSample {
-            t,
-            x_hat: [step.x_hat[0], step.x_hat[1], step.x_hat[2], step.x_hat[3]],
-            phi_meas: [step.y.phi1, step.y.phi2],
-            u: step.u,
-            q: step.mode.q.value(),
-            p: step.mode.p,
-            tau: step.tau,
-            v_u: step.v_u,
-            v_r: step.v_r,
-            w_r: step.w_r,
-        }));
-        if let Some(j) = step.jump {
-            self.push(Record::Mode(ModeChange {
-                t,
-                from_q: j.from.q.value(),
-                to_q: j.to.q.value(),
-                p: j.to.p,
-                reason: j.reason.as_str(),
-            }));
+        let (state, mode) = pendubot_runner::log_records(t, &period);
+        self.push(Record::State(state));
+        if let Some(m) = mode {
+            self.push(Record::Mode(m));
         }
+        let step = period.out;
         self.shared.set_mode(step.mode.q.value(), step.mode.p);
         self.shared.heartbeat.store(self.periods, Ordering::Relaxed);
         ControlFlow::Continue(())
@@ -429,12 +450,12 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 
 /// Runs `core` on `runner` until it stops (see the module docs); the board is safe-stopped on
 /// every exit path, the last partial timing window and the reason are logged.
-pub fn run<C: Clock, K: Controller, S: LogSink>(
+pub fn run<C: Clock, B: Board, L: Law, S: LogSink>(
     runner: &mut Runner<C>,
-    core: &mut LoopCore<K, S>,
+    core: &mut LoopCore<B, L, S>,
 ) -> RunResult {
     // Armed before the first period, on this thread: the hook fires it on a panic.
-    arm(core.ctrl.board().emergency_zero());
+    arm(core.ctrl.board.emergency_zero());
     let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| runner.run(|c| core.cycle(c))));
     // Whatever happened, the output is zero and the amplifier off before anything else.
     core.safe_stop();

@@ -1,10 +1,13 @@
-//! The control path, once: [`ControlLoop::period`] reads the board, runs the observer and the
-//! hybrid supervisor, and writes the command — the same code in the daemon's real-time loop
-//! (real clock) and in `pendubot sim`, the design tools and the tests (virtual time, through
-//! [`simulate`]). Only the clock and the board differ, never this path.
+//! The control path, once: [`ControlLoop::period`] reads the board, runs a law (the paper's
+//! hybrid controller, or the identification excitation: `pendubot_control::Law`), checks the
+//! safety monitor, and writes the command — the same code in the daemon's real-time loop (real
+//! clock) and in `pendubot sim`, the design tools and the tests (virtual time, through
+//! [`simulate`](sim::simulate)). Only the clock and the board differ, never this path. The log
+//! records of a period are built once too ([`log_records`]).
 //!
-//! Safety: any board error or a non-finite estimate drives the output to zero and disables the
-//! amplifier before the error is returned.
+//! Safety: any board error, a non-finite estimate or a safety trip drives the output to zero
+//! and disables the amplifier before the error is returned; a trip does so before the period's
+//! command is written.
 //!
 //! Real-time contract: `period` allocates nothing, does no I/O besides the board, and does not
 //! panic.
@@ -14,13 +17,12 @@
 )]
 
 pub mod bench;
-pub mod excite;
 pub mod grid;
 pub mod sim;
 pub mod stepper;
 
 use nalgebra::Vector2;
-use pendubot_control::{Hybrid, Output, Plan};
+use pendubot_control::{Hybrid, Law, Output, Plan};
 use pendubot_daq::safety::SafetyMonitor;
 use pendubot_daq::{Angles, Board, ErrorKind};
 
@@ -59,24 +61,25 @@ pub struct Period {
     pub out: Output,
 }
 
-/// The board and the controller, wired.
+/// The board and the law, wired: the hybrid controller by default, or the excitation
+/// (`ControlLoop<B, pendubot_control::Excite>`).
 #[derive(Debug)]
-pub struct ControlLoop<B: Board> {
+pub struct ControlLoop<B: Board, L: Law = Hybrid> {
     /// The board.
     pub board: B,
-    /// The hybrid controller.
-    pub hybrid: Hybrid,
+    /// The law.
+    pub law: L,
     /// The optional safety monitor (`[safety]`), checked every period before the write.
     pub safety: Option<SafetyMonitor>,
     k: u64,
 }
 
-impl<B: Board> ControlLoop<B> {
-    /// Wires a board and a controller.
-    pub fn new(board: B, hybrid: Hybrid) -> ControlLoop<B> {
+impl<B: Board, L: Law> ControlLoop<B, L> {
+    /// Wires a board and a law.
+    pub fn new(board: B, law: L) -> ControlLoop<B, L> {
         ControlLoop {
             board,
-            hybrid,
+            law,
             safety: None,
             k: 0,
         }
@@ -84,9 +87,14 @@ impl<B: Board> ControlLoop<B> {
 
     /// With the safety monitor `monitor`: a period whose measurement or estimate trips it
     /// stops safely before writing its command.
-    pub fn with_safety(mut self, monitor: SafetyMonitor) -> ControlLoop<B> {
+    pub fn with_safety(mut self, monitor: SafetyMonitor) -> ControlLoop<B, L> {
         self.safety = Some(monitor);
         self
+    }
+
+    /// Periods completed so far.
+    pub fn periods(&self) -> u64 {
+        self.k
     }
 
     /// One control period: read, estimate, decide, write, heartbeat.
@@ -114,9 +122,7 @@ impl<B: Board> ControlLoop<B> {
             Ok(y) => y,
             Err(e) => return Err(self.fail(LoopFault::Board(e))),
         };
-        let out = self
-            .hybrid
-            .step_elapsed(Vector2::new(y.phi1, y.phi2), periods, plan);
+        let out = self.law.step(Vector2::new(y.phi1, y.phi2), periods, plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
         }

@@ -146,7 +146,7 @@ pub fn simulate_scripted(
     let mut fault = state_fault(&run.x0);
     let mut done = 0u64;
     while done < steps && fault.is_none() {
-        let plan = planner.as_mut().and_then(|p| p.before(done, &lp.hybrid));
+        let plan = planner.as_mut().and_then(|p| p.before(done, &lp.law));
         let period = match lp.period_with_plan(plan) {
             Ok(p) => p,
             // A non-finite estimate on the simulator: the output is zero; report and stop.
@@ -156,7 +156,7 @@ pub fn simulate_scripted(
             }
         };
         if let Some(p) = planner.as_mut() {
-            p.after(done, &lp.hybrid);
+            p.after(done, &lp.law);
         }
         done += 1;
         let t = period.k as f64 * ts;
@@ -182,7 +182,7 @@ pub fn simulate_scripted(
         fault = state_fault(&lp.board.true_state());
     }
     let x = lp.board.true_state();
-    let mode = lp.hybrid.mode();
+    let mode = lp.law.mode();
     let end = done as f64 * ts;
     let upright =
         mode.q == -3 && upright_since.is_some_and(|t| end - t >= 1.0) && kappa_u.v(&x) <= c_hat_u;

@@ -225,3 +225,42 @@ fn a_safety_trip_stops_safely_before_the_command_is_written() {
     assert!(matches!(lp.period(), Err(LoopFault::Safety(_))));
     lp.board.done();
 }
+
+#[test]
+fn the_excitation_law_runs_the_same_period_and_stops_safely_on_a_bad_estimate() {
+    use pendubot_control::excitation::{Excitation, ExcitationConfig};
+    use pendubot_control::{EXCITE_MODE, Excite, Reason};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+    let c =
+        pendubot_config::load(&path, &[], pendubot_config::ScheduleRequirement::Required).unwrap();
+    let ec = ExcitationConfig {
+        ts: c.ts(),
+        ..ExcitationConfig::PAPER
+    };
+    let law = Excite::new(
+        Excitation::new(&ec, 7).unwrap(),
+        c.plant,
+        c.gains.l,
+        c.gains.kappa_u.clone(),
+        c.gains.kappa_r.clone(),
+        c.ts(),
+        c.torque_limit_nm(),
+    );
+    let mut calls: Vec<Call> = (0..2).flat_map(|_| healthy()).collect();
+    calls.push(Call::Read(Ok(Angles {
+        phi1: f64::NAN,
+        phi2: 0.0,
+    })));
+    calls.extend(STOP);
+    let mut lp = ControlLoop::new(Expecting::new(calls), law);
+    let first = lp.period().unwrap();
+    assert_eq!(first.out.mode, EXCITE_MODE);
+    assert_eq!(
+        first.out.jump.map(|j| j.reason),
+        Some(Reason::ExcitationStart)
+    );
+    assert!(first.out.u.abs() <= c.torque_limit_nm() && first.out.u != 0.0);
+    assert!(lp.period().unwrap().out.jump.is_none());
+    assert!(matches!(lp.period(), Err(LoopFault::Estimate)));
+    lp.board.done();
+}

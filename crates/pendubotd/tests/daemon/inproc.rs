@@ -6,8 +6,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
+use pendubot_control::{Excite, Hybrid, Law};
 use pendubot_daq::safety::{SafetyConfig, SafetyMonitor};
 use pendubot_daq::sim::{SimBoard, SimError};
 use pendubot_daq::{Angles, Board, EmergencyZero};
@@ -15,8 +15,7 @@ use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_wri
 use pendubot_model::Equilibrium;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
 use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
-use pendubot_runner::excite::ExciteLoop;
-use pendubotd::controller::{Controller, ExciteMode, HybridMode};
+use pendubot_runner::ControlLoop;
 use pendubotd::rtloop::{self, Fault, LoopCore, Shared, Stop};
 
 use super::{Fixture, TS};
@@ -39,22 +38,28 @@ fn generous_safety() -> SafetyMonitor {
     SafetyMonitor::new(&c, TS).unwrap()
 }
 
-fn excite<B: Board>(board: B, cfg: &pendubot_config::Config, u: (f64, f64)) -> ExciteMode<B> {
+fn excite<B: Board>(
+    board: B,
+    cfg: &pendubot_config::Config,
+    u: (f64, f64),
+) -> ControlLoop<B, Excite> {
     let ec = ExcitationConfig {
         u_min: u.0,
         u_max: u.1,
         ts: TS,
         ..ExcitationConfig::PAPER
     };
-    ExciteMode::new(ExciteLoop::new(
-        board,
+    let limit = board.torque_limit_nm();
+    let law = Excite::new(
         Excitation::new(&ec, 1).unwrap(),
         cfg.plant,
         cfg.gains.l,
         cfg.gains.kappa_u.clone(),
         cfg.gains.kappa_r.clone(),
         TS,
-    ))
+        limit,
+    );
+    ControlLoop::new(board, law)
 }
 
 /// What a [`ProbeBoard`] was last told.
@@ -150,13 +155,13 @@ impl Board for ProbeBoard {
     }
 }
 
-fn core<K: Controller, S: LogSink>(ctrl: K, sink: S) -> LoopCore<K, S> {
-    LoopCore::new(ctrl, sink, None, Shared::new(), PERIOD_NS, None, None)
+fn core<B: Board, L: Law, S: LogSink>(ctrl: ControlLoop<B, L>, sink: S) -> LoopCore<B, L, S> {
+    LoopCore::new(ctrl, sink, Shared::new(), PERIOD_NS, None, None)
 }
 
 /// Runs `core` for `warm` cycles, then counts this thread's allocations over `measured` more.
-fn allocations_in_steady_state<K: Controller>(
-    core: &mut LoopCore<K, RingSink>,
+fn allocations_in_steady_state<B: Board, L: Law>(
+    core: &mut LoopCore<B, L, RingSink>,
     warm: u64,
     measured: u64,
 ) -> u64 {
@@ -194,9 +199,8 @@ fn the_steady_state_loop_allocates_nothing() {
     let (sink, mut rx) = RingSink::with_capacity(1 << 15);
     let drops = sink.drops();
     let mut c = LoopCore::new(
-        HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+        ControlLoop::new(sim_board(&cfg), hybrid(&cfg)).with_safety(generous_safety()),
         sink,
-        Some(generous_safety()),
         Shared::new(),
         PERIOD_NS,
         None,
@@ -256,9 +260,8 @@ fn a_stalled_logger_makes_the_loop_drop_and_count_never_wait() {
     // receive below turns into a failure instead of a hung test.
     std::thread::spawn(move || {
         let mut c = LoopCore::new(
-            HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+            ControlLoop::new(sim_board(&cfg), hybrid(&cfg)),
             sink,
-            None,
             Shared::new(),
             PERIOD_NS,
             None,
@@ -438,9 +441,8 @@ fn a_safety_trip_stops_with_zero_output() {
         speed_limit_rad_s: 0.5,
     };
     let mut c = LoopCore::new(
-        excite(board, &cfg, (0.5, 1.0)),
+        excite(board, &cfg, (0.5, 1.0)).with_safety(SafetyMonitor::new(&strict, TS).unwrap()),
         sink,
-        Some(SafetyMonitor::new(&strict, TS).unwrap()),
         Shared::new(),
         PERIOD_NS,
         Some(10.0),
@@ -514,7 +516,6 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
     let mut c = LoopCore::new(
         excite(board, &cfg, (0.5, 1.0)),
         sink,
-        None,
         Arc::clone(&shared),
         PERIOD_NS,
         None,
@@ -546,9 +547,8 @@ fn after_skipped_periods_the_controller_keeps_the_clocks_time() {
     let cfg = f.load(&[]);
     let (sink, _rx) = RingSink::with_capacity(1 << 14);
     let mut c = LoopCore::new(
-        HybridMode::new(sim_board(&cfg), hybrid(&cfg)),
+        ControlLoop::new(sim_board(&cfg), hybrid(&cfg)),
         sink,
-        None,
         Shared::new(),
         PERIOD_NS,
         Some(1.0),
@@ -569,7 +569,7 @@ fn after_skipped_periods_the_controller_keeps_the_clocks_time() {
     assert!(skipped >= 3, "the clock skipped {skipped} deadlines");
     // The controller's time is the last deadline's, not the count of periods it ran.
     let ran = r.periods;
-    let t_hybrid = c.ctrl.inner.hybrid.time();
+    let t_hybrid = c.ctrl.law.time();
     let t_clock = (ran + skipped - 1) as f64 * TS;
     assert!(
         (t_hybrid - t_clock).abs() < 1e-9,
