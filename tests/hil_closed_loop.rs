@@ -7,12 +7,10 @@
 //! holds), or taken from `PENDUBOT_STANDIN_DIR`.
 
 use pendubot_control::Hybrid;
-use pendubot_daq::config::{
-    CounterEncoding, EnableLine, MotorConfig, QuanserHilConfig, RigCalibration,
-};
+use pendubot_daq::config::{CounterEncoding, MotorConfig, RigCalibration};
 use pendubot_quanser::QuanserBoard;
 use pendubot_runner::ControlLoop;
-use pendubot_standin_probe::joint;
+use pendubot_standin_probe::{hil_cfg, joint};
 use std::ffi::{CString, c_char};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -33,19 +31,7 @@ fn the_hybrid_controller_swings_up_through_the_hil_backend() {
             torque_limit_nm: c.sim.torque_limit_nm,
         },
     };
-    let hil = QuanserHilConfig {
-        library: Some(lib_path.to_string_lossy().into_owned()),
-        message_library: None,
-        card_type: "q8_usb".into(),
-        card_id: "closed-loop".into(),
-        watchdog_periods: 10,
-        analog_channel: 0,
-        enable_line: Some(EnableLine {
-            channel: 0,
-            active_high: true,
-        }),
-        zero_encoders_at_open: false,
-    };
+    let hil = hil_cfg("closed-loop");
     let mut board =
         QuanserBoard::open(&hil, &rig, Duration::from_micros(u64::from(c.rt.period_us))).unwrap();
     pendubot_daq::Board::set_amplifier(&mut board, true).unwrap();
