@@ -372,6 +372,47 @@ fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() 
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
 }
 
+#[test]
+fn a_hardware_board_whose_library_is_missing_exits_3_through_the_shared_opener() {
+    let _turn = turn();
+    let f = Fixture::new();
+    f.edit(
+        "kind = \"sim\"",
+        r#"kind = "quanser-hil"
+
+[board.quanser_hil]
+library = "/nonexistent/libhil.so"
+card_type = "q8_usb"
+card_id = "pendubotd-test-missing-library"
+analog_channel = 0
+
+[board.joint1]
+encoder_channel = 0
+counts_per_rev = 4096
+sign = 1
+
+[board.joint2]
+encoder_channel = 1
+counts_per_rev = 4096
+sign = 1
+
+[board.motor]
+torque_to_volts = 2.0
+dac_range_v = 10.0
+torque_limit_nm = 1.5"#,
+    );
+    let mut d = Daemon::start(&f, &[]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(
+        stderr.contains("cannot open the Quanser board: cannot load the quanser hil library")
+            && stderr.contains("/nonexistent/libhil.so"),
+        "{stderr}"
+    );
+    assert!(!d.seen.iter().any(|m| m == "READY=1"));
+    assert!(f.log_files().is_empty(), "no log file without a board");
+}
+
 // ---- Regression tests of issue 13 ("Hardening"), each named after what broke. ----
 
 /// Waits until process `pid` catches SIGTERM (bit 15 of `SigCgt` in /proc/PID/status).
