@@ -29,14 +29,10 @@ type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
 const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 
 /// Starts the daemon and waits for the live view's address in its log (a hang guard of 30 s).
-/// Returns the daemon, the address and a receiver of the rest of its stderr lines.
-/// These tests are about the feed, not the stall fault: a host stall of this VM (27–89 ms seen
-/// during test runs) must not end the run, so the gap allowed between periods is 1 s here.
-const STALL_TOLERANT: [&str; 2] = ["--set", "rt.max_gap_ms=1000"];
-
+/// Returns the daemon, the address and a receiver of the rest of its stderr lines. (Like every
+/// daemon test, it allows a 1 s gap between periods: `Daemon::start_in`.)
 fn start(f: &Fixture, extra: &[&str]) -> (Daemon, String, mpsc::Receiver<String>) {
-    let args: Vec<&str> = STALL_TOLERANT.iter().chain(extra).copied().collect();
-    let mut d = Daemon::start(f, &args);
+    let mut d = Daemon::start(f, extra);
     let stderr = d.child.stderr.take().unwrap();
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -318,11 +314,7 @@ fn a_stalled_and_a_vanished_client_leave_the_loop_and_the_file_unchanged() {
             "logs-alone"
         });
         std::fs::create_dir_all(&logs).unwrap();
-        let mut d0 = Daemon::start_in(
-            &f,
-            &logs,
-            &[STALL_TOLERANT[0], STALL_TOLERANT[1], "--duration", "4"],
-        );
+        let mut d0 = Daemon::start_in(&f, &logs, &["--duration", "4"]);
         let stderr = d0.child.stderr.take().unwrap();
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
@@ -400,10 +392,12 @@ fn a_stalled_and_a_vanished_client_leave_the_loop_and_the_file_unchanged() {
         (0, 0),
         "no record was dropped between loop and logger"
     );
-    // Overruns on a shared 2-core VM vary from run to run; the clients may not add to them
-    // beyond that noise.
+    // Overruns on a shared 2-core VM vary from run to run: 0 to 23 in 4 s between identical
+    // runs without clients (ten runs, 2026-12-15, with another build running). A loop that
+    // waited for a stalled client would miss thousands; the clients may not add more than
+    // that noise.
     assert!(
-        o1 <= o0 + o0.max(5),
+        o1 <= 2 * o0 + 20,
         "overruns {o1} with clients, {o0} without"
     );
 }

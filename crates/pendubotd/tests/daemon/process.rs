@@ -57,6 +57,10 @@ impl Daemon {
             .args(["--set", "rt.require_realtime=false"])
             // The live view on a free loopback port (tests never take 8765).
             .args(["--set", "live.bind=\"127.0.0.1:0\""])
+            // This shared VM's host takes the vCPU away for tens of ms at times: the tests
+            // allow a 1 s gap between periods, so such a stall is not a fault. The stall test
+            // sets its own gap (a later --set wins).
+            .args(["--set", "rt.max_gap_ms=1000"])
             .arg("--log-dir")
             .arg(log_dir)
             .args(extra)
@@ -247,8 +251,8 @@ fn after_sigkill_all_but_the_last_second_of_samples_are_recoverable() {
     // The loop started before READY was sent, so this undercounts its run time.
     let elapsed = ready.elapsed().as_secs_f64();
     d.signal(Signal::SIGKILL);
-    let (code, _) = d.wait();
-    assert_eq!(code, None, "killed by a signal");
+    let (code, stderr) = d.wait();
+    assert_eq!(code, None, "killed by a signal; stderr:\n{stderr}");
 
     let files = f.log_files();
     assert_eq!(files.len(), 1);
