@@ -380,13 +380,12 @@ fn check_device(
 }
 
 impl Latched for ComediBoard {
-    fn trip(&mut self, e: DaqError) -> DaqError {
-        let _ = self.write_volts(0.0);
-        let _ = self.write_enable(false);
-        if self.fault.is_none() {
-            self.fault = Some(e.clone());
-        }
-        e
+    fn latch(&mut self) -> &mut Option<DaqError> {
+        &mut self.fault
+    }
+
+    fn latched(&self) -> Option<&DaqError> {
+        self.fault.as_ref()
     }
 
     fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
@@ -421,15 +420,6 @@ impl Latched for ComediBoard {
             return Err(self.api.error("comedi_dio_write"));
         }
         Ok(())
-    }
-
-    fn faulted_error(&self) -> Option<DaqError> {
-        self.fault.as_ref().map(|f| {
-            DaqError::new(
-                ErrorKind::Fault,
-                format!("the board is stopped after a fault ({f}); restart to clear it"),
-            )
-        })
     }
 
     fn motor_scale(&self) -> &MotorScale {

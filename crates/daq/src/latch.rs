@@ -9,16 +9,38 @@ use crate::error::DaqError;
 
 /// A hardware backend with a fault latch.
 pub trait Latched {
-    /// The latched fault, as an error to return, if the board has faulted.
-    fn faulted_error(&self) -> Option<DaqError>;
+    /// The latch: the first fault, once there is one.
+    fn latch(&mut self) -> &mut Option<DaqError>;
+    /// The first fault, if the board has faulted.
+    fn latched(&self) -> Option<&DaqError>;
     /// Writes `v` volts to the motor's analog output.
     fn write_volts(&mut self, v: f64) -> Result<(), DaqError>;
     /// Sets the amplifier-enable line.
     fn write_enable(&mut self, enabled: bool) -> Result<(), DaqError>;
-    /// Latches `e` (writing 0 V and disabling the amplifier) and returns it.
-    fn trip(&mut self, e: DaqError) -> DaqError;
     /// The torque-to-volts conversion with its saturation.
     fn motor_scale(&self) -> &MotorScale;
+
+    /// The latched fault, as an error to return, if the board has faulted.
+    fn faulted_error(&self) -> Option<DaqError> {
+        self.latched().map(|f| {
+            DaqError::new(
+                ErrorKind::Fault,
+                format!("the board is stopped after a fault ({f}); restart to clear it"),
+            )
+        })
+    }
+
+    /// Drives the output to 0 V and disables the amplifier, latches `e` if it is the first
+    /// fault, and returns it.
+    fn trip(&mut self, e: DaqError) -> DaqError {
+        let _ = self.write_volts(0.0);
+        let _ = self.write_enable(false);
+        let latch = self.latch();
+        if latch.is_none() {
+            *latch = Some(e.clone());
+        }
+        e
+    }
 
     /// `Board::write_torque` for a latched backend.
     fn latched_write_torque(&mut self, tau_nm: f64) -> Result<(), DaqError> {

@@ -443,14 +443,12 @@ fn cstring(s: &str, key: &str) -> Result<CString, DaqError> {
 }
 
 impl Latched for QuanserBoard {
-    /// Latches `e` as the board's fault, drives the output to 0 V and disables the amplifier.
-    fn trip(&mut self, e: DaqError) -> DaqError {
-        let _ = self.write_volts(0.0);
-        let _ = self.write_enable(false);
-        if self.fault.is_none() {
-            self.fault = Some(e.clone());
-        }
-        e
+    fn latch(&mut self) -> &mut Option<DaqError> {
+        &mut self.fault
+    }
+
+    fn latched(&self) -> Option<&DaqError> {
+        self.fault.as_ref()
     }
 
     fn write_volts(&mut self, v: f64) -> Result<(), DaqError> {
@@ -472,15 +470,6 @@ impl Latched for QuanserBoard {
         // SAFETY: one line, one value.
         let r = unsafe { (self.api.write_digital)(self.card, lines.as_ptr(), 1, level.as_ptr()) };
         self.check(r, "hil_write_digital")
-    }
-
-    fn faulted_error(&self) -> Option<DaqError> {
-        self.fault.as_ref().map(|f| {
-            DaqError::new(
-                ErrorKind::Fault,
-                format!("the board is stopped after a fault ({f}); restart to clear it"),
-            )
-        })
     }
 
     fn motor_scale(&self) -> &MotorScale {
