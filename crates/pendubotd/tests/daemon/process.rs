@@ -645,3 +645,45 @@ fn a_fresh_checkout_creates_its_log_directory() {
     let log = read_log(&files[0]).unwrap();
     assert!(log.states.len() > 2000, "{} states", log.states.len());
 }
+
+/// The PM QoS request now in force, µs, if this process may read the device (root).
+fn cpu_dma_latency_now() -> Option<i32> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(pendubot_rt::setup::CPU_DMA_LATENCY).ok()?;
+    let mut buf = [0u8; 4];
+    f.read_exact(&mut buf).ok()?;
+    Some(i32::from_ne_bytes(buf))
+}
+
+#[test]
+fn the_daemon_holds_the_cpu_wake_up_latency_while_it_runs() {
+    let _turn = turn();
+    let f = Fixture::new();
+    let mut d = Daemon::start(&f, &["--set", "rt.cpu_dma_latency_us=7"]);
+    d.wait_note("READY=1");
+    let during = cpu_dma_latency_now();
+    d.signal(Signal::SIGTERM);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(0), "{stderr}");
+    match during {
+        // Root: the request is in force while the daemon runs (no other holder asks for less
+        // than 7 µs during the tests; cyclictest would ask for 0).
+        Some(us) => {
+            assert!(us <= 7, "cpu_dma_latency {us} µs while the daemon ran");
+            assert!(
+                stderr.contains("holding the CPU wake-up latency"),
+                "{stderr}"
+            );
+            let after = cpu_dma_latency_now().unwrap();
+            assert!(
+                after > 7 || after == us,
+                "{after} µs after the daemon ended"
+            );
+        }
+        // Not root: the device is refused, and the daemon says so and carries on.
+        None => assert!(
+            stderr.contains("/dev/cpu_dma_latency") && stderr.contains("degraded"),
+            "{stderr}"
+        ),
+    }
+}
