@@ -2,7 +2,7 @@
 //! (robustness) and a Figure-4-style strip of one episode with its resets shaded (knockdown).
 //! Fonts as in `plot_cmd` (bundled, no system fonts needed).
 
-use super::{DrawResult, FAMILY, display_wrap, register_font};
+use super::{Axes, DrawResult, FAMILY, Q_AXES, display_wrap, legend, register_font, strip};
 use anyhow::{Result, anyhow};
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
@@ -276,20 +276,14 @@ fn draw_knockdown(
     let panels = body.split_evenly((3, 1));
     // φ1 and φ2 (true, wrapped for display to (−π/2, 3π/2]).
     let (y0, y1) = (-1.75, 4.9);
-    let mut chart = ChartBuilder::on(&panels[0])
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(25)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .y_desc("φ1, φ2 [rad]")
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let upper = |y_desc| Axes {
+        y_desc,
+        t_axis: false,
+        x_label_area: 25,
+        y_labels: None,
+        whole: false,
+    };
+    let mut chart = strip(&panels[0], (0.0, t1), (y0, y1), upper("φ1, φ2 [rad]"))?;
     shade(&mut chart, resets, (y0, y1))?;
     for (i, color, name) in [(0usize, PHI1, "φ1"), (1, PHI2, "φ2")] {
         let mut segs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
@@ -316,29 +310,15 @@ fn draw_knockdown(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FAMILY, 13))
-        .draw()?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     // Tip height.
     let (y0, y1) = (-1.05, 1.05);
-    let mut chart = ChartBuilder::on(&panels[1])
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(25)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .y_desc("tip height / (l1 + l2)")
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let mut chart = strip(
+        &panels[1],
+        (0.0, t1),
+        (y0, y1),
+        upper("tip height / (l1 + l2)"),
+    )?;
     shade(&mut chart, resets, (y0, y1))?;
     chart.draw_series(DashedLineSeries::new(
         [(0.0, KNOCKDOWN_UP_FRACTION), (t1, KNOCKDOWN_UP_FRACTION)],
@@ -352,23 +332,7 @@ fn draw_knockdown(
     ))?;
     // q.
     let (y0, y1) = (-3.6, 3.0);
-    let mut chart = ChartBuilder::on(&panels[2])
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("q")
-        .y_labels(7)
-        .y_label_formatter(&|y| format!("{y:.0}"))
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let mut chart = strip(&panels[2], (0.0, t1), (y0, y1), Q_AXES)?;
     shade(&mut chart, resets, (y0, y1))?;
     chart.draw_series(LineSeries::new(
         trace.iter().map(|p| (p.t, f64::from(p.q))),

@@ -99,6 +99,77 @@ fn decimated(n: usize, max_points: usize) -> Vec<usize> {
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// A chart of a time strip: t and the value on linear axes.
+type StripChart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// How a time strip's axes are labelled.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Axes<'s> {
+    /// The value axis' name.
+    pub y_desc: &'s str,
+    /// Name the t axis (the bottom strip), with room for it.
+    pub t_axis: bool,
+    /// The label area below the strip without the t axis' name, px.
+    pub x_label_area: u32,
+    /// How many value labels (None: plotters' choice).
+    pub y_labels: Option<usize>,
+    /// Label the value axis with whole numbers (the mode q).
+    pub whole: bool,
+}
+
+/// One panel of the stacked time strips over `t` × `y`: the strips' margins, a mesh without
+/// light lines, the bundled font.
+pub(crate) fn strip<'a, 'b>(
+    area: &'a Area<'b>,
+    (t0, t1): (f64, f64),
+    (y0, y1): (f64, f64),
+    axes: Axes<'_>,
+) -> std::result::Result<StripChart<'a, 'b>, Box<dyn std::error::Error>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(10)
+        .margin_right(20)
+        .margin_top(6)
+        .x_label_area_size(if axes.t_axis { 40 } else { axes.x_label_area })
+        .y_label_area_size(70)
+        .build_cartesian_2d(t0..t1, y0..y1)?;
+    let whole = |y: &f64| format!("{y:.0}");
+    let mut mesh = chart.configure_mesh();
+    mesh.y_desc(axes.y_desc)
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16));
+    if axes.t_axis {
+        mesh.x_desc("t [s]");
+    }
+    if let Some(n) = axes.y_labels {
+        mesh.y_labels(n);
+    }
+    if axes.whole {
+        mesh.y_label_formatter(&whole);
+    }
+    mesh.draw()?;
+    Ok(chart)
+}
+
+/// The legend box of a chart, at `pos`.
+pub(crate) fn legend<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    pos: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FAMILY, 13))
+        .draw()?;
+    Ok(())
+}
 /// An error and its sources as text, innermost last (plotters' own Display shows a Debug form).
 pub fn error_text(e: &dyn std::error::Error) -> String {
     let mut parts = Vec::new();
@@ -212,21 +283,18 @@ fn angle_panel(
     const Y0: f64 = -1.75;
     const Y1: f64 = 4.9;
     let pi = std::f64::consts::PI;
-    let mut chart = ChartBuilder::on(area)
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(28)
-        .y_label_area_size(70)
-        .build_cartesian_2d(t0..t1, Y0..Y1)?;
-    chart
-        .configure_mesh()
-        .y_desc(name)
-        .y_labels(9)
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let mut chart = strip(
+        area,
+        (t0, t1),
+        (Y0, Y1),
+        Axes {
+            y_desc: name,
+            t_axis: false,
+            x_label_area: 28,
+            y_labels: Some(9),
+            whole: false,
+        },
+    )?;
     mode_lines(&mut chart, modes, (Y0, Y1))?;
     chart
         .draw_series(
@@ -256,14 +324,7 @@ fn angle_panel(
         4,
         BLACK.mix(0.3).stroke_width(1),
     ))?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FAMILY, 13))
-        .draw()?;
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn mode_lines<DB: DrawingBackend>(
@@ -284,6 +345,15 @@ fn mode_lines<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The axes of the mode strip, the bottom one: q in whole numbers over t.
+pub(crate) const Q_AXES: Axes<'static> = Axes {
+    y_desc: "q",
+    t_axis: true,
+    x_label_area: 40,
+    y_labels: Some(7),
+    whole: true,
+};
+
 fn mode_panel(
     area: &Area,
     (t0, t1): (f64, f64),
@@ -292,23 +362,7 @@ fn mode_panel(
     q: &[f64],
 ) -> DrawResult {
     let (y0, y1) = (-3.6, 3.0);
-    let mut chart = ChartBuilder::on(area)
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(t0..t1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("q")
-        .y_labels(7)
-        .y_label_formatter(&|y| format!("{:.0}", y))
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let mut chart = strip(area, (t0, t1), (y0, y1), Q_AXES)?;
     mode_lines(&mut chart, modes, (y0, y1))?;
     // q as a step function: hold each value until the next sample.
     let mut steps = Vec::with_capacity(2 * t.len());
@@ -347,21 +401,18 @@ fn signal_panel(
     });
     let (lo, hi) = if lo < hi { (lo, hi) } else { (-1.0, 1.0) };
     let pad = 0.05 * (hi - lo);
-    let mut chart = ChartBuilder::on(area)
-        .margin_left(10)
-        .margin_right(20)
-        .margin_top(6)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(name)
-        .light_line_style(WHITE.mix(0.0))
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 16))
-        .draw()?;
+    let mut chart = strip(
+        area,
+        (t0, t1),
+        (lo - pad, hi + pad),
+        Axes {
+            y_desc: name,
+            t_axis: true,
+            x_label_area: 40,
+            y_labels: None,
+            whole: false,
+        },
+    )?;
     mode_lines(&mut chart, modes, (lo - pad, hi + pad))?;
     for (t, v, c, _) in series {
         chart.draw_series(LineSeries::new(
@@ -421,14 +472,7 @@ fn lyapunov_panel(
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FAMILY, 13))
-        .draw()?;
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// The arm in the x–z plane as the 3D panel draws it (`pendubot_log::schema::link_points`,
