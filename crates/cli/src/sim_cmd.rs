@@ -5,8 +5,7 @@ use crate::common::{ConfigArgs, usage};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use pendubot_config::{Config, ScheduleRequirement};
-use pendubot_control::Excite;
-use pendubot_control::excitation::{Excitation, ExcitationConfig};
+use pendubot_control::excitation::Excitation;
 use pendubot_daq::Board;
 use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_log::live::{LiveOptions, LiveServer};
@@ -515,30 +514,13 @@ fn run_excite(
 ) -> Result<Summary> {
     let ts = config.ts();
     // `[excite]` of the configuration (the daemon's `--mode excite` reads the same table).
-    let e = &config.excite;
-    let excitation_config = ExcitationConfig {
-        u_min: e.u_min,
-        u_max: e.u_max,
-        hold_s: e.hold_s,
-        duration_s: args.duration.min(e.duration_s),
-        ts,
-    };
+    let excitation_config = config.excitation_config(args.duration);
     let settings_seed = settings.seed;
     let excitation = Excitation::new(&excitation_config, settings.seed)
         .map_err(|e| anyhow!("excitation: {e}"))?;
     let board = SimBoard::new(settings, ts, x0, pulses)?.with_script(script.clone())?;
     // The daemon's excite period, on the simulated board.
-    let g = &config.gains;
-    let limit = board.torque_limit_nm();
-    let law = Excite::new(
-        excitation,
-        config.plant,
-        g.l,
-        g.kappa_u.clone(),
-        g.kappa_r.clone(),
-        ts,
-        limit,
-    );
+    let law = config.excite_law(excitation, board.torque_limit_nm());
     let mut lp = pendubot_runner::ControlLoop::new(board, law);
     if let Some(s) = &config.safety {
         let mon = pendubot_control::safety::SafetyMonitor::new(s, ts)

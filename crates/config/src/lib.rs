@@ -251,6 +251,41 @@ impl Config {
             .map_or(self.sim.torque_limit_nm, |r| r.motor.torque_limit_nm)
     }
 
+    /// `[excite]` at the control period, cut to at most `max_duration_s`.
+    pub fn excitation_config(
+        &self,
+        max_duration_s: f64,
+    ) -> pendubot_control::excitation::ExcitationConfig {
+        let e = &self.excite;
+        pendubot_control::excitation::ExcitationConfig {
+            u_min: e.u_min,
+            u_max: e.u_max,
+            hold_s: e.hold_s,
+            duration_s: e.duration_s.min(max_duration_s),
+            ts: self.ts(),
+        }
+    }
+
+    /// The excite law (`--mode excite`) for `excitation` on a board that saturates at
+    /// `torque_limit_nm`: the observer on the controller's θ with gain L, and κ_u, κ_r for the
+    /// logged V_u, V_r.
+    pub fn excite_law(
+        &self,
+        excitation: pendubot_control::excitation::Excitation,
+        torque_limit_nm: f64,
+    ) -> pendubot_control::Excite {
+        let g = &self.gains;
+        pendubot_control::Excite::new(
+            excitation,
+            self.plant,
+            g.l,
+            g.kappa_u.clone(),
+            g.kappa_r.clone(),
+            self.ts(),
+            torque_limit_nm,
+        )
+    }
+
     /// The hybrid controller's parameters; an error if a schedule is missing.
     pub fn hybrid_params(&self) -> Result<HybridParams, ConfigError> {
         let schedules = self.schedules.clone().ok_or_else(|| ConfigError {

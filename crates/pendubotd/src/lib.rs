@@ -55,9 +55,9 @@ use clap::{Parser, ValueEnum};
 use pendubot_config::{
     BoardKind, Config, ConfigError, OnLogFailure, Override, ScheduleRequirement,
 };
-use pendubot_control::excitation::{Excitation, ExcitationConfig, ExcitationError};
+use pendubot_control::excitation::{Excitation, ExcitationError};
 use pendubot_control::safety::SafetyMonitor;
-use pendubot_control::{Excite, Hybrid, Law};
+use pendubot_control::{Hybrid, Law};
 use pendubot_daq::Board;
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
@@ -343,15 +343,7 @@ struct Ctx<'a> {
 }
 
 fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
-    let e = &cfg.excite;
-    let ec = ExcitationConfig {
-        u_min: e.u_min,
-        u_max: e.u_max,
-        hold_s: e.hold_s,
-        duration_s: e.duration_s,
-        ts: cfg.ts(),
-    };
-    Excitation::new(&ec, e.seed).map_err(|err| {
+    Excitation::new(&cfg.excitation_config(f64::INFINITY), cfg.excite.seed).map_err(|err| {
         let key = match &err {
             ExcitationError::Invalid { field: "ts", .. } => "rt.period_us".to_string(),
             ExcitationError::Invalid { field, .. } => format!("excite.{field}"),
@@ -411,18 +403,7 @@ fn with_controller<B: Board + Send + 'static>(
             code
         }
         RunMode::Excite => {
-            let ex = excitation(cfg)?;
-            let g = &cfg.gains;
-            let limit = board.torque_limit_nm();
-            let law = Excite::new(
-                ex,
-                cfg.plant,
-                g.l,
-                g.kappa_u.clone(),
-                g.kappa_r.clone(),
-                cfg.ts(),
-                limit,
-            );
+            let law = cfg.excite_law(excitation(cfg)?, board.torque_limit_nm());
             launch(ControlLoop::new(board, law), None, ctx)
         }
     }

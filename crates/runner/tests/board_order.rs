@@ -229,7 +229,7 @@ fn a_safety_trip_stops_safely_before_the_command_is_written() {
 #[test]
 fn the_excitation_law_runs_the_same_period_and_stops_safely_on_a_bad_estimate() {
     use pendubot_control::excitation::{Excitation, ExcitationConfig};
-    use pendubot_control::{EXCITE_MODE, Excite, Reason};
+    use pendubot_control::{EXCITE_MODE, Reason};
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
     let c =
         pendubot_config::load(&path, &[], pendubot_config::ScheduleRequirement::Required).unwrap();
@@ -237,15 +237,7 @@ fn the_excitation_law_runs_the_same_period_and_stops_safely_on_a_bad_estimate() 
         ts: c.ts(),
         ..ExcitationConfig::PAPER
     };
-    let law = Excite::new(
-        Excitation::new(&ec, 7).unwrap(),
-        c.plant,
-        c.gains.l,
-        c.gains.kappa_u.clone(),
-        c.gains.kappa_r.clone(),
-        c.ts(),
-        c.torque_limit_nm(),
-    );
+    let law = c.excite_law(Excitation::new(&ec, 7).unwrap(), c.torque_limit_nm());
     let mut calls: Vec<Call> = (0..2).flat_map(|_| healthy()).collect();
     calls.push(Call::Read(Ok(Angles {
         phi1: f64::NAN,

@@ -50,16 +50,7 @@ fn excite<B: Board>(
         ts: TS,
         ..ExcitationConfig::PAPER
     };
-    let limit = board.torque_limit_nm();
-    let law = Excite::new(
-        Excitation::new(&ec, 1).unwrap(),
-        cfg.plant,
-        cfg.gains.l,
-        cfg.gains.kappa_u.clone(),
-        cfg.gains.kappa_r.clone(),
-        TS,
-        limit,
-    );
+    let law = cfg.excite_law(Excitation::new(&ec, 1).unwrap(), board.torque_limit_nm());
     ControlLoop::new(board, law)
 }
 
