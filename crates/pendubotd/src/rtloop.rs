@@ -356,8 +356,8 @@ impl<B: Board, L: Law, S: LogSink> LoopCore<B, L, S> {
         if let Some(m) = mode {
             self.push(Record::Mode(m));
         }
-        let step = period.out;
-        self.shared.set_mode(step.mode.q.value(), step.mode.p);
+        let mode = period.out.mode;
+        self.shared.set_mode(mode.q.value(), mode.p);
         self.shared.heartbeat.store(self.periods, Ordering::Relaxed);
         ControlFlow::Continue(())
     }
