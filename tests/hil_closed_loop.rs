@@ -8,10 +8,15 @@
 
 use pendubot_control::Hybrid;
 use pendubot_daq::config::{CounterEncoding, MotorConfig, RigCalibration};
+use pendubot_log::NoLog;
+use pendubot_planner::NoPlans;
 use pendubot_quanser::QuanserBoard;
-use pendubot_runner::ControlLoop;
+use pendubot_rt::VirtualClock;
+use pendubot_runner::sim::{period_ns, sim_runner};
+use pendubot_runner::{ControlLoop, Runtime, Stop};
 use pendubot_standin_probe::{hil_cfg, joint};
 use std::ffi::{CString, c_char};
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 use system_tests::config;
@@ -32,20 +37,23 @@ fn the_hybrid_controller_swings_up_through_the_hil_backend() {
         },
     };
     let hil = hil_cfg("closed-loop");
-    let mut board =
+    let board =
         QuanserBoard::open(&hil, &rig, Duration::from_micros(u64::from(c.rt.period_us))).unwrap();
-    pendubot_daq::Board::set_amplifier(&mut board, true).unwrap();
-    let mut lp = ControlLoop::new(board, Hybrid::new(params.clone()));
+    // No amplifier call here: the runtime activates the board after its first good read.
+    let lp = ControlLoop::new(board, Hybrid::new(params.clone()));
+    let mut rt = Runtime::new(lp, NoPlans, NoLog, period_ns(params.ts)).with_duration(Some(20.0));
     let mut qs: Vec<i8> = Vec::new();
-    for _ in 0..(20.0 / params.ts) as usize {
-        let p = lp.period().unwrap();
+    let r = rt.run(&mut sim_runner(VirtualClock::new(0), params.ts), |p, _| {
         if let Some(j) = p.out.jump
             && qs.last() != Some(&j.to.q.value())
         {
             qs.push(j.to.q.value());
         }
-    }
+        ControlFlow::Continue(())
+    });
+    assert!(matches!(r.stop, Stop::Duration), "{:?}", r.stop);
     assert_eq!(qs, vec![0, -2, 2, -3], "modes through the HIL backend");
+    let lp = &rt.ctrl;
     assert_eq!(lp.law.mode().q, -3);
     // The stand-in card's own plant state is upright.
     let lib = unsafe { libloading::Library::new(&lib_path) }.unwrap();

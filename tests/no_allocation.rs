@@ -1,12 +1,17 @@
-//! `Hybrid::step` and the whole control period allocate nothing (issue 3): a counting global
-//! allocator watches every period of a swing-up — observer, supervisor jumps, throw playback and
-//! both catches.
+//! `Hybrid::step` and the whole runtime cycle allocate nothing (issues 3 and 20): a counting
+//! global allocator watches every cycle of a swing-up — observer, supervisor jumps, throw
+//! playback, both catches, the records to the log's ring and the timing windows.
 
 use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
+use pendubot_log::RingSink;
 use pendubot_model::Equilibrium;
-use pendubot_rt::alloc_count::{CountingAllocator, count_allocations};
-use pendubot_runner::ControlLoop;
+use pendubot_planner::NoPlans;
+use pendubot_rt::alloc_count::{CountingAllocator, count_allocations, count_allocations_with};
+use pendubot_rt::{StopReason, VirtualClock};
+use pendubot_runner::sim::{period_ns, sim_runner};
+use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
+use std::ops::ControlFlow;
 use system_tests::config;
 
 #[global_allocator]
@@ -23,22 +28,36 @@ fn a_swing_up_allocates_nothing_in_the_loop() {
         Vec::new(),
     )
     .unwrap();
-    let mut lp = ControlLoop::new(board, Hybrid::new(params));
+    let ts = params.ts;
+    let lp = ControlLoop::new(board, Hybrid::new(params));
+    // The one runtime as every run uses it (here without a planner: the paper's path), each
+    // whole cycle counted: the period, the records to the sink, the timing windows.
+    let (sink, _rx) = RingSink::with_capacity(1 << 16);
+    let mut rt = Runtime::new(lp, NoPlans, sink, period_ns(ts)).with_duration(Some(10.0));
     let mut modes = Vec::with_capacity(64);
     let mut qs = [0i8; 8];
     let mut n_jumps = 0usize;
-    let allocations = count_allocations(|| {
-        for _ in 0..20_000 {
-            let p = lp.period().unwrap();
-            if let Some(j) = p.out.jump
-                && n_jumps < qs.len()
-            {
-                qs[n_jumps] = j.to.q.value();
-                n_jumps += 1;
-            }
+    let mut observe = |p: &Period, _: &SimBoard| {
+        if let Some(j) = p.out.jump
+            && n_jumps < qs.len()
+        {
+            qs[n_jumps] = j.to.q.value();
+            n_jumps += 1;
         }
-    })
-    .unwrap();
+        ControlFlow::Continue(())
+    };
+    let mut allocations = 0;
+    let mut runner = sim_runner(VirtualClock::new(0), ts);
+    let out = runner.run(|c| {
+        let (flow, a) = count_allocations_with(|| rt.cycle(c, &mut observe)).unwrap();
+        allocations += a;
+        flow
+    });
+    assert!(
+        matches!(out.reason, StopReason::Body(Stop::Duration)),
+        "{:?}",
+        out.reason
+    );
     modes.extend_from_slice(&qs[..n_jumps]);
     // The counted stretch did go through every kind of period.
     assert_eq!(

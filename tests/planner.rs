@@ -4,10 +4,15 @@
 
 use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
+use pendubot_log::NoLog;
 use pendubot_planner::VirtualPlanner;
 use pendubot_rt::alloc_count::{CountingAllocator, count_allocations_with};
-use pendubot_runner::ControlLoop;
-use pendubot_runner::bench::{KnockdownOptions, knockdown};
+use pendubot_rt::{StopReason, VirtualClock};
+use pendubot_runner::bench::{GlobalOptions, KnockdownOptions, global, knockdown};
+use pendubot_runner::sim::PlannerDriver;
+use pendubot_runner::sim::{period_ns, sim_runner};
+use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
+use std::ops::ControlFlow;
 use system_tests::{bench, config};
 
 #[global_allocator]
@@ -46,34 +51,74 @@ fn planned_throws_allocate_nothing_in_the_loop() {
     assert!(params.planner.is_some(), "the planner is on by default");
     let x0 = pendubot_model::State::new(1.8, 2.0, -1.0, -3.0);
     let board = SimBoard::new(c.sim.clone(), params.ts, x0, Vec::new()).unwrap();
-    let mut planner = VirtualPlanner::of(&params).unwrap();
-    let mut lp = ControlLoop::new(board, Hybrid::new(params));
-    let mut loop_allocations = 0u64;
-    let mut planner_allocations = 0u64;
+    let ts = params.ts;
+    let planner = VirtualPlanner::of(&params).unwrap();
+    let lp = ControlLoop::new(board, Hybrid::new(params));
+    // The one runtime, as `pendubot sim` runs it: each whole cycle is counted (the plan's
+    // release, read in place, the control period, the planning cycle after it, the records).
+    let mut rt = Runtime::new(lp, planner, NoLog, period_ns(ts)).with_duration(Some(5.0));
     let mut qs = [0i8; 8];
     let mut n = 0usize;
-    for k in 0..10_000u64 {
-        let plan = planner.before(k, &lp.law);
-        // Only the control period itself is counted here: read, estimate, decide (with the
-        // plan read in place), write.
-        let (p, a) = count_allocations_with(|| lp.period_with_plan(plan)).unwrap();
-        loop_allocations += a;
-        let p = p.unwrap();
+    let mut observe = |p: &Period, _: &SimBoard| {
         if let Some(j) = p.out.jump
             && n < qs.len()
         {
             qs[n] = j.to.q.value();
             n += 1;
         }
-        let (_, b) = count_allocations_with(|| planner.after(k, &lp.law)).unwrap();
-        planner_allocations += b;
-    }
+        ControlFlow::Continue(())
+    };
+    let mut allocations = 0u64;
+    let mut runner = sim_runner(VirtualClock::new(0), ts);
+    let out = runner.run(|c| {
+        let (flow, a) = count_allocations_with(|| rt.cycle(c, &mut observe)).unwrap();
+        allocations += a;
+        flow
+    });
+    assert!(
+        matches!(out.reason, StopReason::Body(Stop::Duration)),
+        "{:?}",
+        out.reason
+    );
+    assert!(rt.plans.published > 0, "no plan was published");
     assert!(
         qs[..n].contains(&3) && qs[..n].contains(&-3),
         "no planned throw landed: {:?}",
         &qs[..n]
     );
-    assert_eq!(loop_allocations, 0, "the control periods allocated");
     // The planner's buffers are all made at construction: a cycle allocates nothing either.
-    assert_eq!(planner_allocations, 0, "the planning cycles allocated");
+    assert_eq!(allocations, 0, "the runtime's cycles allocated");
+}
+
+/// Issue 20: what we benchmark is what runs. The daemon's planner thread (its hand-off, its
+/// admission through the shared rules), in lockstep with the virtual clock, gives run for run
+/// the same summaries as the virtual driver the benches use: the same modes at the same
+/// periods, the same final states.
+#[test]
+fn the_daemons_planner_thread_gives_the_virtual_drivers_runs_exactly() {
+    let c = config(&[]);
+    let mut b = bench(&c);
+    let opts = GlobalOptions {
+        runs: 24,
+        duration_s: 4.0,
+        seed: 5,
+    };
+    let virt = global(&b, &opts, &|_| {}).unwrap();
+    b.driver = PlannerDriver::Thread;
+    let thread = global(&b, &opts, &|_| {}).unwrap();
+    let planned = virt
+        .results
+        .iter()
+        .filter(|r| r.summary.transitions.iter().any(|t| t.q == 3))
+        .count();
+    assert!(planned >= 6, "only {planned} runs used a planned throw");
+    for (v, t) in virt.results.iter().zip(&thread.results) {
+        assert_eq!(v.seed, t.seed);
+        assert_eq!(
+            v.summary, t.summary,
+            "run {} differs between the drivers",
+            v.seed
+        );
+    }
+    assert_eq!(virt.success_rate, thread.success_rate);
 }

@@ -88,6 +88,7 @@ pub fn bench(config: &Config) -> Bench {
         sim: config.sim.clone(),
         jobs: available_jobs(),
         command_prefix: "pendubot sim".into(),
+        driver: Default::default(),
     }
 }
 

@@ -9,6 +9,7 @@ use clap::{Args, Subcommand};
 use pendubot::plot::bench as bench_plot;
 use pendubot_config::{Config, ScheduleRequirement};
 use pendubot_runner::bench::{self, Bench, Failure, Quantiles};
+use pendubot_runner::sim::PlannerDriver;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -31,6 +32,20 @@ pub struct CommonArgs {
     /// Draw the bench's plot to a PNG.
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
+    /// The planner driver: `virtual` (the planner in the loop's thread, its latency modelled;
+    /// the default) or `thread` (the daemon's planner thread, in lockstep with the virtual
+    /// clock: the daemon's own path, slower).
+    #[arg(long, value_enum, default_value = "virtual")]
+    pub planner_driver: DriverArg,
+}
+
+/// `--planner-driver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DriverArg {
+    /// The planner in virtual time, in the loop's thread.
+    Virtual,
+    /// The daemon's planner thread, in lockstep.
+    Thread,
 }
 
 #[derive(Subcommand, Debug)]
@@ -146,6 +161,10 @@ fn prepare(common: &CommonArgs) -> Result<Prepared> {
         sim: config.sim.clone(),
         jobs: common.jobs.unwrap_or_else(bench::available_jobs),
         command_prefix: prefix,
+        driver: match common.planner_driver {
+            DriverArg::Virtual => PlannerDriver::Virtual,
+            DriverArg::Thread => PlannerDriver::Thread,
+        },
     };
     Ok(Prepared { config, bench })
 }

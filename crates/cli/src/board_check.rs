@@ -1,6 +1,6 @@
 //! Library functions behind `pendubot board check` and `pendubot board calibrate-zero`: a live
 //! view of the encoders with the amplifier disabled, and recording the zero offsets with the
-//! arm hanging at rest. They take any board the opener (`pendubot_runner::boards`) opens.
+//! arm hanging at rest. They take any board the opener (`pendubot_boards`) opens.
 //!
 //! Neither runs in the control loop; they sleep and allocate freely. Both keep the hardware
 //! watchdog alive by calling [`Board::heartbeat`] every millisecond.

@@ -1,15 +1,15 @@
 //! `pendubot board check` and `pendubot board calibrate-zero`: what a lab runs first on a new
 //! rig (docs/hardware.md). Both open the board named by `board.kind` through the opener the
-//! daemon uses (`pendubot_runner::boards`) and never enable the amplifier; the tools themselves
+//! daemon uses (`pendubot_boards`) and never enable the amplifier; the tools themselves
 //! are [`pendubot::board_check`].
 
 use crate::common::ConfigArgs;
 use anyhow::{Result, anyhow, bail};
 use clap::Subcommand;
 use pendubot::board_check::{ZeroOffsets, board_check, calibrate_zero};
+use pendubot_boards::{self as boards, OpenedBoard, WithBoard};
 use pendubot_config::{BoardKind, Config, ScheduleRequirement, update_file};
 use pendubot_model::Equilibrium;
-use pendubot_runner::boards::{self, OpenedBoard, WithBoard};
 use std::time::Duration;
 
 #[derive(Subcommand, Debug)]

@@ -11,12 +11,16 @@ use pendubot_daq::sim::{GaussianPulse, Pulse, Reset, Script, SimBoard};
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Record, RingSink, Tap, WriterHandle};
 use pendubot_model::{Equilibrium, State};
+use pendubot_planner::NoPlans;
 use pendubot_runner::sim::{
-    ModeJson, SimRun, Summary, Throws, random_state, simulate_scripted, state_fault,
+    ModeJson, SimOptions, SimRun, Summary, Throws, period_ns, random_state, run_on_sim_clock,
+    simulate_with, state_fault,
 };
+use pendubot_runner::{Runtime, Stop};
 use std::io::Write;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SimMode {
@@ -277,33 +281,6 @@ impl LogOut {
     }
 }
 
-fn timing_record(t: f64, cycles: u64) -> Record {
-    let zero = pendubot_log::Stats {
-        min: 0,
-        p50: 0,
-        p99: 0,
-        max: 0,
-    };
-    Record::Timing(pendubot_log::TimingSnapshot {
-        t,
-        cycles,
-        overruns: 0,
-        skipped: 0,
-        drops: 0,
-        latency_ns: zero,
-        compute_ns: zero,
-    })
-}
-
-/// Sleeps so that simulated time `t` is not ahead of the wall clock.
-fn pace(start: Instant, t: f64) {
-    let target = start + Duration::from_secs_f64(t);
-    let now = Instant::now();
-    if target > now {
-        std::thread::sleep(target - now);
-    }
-}
-
 pub fn run(args: &SimArgs) -> Result<()> {
     if !(args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
         return Err(usage(format!(
@@ -405,6 +382,30 @@ impl Out {
     }
 }
 
+/// The runtime's sink of a simulated run: every record to `out` (blocking is fine in a
+/// simulation), the first error kept.
+struct OutSink<'a> {
+    out: &'a mut Out,
+    error: Option<anyhow::Error>,
+}
+
+impl pendubot_log::LogSink for OutSink<'_> {
+    fn push(&mut self, r: &Record) -> Result<(), pendubot_log::Dropped> {
+        if self.error.is_none()
+            && let Err(e) = self.out.push(*r)
+        {
+            self.error = Some(e);
+        }
+        Ok(())
+    }
+}
+
+impl OutSink<'_> {
+    fn result(self) -> Result<()> {
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
 fn run_hybrid(
     args: &SimArgs,
     config: &Config,
@@ -424,48 +425,42 @@ fn run_hybrid(
         safety: config.safety,
     };
     let quiet = args.summary.as_deref() == Some("-");
-    let start = Instant::now();
-    let mut log_error = None;
     let mut out_error = None;
-    let summary = simulate_scripted(params, settings, &run, script, |period, _board| {
-        let t = period.k as f64 * ts;
-        if args.realtime && period.k % 20 == 0 {
-            pace(start, t);
-        }
-        let (state, mode) = pendubot_runner::log_records(t, period);
-        if let Some(m) = mode
-            && !quiet
-            && out_error.is_none()
-        {
-            let to = period.out.mode;
+    let opts = SimOptions {
+        realtime: args.realtime,
+        ..SimOptions::default()
+    };
+    let mut sink = OutSink {
+        out: log,
+        error: None,
+    };
+    let summary = simulate_with(
+        params,
+        settings,
+        &run,
+        script,
+        opts,
+        &mut sink,
+        |period, _| {
+            let Some(j) = period.out.jump else {
+                return;
+            };
+            if quiet || out_error.is_some() {
+                return;
+            }
+            let t = period.k as f64 * ts;
             if let Err(e) = crate::common::out_line(format_args!(
                 "{t:8.3} s  q = {:>2}  p = {}  {:<24} ({})",
-                m.to_q,
-                m.p,
-                to.name(),
-                m.reason
+                j.to.q.value(),
+                j.to.p,
+                j.to.name(),
+                j.reason.as_str()
             )) {
                 out_error = Some(e);
             }
-        }
-        let mut push = |r| {
-            if log_error.is_none()
-                && let Err(e) = log.push(r)
-            {
-                log_error = Some(e);
-            }
-        };
-        push(Record::State(state));
-        if let Some(m) = mode {
-            push(Record::Mode(m));
-        }
-        if period.k % (1.0 / ts).round() as u64 == 0 {
-            push(timing_record(t, period.k));
-        }
-    })?;
-    if let Some(e) = log_error {
-        return Err(e);
-    }
+        },
+    )?;
+    sink.result()?;
     if let Some(e) = out_error {
         return Err(e);
     }
@@ -523,44 +518,33 @@ fn run_excite(
     let law = config.excite_law(excitation, board.torque_limit_nm());
     let mut lp = pendubot_runner::ControlLoop::new(board, law);
     if let Some(s) = &config.safety {
-        let mon = pendubot_control::safety::SafetyMonitor::new(s, ts)
-            .map_err(|e| anyhow!("[safety]: {}: {}", e.key, e.message))?;
-        lp = lp.with_safety(mon);
+        lp = lp.with_safety(pendubot_runner::sim::safety_monitor(s, ts)?);
     }
-    let steps = (args.duration / ts).round() as u64;
-    let start = Instant::now();
     let mut max_abs_u: f64 = 0.0;
     let mut fault = state_fault(&x0);
-    let mut done = 0u64;
-    for k in 0..steps {
-        if fault.is_some() {
-            break;
-        }
-        let t = k as f64 * ts;
-        if args.realtime && k % 20 == 0 {
-            pace(start, t);
-        }
-        let p = match lp.period_elapsed(1, None) {
-            Ok(p) => p,
-            Err(e) => {
-                fault = Some(format!("the control period failed: {e}"));
-                break;
+    let mut sink = OutSink {
+        out: log,
+        error: None,
+    };
+    let mut rt =
+        Runtime::new(lp, NoPlans, &mut sink, period_ns(ts)).with_duration(Some(args.duration));
+    if fault.is_none() {
+        let result = run_on_sim_clock(&mut rt, args.realtime, |p, board| {
+            max_abs_u = max_abs_u.max(p.out.u.abs());
+            fault = state_fault(&board.true_state());
+            if fault.is_some() {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
             }
-        };
-        max_abs_u = max_abs_u.max(p.out.u.abs());
-        let (state, mode) = pendubot_runner::log_records(t, &p);
-        log.push(Record::State(state))?;
-        if let Some(m) = mode {
-            log.push(Record::Mode(m))?;
+        });
+        if let Stop::Fault(f) = &result.stop {
+            fault = Some(format!("the control period failed: {f}"));
         }
-        if k % (1.0 / ts).round() as u64 == 0 {
-            log.push(timing_record(t, k))?;
-        }
-        done += 1;
-        fault = state_fault(&lp.board.true_state());
     }
-    let mut board = lp.board;
-    board.safe_stop()?;
+    let done = rt.periods();
+    let board = rt.ctrl.board;
+    sink.result()?;
     let x = pendubot_model::wrap_state(&board.true_state());
     if args.summary.as_deref() != Some("-") {
         outln!(

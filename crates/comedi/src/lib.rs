@@ -5,7 +5,9 @@
 //! At open, **before any output is written**, it checks the subdevices' types, the channels
 //! against the subdevices' channel counts, the counters' width (`maxdata`) against
 //! `counter_bits`, and the DAC range against `dac_range_v`. Then it makes the enable line an
-//! output (on a DIO subdevice), disables the amplifier and writes 0 V.
+//! output (on a DIO subdevice), disables the amplifier and writes 0 V. The runtime enables the
+//! amplifier with [`activate`](Board::activate) after the first good read, and
+//! [`deactivate`](Board::deactivate) writes 0 V and disables it on every way out.
 //!
 //! Comedi has no hardware watchdog: [`heartbeat`](Board::heartbeat) does nothing, and a hung
 //! process leaves the last output on the DAC (see `docs/hardware.md` for an external watchdog).

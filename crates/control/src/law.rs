@@ -5,8 +5,35 @@
 //!
 //! Real-time contract: [`Law::step`] allocates nothing, does no I/O and does not panic.
 
-use crate::{Hybrid, Mode, Output, Plan};
+use crate::{Hybrid, Mode, Output, Plan, Q};
 use nalgebra::Vector2;
+use pendubot_model::State;
+
+/// What a plan source needs of the law after a period: the estimate, its loop time and what
+/// the supervisor wants (the planner's input, in the daemon and in virtual time alike).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// The loop time of x̂, s (0 at the first period).
+    pub t: f64,
+    /// x̂.
+    pub x_hat: State,
+    /// Whether the supervisor wants a plan (recovery, rest, planned throw; not suspended).
+    pub wants_plan: bool,
+    /// The supervisor's q (the law it applies until a new plan arrives).
+    pub q: Q,
+}
+
+impl Default for Estimate {
+    /// The state at t = 0 before any period: zero, no plan wanted, κ0.
+    fn default() -> Estimate {
+        Estimate {
+            t: 0.0,
+            x_hat: State::zeros(),
+            wants_plan: false,
+            q: Q::Recovery,
+        }
+    }
+}
 
 /// A control law of the loop: from the measured angles to the command, the estimate and the
 /// mode to log.
@@ -19,9 +46,9 @@ pub trait Law {
     /// The mode in force (before the first period: the mode it starts in).
     fn mode(&self) -> Mode;
 
-    /// The hybrid controller behind this law, which the planner's hand-off reads; None for a
-    /// law the planner does not serve.
-    fn hybrid(&self) -> Option<&Hybrid> {
+    /// The estimate a plan source reads after each period; None for a law the planner does
+    /// not serve (the excitation).
+    fn estimate(&self) -> Option<Estimate> {
         None
     }
 }
@@ -36,7 +63,13 @@ impl Law for Hybrid {
         Hybrid::mode(self)
     }
 
-    fn hybrid(&self) -> Option<&Hybrid> {
-        Some(self)
+    #[inline]
+    fn estimate(&self) -> Option<Estimate> {
+        Some(Estimate {
+            t: self.time(),
+            x_hat: self.x_hat(),
+            wants_plan: self.wants_plan(),
+            q: self.mode().q,
+        })
     }
 }

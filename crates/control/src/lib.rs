@@ -33,7 +33,7 @@ pub mod schedule;
 pub mod supervisor;
 
 pub use excite::{EXCITE_MODE, Excite};
-pub use law::Law;
+pub use law::{Estimate, Law};
 pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
 pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};

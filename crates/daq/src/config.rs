@@ -2,7 +2,7 @@
 //! `deny_unknown_fields`) and their validation, whose errors name the dotted key and quote the
 //! value. [`BoardConfig::spec`] turns the raw table into the typed, validated [`BoardSpec`]
 //! (`Sim`, `QuanserHil`, `Comedi`), which the configuration's `load()` produces (adding file and
-//! line to the errors) and the one opener (`pendubot_runner::boards::open`) opens.
+//! line to the errors) and the one opener (`pendubot_boards::open`) opens.
 //!
 //! ```toml
 //! [board]
@@ -113,7 +113,7 @@ impl BoardKind {
 }
 
 /// The board `[board]` selects, with everything its backend needs, validated: what the
-/// configuration's `load()` produces and the one opener (`pendubot_runner::boards::open`)
+/// configuration's `load()` produces and the one opener (`pendubot_boards::open`)
 /// opens.
 #[derive(Debug, Clone, PartialEq)]
 pub enum BoardSpec {

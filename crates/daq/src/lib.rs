@@ -82,8 +82,19 @@ impl From<Angles> for [f64; 2] {
 
 /// A DAQ board wired to a pendubot.
 ///
-/// The loop calls, once per period and in this order: [`read_angles`](Board::read_angles),
-/// [`write_torque`](Board::write_torque), [`heartbeat`](Board::heartbeat).
+/// # Lifecycle
+///
+/// In the manner of ros2_control's configure / activate / deactivate:
+///
+/// 1. **open** (the backend's constructor): configured, output at zero, amplifier **off**,
+///    no watchdog running;
+/// 2. [`activate`](Board::activate), called by the runtime once, after the first good
+///    [`read_angles`](Board::read_angles): the amplifier is enabled and the watchdog armed;
+/// 3. periods: the loop calls, once per period and in this order,
+///    [`read_angles`](Board::read_angles), [`write_torque`](Board::write_torque),
+///    [`heartbeat`](Board::heartbeat);
+/// 4. [`deactivate`](Board::deactivate), on every way out (stop, fault, panic): zero, then the
+///    amplifier off (and the watchdog stopped); the board may be activated again.
 ///
 /// # For backend authors
 ///
@@ -112,6 +123,19 @@ pub trait Board {
     /// Called once per period after the write: reloads a hardware watchdog where there is one.
     fn heartbeat(&mut self) -> Result<(), Self::Error> {
         Ok(())
+    }
+
+    /// The board goes live (after the first good read): the amplifier is enabled and, where
+    /// there is one, the hardware watchdog armed. Provided: the amplifier on.
+    fn activate(&mut self) -> Result<(), Self::Error> {
+        self.set_amplifier(true)
+    }
+
+    /// The board goes safe: zero torque, then the amplifier off (and a hardware watchdog
+    /// stopped), trying all even if one fails; returns the first error. Provided:
+    /// [`safe_stop`](Board::safe_stop).
+    fn deactivate(&mut self) -> Result<(), Self::Error> {
+        self.safe_stop()
     }
 
     /// Commands zero torque. Provided; backends rarely need to override it.

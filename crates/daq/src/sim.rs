@@ -273,7 +273,7 @@ impl SimBoard {
             x: x0,
             t: 0.0,
             started: false,
-            enabled: true,
+            enabled: false,
             applied: 0.0,
             motor_start: 0.0,
             measured: [Angles::default(); MAX_DELAY_STEPS + 1],
@@ -559,8 +559,38 @@ mod tests {
 
     const TS: f64 = 0.0005;
 
+    /// A board, activated (amplifier on), as the runtime leaves it after the first read.
     fn board(settings: SimSettings, x0: State) -> SimBoard {
-        SimBoard::new(settings, TS, x0, Vec::new()).unwrap()
+        let mut b = SimBoard::new(settings, TS, x0, Vec::new()).unwrap();
+        b.activate().unwrap();
+        b
+    }
+
+    #[test]
+    fn a_board_opens_with_the_amplifier_off_and_applies_no_torque_until_activated() {
+        let mut b = SimBoard::new(
+            SimSettings::default(),
+            TS,
+            Equilibrium::Rest.state(),
+            Vec::new(),
+        )
+        .unwrap();
+        assert!(!b.amplifier_enabled());
+        b.read_angles().unwrap();
+        b.write_torque(5.0).unwrap();
+        b.read_angles().unwrap();
+        assert_eq!(
+            b.true_state(),
+            Equilibrium::Rest.state(),
+            "torque through a disabled amplifier"
+        );
+        b.activate().unwrap();
+        assert!(b.amplifier_enabled());
+        b.write_torque(5.0).unwrap();
+        b.read_angles().unwrap();
+        assert!(b.true_state()[1] > 0.0, "no torque after activate");
+        b.deactivate().unwrap();
+        assert!(!b.amplifier_enabled());
     }
 
     #[test]
@@ -859,8 +889,7 @@ mod tests {
             target: [2.5, -3.0],
         };
         let run = |u: f64| {
-            let mut b = SimBoard::new(s.clone(), TS, State::new(0.3, 2.0, 1.0, -4.0), Vec::new())
-                .unwrap()
+            let mut b = board(s.clone(), State::new(0.3, 2.0, 1.0, -4.0))
                 .with_script(Script {
                     resets: vec![reset],
                     ..Script::default()
@@ -974,8 +1003,7 @@ mod tests {
             dac_bits: 0,
             ..SimSettings::default()
         };
-        let mut b = SimBoard::new(s.clone(), TS, State::new(1.0, 2.0, -1.0, 0.5), Vec::new())
-            .unwrap()
+        let mut b = board(s.clone(), State::new(1.0, 2.0, -1.0, 0.5))
             .with_script(Script::default())
             .unwrap();
         let mut x = b.true_state();

@@ -26,8 +26,13 @@ use crate::tvlqr::{TvlqrWeights, gains};
 use pendubot_control::supervisor::Schedules;
 use pendubot_control::{Hybrid, HybridParams, Schedule, Stabilizer, Tracking};
 use pendubot_daq::sim::{SimBoard, SimSettings};
+use pendubot_log::NoLog;
 use pendubot_model::{State, Theta};
-use pendubot_runner::ControlLoop;
+use pendubot_planner::NoPlans;
+use pendubot_rt::VirtualClock;
+use pendubot_runner::sim::{period_ns, sim_runner};
+use pendubot_runner::{ControlLoop, Runtime};
+use std::ops::ControlFlow;
 
 /// How long a catch must hold after landing for the trial to count, s.
 pub const HOLD_S: f64 = 1.0;
@@ -227,27 +232,27 @@ pub fn trial(
     let Ok(b) = SimBoard::new(board.clone(), ts, *x0, Vec::new()) else {
         return miss;
     };
-    let mut lp = ControlLoop::new(b, Hybrid::new(params.clone()));
+    let lp = ControlLoop::new(b, Hybrid::new(params.clone()));
+    // The one runtime, in virtual time, without a planner: the throw as the loop runs it.
+    let mut rt = Runtime::new(lp, NoPlans, NoLog, period_ns(ts)).with_duration(Some(budget_s));
     let mut thrown_at: Option<u64> = None;
     let mut caught_at: Option<u64> = None;
     let mut min_v = f64::INFINITY;
+    let mut landed = None;
     let hold = (HOLD_S / ts).round() as u64;
-    let n = (budget_s / ts).round() as u64;
-    for k in 0..n {
-        let Ok(p) = lp.period() else {
-            return Trial { min_v, ..miss };
-        };
+    rt.run(&mut sim_runner(VirtualClock::new(0), ts), |p, _| {
+        let k = p.k;
         if let Some(j) = p.out.jump {
             match (thrown_at, caught_at) {
                 (None, _) if j.to.q == throw_q => thrown_at = Some(k),
                 (Some(_), None) if j.from.q == throw_q => {
                     if j.to.q != target_q {
-                        return Trial { min_v, ..miss };
+                        return ControlFlow::Break(());
                     }
                     caught_at = Some(k);
                 }
                 // Left the catch before it held.
-                (Some(_), Some(_)) => return Trial { min_v, ..miss },
+                (Some(_), Some(_)) => return ControlFlow::Break(()),
                 _ => {}
             }
         }
@@ -258,14 +263,19 @@ pub fn trial(
         if let (Some(kt), Some(kc)) = (thrown_at, caught_at)
             && k >= kc + hold
         {
-            return Trial {
-                landed: true,
-                tau_catch_s: Some((kc - kt) as f64 * ts),
-                min_v,
-            };
+            landed = Some((kc - kt) as f64 * ts);
+            return ControlFlow::Break(());
         }
+        ControlFlow::Continue(())
+    });
+    match landed {
+        Some(tau) => Trial {
+            landed: true,
+            tau_catch_s: Some(tau),
+            min_v,
+        },
+        None => Trial { min_v, ..miss },
     }
-    Trial { min_v, ..miss }
 }
 
 /// A candidate's trials: per plant, per start.

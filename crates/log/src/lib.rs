@@ -35,7 +35,7 @@ pub use reader::{
     LogContents, LogLine, ModeRecord, ReadError, ReadOptions, read_log, read_log_with,
 };
 pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot};
-pub use sink::{ChannelSink, Dropped, Envelope, LogSink, RingReceiver, RingSink};
+pub use sink::{ChannelSink, Dropped, Envelope, LogSink, NoLog, RingReceiver, RingSink};
 pub use writer::{
     Compression, DEFAULT_DRAIN_INTERVAL, SceneOptions, Tap, WriterError, WriterHandle,
     WriterOptions, WriterProgress, WriterStats, check_dir_writable, log_file_name, part_path,

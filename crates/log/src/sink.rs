@@ -45,6 +45,25 @@ pub trait LogSink {
     fn push(&mut self, r: &Record) -> Result<(), Dropped>;
 }
 
+/// A sink that keeps nothing (a run whose records nobody logs: the benches, the design
+/// trials). Not a loss: nothing was asked to be logged.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NoLog;
+
+impl LogSink for NoLog {
+    #[inline]
+    fn push(&mut self, _: &Record) -> Result<(), Dropped> {
+        Ok(())
+    }
+}
+
+impl<S: LogSink + ?Sized> LogSink for &mut S {
+    #[inline]
+    fn push(&mut self, r: &Record) -> Result<(), Dropped> {
+        (**self).push(r)
+    }
+}
+
 /// A record in the queue with the number of records dropped just before it by the same sink.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {

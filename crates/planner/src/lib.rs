@@ -5,9 +5,11 @@
 //! The planner never runs in the loop. The loop only reads the latest complete plan, through
 //! a triple buffer of preallocated plans: no lock, no allocation, no system call.
 
+pub mod admission;
 pub mod drive;
 pub mod handoff;
 pub mod ilqr;
 
+pub use admission::{Admission, NoPlans, PlanSource, Planning};
 pub use drive::VirtualPlanner;
 pub use ilqr::{Cycle, Planner, Target};

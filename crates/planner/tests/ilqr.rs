@@ -91,34 +91,38 @@ fn a_cycle_after_a_plan_starts_warm_and_a_reset_starts_cold() {
 /// the controller every 0.5 ms on the model, estimates and plans through the triple buffers.
 #[test]
 fn the_planner_thread_feeds_plans_to_a_loop_on_the_real_clock() {
-    use pendubot_control::Hybrid;
+    use pendubot_control::{Hybrid, Law};
+    use pendubot_planner::PlanSource;
+    use pendubot_planner::handoff::{Pacing, channel, spawn};
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::Duration;
     let p = params(&[]);
-    let (mut loop_side, planner_side) = pendubot_planner::handoff::channel(&p).unwrap();
+    let (mut loop_side, planner_side) = channel(&p, Pacing::RealTime).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let thread = pendubot_planner::handoff::spawn(
+    let thread = spawn(
         planner_side,
+        Pacing::RealTime,
         Duration::from_millis(20),
         stop.clone(),
         || {},
+        |_| {},
     )
     .unwrap();
     let mut h = Hybrid::new(p.clone());
     let mut x = State::new(1.8, 2.0, -1.0, -3.0);
     let mut u = 0.0;
     let mut ids = Vec::new();
-    for _ in 0..4000 {
+    for k in 0..4000 {
         x = rk4_step(&p.theta, &x, u, nalgebra::Vector2::zeros(), p.ts);
-        let plan = loop_side.plan();
+        let plan = loop_side.before(k, None);
         if let Some(plan) = plan
             && ids.last() != Some(&plan.id)
         {
             ids.push(plan.id);
         }
         let out = h.step_with_plan(nalgebra::Vector2::new(x[0], x[2]), plan);
-        loop_side.publish(&h);
+        loop_side.after(k, &h.estimate().unwrap());
         u = out.u;
         if out.mode.q == -3 {
             break;
@@ -133,4 +137,70 @@ fn the_planner_thread_feeds_plans_to_a_loop_on_the_real_clock() {
         ids.windows(2).all(|w| w[0] < w[1]),
         "plans out of order: {ids:?}"
     );
+}
+
+/// A planner thread that panics is seen by the loop at its next period: `lost` says so once,
+/// no plan is offered from then on (the controller keeps to the paper's path), and the
+/// thread's statistics say it panicked.
+#[test]
+fn a_planner_thread_that_panics_is_seen_at_the_next_period_and_offers_no_plans() {
+    use pendubot_control::{Hybrid, Law};
+    use pendubot_planner::PlanSource;
+    use pendubot_planner::handoff::{Pacing, channel, spawn};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::{Duration, Instant};
+    let p = params(&[]);
+    let (mut loop_side, planner_side) = channel(&p, Pacing::RealTime).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let thread = spawn(
+        planner_side,
+        Pacing::RealTime,
+        Duration::from_millis(20),
+        stop.clone(),
+        || {},
+        |cycles| {
+            if cycles >= 2 {
+                panic!("injected planner panic");
+            }
+        },
+    )
+    .unwrap();
+    let mut h = Hybrid::new(p.clone());
+    let mut x = State::new(1.8, 2.0, -1.0, -3.0);
+    let mut u = 0.0;
+    let mut lost_at = None;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut k = 0u64;
+    while lost_at.is_none() && Instant::now() < deadline {
+        let dead_before = thread.is_finished();
+        if loop_side.lost() {
+            lost_at = Some(k);
+        } else {
+            // The thread had ended before this period's check: the check must have seen it.
+            assert!(
+                !dead_before,
+                "the loop did not see a dead planner at period {k}"
+            );
+        }
+        x = rk4_step(&p.theta, &x, u, nalgebra::Vector2::zeros(), p.ts);
+        let plan = loop_side.before(k, None);
+        let out = h.step_with_plan(nalgebra::Vector2::new(x[0], x[2]), plan);
+        loop_side.after(k, &h.estimate().unwrap());
+        u = out.u;
+        k += 1;
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    assert!(lost_at.is_some(), "the planner's death was never seen");
+    assert!(!loop_side.lost(), "a death is reported once");
+    assert!(
+        loop_side.before(k, None).is_none(),
+        "a dead planner offers a plan"
+    );
+    stop.store(true, Ordering::Relaxed);
+    let stats = thread
+        .join()
+        .expect("the panic is caught inside the thread");
+    assert!(stats.panicked);
+    assert_eq!(stats.cycles, 2);
 }

@@ -7,9 +7,12 @@
 //!   channels within the card type's), loads the library, opens the card, checks the channels
 //!   against the counts the card reports (`hil_get_integer_property`, where the driver has it);
 //!   then sets 4× quadrature on both encoders, makes the enable line an output and writes it
-//!   inactive, writes 0 V, sets the watchdog's expiration states (0 V on the motor channel,
-//!   enable line inactive) and starts the watchdog with a timeout of `watchdog_periods` control
-//!   periods;
+//!   inactive, writes 0 V and sets the watchdog's expiration states (0 V on the motor channel,
+//!   enable line inactive): the amplifier is **off** and no watchdog runs;
+//! * [`activate`](Board::activate) (the runtime, after the first good read): starts the watchdog
+//!   with a timeout of `watchdog_periods` control periods, then enables the amplifier;
+//!   [`deactivate`](Board::deactivate) (every way out of the loop): 0 V, the amplifier off,
+//!   the watchdog stopped and cleared;
 //! * per period: [`read_angles`](Board::read_angles) (`hil_read_encoder`, unwrapped and scaled,
 //!   see [`pendubot_daq::calibration`]), [`write_torque`](Board::write_torque) (`hil_write_analog`),
 //!   [`heartbeat`](Board::heartbeat) (`hil_watchdog_reload`);
@@ -323,11 +326,9 @@ impl QuanserBoard {
                 unsafe { (self.api.wd_digital_state)(self.card, lines.as_ptr(), 1, off.as_ptr()) };
             self.check(r, "hil_watchdog_set_digital_expiration_state")?;
         }
-        let timeout = period.as_secs_f64() * f64::from(self.cfg.watchdog_periods);
-        let r = unsafe { (self.api.wd_start)(self.card, timeout) };
-        self.check(r, "hil_watchdog_start")?;
-        self.watchdog_running = true;
-        self.watchdog_timeout_s = timeout;
+        // Started by `activate`, after the first good read: a watchdog started here would expire
+        // while the daemon sets up its threads, before the first period reloads it.
+        self.watchdog_timeout_s = period.as_secs_f64() * f64::from(self.cfg.watchdog_periods);
         // Anchor the unwrapping.
         self.read_angles()?;
         Ok(())
@@ -500,6 +501,41 @@ impl Board for QuanserBoard {
 
     fn torque_limit_nm(&self) -> f64 {
         self.motor.torque_limit_nm()
+    }
+
+    /// The watchdog started (`hil_watchdog_start`, expiring to 0 V and the enable line off),
+    /// then the amplifier enabled. Refused on a latched board.
+    fn activate(&mut self) -> Result<(), DaqError> {
+        if let Some(e) = self.faulted_error() {
+            return Err(e);
+        }
+        if !self.watchdog_running {
+            // SAFETY: a valid card handle.
+            let r = unsafe { (self.api.wd_start)(self.card, self.watchdog_timeout_s) };
+            if let Err(e) = self.check(r, "hil_watchdog_start") {
+                return Err(self.trip(e));
+            }
+            self.watchdog_running = true;
+        }
+        self.latched_set_amplifier(true)
+    }
+
+    /// 0 V, then the enable line off, then the watchdog stopped and cleared (so that an
+    /// `activate` can start it again).
+    fn deactivate(&mut self) -> Result<(), DaqError> {
+        let z = self
+            .latched_write_torque(0.0)
+            .or_else(|_| self.write_volts(0.0));
+        let a = self.write_enable(false);
+        if self.watchdog_running {
+            // SAFETY: a valid card handle.
+            unsafe {
+                (self.api.wd_stop)(self.card);
+                (self.api.wd_clear)(self.card);
+            }
+            self.watchdog_running = false;
+        }
+        z.and(a)
     }
 
     /// 0 V on the motor channel, then the enable line off, through the library's own function

@@ -90,13 +90,20 @@ fn hil_torque_saturates_then_scales_then_clamps_to_the_dac_range() {
 }
 
 #[test]
-fn hil_watchdog_is_armed_at_zero_volts_before_any_torque_and_reloaded_by_heartbeat() {
+fn hil_opens_disabled_and_activate_arms_the_watchdog_then_enables_and_heartbeat_reloads() {
     let (card, mut b) = open_hil("watchdog", (0, 0));
-    let (armed, timeout, reloads, expired) = card.watchdog();
+    // Open: amplifier off, 0 V, the expiry states set, no watchdog running yet.
+    let (armed, _, reloads, expired) = card.watchdog();
+    assert!(!armed && !expired, "no watchdog before activation");
+    assert_eq!(reloads, 0);
+    assert_eq!(card.digital(0), 0, "amplifier disabled at open");
+    assert!(close(b.watchdog_timeout_s(), 0.005, 1e-12));
+    b.read_angles().unwrap();
+    b.activate().unwrap();
+    let (armed, timeout, _, expired) = card.watchdog();
     assert!(armed && !expired);
     assert!(close(timeout, 10.0 * 0.0005, 1e-12));
-    assert_eq!(reloads, 0);
-    assert!(close(b.watchdog_timeout_s(), 0.005, 1e-12));
+    assert_eq!(card.digital(0), 1, "activate enables the amplifier");
     let ev = card.events();
     let pos = |p: &str| {
         ev.iter()
@@ -114,6 +121,10 @@ fn hil_watchdog_is_armed_at_zero_volts_before_any_torque_and_reloaded_by_heartbe
         pos("watchdog digital 0 0") < pos("watchdog start"),
         "expiry disables the amplifier"
     );
+    assert!(
+        pos("watchdog start") < pos("digital 0 1"),
+        "the watchdog runs before the amplifier is enabled"
+    );
     for _ in 0..25 {
         b.read_angles().unwrap();
         b.write_torque(0.2).unwrap();
@@ -121,12 +132,18 @@ fn hil_watchdog_is_armed_at_zero_volts_before_any_torque_and_reloaded_by_heartbe
     }
     assert_eq!(card.watchdog().2, 25);
     assert!(!card.watchdog().3, "reloaded every period: never expires");
+    // Deactivate: 0 V, the amplifier off, the watchdog stopped; it can be activated again.
+    b.deactivate().unwrap();
+    assert_eq!((card.analog(0), card.digital(0)), (0.0, 0));
+    assert!(!card.watchdog().0, "watchdog stopped by deactivate");
+    b.activate().unwrap();
+    assert!(card.watchdog().0 && card.digital(0) == 1);
 }
 
 #[test]
 fn hil_watchdog_expiry_is_a_fault_with_zero_volts_and_the_amplifier_off() {
     let (card, mut b) = open_hil("expiry", (0, 0));
-    b.set_amplifier(true).unwrap();
+    b.activate().unwrap();
     b.write_torque(0.5).unwrap();
     assert_eq!(card.analog(0), 1.0);
     for _ in 0..11 {

@@ -15,10 +15,13 @@
 //!
 //! Not real-time code: it allocates and spawns threads freely.
 
-use crate::sim::{SimRun, Summary, random_state, simulate_scripted};
+use crate::Period;
+use crate::sim::{PlannerDriver, SimOptions, SimRun, Summary, random_state, simulate_with};
 use pendubot_control::HybridParams;
 use pendubot_daq::DaqError;
+use pendubot_daq::sim::SimBoard;
 use pendubot_daq::sim::{GaussianPulse, Reset, Script, SimSettings};
+use pendubot_log::NoLog;
 use pendubot_model::{State, wrap_angle};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -36,6 +39,34 @@ pub struct Bench {
     pub jobs: usize,
     /// The start of every reproducing command, e.g. `pendubot sim --config c.toml --set a=1`.
     pub command_prefix: String,
+    /// The planner driver of every run: the virtual one, or the daemon's thread in lockstep
+    /// with the virtual clock (the check that the daemon's path has the same statistics).
+    pub driver: PlannerDriver,
+}
+
+impl Bench {
+    /// One simulated run of this bench's controller on `settings`, through the one runtime.
+    pub fn simulate(
+        &self,
+        settings: SimSettings,
+        run: &SimRun,
+        script: &Script,
+        on_period: impl FnMut(&Period, &SimBoard),
+    ) -> Result<Summary, DaqError> {
+        let opts = SimOptions {
+            driver: self.driver,
+            realtime: false,
+        };
+        simulate_with(
+            self.params.clone(),
+            settings,
+            run,
+            script,
+            opts,
+            NoLog,
+            on_period,
+        )
+    }
 }
 
 /// A run that failed, and the command that runs it again.
@@ -229,14 +260,9 @@ pub fn global(
             pulses: Vec::new(),
             safety: None,
         };
-        simulate_scripted(
-            bench.params.clone(),
-            settings,
-            &run,
-            &Script::default(),
-            |_, _| {},
-        )
-        .map(|summary| GlobalRun { seed, summary })
+        bench
+            .simulate(settings, &run, &Script::default(), |_, _| {})
+            .map(|summary| GlobalRun { seed, summary })
     })
     .into_iter()
     .collect::<Result<Vec<_>, _>>()?;
@@ -622,14 +648,9 @@ pub fn robustness(
             pulses: Vec::new(),
             safety: None,
         };
-        simulate_scripted(
-            bench.params.clone(),
-            e.settings.clone(),
-            &run,
-            &e.script,
-            |_, _| {},
-        )
-        .map(|s| s.final_state)
+        bench
+            .simulate(e.settings.clone(), &run, &e.script, |_, _| {})
+            .map(|s| s.final_state)
     })
     .into_iter()
     .collect::<Result<Vec<[f64; 4]>, _>>()?;
@@ -835,7 +856,7 @@ fn knockdown_episode(
     let mut up_periods = 0u64;
     let mut up_since: Option<f64> = None;
     let mut up_entries: Vec<f64> = Vec::new();
-    let summary = simulate_scripted(bench.params.clone(), settings, &run, &script, |p, board| {
+    let summary = bench.simulate(settings, &run, &script, |p, board| {
         // The true state sampled at the start of period k, t = k T_s.
         let x = board.true_state();
         let h = tip_height(opts.l1_m, opts.l2_m, &x);

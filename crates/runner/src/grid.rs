@@ -4,7 +4,7 @@
 //! its summary says upright. Shared by `pendubot bench grid` and `tests/robust_throws.rs`.
 
 use crate::bench::{Bench, Failure, par_map, random_start, run_seed};
-use crate::sim::{SimRun, simulate};
+use crate::sim::SimRun;
 use pendubot_daq::DaqError;
 use pendubot_model::Theta;
 use serde::Serialize;
@@ -143,7 +143,12 @@ pub fn grid(
             pulses: Vec::new(),
             safety: None,
         };
-        simulate(bench.params.clone(), settings, &run, |_, _| {})
+        bench.simulate(
+            settings,
+            &run,
+            &pendubot_daq::sim::Script::default(),
+            |_, _| {},
+        )
     })
     .into_iter()
     .collect::<Result<Vec<_>, _>>()?;

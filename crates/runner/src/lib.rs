@@ -17,8 +17,8 @@
 )]
 
 pub mod bench;
-pub mod boards;
 pub mod grid;
+pub mod runtime;
 pub mod sim;
 pub mod stepper;
 
@@ -26,6 +26,8 @@ use nalgebra::Vector2;
 use pendubot_control::safety::SafetyMonitor;
 use pendubot_control::{Hybrid, Law, Output, Plan};
 use pendubot_daq::{Angles, Board, ErrorKind};
+
+pub use runtime::{Fault, RunResult, Runtime, Shared, Stop};
 
 /// Why a period could not complete.
 #[derive(Debug, thiserror::Error)]
@@ -73,6 +75,7 @@ pub struct ControlLoop<B: Board, L: Law = Hybrid> {
     /// The optional safety monitor (`[safety]`), checked every period before the write.
     pub safety: Option<SafetyMonitor>,
     k: u64,
+    active: bool,
 }
 
 impl<B: Board, L: Law> ControlLoop<B, L> {
@@ -83,6 +86,7 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
             law,
             safety: None,
             k: 0,
+            active: false,
         }
     }
 
@@ -98,21 +102,16 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
         self.k
     }
 
-    /// One control period: read, estimate, decide, write, heartbeat.
+    /// One control period without a plan: read, estimate, decide, write, heartbeat (the
+    /// control path's own tests and benchmark; every run steps it through [`Runtime`]).
     #[inline]
     pub fn period(&mut self) -> Result<Period, LoopFault<B::Error>> {
-        self.period_with_plan(None)
+        self.period_elapsed(1, None)
     }
 
-    /// [`ControlLoop::period`] with the planner's latest plan (issue 14), read in place.
-    #[inline]
-    pub fn period_with_plan(&mut self, plan: Option<&Plan>) -> Result<Period, LoopFault<B::Error>> {
-        self.period_elapsed(1, plan)
-    }
-
-    /// [`ControlLoop::period_with_plan`] after `periods` control periods (n after n − 1
-    /// skipped ones): the controller integrates the time that passed
-    /// (`Hybrid::step_elapsed`).
+    /// One control period after `periods` control periods (n after n − 1 skipped ones), with
+    /// the planner's latest `plan` read in place: the controller integrates the time that
+    /// passed (`Hybrid::step_elapsed`). The runtime's one call of the control path.
     #[inline]
     pub fn period_elapsed(
         &mut self,
@@ -123,6 +122,13 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
             Ok(y) => y,
             Err(e) => return Err(self.fail(LoopFault::Board(e))),
         };
+        // The board lifecycle: live only after a good read (amplifier on, watchdog armed).
+        if !self.active {
+            if let Err(e) = self.board.activate() {
+                return Err(self.fail(LoopFault::Board(e)));
+            }
+            self.active = true;
+        }
         let out = self.law.step(Vector2::new(y.phi1, y.phi2), periods, plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));
@@ -144,9 +150,21 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
         Ok(Period { k, y, out })
     }
 
+    /// Whether the board is live (activated by a period, not deactivated since).
+    pub fn is_active(&self) -> bool {
+        self.active
+    }
+
+    /// The board made safe: zero torque, then the amplifier off ([`Board::deactivate`]),
+    /// whether or not it was live; the next period activates it again.
+    pub fn deactivate(&mut self) -> Result<(), B::Error> {
+        self.active = false;
+        self.board.deactivate()
+    }
+
     /// Zero torque and amplifier off first, then hand the fault back.
     fn fail(&mut self, f: LoopFault<B::Error>) -> LoopFault<B::Error> {
-        let _ = self.board.safe_stop();
+        let _ = self.deactivate();
         f
     }
 }

@@ -73,6 +73,8 @@ struct Device {
     output_writes: u32,
     inj: Injections,
     events: Vec<String>,
+    /// The enable line (DIO channel 0) is active low.
+    enable_active_low: bool,
 }
 
 impl Device {
@@ -81,7 +83,7 @@ impl Device {
     }
 
     fn amplifier_volts(&self) -> f64 {
-        if self.do_bits & 1 == 1 && self.ao_written[0] {
+        if (self.do_bits & 1 == 1) != self.enable_active_low && self.ao_written[0] {
             Device::volts(self.ao_code[0])
         } else {
             0.0
@@ -130,6 +132,10 @@ pub unsafe extern "C" fn comedi_open(path: *const c_char) -> Dev {
     d.is_open = true;
     d.open_count += 1;
     d.events.push(format!("open {name}"));
+    if let Some((f, code, after)) = pendubot_standin_common::env_fault() {
+        d.inj.set_after(&f, code, after);
+    }
+    d.enable_active_low = pendubot_standin_common::env_enable_active_low();
     Box::into_raw(Box::new(name)).cast()
 }
 
@@ -138,6 +144,10 @@ pub unsafe extern "C" fn comedi_close(dev: Dev) -> c_int {
     let r = with(dev, "comedi_close", |d| {
         d.is_open = false;
         d.events.push("close".into());
+        // SAFETY: handles are the boxed names made by comedi_open, freed below.
+        let name = unsafe { &*(dev as *const String) }.clone();
+        let last = [format!("final amplifier volts {}", d.amplifier_volts())];
+        pendubot_standin_common::write_trace(&name, &d.events, &last);
         0
     });
     if r == 0 {
@@ -245,6 +255,7 @@ pub unsafe extern "C" fn comedi_data_read(
             };
             let raw = ((c + 0x80_0000) & 0xff_ffff) as u32;
             if chan == 0 {
+                d.events.push("read".into());
                 let volts = d.amplifier_volts();
                 d.plant.step(volts);
             }

@@ -57,9 +57,10 @@ impl Plant {
     }
 }
 
-/// Errors to inject: function name → (code, remaining count; negative = forever).
+/// Errors to inject: function name → (code, remaining count; negative = forever, calls to
+/// let pass first).
 #[derive(Debug, Default, Clone)]
-pub struct Injections(HashMap<String, (i32, i64)>);
+pub struct Injections(HashMap<String, (i32, i64, u64)>);
 
 impl Injections {
     /// Makes the next `times` calls of `function` fail with `code` (`times < 0`: all of them;
@@ -68,13 +69,23 @@ impl Injections {
         if times == 0 {
             self.0.remove(function);
         } else {
-            self.0.insert(function.to_string(), (code, times));
+            self.0.insert(function.to_string(), (code, times, 0));
         }
+    }
+
+    /// Lets the next `after` calls of `function` pass, then makes every later one fail with
+    /// `code`.
+    pub fn set_after(&mut self, function: &str, code: i32, after: u64) {
+        self.0.insert(function.to_string(), (code, -1, after));
     }
 
     /// The code to fail `function` with now, if any (and counts the use).
     pub fn take(&mut self, function: &str) -> Option<i32> {
         let e = self.0.get_mut(function)?;
+        if e.2 > 0 {
+            e.2 -= 1;
+            return None;
+        }
         let code = e.0;
         if e.1 > 0 {
             e.1 -= 1;
@@ -84,6 +95,49 @@ impl Injections {
         }
         Some(code)
     }
+}
+
+/// The environment variable naming a directory where a stand-in writes each device's event
+/// log when the device is closed (`<dir>/<name>.events`, the name's `/` as `_`): how a test
+/// that runs a whole binary (the daemon) on a stand-in sees what the binary did to the board.
+pub const TRACE_DIR_ENV: &str = "PENDUBOT_STANDIN_TRACE_DIR";
+
+/// The environment variable of a fault injected at open into a whole binary's stand-in:
+/// `FUNCTION:CODE:AFTER`, every call of `FUNCTION` after the first `AFTER` fails with `CODE`.
+pub const FAIL_ENV: &str = "PENDUBOT_STANDIN_FAIL";
+
+/// The environment variable that wires a whole binary's stand-in with its amplifier enable
+/// line active low (`1`); the default is active high.
+pub const ACTIVE_LOW_ENV: &str = "PENDUBOT_STANDIN_ENABLE_ACTIVE_LOW";
+
+/// Whether [`ACTIVE_LOW_ENV`] asks for an active-low enable line.
+pub fn env_enable_active_low() -> bool {
+    std::env::var(ACTIVE_LOW_ENV).is_ok_and(|v| v == "1")
+}
+
+/// The fault of [`FAIL_ENV`], if set and well formed.
+pub fn env_fault() -> Option<(String, i32, u64)> {
+    let v = std::env::var(FAIL_ENV).ok()?;
+    let mut it = v.splitn(3, ':');
+    let f = it.next()?.to_string();
+    let code = it.next()?.parse().ok()?;
+    let after = it.next()?.parse().ok()?;
+    Some((f, code, after))
+}
+
+/// Writes `events` and the `final` lines to the trace directory of [`TRACE_DIR_ENV`], if set.
+pub fn write_trace(name: &str, events: &[String], last: &[String]) {
+    let Some(dir) = std::env::var_os(TRACE_DIR_ENV) else {
+        return;
+    };
+    let file = std::path::Path::new(&dir).join(format!("{}.events", name.replace('/', "_")));
+    let mut text = events.join("\n");
+    for l in last {
+        text.push('\n');
+        text.push_str(l);
+    }
+    text.push('\n');
+    let _ = std::fs::write(file, text);
 }
 
 /// A process-wide registry of per-device state `T`, keyed by name.

@@ -197,6 +197,12 @@ pub unsafe extern "C" fn hil_open(
     c.is_open = true;
     c.open_count += 1;
     c.events.push(format!("open {ty} {id}"));
+    if let Some((f, code, after)) = pendubot_standin_common::env_fault() {
+        c.inj.set_after(&f, code, after);
+    }
+    if pendubot_standin_common::env_enable_active_low() {
+        c.enable.1 = false;
+    }
     unsafe { *card = Box::into_raw(Box::new(id)).cast() };
     0
 }
@@ -207,6 +213,25 @@ pub unsafe extern "C" fn hil_close(card: TCard) -> TError {
         c.is_open = false;
         c.wd_armed = false;
         c.events.push("close".into());
+        let id = if card.is_null() {
+            String::new()
+        } else {
+            // SAFETY: handles are the boxed ids made by hil_open, freed below.
+            unsafe { &*(card as *const String) }.clone()
+        };
+        let last = [
+            format!(
+                "final analog {} {}",
+                c.analog_ch, c.analog[c.analog_ch as usize]
+            ),
+            format!(
+                "final digital {} {}",
+                c.enable.0,
+                (c.digital >> c.enable.0) & 1
+            ),
+            format!("final amplifier volts {}", c.amplifier_volts()),
+        ];
+        pendubot_standin_common::write_trace(&id, &c.events, &last);
         0
     });
     if r == 0 {
@@ -241,6 +266,7 @@ pub unsafe extern "C" fn hil_read_encoder(
             // a 32-bit counter: wraps
             unsafe { *buf.add(i) = v as i32 };
         }
+        c.events.push("read".into());
         let volts = c.amplifier_volts();
         c.plant.step(volts);
         if c.wd_armed && !c.wd_expired {

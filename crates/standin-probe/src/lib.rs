@@ -333,3 +333,6 @@ pub fn hil_at_rest(id: &str, rest: (i64, i64)) -> (Card, QuanserHilConfig, RigCa
     card.set_encoders(rest.0, rest.1);
     (card, hil_cfg(id), rig(rest.0, rest.1))
 }
+
+/// The stand-ins' process-level hooks, for tests that run a whole binary on them.
+pub use pendubot_standin_common::{ACTIVE_LOW_ENV, FAIL_ENV, TRACE_DIR_ENV};

@@ -1,5 +1,5 @@
-//! The daemon's loop body in-process, on a virtual clock: deterministic, no sleeping, no timed
-//! assertions. Same `LoopCore` and `rtloop::run` as the daemon; only the clock differs.
+//! The daemon's loop in-process, on a virtual clock: deterministic, no sleeping, no timed
+//! assertions. The same `pendubot_runner::Runtime` as the daemon; only the clock differs.
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
@@ -14,10 +14,11 @@ use pendubot_daq::sim::{SimBoard, settings_error};
 use pendubot_daq::{Angles, Board, EmergencyZero};
 use pendubot_log::{LogSink, Record, RingSink, WriterOptions, read_log, spawn_writer};
 use pendubot_model::Equilibrium;
+use pendubot_planner::NoPlans;
 use pendubot_rt::alloc_count::{allocations_on_this_thread, is_installed};
 use pendubot_rt::{Runner, RunnerConfig, VirtualClock};
-use pendubot_runner::ControlLoop;
-use pendubotd::rtloop::{self, Fault, LoopCore, Shared, Stop};
+use pendubot_runner::runtime::panic::{RT_THREAD, install_panic_hook};
+use pendubot_runner::{ControlLoop, Fault, LoopFault, Runtime, Shared, Stop};
 
 use super::{Fixture, TS};
 
@@ -147,13 +148,20 @@ impl Board for ProbeBoard {
     }
 }
 
-fn core<B: Board, L: Law, S: LogSink>(ctrl: ControlLoop<B, L>, sink: S) -> LoopCore<B, L, S> {
-    LoopCore::new(ctrl, sink, Shared::new(), PERIOD_NS, None, None)
+type Core<B, L, S> = Runtime<B, L, S, NoPlans>;
+
+fn core<B: Board, L: Law, S: LogSink>(ctrl: ControlLoop<B, L>, sink: S) -> Core<B, L, S> {
+    Runtime::new(ctrl, NoPlans, sink, PERIOD_NS)
+}
+
+/// Every period goes on (the daemon's observer).
+fn go_on<B>(_: &pendubot_runner::Period, _: &B) -> ControlFlow<()> {
+    ControlFlow::Continue(())
 }
 
 /// Runs `core` for `warm` cycles, then counts this thread's allocations over `measured` more.
 fn allocations_in_steady_state<B: Board, L: Law>(
-    core: &mut LoopCore<B, L, RingSink>,
+    core: &mut Core<B, L, RingSink>,
     warm: u64,
     measured: u64,
 ) -> u64 {
@@ -166,7 +174,7 @@ fn allocations_in_steady_state<B: Board, L: Law>(
         if n == warm {
             at_warm = allocations_on_this_thread();
         }
-        let flow = core.cycle(c);
+        let flow = core.cycle(c, &mut go_on);
         n += 1;
         if n == warm + measured {
             at_end = allocations_on_this_thread();
@@ -174,10 +182,10 @@ fn allocations_in_steady_state<B: Board, L: Law>(
         }
         flow.map_break(Some)
     });
-    assert_eq!(
-        out.reason,
-        pendubot_rt::StopReason::Body(None),
-        "the loop stopped early"
+    assert!(
+        matches!(out.reason, pendubot_rt::StopReason::Body(None)),
+        "the loop stopped early: {:?}",
+        out.reason
     );
     at_end - at_warm
 }
@@ -190,14 +198,13 @@ fn the_steady_state_loop_allocates_nothing() {
     // Hybrid controller with the safety monitor; queue large enough never to fill.
     let (sink, mut rx) = RingSink::with_capacity(1 << 15);
     let drops = sink.drops();
-    let mut c = LoopCore::new(
+    let mut c = Runtime::new(
         ControlLoop::new(sim_board(&cfg), hybrid(&cfg)).with_safety(generous_safety()),
+        NoPlans,
         sink,
-        Shared::new(),
         PERIOD_NS,
-        None,
-        Some(drops),
-    );
+    )
+    .with_drop_counter(drops);
     // A short warm-up (50 ms: the start and the first jumps), so the measured stretch still
     // holds the throw's catch (at about 0.35 s from rest with the recorded schedules, later
     // with the stand-in ones) and the first timing windows.
@@ -251,14 +258,13 @@ fn a_stalled_logger_makes_the_loop_drop_and_count_never_wait() {
     // The loop runs on its own thread; a push that blocked would hang it, which the
     // receive below turns into a failure instead of a hung test.
     std::thread::spawn(move || {
-        let mut c = LoopCore::new(
+        let mut c = Runtime::new(
             ControlLoop::new(sim_board(&cfg), hybrid(&cfg)),
+            NoPlans,
             sink,
-            Shared::new(),
             PERIOD_NS,
-            None,
-            Some(loop_drops),
-        );
+        )
+        .with_drop_counter(loop_drops);
         let clock = VirtualClock::new(0);
         let body_clock = clock.clone();
         let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
@@ -267,7 +273,7 @@ fn a_stalled_logger_makes_the_loop_drop_and_count_never_wait() {
             runner.run(|cy| {
                 // 100 µs of compute per period, in virtual time.
                 body_clock.advance(100_000);
-                let flow = c.cycle(cy);
+                let flow = c.cycle(cy, &mut go_on);
                 n += 1;
                 if n == cycles {
                     ControlFlow::Break(())
@@ -285,7 +291,7 @@ fn a_stalled_logger_makes_the_loop_drop_and_count_never_wait() {
             let mut real = Runner::new(pendubot_rt::MonotonicClock, RunnerConfig::new(PERIOD_NS));
             let mut n = 0;
             let out = real.run(|cy| {
-                let flow = c.cycle(cy);
+                let flow = c.cycle(cy, &mut go_on);
                 n += 1;
                 if n == 3_000 {
                     ControlFlow::Break(())
@@ -356,12 +362,12 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     // As in the daemon: the loop thread by its name, with the daemon's panic hook (silent on
     // that thread, default elsewhere).
-    rtloop::install_panic_hook();
+    install_panic_hook();
     let r = std::thread::Builder::new()
-        .name(rtloop::RT_THREAD.into())
+        .name(RT_THREAD.into())
         .spawn(move || {
             let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
-            rtloop::run(&mut runner, &mut c)
+            c.run(&mut runner, go_on)
         })
         .unwrap()
         .join()
@@ -396,7 +402,7 @@ fn a_board_error_stops_with_zero_output_and_the_cause() {
     let (sink, mut rx) = RingSink::with_capacity(1 << 12);
     let mut c = core(excite(board, &cfg, (0.5, 1.0)), sink);
     let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
-    let r = rtloop::run(&mut runner, &mut c);
+    let r = c.run(&mut runner, go_on);
     match &r.stop {
         Stop::Fault(f @ Fault::Period(_)) => {
             assert!(f.to_string().contains("injected read failure"), "{f}")
@@ -432,18 +438,17 @@ fn a_safety_trip_stops_with_zero_output() {
         max_joint_speed_rad_s: 100.0,
         speed_limit_rad_s: 0.5,
     };
-    let mut c = LoopCore::new(
+    let mut c = Runtime::new(
         excite(board, &cfg, (0.5, 1.0)).with_safety(SafetyMonitor::new(&strict, TS).unwrap()),
+        NoPlans,
         sink,
-        Shared::new(),
         PERIOD_NS,
-        Some(10.0),
-        None,
-    );
+    )
+    .with_duration(Some(10.0));
     let mut runner = Runner::new(VirtualClock::new(0), RunnerConfig::new(PERIOD_NS));
-    let r = rtloop::run(&mut runner, &mut c);
+    let r = c.run(&mut runner, go_on);
     assert!(
-        matches!(&r.stop, Stop::Fault(Fault::Safety(m)) if m.contains("0.5")),
+        matches!(&r.stop, Stop::Fault(Fault::Period(LoopFault::Safety(m))) if m.to_string().contains("0.5")),
         "{:?}",
         r.stop
     );
@@ -469,8 +474,12 @@ fn consecutive_overruns_stop_with_zero_output() {
             ..RunnerConfig::new(PERIOD_NS)
         },
     );
-    let r = rtloop::run(&mut runner, &mut c);
-    assert_eq!(r.stop, Stop::Fault(Fault::Overruns { count: 10 }));
+    let r = c.run(&mut runner, go_on);
+    assert!(
+        matches!(r.stop, Stop::Fault(Fault::Overruns { count: 10 })),
+        "{:?}",
+        r.stop
+    );
     assert_eq!(probe.last_u(), 0.0);
     assert!(!probe.amplifier_on.load(Ordering::SeqCst));
     let logs: Vec<_> = rx
@@ -505,14 +514,8 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
     let board = ProbeBoard::new(sim_board(&cfg), &probe);
     let (sink, _rx) = RingSink::with_capacity(1 << 12);
     let shared = Shared::new();
-    let mut c = LoopCore::new(
-        excite(board, &cfg, (0.5, 1.0)),
-        sink,
-        Arc::clone(&shared),
-        PERIOD_NS,
-        None,
-        None,
-    );
+    let mut c = Runtime::new(excite(board, &cfg, (0.5, 1.0)), NoPlans, sink, PERIOD_NS)
+        .with_shared(Arc::clone(&shared));
     // The request arrives while the loop sleeps towards deadline 100.
     let clock = VirtualClock::new(0).with_wake_latency(move |k, _| {
         if k == 100 {
@@ -521,8 +524,8 @@ fn a_stop_request_zeroes_the_output_at_the_next_period() {
         0
     });
     let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
-    let r = rtloop::run(&mut runner, &mut c);
-    assert_eq!(r.stop, Stop::Signal);
+    let r = c.run(&mut runner, go_on);
+    assert!(matches!(r.stop, Stop::Requested), "{:?}", r.stop);
     assert!(r.stop.is_clean());
     assert_eq!(
         r.periods, 100,
@@ -538,14 +541,13 @@ fn after_skipped_periods_the_controller_keeps_the_clocks_time() {
     let f = Fixture::new();
     let cfg = f.load(&[]);
     let (sink, _rx) = RingSink::with_capacity(1 << 14);
-    let mut c = LoopCore::new(
+    let mut c = Runtime::new(
         ControlLoop::new(sim_board(&cfg), hybrid(&cfg)),
+        NoPlans,
         sink,
-        Shared::new(),
         PERIOD_NS,
-        Some(1.0),
-        None,
-    );
+    )
+    .with_duration(Some(1.0));
     // Three wake-ups 2.5 periods late (at sleeps 300, 900 and 1500): each skips deadlines.
     let clock = VirtualClock::new(0).with_wake_latency(|k, _| {
         if [300, 900, 1500].contains(&k) {
@@ -555,8 +557,8 @@ fn after_skipped_periods_the_controller_keeps_the_clocks_time() {
         }
     });
     let mut runner = Runner::new(clock, RunnerConfig::new(PERIOD_NS));
-    let r = rtloop::run(&mut runner, &mut c);
-    assert_eq!(r.stop, Stop::Duration);
+    let r = c.run(&mut runner, go_on);
+    assert!(matches!(r.stop, Stop::Duration), "{:?}", r.stop);
     let skipped = r.totals.window.skipped;
     assert!(skipped >= 3, "the clock skipped {skipped} deadlines");
     // The controller's time is the last deadline's, not the count of periods it ran.

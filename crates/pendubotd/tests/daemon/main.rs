@@ -5,6 +5,7 @@
 //! in-process allocation test looks at it.
 
 mod diskfull;
+mod hardware;
 mod inproc;
 mod live;
 mod process;

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use pendubot_log::{ReadOptions, read_log, read_log_with};
-use pendubotd::rtloop::STOPPED_MESSAGE;
+use pendubot_runner::runtime::STOPPED_MESSAGE;
 
 use super::{Fixture, TS};
 
@@ -36,6 +36,16 @@ impl Daemon {
     }
 
     pub(crate) fn start_in(f: &Fixture, log_dir: &std::path::Path, extra: &[&str]) -> Daemon {
+        Daemon::start_with_env(f, log_dir, extra, &[])
+    }
+
+    /// [`Daemon::start_in`] with extra environment variables (the stand-ins' hooks).
+    pub(crate) fn start_with_env(
+        f: &Fixture,
+        log_dir: &std::path::Path,
+        extra: &[&str],
+        env: &[(&str, &str)],
+    ) -> Daemon {
         let sock_dir = tempfile::tempdir().unwrap();
         let sock_path = sock_dir.path().join("notify");
         let sock = UnixDatagram::bind(&sock_path).unwrap();
@@ -66,6 +76,7 @@ impl Daemon {
             .args(extra)
             .env("NOTIFY_SOCKET", &sock_path)
             .env("WATCHDOG_USEC", "200000")
+            .envs(env.iter().copied())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -80,7 +91,7 @@ impl Daemon {
 
     /// Waits for a notify message starting with `prefix` (a hang guard of 60 s, not a timing
     /// assertion).
-    fn wait_note(&mut self, prefix: &str) {
+    pub(crate) fn wait_note(&mut self, prefix: &str) {
         let deadline = Instant::now() + Duration::from_secs(60);
         while !self.seen.iter().any(|m| m.starts_with(prefix)) {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -97,7 +108,7 @@ impl Daemon {
         }
     }
 
-    fn signal(&self, sig: Signal) {
+    pub(crate) fn signal(&self, sig: Signal) {
         kill(Pid::from_raw(self.child.id() as i32), sig).unwrap();
     }
 
@@ -473,10 +484,7 @@ fn sighup_sigquit_give_the_safe_stop_and_sigusr1_usr2_are_ignored() {
         let log = read_log(&files[0]).unwrap();
         assert!(log.summary_present, "{stop:?}");
         let lines = log_lines(&files[0]);
-        assert!(
-            lines.iter().any(|m| m == "stop requested by signal"),
-            "{lines:?}"
-        );
+        assert!(lines.iter().any(|m| m == "stop requested"), "{lines:?}");
     }
 }
 
@@ -686,4 +694,38 @@ fn the_daemon_holds_the_cpu_wake_up_latency_while_it_runs() {
             "{stderr}"
         ),
     }
+}
+
+/// Issue 20, item 4: the planner thread dies (a panic injected after two cycles); the loop
+/// sees it, logs it on `/log`, counts it, systemd's STATUS shows it, and the controller
+/// swings up on the paper's path without waiting for plans.
+#[test]
+fn a_dead_planner_thread_is_logged_counted_in_status_and_the_paper_path_swings_up() {
+    let _turn = turn();
+    let f = Fixture::new();
+    let mut d = Daemon::start(&f, &["--duration", "4", "--test-kill-planner-after", "2"]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(
+        d.seen
+            .iter()
+            .any(|m| m.starts_with("STATUS=") && m.contains("planner died (1x), paper's path only")),
+        "{:?}",
+        d.seen
+    );
+    assert!(stderr.contains("the planner thread died"), "{stderr}");
+    let files = f.log_files();
+    let log = read_log(&files[0]).unwrap();
+    let died = log
+        .logs
+        .iter()
+        .find(|l| {
+            l.message
+                .contains(pendubot_runner::runtime::PLANNER_LOST_MESSAGE)
+        })
+        .unwrap_or_else(|| panic!("no /log line: {:?}", log.logs));
+    assert!(died.message.ends_with(" 1"), "{}", died.message);
+    // After the death the supervisor went on: it caught the arm upright and held it.
+    let last = log.modes.last().expect("no mode change");
+    assert_eq!(last.to_q, -3, "{:?}", log.modes);
 }

@@ -1,11 +1,11 @@
 //! The shared opener against the stand-in vendor libraries: a Quanser HIL card and a comedi
 //! MultiQ-3, opened from their `BoardSpec` exactly as the daemon and `pendubot board` open them.
 
+use pendubot_boards::{self as boards, OpenedBoard, WithBoard};
 use pendubot_daq::DaqError;
 use pendubot_daq::config::BoardSpec;
 use pendubot_daq::sim::SimSettings;
 use pendubot_model::Equilibrium;
-use pendubot_runner::boards::{self, OpenedBoard, WithBoard};
 use pendubot_standin_probe::{Card, Dev, hil_cfg, multiq3_cfg, multiq3_rig, rig};
 use std::f64::consts::PI;
 

@@ -7,7 +7,7 @@
 //! [`open`] calls that with the concrete type. Every backend's error is the one [`DaqError`].
 //!
 //! ```no_run
-//! # use pendubot_runner::boards::{self, OpenedBoard, WithBoard};
+//! # use pendubot_boards::{self as boards, OpenedBoard, WithBoard};
 //! # use pendubot_daq::{Angles, DaqError, config::BoardSpec, sim::SimSettings};
 //! struct ReadOnce;
 //! impl WithBoard for ReadOnce {

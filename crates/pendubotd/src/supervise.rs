@@ -1,0 +1,154 @@
+//! The main thread while the loop runs: systemd notify (READY, STATUS, WATCHDOG, STOPPING),
+//! the log writer's health, and the planner's (a planner that died is shown in STATUS).
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use pendubot_config::OnLogFailure;
+use pendubot_runner::Shared;
+
+use crate::RunMode;
+use crate::notify::Notifier;
+use crate::signals;
+
+/// The systemd STATUS line: the mode, the periods run, the timing and log counters, and
+/// whether logging stopped or the planner died (the loop then keeps to the paper's path).
+pub fn status_text(shared: &Shared, mode: RunMode, log_drops: u64, log_stopped: bool) -> String {
+    let (q, p) = shared.mode();
+    let name = match mode {
+        RunMode::Hybrid => pendubot_control::Q::from_value(q)
+            .map_or("invalid mode", |q| pendubot_control::Mode { q, p }.name()),
+        RunMode::Excite => "identification excitation",
+    };
+    let deaths = shared.planner_deaths.load(Ordering::Relaxed);
+    format!(
+        "STATUS=mode q={q} p={p} ({name}); periods {}; overruns {}; skipped {}; log drops {log_drops}{}{}",
+        shared.heartbeat.load(Ordering::Relaxed),
+        shared.overruns.load(Ordering::Relaxed),
+        shared.skipped.load(Ordering::Relaxed),
+        if log_stopped { "; logging stopped" } else { "" },
+        if deaths > 0 {
+            format!("; planner died ({deaths}x), paper's path only")
+        } else {
+            String::new()
+        }
+    )
+}
+
+/// The main thread while the loop runs: notify systemd, keep STATUS current, feed the
+/// watchdog only while the heartbeat advances.
+/// Returns whether logging stopped early (see [`pendubot_log::WriterHandle::failure`]).
+pub(crate) fn supervise<T>(
+    shared: &Shared,
+    rt: &std::thread::JoinHandle<T>,
+    writer: &pendubot_log::WriterHandle,
+    drops: &AtomicU64,
+    mode: RunMode,
+    on_failure: OnLogFailure,
+) -> bool {
+    let notifier = Notifier::from_env().unwrap_or_else(|e| {
+        tracing::warn!("NOTIFY_SOCKET unusable, not notifying systemd: {e}");
+        Notifier::disabled()
+    });
+    let send = |s: &str| {
+        if let Err(e) = notifier.send(s) {
+            tracing::warn!("sd_notify {s:?} failed: {e}");
+        }
+    };
+    let wd_every = notifier.watchdog_interval().map(|w| w / 2);
+    let mut ready = false;
+    let mut stopping = false;
+    let mut writer_gone = false;
+    let mut last_status = Instant::now();
+    let mut last_wd = Instant::now();
+    let mut wd_beat = 0;
+    let log_stopped = std::cell::Cell::new(false);
+    let status = |_hb: u64| {
+        status_text(
+            shared,
+            mode,
+            drops.load(Ordering::Relaxed),
+            log_stopped.get(),
+        )
+    };
+    let mut deaths_seen = 0;
+    while !rt.is_finished() {
+        std::thread::sleep(Duration::from_millis(20));
+        let hb = shared.heartbeat.load(Ordering::Relaxed);
+        if !ready && hb > 0 {
+            ready = true;
+            send(&status(hb));
+            send("READY=1");
+            tracing::info!("control loop running");
+        }
+        let deaths = shared.planner_deaths.load(Ordering::Relaxed);
+        if deaths != deaths_seen {
+            deaths_seen = deaths;
+            tracing::error!(
+                deaths,
+                "the planner thread died; the controller keeps to the paper's path"
+            );
+            send(&status(hb));
+        }
+        if ready && last_status.elapsed() >= Duration::from_secs(1) {
+            last_status = Instant::now();
+            send(&status(hb));
+        }
+        if let Some(every) = wd_every
+            && last_wd.elapsed() >= every
+        {
+            last_wd = Instant::now();
+            if hb != wd_beat {
+                wd_beat = hb;
+                send("WATCHDOG=1");
+            }
+        }
+        if !stopping && (signals::received() != 0 || shared.finished.load(Ordering::Acquire)) {
+            stopping = true;
+            send("STOPPING=1");
+            tracing::info!(signal = signals::received(), "stopping");
+        }
+        if !log_stopped.get()
+            && let Some(why) = writer.failure()
+        {
+            log_stopped.set(true);
+            tracing::error!("{why}");
+            send(&status(hb));
+            if on_failure == OnLogFailure::Stop {
+                tracing::error!("log.on_failure = \"stop\": stopping safely with zero torque");
+                shared.stop.store(true, Ordering::Relaxed);
+            } else {
+                tracing::warn!("log.on_failure = \"continue\": the loop goes on without a log");
+            }
+        }
+        // The writer ends by itself once the loop has stopped and dropped its sink; before
+        // that, an ended writer is a failure (disk full, I/O error).
+        if !writer_gone && !shared.finished.load(Ordering::Acquire) && writer.is_finished() {
+            writer_gone = true;
+            tracing::error!("the log writer stopped early; records are being dropped");
+        }
+    }
+    if !stopping {
+        send("STOPPING=1");
+    }
+    log_stopped.get() || writer.failure().is_some()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_names_the_mode_the_counters_and_a_dead_planner() {
+        let shared = Shared::default();
+        let s = status_text(&shared, RunMode::Hybrid, 3, false);
+        assert!(s.starts_with("STATUS=mode q=0 p=0"), "{s}");
+        assert!(s.contains("log drops 3") && !s.contains("planner"), "{s}");
+        shared.planner_deaths.store(2, Ordering::Relaxed);
+        shared.heartbeat.store(42, Ordering::Relaxed);
+        let s = status_text(&shared, RunMode::Hybrid, 0, true);
+        assert!(s.contains("periods 42"), "{s}");
+        assert!(s.contains("; logging stopped"), "{s}");
+        assert!(s.ends_with("; planner died (2x), paper's path only"), "{s}");
+    }
+}
