@@ -1,38 +1,11 @@
 //! Integration tests of `pendubot identify`, `plot`, `log` and the Foxglove layout: they run
 //! the built binary on logs that `pendubot sim` writes with the daemon's MCAP writer.
 
+use crate::common::{config, ok, pendubot, root};
 use prost::Message as _;
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn config() -> String {
-    root().join("config/pendubot.toml").display().to_string()
-}
-
-fn pendubot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the pendubot binary runs")
-}
-
-/// Runs and requires success; returns stdout.
-fn ok(args: &[&str]) -> String {
-    let out = pendubot(args);
-    assert!(
-        out.status.success(),
-        "pendubot {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).expect("utf-8 output")
-}
 
 /// θ1..θ7 of config/pendubot.toml [plant] (the paper's).
 const NOMINAL: [f64; 7] = [0.0266, 0.0092, 0.0074, 0.1803, 0.0634, 0.0130, 0.0042];

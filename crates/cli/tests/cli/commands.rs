@@ -1,35 +1,12 @@
 //! The command-line contract of `pendubot sim`, `model`, `design lqr` and `board` (docs/cli.md),
 //! run through the built binary as a user would.
 
+use crate::common::{ok, pendubot};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the pendubot binary runs")
-}
-
-fn stdout_of(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "pendubot {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 #[test]
 fn the_readme_main_command_swings_up_and_prints_the_transitions() {
-    let text = stdout_of(&["sim"]);
+    let text = ok(&["sim"]);
     for needle in [
         "(start)",
         "catch rest",
@@ -43,7 +20,7 @@ fn the_readme_main_command_swings_up_and_prints_the_transitions() {
 
 #[test]
 fn sim_summary_has_the_documented_shape() {
-    let s: Value = serde_json::from_str(&stdout_of(&[
+    let s: Value = serde_json::from_str(&ok(&[
         "sim",
         "--start",
         "random",
@@ -77,7 +54,7 @@ fn sim_summary_has_the_documented_shape() {
 
 #[test]
 fn design_lqr_json_reproduces_the_papers_gains() {
-    let v: Value = serde_json::from_str(&stdout_of(&["design", "lqr", "--json"])).unwrap();
+    let v: Value = serde_json::from_str(&ok(&["design", "lqr", "--json"])).unwrap();
     let k = |node: &str, i: usize| v[node]["K"][i].as_f64().unwrap();
     for (i, p) in ["-91.7", "-15.2", "-89.1", "-10.6"].iter().enumerate() {
         assert!(
@@ -98,24 +75,18 @@ fn design_lqr_json_reproduces_the_papers_gains() {
 
 #[test]
 fn model_linearize_json_has_a_and_b() {
-    let v: Value = serde_json::from_str(&stdout_of(&[
-        "model",
-        "linearize",
-        "--at",
-        "rest",
-        "--json",
-    ]))
-    .unwrap();
+    let v: Value =
+        serde_json::from_str(&ok(&["model", "linearize", "--at", "rest", "--json"])).unwrap();
     assert!((v["A"][1][0].as_f64().unwrap() + 61.43).abs() < 0.01, "{v}");
     assert_eq!(v["B"].as_array().unwrap().len(), 4);
-    let bad = run(&["model", "linearize", "--at", "sideways"]);
+    let bad = pendubot(&["model", "linearize", "--at", "sideways"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("sideways"));
 }
 
 #[test]
 fn a_bad_override_exits_2_naming_the_key() {
-    let out = run(&["sim", "--set", "sim.torque_limit_nm=-3"]);
+    let out = pendubot(&["sim", "--set", "sim.torque_limit_nm=-3"]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("sim.torque_limit_nm"), "{err}");
@@ -123,9 +94,9 @@ fn a_bad_override_exits_2_naming_the_key() {
 
 #[test]
 fn board_check_runs_on_the_simulated_board_and_calibration_refuses_it() {
-    let text = stdout_of(&["board", "check", "--seconds", "0.2"]);
+    let text = ok(&["board", "check", "--seconds", "0.2"]);
     assert!(text.contains("encoder reads"), "{text}");
-    let out = run(&["board", "calibrate-zero"]);
+    let out = pendubot(&["board", "calibrate-zero"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs no calibration"));
 }
@@ -152,7 +123,7 @@ fn board_tools_refuse_a_hardware_board_whose_library_is_missing_with_exit_3() {
         for s in &sets {
             args.extend(["--set", s.as_str()]);
         }
-        let out = run(&args);
+        let out = pendubot(&args);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(3), "{tool:?}: {err}");
         assert!(

@@ -3,31 +3,9 @@
 //! that reproduces them (run through the binary), the plots, and clear errors for bad
 //! arguments.
 
+use crate::common::{ok, pendubot};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn pendubot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the pendubot binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = pendubot(args);
-    assert!(
-        out.status.success(),
-        "pendubot {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).expect("utf-8 output")
-}
+use std::path::Path;
 
 /// Runs a bench with `--jobs jobs --json`, returns the parsed report.
 fn report(dir: &Path, args: &[&str], jobs: usize) -> Value {

@@ -2,29 +2,10 @@
 //! stdout, bad arguments, a runaway simulation, damaged logs and empty ones. Each test is named
 //! after what broke; the row of the table is in its first comment.
 
+use crate::common::{config, pendubot, root, stderr};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn config() -> String {
-    root().join("config/pendubot.toml").display().to_string()
-}
-
-fn pendubot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the pendubot binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::{Command, Stdio};
 
 /// Runs `args` with stdout a pipe that is closed after the first line.
 fn first_line_then_close(args: &[&str]) -> (Option<i32>, String, String) {

@@ -1,0 +1,15 @@
+//! Integration tests of the `pendubot` command line, as one test binary (one link instead of
+//! five): the helpers every module uses are in `common`.
+//!
+//! - `commands`: the contract of `sim`, `model`, `design lqr` and `board` (docs/cli.md);
+//! - `bench`: `pendubot bench` on small N;
+//! - `logs`: `identify`, `plot`, `log` and the Foxglove layout on logs `sim` writes;
+//! - `hardening`: the regression tests of issue 13;
+//! - `board_check`: the interactive board tools on the stand-in HIL library.
+
+mod bench;
+mod board_check;
+mod commands;
+mod common;
+mod hardening;
+mod logs;
