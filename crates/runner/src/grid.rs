@@ -1,7 +1,7 @@
 //! `bench grid`: the per-parameter robustness grid of the closed-loop throws (issue 9). Each
 //! θi of the true plant alone is scaled by each factor, and every cell runs seeded random starts;
 //! the controller keeps its nominal design, only the simulated plant changes. A run counts when
-//! its summary says upright. Shared by `pendubot bench grid` and `tests/robust_throws.rs`.
+//! its summary says upright. Shared by `pendubot bench grid` and `tests/system/robust_throws.rs`.
 
 use crate::bench::{Bench, Failure, par_map, random_start, run_seed};
 use crate::sim::{SimRun, simulate};

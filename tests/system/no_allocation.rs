@@ -5,12 +5,9 @@
 use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
 use pendubot_model::Equilibrium;
-use pendubot_rt::alloc_count::{CountingAllocator, count_allocations};
+use pendubot_rt::alloc_count::count_allocations;
 use pendubot_runner::ControlLoop;
 use system_tests::config;
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_swing_up_allocates_nothing_in_the_loop() {

@@ -1,6 +1,6 @@
 //! Robustness of the global result to measurement noise: one encoder count of angle noise on
 //! the default design. (Plant mismatch with the design left nominal is in
-//! `tests/robust_throws.rs`; the wave-1 test that redesigned the throws on each perturbed true
+//! `tests/system/robust_throws.rs`; the wave-1 test that redesigned the throws on each perturbed true
 //! plant was removed, since a redesign on the true plant hides exactly what a rig meets.) The
 //! measured rates are in docs/results.md.
 

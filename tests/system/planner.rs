@@ -5,13 +5,10 @@
 use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
 use pendubot_planner::VirtualPlanner;
-use pendubot_rt::alloc_count::{CountingAllocator, count_allocations_with};
+use pendubot_rt::alloc_count::count_allocations_with;
 use pendubot_runner::ControlLoop;
 use pendubot_runner::bench::{KnockdownOptions, knockdown};
 use system_tests::{bench, config};
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn knockdown_score(overrides: &[&str]) -> (f64, usize, usize, Option<f64>) {
     let c = config(overrides);
