@@ -7,8 +7,10 @@
 # Clones COMMIT (default HEAD) of this repository into DIR (default target/suite-time/<commit>,
 # removed first), then runs .ci/run's three steps there, timing each, with the release build of
 # the tests split from their run (`cargo test --no-run`, then the same command again, which then
-# only runs; --timings leaves target/cargo-timings/ in the clone). Prints `uptime` before and after: the machine is shared, so say what the load was.
-# The cargo cache (~/.cargo/registry) is warm; nothing else is.
+# only runs; --timings leaves target/cargo-timings/ in the clone). Prints `uptime` before and
+# after: the machine is shared, so say what the load was.
+# Each step prints its wall time and its CPU time (user + sys). The cargo cache
+# (~/.cargo/registry) is warm; nothing else is.
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 COMMIT="${1:-HEAD}"
