@@ -6,7 +6,7 @@ use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
 use pendubot_log::NoLog;
 use pendubot_planner::VirtualPlanner;
-use pendubot_rt::alloc_count::{CountingAllocator, count_allocations_with};
+use pendubot_rt::alloc_count::count_allocations_with;
 use pendubot_rt::{StopReason, VirtualClock};
 use pendubot_runner::bench::{GlobalOptions, KnockdownOptions, global, knockdown};
 use pendubot_runner::sim::PlannerDriver;
@@ -14,9 +14,6 @@ use pendubot_runner::sim::{period_ns, sim_runner};
 use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
 use std::ops::ControlFlow;
 use system_tests::{bench, config};
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn knockdown_score(overrides: &[&str]) -> (f64, usize, usize, Option<f64>) {
     let c = config(overrides);

@@ -7,15 +7,12 @@ use pendubot_daq::sim::SimBoard;
 use pendubot_log::RingSink;
 use pendubot_model::Equilibrium;
 use pendubot_planner::NoPlans;
-use pendubot_rt::alloc_count::{CountingAllocator, count_allocations, count_allocations_with};
+use pendubot_rt::alloc_count::{count_allocations, count_allocations_with};
 use pendubot_rt::{StopReason, VirtualClock};
 use pendubot_runner::sim::{period_ns, sim_runner};
 use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
 use std::ops::ControlFlow;
 use system_tests::config;
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_swing_up_allocates_nothing_in_the_loop() {
