@@ -48,7 +48,7 @@ pub struct Args {
     /// (and the log's size per sample) as one JSON object on stdout; S in 0..=1e7.
     #[arg(long, value_name = "S")]
     pub bench_latency: Option<f64>,
-    /// Test only: the planner thread panics after this many cycles (the supervision test).
+    /// Test only: the planner thread panics at its N-th wake-up (the supervision test).
     #[arg(long, value_name = "N", hide = true)]
     pub test_kill_planner_after: Option<u64>,
     /// Test only: the loop panics at this control period (the panic-safety test on a board).

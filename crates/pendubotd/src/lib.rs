@@ -300,8 +300,8 @@ fn with_controller<B: Board + Send + 'static>(
             };
             // The test hook of `--test-kill-planner-after` (a planner that dies mid-run).
             let kill_after = ctx.kill_planner_after;
-            let fault = move |cycles: u64| {
-                if kill_after.is_some_and(|n| cycles >= n) {
+            let fault = move |wakeups: u64| {
+                if kill_after.is_some_and(|n| wakeups >= n) {
                     panic!("planner killed by --test-kill-planner-after");
                 }
             };

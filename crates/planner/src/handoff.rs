@@ -336,8 +336,8 @@ impl Drop for DeathNotice {
 /// Runs `side` on a thread named `pendubot-plan` (not real-time) until `stop` is set, paced as
 /// the loop's end was made (`channel`): a cycle every `period` of the real clock, or in
 /// lockstep. `on_start` runs first on the new thread (the daemon moves it off the loop's core
-/// there). `fault` is a test hook, called before every cycle with the cycle count: a panic in
-/// it is a planner panic.
+/// there). `fault` is a test hook, called at every wake-up of the thread with the number of
+/// wake-ups before it: a panic in it is a planner panic.
 pub fn spawn(
     mut side: PlannerSide,
     pacing: Pacing,
@@ -355,8 +355,10 @@ pub fn spawn(
             let body = std::panic::catch_unwind(AssertUnwindSafe(|| {
                 on_start();
                 let mut next = Instant::now();
+                let mut wakeups = 0u64;
                 while !stop.load(Ordering::Relaxed) {
-                    fault(stats.cycles);
+                    fault(wakeups);
+                    wakeups += 1;
                     let c = match pacing {
                         Pacing::RealTime => side.cycle(&stop),
                         Pacing::Lockstep => side.lockstep_cycle(&stop),

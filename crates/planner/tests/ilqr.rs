@@ -159,8 +159,8 @@ fn a_planner_thread_that_panics_is_seen_at_the_next_period_and_offers_no_plans()
         Duration::from_millis(20),
         stop.clone(),
         || {},
-        |cycles| {
-            if cycles >= 2 {
+        |wakeups| {
+            if wakeups >= 3 {
                 panic!("injected planner panic");
             }
         },
@@ -202,5 +202,5 @@ fn a_planner_thread_that_panics_is_seen_at_the_next_period_and_offers_no_plans()
         .join()
         .expect("the panic is caught inside the thread");
     assert!(stats.panicked);
-    assert_eq!(stats.cycles, 2);
+    assert!(stats.cycles <= 3, "{} cycles in 3 wake-ups", stats.cycles);
 }

@@ -383,8 +383,8 @@ fn a_panic_in_the_loop_writes_zero_and_disables_the_amplifier() {
     // unwinding reached the safe stop, which then wrote zero and disabled the amplifier again.
     let at_emergency = probe.writes_at_emergency.load(Ordering::SeqCst);
     assert_eq!(
-        at_emergency, 300,
-        "one write per period, none after the panic yet"
+        at_emergency, 301,
+        "the activation, then one write per period, none after the panic yet"
     );
     assert!(probe.board_writes.load(Ordering::SeqCst) > at_emergency);
     assert_eq!(probe.last_u(), 0.0);
