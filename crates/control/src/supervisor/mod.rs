@@ -1,0 +1,391 @@
+//! The hybrid supervisor of section III-F: the closed-loop state `ξ = (x̂, q, p, τ)`, the jump
+//! sets `D_t`, `D_c`, `D_r` with their update laws, and the output `κ_c(ξ)` of eq. (9).
+//!
+//! * `q ∈ {−3, −2, 0, 1, 2, 3}`: catch at `A_u` (−3) or `A_r` (−2), recovery (0), throw from
+//!   node 1 of path p (`α_ur→r` for p = 1, `α_ru→r` for p = 2) or from node 2 (`α_r→u`), and —
+//!   not in the paper — the planned throw α_plan (3) of issue 14, which tracks the online
+//!   planner's latest plan (see [`crate::plan`]).
+//! * `p ∈ {1, 2}`: the path, `A_ur → A_r → A_u` (1) or `A_ru → A_r → A_u` (2).
+//! * τ: the timer, reset to zero at every jump, flowing at rate 1.
+//!
+//! # Jump rules and their priorities
+//!
+//! At most one jump is taken per period, evaluated on the estimate x̂ in this order:
+//!
+//! | q | first set that holds | jump to |
+//! | --- | --- | --- |
+//! | −3 (κ_u) | `D_3^r`: V_u ≥ ĉ_u | q = 0 |
+//! | −2 (κ_r) | `D_2^r`: V_r ≥ ĉ_r; then `S_r→u`: W_r ≤ c_r→u | q = 0; q = 2 |
+//! | 2 (α_r→u) | `D_3^c`: V_u ≤ c_u; then τ ≥ τ_r→u | q = −3; q = 0 |
+//! | 1 (α_ur→r, α_ru→r) | `D_2^c`: V_r ≤ c_r; then τ ≥ τ_1,p | q = −2; q = 0 |
+//! | 0 (κ0) | `D_3^c`, then `S_plan`, then `D_2^c`, then `S_ur→r` (p = 1), then `S_ru→r` (p = 2) | −3, 3, −2, (1, 1), (1, 2) |
+//! | −2 (κ_r), planner on | `D_2^r`, then `S_plan`, then `S_r→u` | 0; 3; 2 |
+//! | 3 (α_plan) | `D_3^c`: V_u ≤ c_u; then the plan stale; then the tracking error out of the funnel; then τ ≥ τ_plan | −3; 0; 0; 0 |
+//!
+//! `S_plan` holds when a plan exists that is fresh (made from an estimate at most
+//! `max_age_s` old, and after the last planned throw was left), whose predicted end has
+//! `V_u ≤ land_fraction · c_u`, and whose trajectory at the present time is within half the
+//! funnel of x̂. Without a planner (or with `planner.enabled = false`) it never holds and the
+//! controller is exactly the paper's.
+//!
+//! After a throw misses — it times out, or the catch it landed in is lost within
+//! [`CATCH_HOLD_S`] — the next throw of the same kind uses the next member of its family
+//! ([`Schedules`]), cyclically, so a systematic miss is not repeated for ever. A member that has
+//! already landed on this plant (member 0, designed on the model, counts as such from the
+//! start) is retried once first, since a single miss may have been a knock.
+//!
+//! A catch is preferred to a time-out in the same period (the throw did land), and the upright
+//! catch to the resting one. The hysteresis is in the thresholds: a catch needs `V ≤ c`, leaving
+//! needs `V ≥ ĉ > c`. While in a throw only the catch set of the *next* node counts, since the
+//! throw starts inside the catch set of the node it leaves. The throw sets near the saddles
+//! `A_ur`, `A_ru` are `|W| ≤ c` intersected with a box of half-width ρ on the wrapped angles
+//! (see `docs/conventions.md`).
+//!
+//! # Real-time contract
+//!
+//! [`Hybrid::step`] allocates nothing, does no I/O, and does not panic; a non-finite estimate
+//! gives zero torque and [`Output::fault`].
+
+//!
+//! # Modules
+//!
+//! The supervisor's step is here; its concepts each have a module:
+//!
+//! * [`mode`]: the logic variables q and p ([`Q`], [`Mode`]), their names, and the jump
+//!   reasons ([`Reason`], [`Jump`]).
+//! * [`sets`]: the jump sets of the paper (the constants [`Sets`], `S_r→u`, `S_ur→r`, `S_ru→r`,
+//!   `D_c`, `D_r`) and the jump table above ([`Hybrid::jump_with_plan`]).
+//! * [`families`]: the throw families ([`Schedules`]) and the retry and move-on after a miss.
+//! * [`planned`]: the planned throw q = 3: `S_plan`, its leaving sets and the back-off.
+
+pub mod families;
+pub mod mode;
+pub mod planned;
+pub mod sets;
+
+pub use families::Schedules;
+pub use mode::{Jump, Mode, Q, Reason};
+pub use sets::{Sets, in_s_r_to_u, in_saddle_set};
+
+use crate::laws::{Bootstrap, Stabilizer};
+use crate::observer::{Observer, ObserverGain};
+use crate::plan::{Plan, PlannerConfig};
+use crate::schedule::Tracking;
+use nalgebra::Vector2;
+use pendubot_model::{State, Theta, saturate};
+
+/// A catch that a throw landed in and that is lost (D_r) sooner than this, s, counts as a miss
+/// of that throw's family member.
+pub const CATCH_HOLD_S: f64 = 1.0;
+
+/// The most periods [`Hybrid::step_elapsed`] integrates over (0.1 s at 2 kHz; the daemon
+/// faults on a gap longer than `rt.max_gap_ms` long before this).
+pub const MAX_ELAPSED_PERIODS: u32 = 200;
+
+/// Everything the hybrid controller is built from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HybridParams {
+    /// The controller's model θ (observer, energies).
+    pub theta: Theta,
+    /// The control period `T_s`, s.
+    pub ts: f64,
+    /// The output saturation, N·m (the board's torque limit).
+    pub torque_limit_nm: f64,
+    /// κ_u.
+    pub kappa_u: Stabilizer,
+    /// κ_r.
+    pub kappa_r: Stabilizer,
+    /// κ0.
+    pub kappa0: Bootstrap,
+    /// The observer gain `L` as printed (rows).
+    pub l: [[f64; 2]; 4],
+    /// The observer gain while a throw runs (rows); None: `l` throughout. A throw accelerates
+    /// the links hard, so a model error shows as a large acceleration error that a slow
+    /// observer turns into a velocity error; a faster gain during the throw keeps the
+    /// tracking law's x̂ true, while the catches keep the quieter `l` (docs/deviations.md).
+    pub l_throw: Option<[[f64; 2]; 4]>,
+    /// The jump-set constants.
+    pub sets: Sets,
+    /// α_r→u, α_ur→r, α_ru→r.
+    pub schedules: Schedules,
+    /// How the throw modes use their schedules (`throw.tracking`).
+    pub tracking: Tracking,
+    /// The online planner and the planned throw (`[planner]`); None: the paper's controller.
+    pub planner: Option<PlannerConfig>,
+}
+
+/// What one period produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// The torque command `κ_c(ξ)`, saturated, N·m.
+    pub u: f64,
+    /// The estimate x̂ the decision was made on.
+    pub x_hat: State,
+    /// The mode after this period's jump, if any.
+    pub mode: Mode,
+    /// τ after this period, s.
+    pub tau: f64,
+    /// The jump taken in this period.
+    pub jump: Option<Jump>,
+    /// V_u(x̂), V_r(x̂) and W_r(x̂), for logging.
+    pub v_u: f64,
+    /// V_r(x̂).
+    pub v_r: f64,
+    /// W_r(x̂).
+    pub w_r: f64,
+    /// The estimate was not finite: the output is zero and the caller must stop safely.
+    pub fault: bool,
+}
+
+/// The hybrid controller: observer, supervisor and laws.
+#[derive(Debug, Clone)]
+pub struct Hybrid {
+    params: HybridParams,
+    observer: Observer,
+    l_catch: ObserverGain,
+    l_throw: ObserverGain,
+    mode: Mode,
+    tau: f64,
+    u_prev: f64,
+    started: bool,
+    /// The member of each throw family in use (r→u, ur→r, ru→r).
+    member: [usize; 3],
+    /// The throw whose landing started the current catch mode, if any.
+    landed_from: Option<usize>,
+    /// Per throw: the member that last landed and held on this plant (member 0, designed on
+    /// the model, is trusted from the start).
+    proven: [Option<usize>; 3],
+    /// Per throw: misses in a row of the member in use.
+    streak: [u8; 3],
+    /// Periods since the first: the loop time of x̂ is `k · T_s`.
+    k: u64,
+    /// The loop time the last planned throw was left; plans made before it are not entered.
+    plan_left_at: f64,
+    /// Planned throws missed in a row (left for recovery, or a catch lost within
+    /// [`CATCH_HOLD_S`]).
+    plan_misses: u32,
+    /// The present upright catch was landed by a planned throw.
+    landed_from_plan: bool,
+    /// No planned throw is entered before this loop time, s (the back-off after misses).
+    plan_suspended_until: f64,
+    /// Back-offs since a planned throw last landed and held: each doubles the next one.
+    plan_backoffs: u32,
+}
+
+impl Hybrid {
+    /// A controller in recovery mode whose observer starts at the first measurement.
+    pub fn new(params: HybridParams) -> Hybrid {
+        let observer = Observer::new(params.theta, params.l, State::zeros());
+        let l_catch = observer.l;
+        let l_throw = params
+            .l_throw
+            .map_or(l_catch, |l| ObserverGain::from_fn(|i, j| l[i][j]));
+        Hybrid {
+            params,
+            observer,
+            l_catch,
+            l_throw,
+            mode: Mode::START,
+            tau: 0.0,
+            u_prev: 0.0,
+            started: false,
+            member: [0; 3],
+            landed_from: None,
+            proven: [Some(0); 3],
+            streak: [0; 3],
+            k: 0,
+            plan_left_at: f64::NEG_INFINITY,
+            plan_misses: 0,
+            landed_from_plan: false,
+            plan_suspended_until: f64::NEG_INFINITY,
+            plan_backoffs: 0,
+        }
+    }
+
+    /// The parameters it runs on.
+    pub fn params(&self) -> &HybridParams {
+        &self.params
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The current estimate.
+    pub fn x_hat(&self) -> State {
+        self.observer.x_hat
+    }
+
+    /// The loop time of the current estimate, s (0 at the first period): the clock plans
+    /// carry in `Plan::t0`.
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.params.ts
+    }
+
+    /// `κ_c(ξ)` of eq. (9), before saturation. In a throw mode, the schedule of the family
+    /// member in use, tracked or replayed as `throw.tracking` says.
+    pub fn law(&self, mode: Mode, x: &State, tau: f64) -> f64 {
+        self.law_with_plan(mode, x, tau, self.time(), None)
+    }
+
+    /// [`Hybrid::law`] with the planner's latest plan at loop time `t`: in the planned throw,
+    /// `u*(t) − K(t) (x̂ − x*(t))` of the plan (κ0 without one).
+    pub fn law_with_plan(
+        &self,
+        mode: Mode,
+        x: &State,
+        tau: f64,
+        t: f64,
+        plan: Option<&Plan>,
+    ) -> f64 {
+        let p = &self.params;
+        match (mode.q, Self::throw_index(mode)) {
+            (Q::CatchUpright, _) => p.kappa_u.u(x),
+            (Q::Planned, _) => match plan {
+                Some(plan) if !plan.is_empty() => plan.law(x, t),
+                _ => p.kappa0.u(&p.theta, x),
+            },
+            (Q::CatchRest, _) => p.kappa_r.u(x),
+            (_, Some(i)) => {
+                let family = p.schedules.family(i);
+                family
+                    .get(self.member[i])
+                    .or_else(|| family.first())
+                    .map_or(0.0, |s| s.law(x, tau, p.tracking))
+            }
+            _ => p.kappa0.u(&p.theta, x),
+        }
+    }
+
+    /// One period: update the observer with the measured angles `y = [φ1, φ2]` (rad) and the
+    /// input applied over the last period, take at most one jump, and return the new command.
+    pub fn step(&mut self, y: Vector2<f64>) -> Output {
+        self.step_with_plan(y, None)
+    }
+
+    /// [`Hybrid::step`] with the planner's latest plan (None: no plan this period). Reading
+    /// the plan is all the loop does with it: no copy, no allocation.
+    pub fn step_with_plan(&mut self, y: Vector2<f64>, plan: Option<&Plan>) -> Output {
+        self.step_elapsed(y, 1, plan)
+    }
+
+    /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
+    /// skipped ones, at most [`MAX_ELAPSED_PERIODS`]): τ, the loop time (and with them the
+    /// schedule and plan indices) and the observer advance by the time that really passed,
+    /// with the last command held over it, as the board held it.
+    pub fn step_elapsed(&mut self, y: Vector2<f64>, periods: u32, plan: Option<&Plan>) -> Output {
+        let ts = self.params.ts;
+        let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
+        let mut jump = None;
+        let x_hat = if self.started {
+            self.tau += ts * f64::from(n);
+            self.k += u64::from(n);
+            // The fast gain in the throws, and — with the planner on — in recovery too, where the
+            // planner plans from x̂ and a planned throw may start at any period.
+            let fast = Self::throw_index(self.mode).is_some()
+                || self.mode.q == 3
+                || (self.mode.q == 0 && self.params.planner.is_some());
+            self.observer.l = if fast { self.l_throw } else { self.l_catch };
+            self.observer.step_periods(y, self.u_prev, ts, n)
+        } else {
+            // The first period starts the observer at the measured angles and reports the
+            // start; the jump sets are evaluated from the next period on.
+            self.started = true;
+            self.observer.reset(y);
+            jump = Some(Jump {
+                from: self.mode,
+                to: self.mode,
+                reason: Reason::Start,
+            });
+            self.observer.x_hat
+        };
+        let first = jump.is_some();
+        if !x_hat.iter().all(|v| v.is_finite()) {
+            self.u_prev = 0.0;
+            return Output {
+                u: 0.0,
+                x_hat,
+                mode: self.mode,
+                tau: self.tau,
+                jump,
+                v_u: f64::NAN,
+                v_r: f64::NAN,
+                w_r: f64::NAN,
+                fault: true,
+            };
+        }
+        let t = self.time();
+        if let Some((to, reason)) = self
+            .jump_with_plan(self.mode, &x_hat, self.tau, t, plan)
+            .filter(|_| !first)
+        {
+            if self.mode.q == 3 {
+                self.plan_left_at = t;
+                if to.q == 0 {
+                    self.plan_missed(t);
+                }
+            } else if self.landed_from_plan && to.q == 0 && self.tau < CATCH_HOLD_S {
+                self.plan_missed(t);
+            }
+            self.landed_from_plan = self.mode.q == 3 && to.q == -3;
+            jump = Some(Jump {
+                from: self.mode,
+                to,
+                reason,
+            });
+            // A throw that missed is not repeated: the next throw of its kind uses the family's
+            // next member. A miss is a time-out, or a catch it landed in that is lost (D_r)
+            // within CATCH_HOLD_S.
+            let missed = match (Self::throw_index(self.mode), self.landed_from) {
+                (Some(i), _) if to.q == 0 => Some(i),
+                (None, Some(i)) if to.q == 0 && self.tau < CATCH_HOLD_S => Some(i),
+                _ => None,
+            };
+            if let Some(i) = missed {
+                self.missed(i);
+            } else if let Some(i) = self.landed_from
+                && to.q > 0
+            {
+                // The catch the throw landed in was left for the next throw: it worked.
+                self.proven(i);
+            }
+            self.landed_from = match Self::throw_index(self.mode) {
+                Some(i) if to.q < 0 => Some(i),
+                _ => None,
+            };
+            self.mode = to;
+            self.tau = 0.0;
+        }
+        if self.landed_from_plan && self.tau >= CATCH_HOLD_S {
+            self.landed_from_plan = false;
+            self.plan_misses = 0;
+            self.plan_backoffs = 0;
+        }
+        if let Some(i) = self.landed_from
+            && self.tau >= CATCH_HOLD_S
+        {
+            self.proven(i);
+            self.landed_from = None;
+        }
+        let u = saturate(
+            self.law_with_plan(self.mode, &x_hat, self.tau, t, plan),
+            self.params.torque_limit_nm,
+        );
+        self.u_prev = u;
+        Output {
+            u,
+            x_hat,
+            mode: self.mode,
+            tau: self.tau,
+            jump,
+            v_u: self.params.kappa_u.v(&x_hat),
+            v_r: self.params.kappa_r.v(&x_hat),
+            w_r: self.params.theta.w_r(&x_hat),
+            fault: false,
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;
