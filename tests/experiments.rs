@@ -2,6 +2,7 @@
 //! configuration with the planner off (the paper's controller): each test asserts the sequence of
 //! modes, not only the end.
 
+use pendubot_control::Q;
 use pendubot_model::State;
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use system_tests::{config, pulse, q_sequence, run, story};
@@ -54,7 +55,11 @@ fn experiment_1_small_knocks_are_rejected_and_a_large_one_is_recovered_from() {
     let story = story(&s);
     // κ0 → catch at A_r → throw → catch at A_u; the large knock → recovery → rest → throw → up.
     assert_eq!(q_sequence(&s), vec![0, -2, 2, -3, 0, -2, 2, -3], "{story}");
-    let up = s.transitions.iter().find(|t| t.q == -3).unwrap();
+    let up = s
+        .transitions
+        .iter()
+        .find(|t| t.q == Q::CatchUpright.value())
+        .unwrap();
     assert!(
         up.t < 11.0,
         "first upright catch at {} s, after the first knock\n{story}",
@@ -87,7 +92,12 @@ fn experiment_2_a_knock_during_the_throw_is_detected_by_the_time_out() {
     let c = config(&["planner.enabled=false"]);
     // Where does the throw start without a knock?
     let clean = run(&c, far_start(), 30.0, Vec::new());
-    let throw = clean.transitions.iter().find(|t| t.q == 2).unwrap().t;
+    let throw = clean
+        .transitions
+        .iter()
+        .find(|t| t.q == Q::ThrowRToU.value())
+        .unwrap()
+        .t;
     let s = run(&c, far_start(), 30.0, vec![pulse(throw + 0.1, 2, 1.5, 0.1)]);
     let story = story(&s);
     assert_eq!(q_sequence(&s), vec![0, -2, 2, 0, -2, 2, -3], "{story}");

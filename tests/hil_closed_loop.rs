@@ -46,7 +46,7 @@ fn the_hybrid_controller_swings_up_through_the_hil_backend() {
         }
     }
     assert_eq!(qs, vec![0, -2, 2, -3], "modes through the HIL backend");
-    assert_eq!(lp.law.mode().q, -3);
+    assert!(lp.law.mode().q.is_upright());
     // The stand-in card's own plant state is upright.
     let lib = unsafe { libloading::Library::new(&lib_path) }.unwrap();
     let state: libloading::Symbol<unsafe extern "C" fn(*const c_char, *mut f64)> =

@@ -232,9 +232,7 @@ fn info(path: &Path, tolerant: bool) -> Result<()> {
     outln!("  mode changes: {}", log.modes.len());
     for m in &log.modes {
         // A q the supervisor does not have (a damaged or foreign log) is named as such.
-        let name = pendubot_control::Q::from_value(m.to_q).map_or("invalid mode", |q| {
-            pendubot_control::Mode { q, p: m.p }.name()
-        });
+        let name = pendubot_control::Mode::name_of(m.to_q, m.p);
         outln!(
             "    {:9.3} s  q {:>2} -> {:>2}  p = {}  {name:<24} ({})",
             m.t,

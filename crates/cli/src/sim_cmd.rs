@@ -576,7 +576,10 @@ fn run_excite(
         seed: settings_seed,
         x0: [x0[0], x0[1], x0[2], x0[3]],
         final_state: [x[0], x[1], x[2], x[3]],
-        final_mode: ModeJson { q: 0, p: 0 },
+        final_mode: ModeJson {
+            q: pendubot_control::Mode::EXCITE.q.value(),
+            p: pendubot_control::Mode::EXCITE.p,
+        },
         upright: false,
         upright_since_s: None,
         transitions: Vec::new(),

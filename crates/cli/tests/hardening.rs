@@ -175,6 +175,8 @@ fn excite_mode_writes_the_summary_file() {
     assert_eq!(s["steps"].as_u64(), Some(2000), "{s}");
     assert!(s["fault"].is_null());
     assert!(s["max_abs_u"].as_f64().unwrap() > 0.0);
+    // The excitation is its own mode (q = 4, p = 0), not the paper's κ0 (q = 0).
+    assert_eq!(s["final_mode"], serde_json::json!({"q": 4, "p": 0}), "{s}");
 }
 
 #[test]

@@ -5,22 +5,20 @@
 //! Each period runs a plain observer on the measurements and the inputs applied (so the logged
 //! x̂, V_u, V_r and W_r mean what they mean in hybrid mode) and commands the seeded excitation,
 //! saturated at the board's limit so that the log records what the board applies. The
-//! supervisor does not run: the mode is [`EXCITE_MODE`] (q = 0, p = 0, τ = 0) throughout, with
-//! a "start: excitation" and an "excitation done: zero torque" jump. After skipped periods the
+//! supervisor does not run: the mode is [`EXCITE_MODE`] (q = 4, p = 0, τ = 0; logs written
+//! before issue 20 carry q = 0, p = 0) throughout, with a "start: excitation" and an
+//! "excitation done: zero torque" jump. After skipped periods the
 //! draws they would have made are passed over, so the schedule keeps to the clock.
 //!
 //! Real-time contract: [`Law::step`] allocates nothing and does not panic.
 
 use crate::excitation::Excitation;
-use crate::{Jump, Law, Mode, Observer, Output, Plan, Q, Reason, Stabilizer};
+use crate::{Jump, Law, Mode, Observer, Output, Plan, Reason, Stabilizer};
 use nalgebra::Vector2;
 use pendubot_model::{State, Theta, saturate};
 
-/// The mode logged in excite mode.
-pub const EXCITE_MODE: Mode = Mode {
-    q: Q::Recovery,
-    p: 0,
-};
+/// The mode logged in excite mode: [`Mode::EXCITE`] (q = 4, p = 0).
+pub const EXCITE_MODE: Mode = Mode::EXCITE;
 
 /// The excitation and its observer.
 #[derive(Debug, Clone)]

@@ -24,7 +24,7 @@
 use crate::throws::{Policy, ThrowKind, ThrowSet, record_nominal, sample_start};
 use crate::tvlqr::{TvlqrWeights, gains};
 use pendubot_control::supervisor::Schedules;
-use pendubot_control::{Hybrid, HybridParams, Schedule, Stabilizer, Tracking};
+use pendubot_control::{Hybrid, HybridParams, Q, Schedule, Stabilizer, Tracking};
 use pendubot_daq::sim::{SimBoard, SimSettings};
 use pendubot_model::{State, Theta};
 use pendubot_runner::ControlLoop;
@@ -212,12 +212,12 @@ pub fn trial(
 ) -> Trial {
     let ts = params.ts;
     let target_q = match kind {
-        ThrowKind::RToU => -3,
-        _ => -2,
+        ThrowKind::RToU => Q::CatchUpright,
+        _ => Q::CatchRest,
     };
     let throw_q = match kind {
-        ThrowKind::RToU => 2,
-        _ => 1,
+        ThrowKind::RToU => Q::ThrowRToU,
+        _ => Q::ThrowFromSaddle,
     };
     let miss = Trial {
         landed: false,
@@ -252,7 +252,11 @@ pub fn trial(
             }
         }
         if thrown_at.is_some() && caught_at.is_none() {
-            let v = if target_q == -3 { p.out.v_u } else { p.out.v_r };
+            let v = if target_q.is_upright() {
+                p.out.v_u
+            } else {
+                p.out.v_r
+            };
             min_v = min_v.min(v);
         }
         if let (Some(kt), Some(kc)) = (thrown_at, caught_at)

@@ -263,7 +263,6 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         safety,
         duration,
         bench: args.bench_latency.is_some(),
-        mode: args.mode,
     };
     // The one opener (shared with `pendubot board`): the loop's controller is built around
     // whichever board `[board]` names.
@@ -339,7 +338,6 @@ struct Ctx<'a> {
     safety: Option<SafetyMonitor>,
     duration: Option<f64>,
     bench: bool,
-    mode: RunMode,
 }
 
 fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
@@ -587,7 +585,7 @@ where
         )));
     }
 
-    let log_failed = supervise(&shared, &rt, &writer, &drops, ctx.mode, cfg.log.on_failure);
+    let log_failed = supervise(&shared, &rt, &writer, &drops, cfg.log.on_failure);
 
     let result = rt
         .join()
@@ -695,7 +693,6 @@ fn supervise(
     rt: &std::thread::JoinHandle<Option<RunResult>>,
     writer: &pendubot_log::WriterHandle,
     drops: &AtomicU64,
-    mode: RunMode,
     on_failure: OnLogFailure,
 ) -> bool {
     let notifier = Notifier::from_env().unwrap_or_else(|e| {
@@ -717,11 +714,7 @@ fn supervise(
     let log_stopped = std::cell::Cell::new(false);
     let status = |hb: u64| {
         let (q, p) = shared.mode();
-        let name = match mode {
-            RunMode::Hybrid => pendubot_control::Q::from_value(q)
-                .map_or("invalid mode", |q| pendubot_control::Mode { q, p }.name()),
-            RunMode::Excite => "identification excitation",
-        };
+        let name = pendubot_control::Mode::name_of(q, p);
         format!(
             "STATUS=mode q={q} p={p} ({name}); periods {hb}; overruns {}; skipped {}; log drops {}{}",
             shared.overruns.load(Ordering::Relaxed),

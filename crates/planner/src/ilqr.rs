@@ -26,7 +26,7 @@
 //! torque pulses, each given a few iterations.
 
 use nalgebra::{RowVector4, Vector4};
-use pendubot_control::{Bootstrap, HybridParams, Plan, PlannerSettings as Settings, Stabilizer};
+use pendubot_control::{Bootstrap, HybridParams, Plan, PlannerSettings as Settings, Q, Stabilizer};
 use pendubot_model::{
     Equilibrium, InputVector, Matrix4, State, Theta, delta, jacobian, rk4_step, zoh_series,
 };
@@ -64,9 +64,9 @@ pub enum Hold<'a> {
 impl<'a> Hold<'a> {
     /// The law of the loop's mode `q`, with the plan it tracks (κ0 for any other mode).
     pub fn of(q: i8, plan: Option<&'a Plan>) -> Hold<'a> {
-        match (q, plan) {
-            (-2, _) => Hold::KappaR,
-            (3, Some(p)) if !p.is_empty() => Hold::Plan(p),
+        match (Q::from_value(q), plan) {
+            (Some(Q::CatchRest), _) => Hold::KappaR,
+            (Some(Q::Planned), Some(p)) if !p.is_empty() => Hold::Plan(p),
             _ => Hold::Kappa0,
         }
     }

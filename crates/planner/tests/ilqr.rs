@@ -120,7 +120,7 @@ fn the_planner_thread_feeds_plans_to_a_loop_on_the_real_clock() {
         let out = h.step_with_plan(nalgebra::Vector2::new(x[0], x[2]), plan);
         loop_side.publish(&h);
         u = out.u;
-        if out.mode.q == -3 {
+        if out.mode.q.is_upright() {
             break;
         }
         std::thread::sleep(Duration::from_micros(500));

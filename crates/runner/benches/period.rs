@@ -6,7 +6,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector2;
 use pendubot_config::{ScheduleRequirement, load};
-use pendubot_control::Hybrid;
+use pendubot_control::{Hybrid, Q};
 use pendubot_daq::sim::SimBoard;
 use pendubot_model::{Equilibrium, State};
 use pendubot_runner::ControlLoop;
@@ -37,7 +37,11 @@ fn bench(c: &mut Criterion) {
     for _ in 0..10 {
         h.step(y);
     }
-    assert_eq!(h.mode().q, 2, "the bench must run in the throw mode");
+    assert_eq!(
+        h.mode().q,
+        Q::ThrowRToU,
+        "the bench must run in the throw mode"
+    );
     c.bench_function("controller period in a tracked throw (Hybrid::step)", |b| {
         b.iter(|| black_box(h.step(black_box(y))))
     });
@@ -62,7 +66,7 @@ fn bench(c: &mut Criterion) {
         }
     }
     let y = Vector2::new(plan.x[0][0], plan.x[0][2]);
-    let entered = (0..20).any(|_| h.step_with_plan(y, Some(&plan)).mode.q == 3);
+    let entered = (0..20).any(|_| h.step_with_plan(y, Some(&plan)).mode.q.is_planned());
     assert!(entered, "the bench must run in the planned throw");
     // Each measured period re-stamps the plan as made for that period, so the controller stays
     // in the planned throw; copies of the controller are made outside the timing.
@@ -82,7 +86,7 @@ fn bench(c: &mut Criterion) {
                         black_box(hh.step_with_plan(black_box(y), Some(&plan)));
                     }
                     total += start.elapsed();
-                    assert_eq!(hh.mode().q, 3, "left the planned throw");
+                    assert_eq!(hh.mode().q, Q::Planned, "left the planned throw");
                     done += n;
                 }
                 total

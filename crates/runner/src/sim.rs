@@ -169,13 +169,13 @@ pub fn simulate_scripted(
                 p: j.to.p,
                 reason: j.reason.as_str(),
             });
-            if j.to.q > 0 && j.from.q != j.to.q {
+            if j.to.q.is_throw() && j.from.q != j.to.q {
                 throws.attempted += 1;
             }
             if j.reason.is_time_out() {
                 throws.timed_out += 1;
             }
-            if j.to.q == -3 && j.from.q != -3 {
+            if j.to.q.is_upright() && !j.from.q.is_upright() {
                 upright_since = Some(t);
             }
         }
@@ -186,8 +186,9 @@ pub fn simulate_scripted(
     let x = lp.board.true_state();
     let mode = lp.law.mode();
     let end = done as f64 * ts;
-    let upright =
-        mode.q == -3 && upright_since.is_some_and(|t| end - t >= 1.0) && kappa_u.v(&x) <= c_hat_u;
+    let upright = mode.q.is_upright()
+        && upright_since.is_some_and(|t| end - t >= 1.0)
+        && kappa_u.v(&x) <= c_hat_u;
     let w = wrap_state(&x);
     Ok(Summary {
         duration_s: run.duration_s,
@@ -199,7 +200,11 @@ pub fn simulate_scripted(
             p: mode.p,
         },
         upright,
-        upright_since_s: if mode.q == -3 { upright_since } else { None },
+        upright_since_s: if mode.q.is_upright() {
+            upright_since
+        } else {
+            None
+        },
         transitions,
         throws,
         max_abs_u,

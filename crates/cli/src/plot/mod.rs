@@ -49,17 +49,15 @@ const PHI2: RGBColor = RGBColor(20, 40, 200);
 const PHI2_LIGHT: RGBColor = RGBColor(150, 170, 245);
 const MARK: RGBColor = RGBColor(150, 150, 150);
 
-/// A short label of mode q (the sets of the paper's Table I).
+/// A short label of mode (q, p) as a log carries it (the sets of the paper's Table I, and the
+/// planned throw and the excitation): [`pendubot_control::Mode::symbol_of`].
 pub fn mode_label(q: i8, p: u8) -> &'static str {
-    match (q, p) {
-        (-3, _) => "κu",
-        (-2, _) => "κr",
-        (0, _) => "κ0",
-        (1, 1) => "ur→r",
-        (1, _) => "ru→r",
-        (2, _) => "r→u",
-        _ => "?",
-    }
+    pendubot_control::Mode::symbol_of(q, p)
+}
+
+/// The text at a mode change in the q panel: the new q and its symbol, e.g. "3 plan".
+pub fn change_label(m: &ModeRecord) -> String {
+    format!("{} {}", m.to_q, mode_label(m.to_q, m.p))
 }
 
 /// φ wrapped to (−π/2, 3π/2]: the equilibria 0 and π are both away from the cut.
@@ -361,7 +359,10 @@ fn mode_panel(
     t: &[f64],
     q: &[f64],
 ) -> DrawResult {
-    let (y0, y1) = (-3.6, 3.0);
+    // Room for the excitation's q = 4 when a log has it (the paper's q and the planned throw
+    // fit in [−3, 3]).
+    let top = q.iter().copied().fold(3.0, f64::max);
+    let (y0, y1) = (-3.6, if top > 3.0 { top + 0.6 } else { 3.0 });
     let mut chart = strip(area, (t0, t1), (y0, y1), Q_AXES)?;
     mode_lines(&mut chart, modes, (y0, y1))?;
     // q as a step function: hold each value until the next sample.
@@ -376,7 +377,7 @@ fn mode_panel(
     let font = (FAMILY, 13).into_font().color(&BLACK);
     chart.draw_series(modes.iter().map(|m| {
         Text::new(
-            format!("{} {}", m.to_q, mode_label(m.to_q, m.p)),
+            change_label(m),
             (m.t, f64::from(m.to_q) + 0.25),
             font.clone(),
         )
@@ -556,6 +557,26 @@ mod tests {
         assert_eq!(idx[0], 0);
         assert_eq!(*idx.last().unwrap(), 60_000);
         assert_eq!(decimated(3, 100), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn mode_changes_are_labelled_with_the_controls_symbols() {
+        let change = |to_q, p| ModeRecord {
+            t: 1.0,
+            from_q: 0,
+            to_q,
+            p,
+            reason: "test".to_string(),
+        };
+        // The planned throw was labelled "3 ?" before the names came from one place.
+        assert_eq!(change_label(&change(3, 1)), "3 plan");
+        assert_eq!(change_label(&change(-3, 1)), "-3 κu");
+        assert_eq!(change_label(&change(1, 2)), "1 ru→r");
+        assert_eq!(change_label(&change(4, 0)), "4 excite");
+        // An excitation logged before issue 20 (q = 0, p = 0) is still the excitation.
+        assert_eq!(change_label(&change(0, 0)), "0 excite");
+        assert_eq!(change_label(&change(0, 1)), "0 κ0");
+        assert_eq!(change_label(&change(9, 1)), "9 ?");
     }
 
     #[test]

@@ -284,8 +284,8 @@ impl Hybrid {
             // The fast gain in the throws, and — with the planner on — in recovery too, where the
             // planner plans from x̂ and a planned throw may start at any period.
             let fast = Self::throw_index(self.mode).is_some()
-                || self.mode.q == 3
-                || (self.mode.q == 0 && self.params.planner.is_some());
+                || self.mode.q.is_planned()
+                || (self.mode.q.is_recovery() && self.params.planner.is_some());
             self.observer.l = if fast { self.l_throw } else { self.l_catch };
             self.observer.step_periods(y, self.u_prev, ts, n)
         } else {
@@ -320,15 +320,15 @@ impl Hybrid {
             .jump_with_plan(self.mode, &x_hat, self.tau, t, plan)
             .filter(|_| !first)
         {
-            if self.mode.q == 3 {
+            if self.mode.q.is_planned() {
                 self.plan_left_at = t;
-                if to.q == 0 {
+                if to.q.is_recovery() {
                     self.plan_missed(t);
                 }
-            } else if self.landed_from_plan && to.q == 0 && self.tau < CATCH_HOLD_S {
+            } else if self.landed_from_plan && to.q.is_recovery() && self.tau < CATCH_HOLD_S {
                 self.plan_missed(t);
             }
-            self.landed_from_plan = self.mode.q == 3 && to.q == -3;
+            self.landed_from_plan = self.mode.q.is_planned() && to.q.is_upright();
             jump = Some(Jump {
                 from: self.mode,
                 to,
@@ -338,20 +338,20 @@ impl Hybrid {
             // next member. A miss is a time-out, or a catch it landed in that is lost (D_r)
             // within CATCH_HOLD_S.
             let missed = match (Self::throw_index(self.mode), self.landed_from) {
-                (Some(i), _) if to.q == 0 => Some(i),
-                (None, Some(i)) if to.q == 0 && self.tau < CATCH_HOLD_S => Some(i),
+                (Some(i), _) if to.q.is_recovery() => Some(i),
+                (None, Some(i)) if to.q.is_recovery() && self.tau < CATCH_HOLD_S => Some(i),
                 _ => None,
             };
             if let Some(i) = missed {
                 self.missed(i);
             } else if let Some(i) = self.landed_from
-                && to.q > 0
+                && to.q.is_throw()
             {
                 // The catch the throw landed in was left for the next throw: it worked.
                 self.proven(i);
             }
             self.landed_from = match Self::throw_index(self.mode) {
-                Some(i) if to.q < 0 => Some(i),
+                Some(i) if to.q.is_catch() => Some(i),
                 _ => None,
             };
             self.mode = to;

@@ -108,7 +108,7 @@ fn recovery_catches_upright_before_rest_and_rest_before_throws() {
     let pi = std::f64::consts::PI;
     assert_eq!(
         h.jump_from(REC, &x(0.01, 0.0, 0.0, 0.0), 0.0).unwrap().0.q,
-        -3
+        Q::CatchUpright
     );
     // A_r lies in S_r→u and in D_2^c; from recovery the catch comes first.
     let (to, why) = h.jump_from(REC, &x(pi, 0.0, 0.0, 0.0), 0.0).unwrap();
@@ -302,7 +302,7 @@ fn after_skipped_periods_tau_and_the_schedule_index_are_the_time_that_passed() {
     for hy in [&mut h, &mut skipping] {
         hy.step(y);
         hy.step(y); // catch at rest
-        assert_eq!(hy.step(y).mode.q, 2, "throwing");
+        assert_eq!(hy.step(y).mode.q, Q::ThrowRToU, "throwing");
     }
     // 12 periods one by one, against 1 + 3 + 1 + 7 with two stalls.
     let mut last = None;
@@ -349,7 +349,7 @@ fn a_timed_out_throw_moves_on_to_the_next_family_member() {
             if j.reason == Reason::TimeOutRToU {
                 timeouts += 1;
             }
-            if j.to.q == 2 {
+            if j.to.q == Q::ThrowRToU {
                 firsts.push(o.u);
             }
         }
@@ -372,9 +372,9 @@ fn a_catch_lost_soon_after_a_throw_also_moves_the_family_on() {
     let rest = Vector2::new(std::f64::consts::PI, 0.0);
     h.step(rest);
     h.step(rest);
-    assert_eq!(h.step(rest).mode.q, 2);
+    assert_eq!(h.step(rest).mode.q, Q::ThrowRToU);
     // The throw "lands" (the arm is measured upright), then the catch is lost at once.
-    let landed = (0..2000).any(|_| h.step(Vector2::new(0.0, 0.0)).mode.q == -3);
+    let landed = (0..2000).any(|_| h.step(Vector2::new(0.0, 0.0)).mode.q.is_upright());
     assert!(landed);
     assert_eq!(h.members()[0], 0);
     let far = Vector2::new(1.0, 1.0);

@@ -335,6 +335,8 @@ fn missing_schedules_are_a_configuration_error_in_hybrid_mode_only() {
     let t_last = log.states.last().unwrap().t;
     assert!((0.49..0.5).contains(&t_last), "{t_last}");
     assert_eq!(log.modes[0].reason, "start: excitation");
+    // The excitation is logged as its own mode, q = 4, p = 0 (not κ0's q = 0).
+    assert!(log.states.iter().all(|s| (s.q, s.p) == (4, 0)));
     assert!(log.states.iter().skip(1).any(|s| s.u != 0.0));
     assert!(log.states.iter().all(|s| s.u.abs() <= 1.0));
 }
