@@ -8,8 +8,10 @@
 //!   push never locks, never wakes anyone and makes no system call; a full ring drops and
 //!   counts, and the count is itself logged).
 //! * [`writer`]: the writer thread ([`spawn_writer`]) that turns records into the MCAP topics of
-//!   `architecture.md` (JSON messages with jsonschema schemas, a Foxglove scene, `foxglove.Log`),
+//!   `architecture.md` (protobuf messages with their schemas, a Foxglove scene, `foxglove.Log`),
 //!   closes a chunk and flushes at least every `flush_interval`, and stores the configuration.
+//! * `encode`: the one encoder of records into the topics' messages (names, schemas, log
+//!   times, the scene throttle), shared by the writer and the live view.
 //! * [`reader`]: [`read_log`] for tools and tests, strict or tolerant of a truncated file.
 //! * [`integrity`]: the chunk and data-section CRC checks the reader runs first.
 //! * [`schema`]: the JSON schemas and the JSON shapes of the messages.
@@ -21,6 +23,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub(crate) mod encode;
 pub mod integrity;
 #[cfg(feature = "live")]
 pub mod live;

@@ -4,8 +4,9 @@
 //! Data path: RT loop → queue → writer thread, which after writing each record offers it to a
 //! [`Tap`] (state decimated to `state_rate_hz`, default 100 Hz; never blocking, a full tap
 //! queue drops and counts) → the `pendubot-live` thread here, which encodes the records with
-//! the file's schemas, derives `/pendubot/scene` at `scene_rate_hz` (default 30 Hz) and logs
-//! them into the SDK's channels → the SDK's per-client outboxes (bounded, oldest dropped when
+//! the file's encoder (`crate::encode`: the same topics, schemas, log times and scene
+//! throttle, `/pendubot/scene` at `scene_rate_hz`, default 30 Hz) and logs them into the SDK's
+//! channels → the SDK's per-client outboxes (bounded, oldest dropped when
 //! a client falls behind) → WebSocket. Nothing here runs on the real-time thread, and nothing
 //! the loop does waits for it: a slow, stalled or vanished client costs the loop nothing.
 //!
@@ -22,11 +23,10 @@ use crossbeam_channel::{Receiver, Sender, select};
 use foxglove::{
     Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
 };
-use prost::Message;
 
-use crate::proto::{ModeChangePb, StatePb, TimingPb};
+use crate::encode::{Encoder, Out};
 use crate::records::Record;
-use crate::schema::{self, TOPICS};
+use crate::schema::Topic;
 use crate::writer::{SceneOptions, Tap};
 
 /// Options of [`LiveServer::start`].
@@ -114,22 +114,18 @@ impl std::fmt::Debug for LiveServer {
     }
 }
 
-/// The channels of the five topics, in [`TOPICS`] order.
+/// The channels of the five topics, in [`Topic::ALL`] order.
 fn channels(ctx: &Arc<Context>) -> Result<Vec<Arc<RawChannel>>, LiveError> {
-    TOPICS
+    Topic::ALL
         .iter()
         .map(|&topic| {
-            let (schema_encoding, data, message_encoding) = schema::channel_schema(topic);
-            ctx.channel_builder(topic)
-                .schema(Schema::new(
-                    schema::schema_name(topic),
-                    schema_encoding,
-                    data,
-                ))
+            let (schema_encoding, data, message_encoding) = topic.channel_schema();
+            ctx.channel_builder(topic.name())
+                .schema(Schema::new(topic.schema_name(), schema_encoding, data))
                 .message_encoding(message_encoding)
                 .build_raw()
                 .map_err(|e| LiveError::Channel {
-                    topic,
+                    topic: topic.name(),
                     message: e.to_string(),
                 })
         })
@@ -224,32 +220,46 @@ impl Drop for LiveServer {
     }
 }
 
-struct Publisher {
+/// The SDK's channels: where the encoder's messages go.
+struct LiveOut {
     chans: Vec<Arc<RawChannel>>,
-    start_ns: u64,
-    scene: SceneOptions,
-    scene_period: f64,
-    next_scene_t: f64,
     counters: Arc<LiveCounters>,
-    buf: Vec<u8>,
-    state_pb: StatePb,
+}
+
+impl Out for LiveOut {
+    type Error = std::convert::Infallible;
+
+    fn wants(&self, topic: Topic) -> bool {
+        // No client subscribed: nothing to encode.
+        self.chans[topic.index()].has_sinks()
+    }
+
+    fn put(&mut self, topic: Topic, log_time: u64, data: &[u8]) -> Result<(), Self::Error> {
+        self.chans[topic.index()].log_with_meta(
+            data,
+            PartialMetadata {
+                log_time: Some(log_time),
+            },
+        );
+        self.counters.published.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+struct Publisher {
+    enc: Encoder,
+    out: LiveOut,
 }
 
 impl Publisher {
     fn new(chans: Vec<Arc<RawChannel>>, opts: &LiveOptions, counters: Arc<LiveCounters>) -> Self {
+        let scene = SceneOptions {
+            rate_hz: opts.scene_rate_hz,
+            ..opts.scene
+        };
         Self {
-            chans,
-            start_ns: crate::writer::unix_ns(opts.start_time),
-            scene: opts.scene,
-            scene_period: if opts.scene_rate_hz > 0.0 {
-                1.0 / opts.scene_rate_hz
-            } else {
-                f64::INFINITY
-            },
-            next_scene_t: f64::NEG_INFINITY,
-            counters,
-            buf: Vec::with_capacity(1024),
-            state_pb: StatePb::default(),
+            enc: Encoder::new(opts.start_time, scene, "pendubot"),
+            out: LiveOut { chans, counters },
         }
     }
 
@@ -257,69 +267,13 @@ impl Publisher {
         loop {
             select! {
                 recv(rx) -> r => match r {
-                    Ok(r) => self.publish(&r),
+                    // An encoding failure loses that message only; the view goes on.
+                    Ok(r) => {
+                        let _ = self.enc.record(&r, &mut self.out);
+                    }
                     Err(_) => return,
                 },
                 recv(stop_rx) -> _ => return,
-            }
-        }
-    }
-
-    fn send(&mut self, idx: usize, log_time: u64, msg: &impl Message) {
-        if !self.chans[idx].has_sinks() {
-            // No client subscribed: nothing to encode.
-            return;
-        }
-        self.buf.clear();
-        if msg.encode(&mut self.buf).is_ok() {
-            self.chans[idx].log_with_meta(
-                &self.buf,
-                PartialMetadata {
-                    log_time: Some(log_time),
-                },
-            );
-            self.counters.published.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-
-    fn publish(&mut self, r: &Record) {
-        let t = r.t();
-        let ns = self
-            .start_ns
-            .saturating_add((t.max(0.0) * 1e9).round().min(u64::MAX as f64) as u64);
-        match r {
-            Record::State(s) => {
-                let mut pb = std::mem::take(&mut self.state_pb);
-                pb.fill(s);
-                self.send(0, ns, &pb);
-                self.state_pb = pb;
-                if t >= self.next_scene_t {
-                    // Keep the phase, so 30 Hz out of 100 Hz states is 30 Hz on average.
-                    self.next_scene_t = if t - self.next_scene_t < self.scene_period {
-                        self.next_scene_t + self.scene_period
-                    } else {
-                        t + self.scene_period
-                    };
-                    let v = schema::scene_update(
-                        ns,
-                        self.scene.link1_m,
-                        self.scene.link2_m,
-                        s.x_hat[0],
-                        s.x_hat[2],
-                    );
-                    self.send(3, ns, &v);
-                }
-            }
-            Record::Mode(m) => self.send(1, ns, &ModeChangePb::from_record(m)),
-            Record::Timing(ts) => self.send(2, ns, &TimingPb::from_record(ts)),
-            Record::Log(l) => {
-                let msg = if l.value.is_nan() {
-                    l.message.to_string()
-                } else {
-                    format!("{} {}", l.message, l.value)
-                };
-                let v = schema::log_message(ns, l.level.foxglove(), &msg, "pendubot");
-                self.send(4, ns, &v);
             }
         }
     }

@@ -31,6 +31,53 @@ pub const TOPICS: [&str; 5] = [
     TOPIC_LOG,
 ];
 
+/// A topic of the log, in channel order: the one list the writer's and the live view's
+/// channels are made from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// [`TOPIC_STATE`].
+    State,
+    /// [`TOPIC_MODE`].
+    Mode,
+    /// [`TOPIC_TIMING`].
+    Timing,
+    /// [`TOPIC_SCENE`].
+    Scene,
+    /// [`TOPIC_LOG`].
+    Log,
+}
+
+impl Topic {
+    /// All topics, in channel order (that of [`TOPICS`]).
+    pub const ALL: [Topic; 5] = [
+        Topic::State,
+        Topic::Mode,
+        Topic::Timing,
+        Topic::Scene,
+        Topic::Log,
+    ];
+
+    /// The topic's position in [`Topic::ALL`] and [`TOPICS`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The topic's name, e.g. `"/pendubot/state"`.
+    pub const fn name(self) -> &'static str {
+        TOPICS[self.index()]
+    }
+
+    /// The schema name of the topic ([`schema_name`]).
+    pub fn schema_name(self) -> &'static str {
+        schema_name(self.name())
+    }
+
+    /// Schema encoding, schema data and message encoding ([`channel_schema`]).
+    pub fn channel_schema(self) -> (&'static str, Vec<u8>, &'static str) {
+        channel_schema(self.name())
+    }
+}
+
 /// Name of the attachment holding the resolved configuration.
 pub const CONFIG_ATTACHMENT: &str = "config.toml";
 /// Name of the metadata record describing the run (also holds `config.toml`).
@@ -155,6 +202,15 @@ pub fn log_message(ns: u64, level: u8, message: &str, name: &str) -> Log {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn topics_are_in_channel_order() {
+        for (i, t) in Topic::ALL.iter().enumerate() {
+            assert_eq!(t.index(), i);
+            assert_eq!(t.name(), TOPICS[i]);
+        }
+        assert_eq!(Topic::Scene.schema_name(), "foxglove.SceneUpdate");
+    }
 
     #[test]
     fn upright_arm_points_straight_up_and_a_quarter_turn_points_left() {

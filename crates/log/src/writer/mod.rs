@@ -4,7 +4,8 @@
 //! writes the header, the schemas and channels of all five topics, the configuration (as the
 //! attachment `config.toml`; the `pendubot` metadata record holds the start time) and flushes; then a thread
 //! named `pendubot-log` drains the ring every [`WriterOptions::drain_interval`] (2 ms by default)
-//! on its own timer — the loop's pushes never wake it — and writes each record:
+//! on its own timer — the loop's pushes never wake it — and writes each record, encoded by
+//! the encoder it shares with the live view (`crate::encode`):
 //!
 //! * `StateSample` → `/pendubot/state`, and every `1 / rate_hz` of sample time a
 //!   `foxglove.SceneUpdate` on `/pendubot/scene` drawing both links;
@@ -27,18 +28,17 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
-use prost::Message;
 
-use crate::proto::{ModeChangePb, StatePb, TimingPb};
+use crate::encode::Throttle;
 use crate::records::{Level, Record};
-use crate::schema::{self, TOPICS};
+use crate::schema;
 use crate::sink::{Envelope, RingReceiver, RingSink};
 
-mod encoder;
+mod core;
 mod naming;
 mod thread;
 
-pub(crate) use encoder::*;
+pub(crate) use self::core::*;
 pub use naming::{check_dir_writable, log_file_name, part_path, prepare_log_dir};
 
 pub use thread::{WriterHandle, spawn_writer};
@@ -283,8 +283,7 @@ struct SharedProgress {
 pub struct Tap {
     tx: Sender<Record>,
     drops: Arc<AtomicU64>,
-    state_period: f64,
-    next_state_t: f64,
+    states: Throttle,
 }
 
 impl Tap {
@@ -295,12 +294,7 @@ impl Tap {
         let tap = Self {
             tx,
             drops: Arc::new(AtomicU64::new(0)),
-            state_period: if state_rate_hz > 0.0 {
-                1.0 / state_rate_hz
-            } else {
-                f64::INFINITY
-            },
-            next_state_t: f64::NEG_INFINITY,
+            states: Throttle::new(state_rate_hz),
         };
         (tap, rx)
     }
@@ -312,17 +306,11 @@ impl Tap {
 
     /// Offers `r` (see the type's docs).
     pub fn offer(&mut self, r: &Record) {
-        if let Record::State(s) = r {
-            if s.t < self.next_state_t {
-                return;
-            }
-            // Keep the phase: the next one is due a period after this one was due.
-            self.next_state_t =
-                if self.next_state_t.is_finite() && s.t - self.next_state_t < self.state_period {
-                    self.next_state_t + self.state_period
-                } else {
-                    s.t + self.state_period
-                };
+        // Keep the phase: the next state is due a period after this one was due.
+        if let Record::State(s) = r
+            && !self.states.due(s.t)
+        {
+            return;
         }
         match self.tx.try_send(*r) {
             Ok(()) | Err(TrySendError::Disconnected(_)) => {}
