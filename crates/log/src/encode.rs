@@ -291,10 +291,16 @@ mod tests {
         let line = foxglove::messages::Log::decode(&log.2[..]).unwrap();
         assert_eq!(line.message, "torque saturated 10.5");
         assert_eq!(line.name, "test");
-        let second = &out.got[2];
-        assert_eq!(second.0, Topic::State);
-        assert_eq!(second.1, 1_000_000_000_000 + 1_000_000, "t = 1 ms");
-        let pb = StatePb::decode(&second.2[..]).unwrap();
+        // The first state is followed by the first scene, at the same time.
+        assert_eq!((out.got[1].0, out.got[1].1), (Topic::Scene, out.got[0].1));
+        let third = out
+            .got
+            .iter()
+            .filter(|g| g.0 == Topic::State)
+            .nth(2)
+            .unwrap();
+        assert_eq!(third.1, 1_000_000_000_000 + 1_000_000, "t = 1 ms");
+        let pb = StatePb::decode(&third.2[..]).unwrap();
         assert_eq!((pb.q, pb.p), (-3, 1));
     }
 
