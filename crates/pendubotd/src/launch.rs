@@ -211,7 +211,7 @@ where
         )));
     }
 
-    let log_failed = supervise(&shared, &rt, &writer, &drops, ctx.mode, cfg.log.on_failure);
+    let log_failed = supervise(&shared, &rt, &writer, &drops, cfg.log.on_failure);
 
     let result = rt
         .join()

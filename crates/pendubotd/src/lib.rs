@@ -213,7 +213,6 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         safety,
         duration,
         bench: args.bench_latency.is_some(),
-        mode: args.mode,
         kill_planner_after: args.test_kill_planner_after,
         panic_at: args.test_panic_at,
     };
@@ -253,7 +252,6 @@ pub(crate) struct Ctx<'a> {
     safety: Option<SafetyMonitor>,
     duration: Option<f64>,
     bench: bool,
-    mode: RunMode,
     kill_planner_after: Option<u64>,
     panic_at: Option<u64>,
 }

@@ -7,19 +7,14 @@ use std::time::{Duration, Instant};
 use pendubot_config::OnLogFailure;
 use pendubot_runner::Shared;
 
-use crate::RunMode;
 use crate::notify::Notifier;
 use crate::signals;
 
 /// The systemd STATUS line: the mode, the periods run, the timing and log counters, and
 /// whether logging stopped or the planner died (the loop then keeps to the paper's path).
-pub fn status_text(shared: &Shared, mode: RunMode, log_drops: u64, log_stopped: bool) -> String {
+pub fn status_text(shared: &Shared, log_drops: u64, log_stopped: bool) -> String {
     let (q, p) = shared.mode();
-    let name = match mode {
-        RunMode::Hybrid => pendubot_control::Q::from_value(q)
-            .map_or("invalid mode", |q| pendubot_control::Mode { q, p }.name()),
-        RunMode::Excite => "identification excitation",
-    };
+    let name = pendubot_control::Mode::name_of(q, p);
     let deaths = shared.planner_deaths.load(Ordering::Relaxed);
     format!(
         "STATUS=mode q={q} p={p} ({name}); periods {}; overruns {}; skipped {}; log drops {log_drops}{}{}",
@@ -43,7 +38,6 @@ pub(crate) fn supervise<T>(
     rt: &std::thread::JoinHandle<T>,
     writer: &pendubot_log::WriterHandle,
     drops: &AtomicU64,
-    mode: RunMode,
     on_failure: OnLogFailure,
 ) -> bool {
     let notifier = Notifier::from_env().unwrap_or_else(|e| {
@@ -64,12 +58,7 @@ pub(crate) fn supervise<T>(
     let mut wd_beat = 0;
     let log_stopped = std::cell::Cell::new(false);
     let status = |_hb: u64| {
-        status_text(
-            shared,
-            mode,
-            drops.load(Ordering::Relaxed),
-            log_stopped.get(),
-        )
+        status_text(shared, drops.load(Ordering::Relaxed), log_stopped.get())
     };
     let mut deaths_seen = 0;
     while !rt.is_finished() {
@@ -141,12 +130,12 @@ mod tests {
     #[test]
     fn status_names_the_mode_the_counters_and_a_dead_planner() {
         let shared = Shared::default();
-        let s = status_text(&shared, RunMode::Hybrid, 3, false);
-        assert!(s.starts_with("STATUS=mode q=0 p=0"), "{s}");
+        let s = status_text(&shared, 3, false);
+        assert!(s.starts_with("STATUS=mode q=0 p=0 ("), "{s}");
         assert!(s.contains("log drops 3") && !s.contains("planner"), "{s}");
         shared.planner_deaths.store(2, Ordering::Relaxed);
         shared.heartbeat.store(42, Ordering::Relaxed);
-        let s = status_text(&shared, RunMode::Hybrid, 0, true);
+        let s = status_text(&shared, 0, true);
         assert!(s.contains("periods 42"), "{s}");
         assert!(s.contains("; logging stopped"), "{s}");
         assert!(s.ends_with("; planner died (2x), paper's path only"), "{s}");

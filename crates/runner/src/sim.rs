@@ -361,13 +361,13 @@ impl Observed {
                 p: j.to.p,
                 reason: j.reason.as_str(),
             });
-            if j.to.q > 0 && j.from.q != j.to.q {
+            if j.to.q.is_throw() && j.from.q != j.to.q {
                 self.throws.attempted += 1;
             }
             if j.reason.is_time_out() {
                 self.throws.timed_out += 1;
             }
-            if j.to.q == -3 && j.from.q != -3 {
+            if j.to.q.is_upright() && !j.from.q.is_upright() {
                 self.upright_since = Some(t);
             }
         }
@@ -379,7 +379,7 @@ impl Observed {
         let x = lp.board.true_state();
         let mode = lp.law.mode();
         let end = done as f64 * ts;
-        let upright = mode.q == -3
+        let upright = mode.q.is_upright()
             && self.upright_since.is_some_and(|t| end - t >= 1.0)
             && self.kappa_u.v(&x) <= self.c_hat_u;
         let w = wrap_state(&x);
@@ -393,7 +393,7 @@ impl Observed {
                 p: mode.p,
             },
             upright,
-            upright_since_s: if mode.q == -3 {
+            upright_since_s: if mode.q.is_upright() {
                 self.upright_since
             } else {
                 None
