@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use pendubot::plot::bench as bench_plot;
 use pendubot_config::{Config, ScheduleRequirement};
-use pendubot_runner::bench::{self, Bench, Failure, Quantiles};
+use pendubot_runner::bench::{self, Bench, Failure, Quantiles, shell_quote};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -148,16 +148,6 @@ fn prepare(common: &CommonArgs) -> Result<Prepared> {
         command_prefix: prefix,
     };
     Ok(Prepared { config, bench })
-}
-
-fn shell_quote(s: &str) -> String {
-    if s.chars()
-        .all(|c| c.is_ascii_alphanumeric() || "-_.=/:,+".contains(c))
-    {
-        s.to_string()
-    } else {
-        format!("'{}'", s.replace('\'', r"'\''"))
-    }
 }
 
 /// The SHA-256 of the resolved configuration, hex.

@@ -1,6 +1,7 @@
 //! `pendubot design lqr|throws|basins`.
 
 use crate::common::ConfigArgs;
+use crate::design_files::{u_array, write_time_outs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
@@ -258,38 +259,6 @@ fn run_open_loop_throws(
         write_time_outs(&c, &sets_updates)?;
     }
     Ok(())
-}
-
-/// Writes the chosen time-outs `tau_*` into the sets file (rounded to 1 µs).
-pub(crate) fn write_time_outs(c: &Config, updates: &[(String, f64)]) -> Result<()> {
-    if updates.is_empty() {
-        return Ok(());
-    }
-    let items: Vec<(&str, toml_edit::Item)> = updates
-        .iter()
-        .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
-        .collect();
-    update_file(&c.files.sets, &items)?;
-    errln!("wrote the time-outs to {}", c.files.sets.display());
-    Ok(())
-}
-
-/// `u = [...]`, eight samples a line.
-pub(crate) fn u_array(u: &[f64]) -> String {
-    let mut text = String::from("u = [\n");
-    for chunk in u.chunks(8) {
-        text.push_str("  ");
-        text.push_str(
-            &chunk
-                .iter()
-                .map(|v| format!("{v:?}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-        );
-        text.push_str(",\n");
-    }
-    text.push(']');
-    text
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -2,7 +2,7 @@
 //! designed for an uncertain plant ([`pendubot_design::robust`]), written as throw families of
 //! `x*`, `u*`, `K` schedules, with the time-outs τ chosen from the trials.
 
-use crate::design_cmd::u_array;
+use crate::design_files::{u_array, write_time_outs};
 use anyhow::{Context, Result};
 use pendubot_config::Config;
 use pendubot_control::Schedule;
@@ -83,7 +83,7 @@ pub fn run(
         }
     }
     if write {
-        crate::design_cmd::write_time_outs(c, &sets_updates)?;
+        write_time_outs(c, &sets_updates)?;
     }
     Ok(())
 }

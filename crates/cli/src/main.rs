@@ -9,6 +9,7 @@ mod common;
 mod bench_cmd;
 mod board_cmd;
 mod design_cmd;
+mod design_files;
 mod design_throws_cl;
 mod identify_cmd;
 mod log_cmd;

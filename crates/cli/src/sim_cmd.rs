@@ -85,39 +85,7 @@ pub const FAULT_MESSAGE: &str =
 
 /// Parses `T:JOINT:TORQUE:DURATION`; a bad one is a usage error.
 pub fn parse_pulse(s: &str) -> Result<Pulse> {
-    parse_pulse_inner(s).map_err(|e| usage(format!("{e:#}")))
-}
-
-fn parse_pulse_inner(s: &str) -> Result<Pulse> {
-    let parts: Vec<&str> = s.split(':').collect();
-    if parts.len() != 4 {
-        bail!("--disturb `{s}`: expected T:JOINT:TORQUE:DURATION, e.g. 12:1:2.0:0.05");
-    }
-    let num = |i: usize, what: &str| -> Result<f64> {
-        let v: f64 = parts[i]
-            .trim()
-            .parse()
-            .map_err(|_| anyhow!("--disturb `{s}`: {what} `{}` is not a number", parts[i]))?;
-        if !v.is_finite() {
-            bail!("--disturb `{s}`: {what} must be finite");
-        }
-        Ok(v)
-    };
-    let joint = match parts[1].trim() {
-        "1" => 1,
-        "2" => 2,
-        j => bail!("--disturb `{s}`: joint `{j}` must be 1 or 2"),
-    };
-    let (t, torque, duration) = (num(0, "time")?, num(2, "torque")?, num(3, "duration")?);
-    if t < 0.0 || duration <= 0.0 {
-        bail!("--disturb `{s}`: time must be >= 0 and duration > 0");
-    }
-    Ok(Pulse {
-        t_start_s: t,
-        joint,
-        torque_nm: torque,
-        duration_s: duration,
-    })
+    s.parse::<Pulse>().map_err(|e| usage(e.to_string()))
 }
 
 /// Four finite numbers separated by `:`, for `flag`.
@@ -522,9 +490,7 @@ fn run_excite(
     // The daemon's excite period, on the simulated board.
     let law = config.excite_law(excitation, board.torque_limit_nm());
     let mut lp = pendubot_runner::ControlLoop::new(board, law);
-    if let Some(s) = &config.safety {
-        let mon = pendubot_control::safety::SafetyMonitor::new(s, ts)
-            .map_err(|e| anyhow!("[safety]: {}: {}", e.key, e.message))?;
+    if let Some(mon) = config.safety_monitor()? {
         lp = lp.with_safety(mon);
     }
     let steps = (args.duration / ts).round() as u64;
@@ -595,17 +561,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn pulses_parse_and_bad_ones_say_why() {
-        let p = parse_pulse("12:1:2.5:0.05").unwrap();
-        assert_eq!(
-            (p.t_start_s, p.joint, p.torque_nm, p.duration_s),
-            (12.0, 1, 2.5, 0.05)
-        );
-        assert_eq!(parse_pulse("1:2:-3:0.1").unwrap().torque_nm, -3.0);
-        for bad in ["1:3:1:1", "1:1:1", "x:1:1:1", "1:1:1:0", "1:1:nan:1"] {
-            let e = parse_pulse(bad).unwrap_err().to_string();
-            assert!(e.contains(bad), "{e}");
-        }
+    fn a_bad_pulse_is_a_usage_error_that_quotes_it() {
+        assert_eq!(parse_pulse("12:1:2.5:0.05").unwrap().joint, 1);
+        let e = parse_pulse("1:3:1:1").unwrap_err();
+        assert!(e.downcast_ref::<crate::common::UsageError>().is_some(), "{e}");
+        assert!(e.to_string().contains("1:3:1:1"), "{e}");
     }
 
     #[test]

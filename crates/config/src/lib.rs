@@ -286,6 +286,21 @@ impl Config {
         )
     }
 
+    /// The safety monitor of `[safety]` at the control period (None without the table), its
+    /// error placed in the main file: the one construction for the daemon and `pendubot sim`.
+    pub fn safety_monitor(
+        &self,
+    ) -> Result<Option<pendubot_control::safety::SafetyMonitor>, ConfigError> {
+        self.safety
+            .as_ref()
+            .map(|s| pendubot_control::safety::SafetyMonitor::new(s, self.ts()))
+            .transpose()
+            .map_err(|e| ConfigError {
+                file: self.files.main.display().to_string(),
+                ..e
+            })
+    }
+
     /// The hybrid controller's parameters; an error if a schedule is missing.
     pub fn hybrid_params(&self) -> Result<HybridParams, ConfigError> {
         let schedules = self.schedules.clone().ok_or_else(|| ConfigError {
@@ -348,10 +363,7 @@ pub fn load(
     let log = validate_log(&main, &raw.log, &dir)?;
     let live = validate_live(&main, &raw.live)?;
     if let Some(s) = &raw.safety {
-        s.validate().map_err(|e| {
-            let k: Vec<String> = e.key.split('.').map(str::to_string).collect();
-            main.error(&k, e.message.clone())
-        })?;
+        s.validate().map_err(|e| main.locate(e))?;
     }
     let excite = validate_excite(&main, &raw.excite)?;
     let throw = validate_throw(&main, &raw.throw)?;

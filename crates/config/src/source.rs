@@ -103,6 +103,12 @@ impl Source {
         }
     }
 
+    /// `e`, from a crate that knew only its key, placed in this file: the file and the line of
+    /// its key added.
+    pub(crate) fn locate(&self, e: ConfigError) -> ConfigError {
+        self.error(&e.key_path(), e.message)
+    }
+
     pub(crate) fn apply(
         &mut self,
         key: &[String],

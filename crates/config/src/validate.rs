@@ -77,10 +77,7 @@ pub(crate) fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSpe
         .unwrap_or_default();
     let table: pendubot_daq::config::BoardConfig =
         src.deserialize_at(&["board"], toml::Value::Table(table))?;
-    table.spec().map_err(|e| {
-        let at: Vec<String> = e.key.split('.').map(str::to_string).collect();
-        src.error(&at, e.message.clone())
-    })
+    table.spec().map_err(|e| src.locate(e))
 }
 
 pub(crate) fn validate_sim(

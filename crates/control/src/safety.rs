@@ -19,33 +19,9 @@
 //! values (a board's `Angles` converts into them). A board I/O error is the loop's to handle
 //! (it stops safely on it without asking the monitor).
 
-use pendubot_model::{State, wrap_angle};
+use pendubot_model::{ConfigError, State, wrap_angle};
 use serde::Deserialize;
 use std::fmt;
-
-/// A `[safety]` value out of range: the dotted key and what is wrong with it (the configuration
-/// crate adds the file and line).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LimitError {
-    /// The dotted key, e.g. `safety.speed_limit_rad_s`.
-    pub key: &'static str,
-    /// What is wrong with it, quoting the value.
-    pub message: String,
-}
-
-impl LimitError {
-    fn new(key: &'static str, message: String) -> LimitError {
-        LimitError { key, message }
-    }
-}
-
-impl fmt::Display for LimitError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.key, self.message)
-    }
-}
-
-impl std::error::Error for LimitError {}
 
 /// `[safety]`: the limits of the monitor.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -61,20 +37,20 @@ pub struct SafetyConfig {
 impl SafetyConfig {
     /// Checks both limits are finite and positive, and the speed limit is below the physical
     /// maximum.
-    pub fn validate(&self) -> Result<(), LimitError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         for (key, v) in [
             ("safety.max_joint_speed_rad_s", self.max_joint_speed_rad_s),
             ("safety.speed_limit_rad_s", self.speed_limit_rad_s),
         ] {
             if !v.is_finite() || v <= 0.0 {
-                return Err(LimitError::new(
+                return Err(ConfigError::at_key(
                     key,
                     format!("must be finite and positive, got {v}"),
                 ));
             }
         }
         if self.speed_limit_rad_s > self.max_joint_speed_rad_s {
-            return Err(LimitError::new(
+            return Err(ConfigError::at_key(
                 "safety.speed_limit_rad_s",
                 format!(
                     "{} is above safety.max_joint_speed_rad_s = {}",
@@ -165,10 +141,10 @@ pub struct SafetyMonitor {
 
 impl SafetyMonitor {
     /// A monitor for the control period `period_s`.
-    pub fn new(cfg: &SafetyConfig, period_s: f64) -> Result<SafetyMonitor, LimitError> {
+    pub fn new(cfg: &SafetyConfig, period_s: f64) -> Result<SafetyMonitor, ConfigError> {
         cfg.validate()?;
         if !period_s.is_finite() || period_s <= 0.0 {
-            return Err(LimitError::new(
+            return Err(ConfigError::at_key(
                 "rt.period_us",
                 format!("must be positive, got {period_s} s"),
             ));

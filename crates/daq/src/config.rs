@@ -155,7 +155,7 @@ impl BoardSpec {
 }
 
 fn missing(key: &str, kind: &str) -> ConfigError {
-    ConfigError::new(
+    ConfigError::at_key(
         key,
         format!("the table is required when board.kind = \"{kind}\""),
     )
@@ -247,7 +247,7 @@ impl QuanserHilConfig {
         let k = |f: &str| format!("board.quanser_hil.{f}");
         let card = hil_card(&self.card_type).ok_or_else(|| {
             let known: Vec<_> = HIL_CARDS.iter().map(|c| c.card_type).collect();
-            ConfigError::new(
+            ConfigError::at_key(
                 k("card_type"),
                 format!(
                     "unknown card type \"{}\"; known: {}",
@@ -257,16 +257,16 @@ impl QuanserHilConfig {
             )
         })?;
         if self.card_id.is_empty() {
-            return Err(ConfigError::new(k("card_id"), "must not be empty"));
+            return Err(ConfigError::at_key(k("card_id"), "must not be empty"));
         }
         if !(2..=100_000).contains(&self.watchdog_periods) {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("watchdog_periods"),
                 format!("must be in 2..=100000, got {}", self.watchdog_periods),
             ));
         }
         if self.analog_channel >= card.analog_outputs {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("analog_channel"),
                 format!(
                     "channel {} is out of range: a {} has analog outputs 0..{}",
@@ -279,7 +279,7 @@ impl QuanserHilConfig {
         if let Some(line) = self.enable_line
             && line.channel >= card.digital_lines
         {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("enable_line.channel"),
                 format!(
                     "line {} is out of range: a {} has digital lines 0..{}",
@@ -291,7 +291,7 @@ impl QuanserHilConfig {
         }
         for (name, j) in [("joint1", &rig.joint1), ("joint2", &rig.joint2)] {
             if j.encoder_channel >= card.encoders {
-                return Err(ConfigError::new(
+                return Err(ConfigError::at_key(
                     format!("board.{name}.encoder_channel"),
                     format!(
                         "channel {} is out of range: a {} has encoders 0..{}",
@@ -302,7 +302,7 @@ impl QuanserHilConfig {
                 ));
             }
             if j.counter_bits > card.counter_bits {
-                return Err(ConfigError::new(
+                return Err(ConfigError::at_key(
                     format!("board.{name}.counter_bits"),
                     format!(
                         "{} bits is more than the {}-bit counters of a {}",
@@ -354,10 +354,10 @@ impl ComediConfig {
     /// device when it is opened).
     pub fn validate_with(&self, _rig: &RigCalibration) -> Result<(), ConfigError> {
         if self.device.is_empty() {
-            return Err(ConfigError::new("board.comedi.device", "must not be empty"));
+            return Err(ConfigError::at_key("board.comedi.device", "must not be empty"));
         }
         if self.enable_line.is_some() && self.dio_subdevice.is_none() {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 "board.comedi.dio_subdevice",
                 "is required when board.comedi.enable_line is set",
             ));
@@ -408,14 +408,14 @@ impl JointCalibration {
     pub fn validate(&self, name: &str) -> Result<(), ConfigError> {
         let k = |f: &str| format!("board.{name}.{f}");
         if !(8..=32).contains(&self.counter_bits) {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("counter_bits"),
                 format!("must be in 8..=32, got {}", self.counter_bits),
             ));
         }
         let half = 1i64 << (self.counter_bits - 1);
         if self.counts_per_rev == 0 || i64::from(self.counts_per_rev) >= half {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("counts_per_rev"),
                 format!(
                     "must be in 1..{half} (half the {}-bit counter), got {}",
@@ -424,13 +424,13 @@ impl JointCalibration {
             ));
         }
         if self.sign != 1 && self.sign != -1 {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("sign"),
                 format!("must be 1 or -1, got {}", self.sign),
             ));
         }
         if !(-half..half).contains(&self.zero_offset_counts) {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 k("zero_offset_counts"),
                 format!(
                     "must be in {}..{half} for a {}-bit counter, got {}",
@@ -458,7 +458,7 @@ impl MotorConfig {
     /// Checks the motor table.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !self.torque_to_volts.is_finite() || self.torque_to_volts == 0.0 {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 "board.motor.torque_to_volts",
                 format!("must be finite and non-zero, got {}", self.torque_to_volts),
             ));
@@ -468,7 +468,7 @@ impl MotorConfig {
             ("board.motor.torque_limit_nm", self.torque_limit_nm),
         ] {
             if !v.is_finite() || v <= 0.0 {
-                return Err(ConfigError::new(
+                return Err(ConfigError::at_key(
                     key,
                     format!("must be finite and positive, got {v}"),
                 ));
@@ -496,7 +496,7 @@ impl RigCalibration {
         self.joint2.validate("joint2")?;
         self.motor.validate()?;
         if self.joint1.encoder_channel == self.joint2.encoder_channel {
-            return Err(ConfigError::new(
+            return Err(ConfigError::at_key(
                 "board.joint2.encoder_channel",
                 format!(
                     "is {}, the same encoder as board.joint1.encoder_channel",
@@ -561,7 +561,7 @@ mod tests {
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().card_type = "q9".into();
         let e = b.spec().unwrap_err();
-        assert_eq!(e.key, "board.quanser_hil.card_type");
+        assert_eq!(e.key.as_deref(), Some("board.quanser_hil.card_type"));
         assert!(
             e.message.contains("\"q9\"") && e.message.contains("q8_usb"),
             "{e}"
@@ -569,35 +569,29 @@ mod tests {
 
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().analog_channel = 8;
-        assert_eq!(
-            b.spec().unwrap_err().key,
-            "board.quanser_hil.analog_channel"
-        );
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.quanser_hil.analog_channel"));
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 9;
         let e = b.spec().unwrap_err();
-        assert_eq!(e.key, "board.joint2.encoder_channel");
+        assert_eq!(e.key.as_deref(), Some("board.joint2.encoder_channel"));
         assert!(e.to_string().contains("channel 9"), "{e}");
 
         let mut b = q8();
         b.joint1.as_mut().unwrap().sign = 0;
-        assert_eq!(b.spec().unwrap_err().key, "board.joint1.sign");
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.joint1.sign"));
 
         let mut b = q8();
         b.motor.as_mut().unwrap().torque_limit_nm = f64::NAN;
-        assert_eq!(b.spec().unwrap_err().key, "board.motor.torque_limit_nm");
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.motor.torque_limit_nm"));
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 0;
-        assert_eq!(b.spec().unwrap_err().key, "board.joint2.encoder_channel");
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.joint2.encoder_channel"));
 
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().watchdog_periods = 1;
-        assert_eq!(
-            b.spec().unwrap_err().key,
-            "board.quanser_hil.watchdog_periods"
-        );
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.quanser_hil.watchdog_periods"));
     }
 
     #[test]
@@ -605,10 +599,7 @@ mod tests {
         let mut j = q8().joint1.unwrap();
         j.counter_bits = 12;
         j.counts_per_rev = 2048;
-        assert_eq!(
-            j.validate("joint1").unwrap_err().key,
-            "board.joint1.counts_per_rev"
-        );
+        assert_eq!(j.validate("joint1").unwrap_err().key.as_deref(), Some("board.joint1.counts_per_rev"));
         j.counts_per_rev = 2047;
         j.zero_offset_counts = 0;
         j.validate("joint1").unwrap();
@@ -618,9 +609,9 @@ mod tests {
     fn a_missing_table_for_the_kind_is_named() {
         let mut b = q8();
         b.motor = None;
-        assert_eq!(b.spec().unwrap_err().key, "board.motor");
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.motor"));
         b.kind = BoardKind::Comedi;
-        assert_eq!(b.spec().unwrap_err().key, "board.comedi");
+        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.comedi"));
         b.kind = BoardKind::Sim;
         assert_eq!(b.spec().unwrap(), BoardSpec::Sim);
         assert!(b.spec().unwrap().rig().is_none());

@@ -1,5 +1,5 @@
 //! The error type of the hardware backends ([`DaqError`]) and of their configuration
-//! ([`ConfigError`]).
+//! ([`ConfigError`], the workspace's one, re-exported).
 //!
 //! Messages are lower-case, quote the bad value and, for errors that come from a vendor library,
 //! carry that library's own text (`msg_get_error_messageA`, `comedi_strerror`) and its code.
@@ -68,32 +68,9 @@ impl BoardError for DaqError {
     }
 }
 
-/// A configuration value that is missing, malformed or out of range; names the full dotted key.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigError {
-    /// The dotted key, e.g. `board.joint1.counts_per_rev`.
-    pub key: String,
-    /// What is wrong with it, quoting the value.
-    pub message: String,
-}
-
-impl ConfigError {
-    /// An error on `key`.
-    pub fn new(key: impl Into<String>, message: impl Into<String>) -> ConfigError {
-        ConfigError {
-            key: key.into(),
-            message: message.into(),
-        }
-    }
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.key, self.message)
-    }
-}
-
-impl std::error::Error for ConfigError {}
+/// A configuration value that is missing, malformed or out of range: the workspace's one
+/// [`ConfigError`] (defined in `pendubot-model`); this crate fills only its key and message.
+pub use pendubot_model::ConfigError;
 
 impl From<ConfigError> for DaqError {
     fn from(e: ConfigError) -> DaqError {

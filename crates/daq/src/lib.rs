@@ -27,10 +27,12 @@ pub mod dynlib;
 pub mod emergency;
 pub mod error;
 pub mod latch;
+mod pulse_arg;
 pub mod sim;
 
 pub use emergency::EmergencyZero;
 pub use error::{ConfigError, DaqError};
+pub use pulse_arg::{MAX_PULSE_TORQUE_NM, PulseParseError};
 
 /// What went wrong, in terms the loop can act on without knowing the backend.
 #[non_exhaustive]

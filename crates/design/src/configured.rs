@@ -3,7 +3,8 @@
 //! simulated board's true plant `[sim.plant]` with its torque limit, and the catch and throw sets
 //! come from the sets file.
 
-use crate::robust::{RobustSetup, Uncertainty, parallel_map};
+use crate::robust::{RobustSetup, Uncertainty};
+use pendubot_runner::bench::par_map;
 use crate::throws::{
     Designed, LandingReport, Policy, SearchOptions, ThrowKind, ThrowSet, ThrowSetup,
 };
@@ -200,8 +201,8 @@ pub fn nominal_seeds(c: &Config, kind: ThrowKind, n: usize) -> Vec<Policy> {
         }
     }
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-    let mut scored: Vec<(f64, Policy)> = parallel_map(&grid, threads, |p| {
-        (crate::throws::record(&setup, p, &node).min_v, *p)
+    let mut scored: Vec<(f64, Policy)> = par_map(grid.len(), threads, &|_| {}, |i| {
+        (crate::throws::record(&setup, &grid[i], &node).min_v, grid[i])
     });
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut seeds: Vec<Policy> = Vec::new();

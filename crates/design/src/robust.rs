@@ -28,6 +28,7 @@ use pendubot_control::{Hybrid, HybridParams, Schedule, Stabilizer, Tracking};
 use pendubot_daq::sim::{SimBoard, SimSettings};
 use pendubot_model::{State, Theta};
 use pendubot_runner::ControlLoop;
+use pendubot_runner::bench::par_map;
 
 /// How long a catch must hold after landing for the trial to count, s.
 pub const HOLD_S: f64 = 1.0;
@@ -366,7 +367,8 @@ pub fn score(
         .flat_map(|p| (0..starts.len()).map(move |s| (p, s)))
         .collect();
     let b = budget(setup);
-    let results = parallel_map(&jobs, threads, |&(p, s)| {
+    let results = par_map(jobs.len(), threads, &|_| {}, |i| {
+        let (p, s) = jobs[i];
         trial(&params, setup.kind, &plants.boards[p], &starts[s], b)
     });
     let mut landed = vec![vec![false; starts.len()]; plants.boards.len()];
@@ -384,30 +386,6 @@ pub fn score(
         worst_log_min_v: worst,
         slowest_catch_s: slowest,
     }
-}
-
-/// Maps `f` over `items` on `threads` scoped threads, keeping the order.
-pub fn parallel_map<T: Sync, R: Send>(
-    items: &[T],
-    threads: usize,
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
-    let threads = threads.max(1).min(items.len().max(1));
-    if threads == 1 {
-        return items.iter().map(&f).collect();
-    }
-    let chunk = items.len().div_ceil(threads);
-    let f = &f;
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = items
-            .chunks(chunk)
-            .map(|part| scope.spawn(move || part.iter().map(f).collect::<Vec<R>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-            .collect()
-    })
 }
 
 /// How a robust search is run.

@@ -22,6 +22,9 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+mod config_error;
+pub use config_error::ConfigError;
+
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use std::f64::consts::PI;
 

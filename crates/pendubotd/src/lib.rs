@@ -233,7 +233,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     let pulses = args
         .disturb
         .iter()
-        .map(|d| parse_pulse(d))
+        .map(|d| d.parse::<pendubot_daq::sim::Pulse>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| Failure {
             code: EXIT_CONFIG,
@@ -247,17 +247,8 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     }
     let ts = cfg.ts();
     let safety = cfg
-        .safety
-        .map(|s| SafetyMonitor::new(&s, ts))
-        .transpose()
-        .map_err(|e| {
-            Failure::config(anyhow!(
-                "{}: key `{}`: {}",
-                main_file(&cfg),
-                e.key,
-                e.message
-            ))
-        })?;
+        .safety_monitor()
+        .map_err(|e| Failure::config(anyhow!(e)))?;
     let ctx = Ctx {
         cfg: &cfg,
         safety,
@@ -290,44 +281,6 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         start,
     )
     .map_err(|e| Failure::start(anyhow!("{e}")))?
-}
-
-/// Parses `T:JOINT:TORQUE:DURATION` (`--disturb`).
-pub fn parse_pulse(s: &str) -> Result<pendubot_daq::sim::Pulse, String> {
-    let parts: Vec<&str> = s.split(':').collect();
-    if parts.len() != 4 {
-        return Err(format!(
-            "--disturb `{s}`: expected T:JOINT:TORQUE:DURATION, e.g. 12:1:2.0:0.05"
-        ));
-    }
-    let num = |i: usize, what: &str| -> Result<f64, String> {
-        let v: f64 = parts[i]
-            .trim()
-            .parse()
-            .map_err(|_| format!("--disturb `{s}`: {what} `{}` is not a number", parts[i]))?;
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(format!("--disturb `{s}`: {what} must be finite"))
-        }
-    };
-    let (t, torque, d) = (num(0, "time")?, num(2, "torque")?, num(3, "duration")?);
-    let joint = match parts[1].trim() {
-        "1" => 1,
-        "2" => 2,
-        j => return Err(format!("--disturb `{s}`: joint `{j}` must be 1 or 2")),
-    };
-    if t < 0.0 || d <= 0.0 || torque.abs() > 1e3 {
-        return Err(format!(
-            "--disturb `{s}`: time must be >= 0, duration > 0 and |torque| <= 1000 N·m"
-        ));
-    }
-    Ok(pendubot_daq::sim::Pulse {
-        t_start_s: t,
-        joint,
-        torque_nm: torque,
-        duration_s: d,
-    })
 }
 
 fn main_file(cfg: &Config) -> String {

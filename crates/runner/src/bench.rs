@@ -91,16 +91,27 @@ pub fn available_jobs() -> usize {
 
 /// `f(0), …, f(n − 1)` on `jobs` threads, in index order; `done` is called with the count of
 /// finished items after each one (for a progress bar). Items are handed out one at a time, so
-/// the threads stay busy however uneven the items are.
+/// the threads stay busy however uneven the items are; a panic in `f` is raised again in the
+/// caller. The one parallel map of the workspace (the benches, the design searches and trials).
 pub fn par_map<T: Send>(
     n: usize,
     jobs: usize,
     done: &(dyn Fn(usize) + Sync),
     f: impl Fn(usize) -> T + Sync,
 ) -> Vec<T> {
+    let threads = jobs.clamp(1, n.max(1));
+    if threads == 1 {
+        // No thread to spawn: the caller's own (nested maps stay cheap).
+        return (0..n)
+            .map(|i| {
+                let t = f(i);
+                done(i + 1);
+                t
+            })
+            .collect();
+    }
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
-    let threads = jobs.clamp(1, n.max(1));
     let mut parts: Vec<(usize, T)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
@@ -129,9 +140,12 @@ pub fn par_map<T: Send>(
     parts.into_iter().map(|(_, t)| t).collect()
 }
 
-/// Quotes a shell word when it needs it.
-fn shell_word(s: &str) -> String {
-    if s.chars()
+/// `s` as one POSIX shell word: as it is when it holds only characters no shell splits or
+/// expands, else in single quotes (a `'` inside written `'\''`). For the reproducing commands
+/// the benches print and the invocation they record.
+pub fn shell_quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
         .all(|c| c.is_ascii_alphanumeric() || "-_.=/:,+".contains(c))
     {
         s.to_string()
@@ -144,7 +158,7 @@ fn shell_word(s: &str) -> String {
 fn command(prefix: &str, args: &[String]) -> String {
     let mut c = prefix.to_string();
     for a in args {
-        let _ = write!(c, " {}", shell_word(a));
+        let _ = write!(c, " {}", shell_quote(a));
     }
     c
 }
@@ -980,6 +994,22 @@ mod tests {
             f,
         );
         assert_eq!(count.load(Ordering::Relaxed), 17);
+        let last = AtomicUsize::new(0);
+        par_map(9, 1, &|k| last.store(k, Ordering::Relaxed), f);
+        assert_eq!(last.load(Ordering::Relaxed), 9);
+    }
+
+    #[test]
+    fn par_map_raises_a_panic_of_an_item_in_the_caller() {
+        for jobs in [1, 4] {
+            let r = std::panic::catch_unwind(|| {
+                par_map(20, jobs, &|_| {}, |i| {
+                    assert!(i != 13, "item 13 fails");
+                    i
+                })
+            });
+            assert!(r.is_err(), "jobs = {jobs}");
+        }
     }
 
     #[test]
@@ -1039,6 +1069,10 @@ mod tests {
             c,
             "pendubot sim --set 'sim.coulomb_friction_nm=[0.1,0.0]' --seed 7"
         );
-        assert_eq!(shell_word("it's"), r"'it'\''s'");
+        assert_eq!(shell_quote("it's"), r"'it'\''s'");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("$HOME"), "'$HOME'");
+        assert_eq!(shell_quote(""), "''");
+        assert_eq!(shell_quote("config/rig.toml"), "config/rig.toml");
     }
 }

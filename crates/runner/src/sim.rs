@@ -133,7 +133,7 @@ pub fn simulate_scripted(
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     if let Some(cfg) = &run.safety {
         let mon = SafetyMonitor::new(cfg, ts).map_err(|e| {
-            pendubot_daq::sim::settings_error(format!("[safety]: {}: {}", e.key, e.message))
+            pendubot_daq::sim::settings_error(e.to_string())
         })?;
         lp = lp.with_safety(mon);
     }

@@ -3,6 +3,7 @@
 
 use super::{Policy, Recording, ThrowKind, ThrowSet, ThrowSetup, record, replay, sample_start};
 use pendubot_model::State;
+use pendubot_runner::bench::par_map;
 /// How a search is run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchOptions {
@@ -102,22 +103,8 @@ pub fn search(
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(8);
-    let chunk = grid.len().div_ceil(threads);
-    let mut coarse: Vec<(f64, Policy)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = grid
-            .chunks(chunk.max(1))
-            .map(|part| {
-                scope.spawn(move || {
-                    part.iter()
-                        .map(|p| (record(setup, p, &node).min_v, *p))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
-            .collect()
+    let mut coarse: Vec<(f64, Policy)> = par_map(grid.len(), threads, &|_| {}, |i| {
+        (record(setup, &grid[i], &node).min_v, grid[i])
     });
     let mut done = grid.len();
     progress(done, total);
