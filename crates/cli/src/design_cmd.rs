@@ -528,6 +528,7 @@ fn run_observer(
     write: bool,
     config: &ConfigArgs,
 ) -> Result<()> {
+    use pendubot_control::observer::gain_rows;
     use pendubot_design::observer::{design_l, error_poles};
     let c = config.load(ScheduleRequirement::Ignored)?;
     let l = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, r).context("designing L")?;
@@ -557,9 +558,12 @@ fn run_observer(
         }
     }
     if json {
-        outln!("{}", serde_json::json!({ "L": l, "poles": poles }));
+        outln!(
+            "{}",
+            serde_json::json!({ "L": gain_rows(&l), "poles": poles })
+        );
     } else {
-        outln!("L = {l:?}");
+        outln!("L = {:?}", gain_rows(&l));
     }
     let l_throw = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, throw_r)
         .context("designing the throw gain")?;
@@ -575,7 +579,8 @@ fn run_observer(
     if !json {
         let p = error_poles(&c.plant, Equilibrium::Upright, &l_throw);
         outln!(
-            "L_throw (r = {throw_r}) = {l_throw:?}; error poles at A_u: {}",
+            "L_throw (r = {throw_r}) = {:?}; error poles at A_u: {}",
+            gain_rows(&l_throw),
             p.iter()
                 .map(|z| format!("{:.1}{:+.1}i", z.re, z.im))
                 .collect::<Vec<_>>()
@@ -586,8 +591,8 @@ fn run_observer(
         update_file(
             &c.files.gains,
             &[
-                ("observer.l", float_matrix(&l)),
-                ("observer.l_throw", float_matrix(&l_throw)),
+                ("observer.l", float_matrix(&gain_rows(&l))),
+                ("observer.l_throw", float_matrix(&gain_rows(&l_throw))),
             ],
         )?;
         errln!("wrote L and L_throw to {}", c.files.gains.display());

@@ -192,11 +192,7 @@ impl LogOut {
             bail!("{} exists; not overwriting a log", path.display());
         }
         let options = pendubot_log::WriterOptions {
-            compression: if config.log.compression == "none" {
-                pendubot_log::Compression::None
-            } else {
-                pendubot_log::Compression::Zstd
-            },
+            compression: config.log.compression,
             flush_interval: Duration::from_millis(config.log.flush_interval_ms),
             queue_capacity: config.log.queue_capacity,
             config_toml: config.resolved_toml.clone(),
@@ -564,7 +560,10 @@ mod tests {
     fn a_bad_pulse_is_a_usage_error_that_quotes_it() {
         assert_eq!(parse_pulse("12:1:2.5:0.05").unwrap().joint, 1);
         let e = parse_pulse("1:3:1:1").unwrap_err();
-        assert!(e.downcast_ref::<crate::common::UsageError>().is_some(), "{e}");
+        assert!(
+            e.downcast_ref::<crate::common::UsageError>().is_some(),
+            "{e}"
+        );
         assert!(e.to_string().contains("1:3:1:1"), "{e}");
     }
 

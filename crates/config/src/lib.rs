@@ -27,16 +27,18 @@ use validate::*;
 pub use write::{float_array, float_matrix, update_file, write_atomically};
 
 use nalgebra::RowVector4;
+use pendubot_control::observer::{ObserverGain, gain_from_rows};
 use pendubot_control::supervisor::Schedules;
 use pendubot_control::{
     Bootstrap, HybridParams, PlanRules, PlannerConfig, PlannerSettings, Schedule, Sets, Stabilizer,
     Tracking,
 };
 use pendubot_daq::sim::SimSettings;
+pub use pendubot_log::Compression;
 use pendubot_model::Matrix4;
 use pendubot_model::{Equilibrium, State, Theta};
+pub use pendubot_rt::CpuPin;
 use serde::de::DeserializeOwned;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// Which board the daemon drives, and everything its backend needs (the daq crate's, one
@@ -49,8 +51,8 @@ pub use pendubot_daq::config::{BoardKind, BoardSpec};
 pub struct RtConfig {
     /// `rt.period_us` (default 500: the paper's 2 kHz).
     pub period_us: u32,
-    /// `rt.cpu`: the isolated core the loop is pinned to (default 1).
-    pub cpu: Option<usize>,
+    /// `rt.cpu`: the isolated core the loop is pinned to (default 1), or `"none"`: not pinned.
+    pub cpu: CpuPin,
     /// `rt.priority`: SCHED_FIFO priority, 1..=99 (default 80).
     pub priority: i32,
     /// `rt.require_realtime`: refuse to run without SCHED_FIFO and locked memory.
@@ -73,8 +75,8 @@ pub struct RtConfig {
 pub struct LogConfig {
     /// `log.dir`, resolved against the main file's folder.
     pub dir: PathBuf,
-    /// `log.compression`: `"zstd"` or `"none"`.
-    pub compression: String,
+    /// `log.compression`: `"zstd"` (the default) or `"none"`.
+    pub compression: Compression,
     /// `log.flush_interval_ms`: at most 1000, so a crash loses at most a second.
     pub flush_interval_ms: u64,
     /// `log.queue_capacity`: records the loop can hand over before it drops.
@@ -165,10 +167,10 @@ pub struct Gains {
     pub kappa_u: Stabilizer,
     /// κ_r.
     pub kappa_r: Stabilizer,
-    /// The observer gain L (rows).
-    pub l: [[f64; 2]; 4],
-    /// The observer gain used while a throw runs (rows); None: `l` throughout.
-    pub l_throw: Option<[[f64; 2]; 4]>,
+    /// The observer gain L (`observer.l`, rows in the file).
+    pub l: ObserverGain,
+    /// The observer gain used while a throw runs (`observer.l_throw`); None: `l` throughout.
+    pub l_throw: Option<ObserverGain>,
     /// κ0.
     pub kappa0: Bootstrap,
 }
@@ -221,6 +223,9 @@ pub struct Config {
     pub sets: Sets,
     /// The schedules, when they were required or found.
     pub schedules: Option<Schedules>,
+    /// Why the schedules were left out of an `Optional` load (`--mode excite`): they need more
+    /// torque than the configured limit. [`Config::hybrid_params`] returns it.
+    pub schedules_refused: Option<ConfigError>,
     /// The whole resolved configuration as TOML (main file with overrides, plus `gains`,
     /// `sets` and `schedules` tables), stored in every log.
     pub resolved_toml: String,
@@ -303,6 +308,9 @@ impl Config {
 
     /// The hybrid controller's parameters; an error if a schedule is missing.
     pub fn hybrid_params(&self) -> Result<HybridParams, ConfigError> {
+        if let Some(e) = &self.schedules_refused {
+            return Err(e.clone());
+        }
         let schedules = self.schedules.clone().ok_or_else(|| ConfigError {
             file: self.files.schedule_r_to_u.display().to_string(),
             key: None,
@@ -410,10 +418,19 @@ pub fn load(
     }
 
     let ts = f64::from(rt.period_us) * 1e-6;
-    let limit = match board {
-        BoardSpec::Sim => sim.torque_limit_nm,
-        _ => f64::INFINITY,
+    // The limit the controller saturates at (Config::torque_limit_nm), and the key that sets it.
+    let limit = TorqueLimit {
+        nm: board
+            .rig()
+            .map_or(sim.torque_limit_nm, |r| r.motor.torque_limit_nm),
+        key: if board.rig().is_some() {
+            "board.motor.torque_limit_nm"
+        } else {
+            "sim.torque_limit_nm"
+        },
+        main: path.display().to_string(),
     };
+    let mut refused: Option<ConfigError> = None;
     let mut schedule_tables = toml::Table::new();
     let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Vec<Schedule>>, ConfigError> {
         if schedules == ScheduleRequirement::Ignored
@@ -424,7 +441,17 @@ pub fn load(
         let src = Source::read(p).map_err(|e| named(&format!("schedule_{name}"), e))?;
         src.check_finite()?;
         let raw: raw::RawSchedule = src.deserialize()?;
-        let s = validate_schedule(&src, &raw, ts, limit, throw.tracking)?;
+        if let Err(e) = check_schedule_limit(&src, &raw, &limit) {
+            if schedules == ScheduleRequirement::Optional {
+                // Excite (Optional) plays no throw: it runs on a rig the throws do not fit yet
+                // (the first step of identify → design); the controller is refused later, by
+                // hybrid_params, with this error.
+                refused.get_or_insert(e);
+                return Ok(None);
+            }
+            return Err(e);
+        }
+        let s = validate_schedule(&src, &raw, ts, throw.tracking)?;
         schedule_tables.insert(
             name.to_string(),
             toml::Value::Table(schedule_record(&src, &s)),
@@ -464,6 +491,7 @@ pub fn load(
         gains,
         sets,
         schedules,
+        schedules_refused: refused,
         resolved_toml,
     })
 }

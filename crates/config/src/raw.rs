@@ -152,7 +152,8 @@ pub struct RawSim {
 #[serde(deny_unknown_fields)]
 pub struct RawRt {
     pub period_us: Option<u32>,
-    pub cpu: Option<usize>,
+    /// A core index or `"none"` (checked in validation, with the key's line).
+    pub cpu: Option<toml::Value>,
     pub priority: Option<i32>,
     pub require_realtime: Option<bool>,
     pub max_consecutive_overruns: Option<u32>,

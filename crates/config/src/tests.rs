@@ -77,15 +77,15 @@ impl Fixture {
     }
 
     fn load(&self, overrides: &[&str]) -> Result<Config, ConfigError> {
+        self.load_as(overrides, ScheduleRequirement::Optional)
+    }
+
+    fn load_as(&self, overrides: &[&str], req: ScheduleRequirement) -> Result<Config, ConfigError> {
         let o: Vec<Override> = overrides
             .iter()
             .map(|s| Override::parse(s).unwrap())
             .collect();
-        load(
-            &self.path("pendubot.toml"),
-            &o,
-            ScheduleRequirement::Optional,
-        )
+        load(&self.path("pendubot.toml"), &o, req)
     }
 
     fn write_schedule(&self, name: &str, period: f64, u: &[f64]) {
@@ -128,7 +128,7 @@ fn the_default_configuration_loads_with_the_papers_numbers() {
     // The catch levels the design tools chose (docs/deviations.md) keep the hysteresis c < ĉ.
     assert!(c.sets.c_u < c.sets.c_hat_u && c.sets.c_r < c.sets.c_hat_r);
     assert_eq!(c.gains.kappa0.lambda, 0.2);
-    assert!(c.gains.l[3][1] > 0.0);
+    assert!(c.gains.l[(3, 1)] > 0.0);
     assert!(c.schedules.is_none());
     // The resolved configuration carries the gains and sets files as tables.
     let resolved: toml::Table = c.resolved_toml.parse().unwrap();
@@ -328,7 +328,7 @@ fn tracked_schedule_shapes_are_checked_and_named() {
         "ru_to_r",
         &[(vec![0.5, 11.0], vec![[0.0; 4]; 2], vec![[0.0; 4]; 2])],
     );
-    let e = f.load(&[]).unwrap_err();
+    let e = f.load_as(&[], ScheduleRequirement::Required).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("member.0.u.1"), "{e}");
     // A non-finite gain.
     std::fs::write(
@@ -346,9 +346,20 @@ fn schedule_above_the_torque_limit_names_the_sample() {
         f.write_schedule(n, 0.0005, &[0.5, 1.0]);
     }
     f.write_schedule("r_to_u", 0.0005, &[0.5, 12.0]);
-    let e = f.load(&[OPEN_LOOP]).unwrap_err();
+    let e = f
+        .load_as(&[OPEN_LOOP], ScheduleRequirement::Required)
+        .unwrap_err();
     assert_eq!(e.key.as_deref(), Some("u.1"), "{e}");
-    assert!(e.message.contains("torque limit"), "{e}");
+    assert!(
+        e.message
+            .contains("12 N·m exceeds the torque limit sim.torque_limit_nm = 10 N·m")
+            && e.message.contains("pendubot design throws --write"),
+        "{e}"
+    );
+    // The excitation (Optional) plays no throw: it loads, and the controller is refused.
+    let c = f.load(&[OPEN_LOOP]).unwrap();
+    assert!(c.schedules.is_none());
+    assert_eq!(c.hybrid_params().unwrap_err(), e);
 }
 
 #[test]

@@ -195,7 +195,7 @@ const MAX_CPU_DMA_LATENCY_US: u32 = 2_000_000;
 pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
     let mut rt = RtConfig {
         period_us: r.period_us.unwrap_or(500),
-        cpu: r.cpu.or(Some(1)),
+        cpu: CpuPin::Core(1),
         priority: r.priority.unwrap_or(80),
         require_realtime: r.require_realtime.unwrap_or(false),
         max_consecutive_overruns: r.max_consecutive_overruns.unwrap_or(10),
@@ -227,12 +227,18 @@ pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, Conf
             ),
         );
     }
-    if let Some(cpu) = rt.cpu
-        && cpu > 8191
-    {
-        // Linux's largest NR_CPUS.
-        return bad("cpu", format!("must be 0..=8191, got {cpu}"));
-    }
+    rt.cpu = match &r.cpu {
+        None => CpuPin::Core(1),
+        Some(toml::Value::String(s)) if s == "none" => CpuPin::Unpinned,
+        // Linux's largest NR_CPUS is 8192.
+        Some(toml::Value::Integer(i)) if (0..=8191).contains(i) => CpuPin::Core(*i as usize),
+        Some(other) => {
+            return bad(
+                "cpu",
+                format!("must be a core index 0..=8191, or \"none\" to not pin, got {other}"),
+            );
+        }
+    };
     if !(1..=10_000).contains(&rt.max_gap_ms)
         || u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us)
     {
@@ -335,18 +341,16 @@ pub(crate) fn validate_log(
     };
     let log = LogConfig {
         dir: dir.join(l.dir.as_deref().unwrap_or("../logs")),
-        compression: l.compression.clone().unwrap_or_else(|| "zstd".into()),
+        compression: match l.compression.as_deref().map(str::parse::<Compression>) {
+            None => Compression::default(),
+            Some(Ok(c)) => c,
+            Some(Err(m)) => return bad("compression", m),
+        },
         flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
         queue_capacity: l.queue_capacity.unwrap_or(8192),
         on_failure,
         rotate_minutes: l.rotate_minutes.unwrap_or(10),
     };
-    if log.compression != "zstd" && log.compression != "none" {
-        return bad(
-            "compression",
-            format!("must be \"zstd\" or \"none\", got \"{}\"", log.compression),
-        );
-    }
     if !(1..=1000).contains(&log.flush_interval_ms) {
         return bad(
             "flush_interval_ms",
@@ -424,8 +428,8 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
         lqr_r: g.lqr.r,
         kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u),
         kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
-        l: g.observer.l,
-        l_throw: g.observer.l_throw,
+        l: gain_from_rows(&g.observer.l),
+        l_throw: g.observer.l_throw.as_ref().map(gain_from_rows),
         kappa0: Bootstrap {
             lambda: g.bootstrap.lambda,
         },
@@ -674,11 +678,87 @@ type RawMemberRef<'a> = (
     Option<&'a Vec<[f64; 4]>>,
 );
 
+/// The torque limit a schedule is checked against: the configured one, the key that sets it
+/// and the main file that holds that key.
+pub(crate) struct TorqueLimit {
+    pub(crate) nm: f64,
+    pub(crate) key: &'static str,
+    pub(crate) main: String,
+}
+
+/// What to run when the throws do not fit the torque limit.
+fn redesign(limit: &TorqueLimit) -> String {
+    format!(
+        "the arm would be thrown and never caught: design the throws again for this limit with \
+         `pendubot design throws --write --config {}` (or lower the schedules' limit by hand \
+         only if you know the motor can deliver them)",
+        limit.main
+    )
+}
+
+/// Refuses a schedule that needs more torque than the configured limit: designed for a higher
+/// one (`[design] torque_limit_nm`), or with a sample `u*` above it. The error names both
+/// limits, the key of the configured one and the command that designs the throws again.
+pub(crate) fn check_schedule_limit(
+    src: &Source,
+    s: &raw::RawSchedule,
+    limit: &TorqueLimit,
+) -> Result<(), ConfigError> {
+    // The limit the throws were designed for (`[design] torque_limit_nm`, written by `pendubot
+    // design throws`): a throw designed for more torque than the rig has is not caught.
+    let designed = s
+        .design
+        .as_ref()
+        .and_then(|d| d.get("torque_limit_nm"))
+        .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+    if let Some(d) = designed
+        && d > limit.nm * (1.0 + 1e-9)
+    {
+        return Err(src.error(
+            &key(&["design", "torque_limit_nm"]),
+            format!(
+                "the throws were designed for a torque limit of {d} N·m, but {} = {} N·m in {}; {}",
+                limit.key,
+                limit.nm,
+                limit.main,
+                redesign(limit)
+            ),
+        ));
+    }
+    let members = s.u.iter().map(|u| (Vec::new(), u)).chain(
+        s.member
+            .iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, m)| (key(&["member", &i.to_string()]), &m.u)),
+    );
+    for (prefix, u) in members {
+        if let Some((i, v)) = u
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs() > limit.nm + 1e-9)
+        {
+            let mut at = prefix;
+            at.extend(key(&["u", &i.to_string()]));
+            return Err(src.error(
+                &at,
+                format!(
+                    "{v} N·m exceeds the torque limit {} = {} N·m in {}; {}",
+                    limit.key,
+                    limit.nm,
+                    limit.main,
+                    redesign(limit)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn validate_schedule(
     src: &Source,
     s: &raw::RawSchedule,
     ts: f64,
-    limit: f64,
     tracking: Tracking,
 ) -> Result<Vec<Schedule>, ConfigError> {
     if (s.period_s - ts).abs() > 1e-12 {
@@ -747,12 +827,6 @@ pub(crate) fn validate_schedule(
                     u.len(),
                     u.len() as f64 * ts
                 ),
-            ));
-        }
-        if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
-            return Err(src.error(
-                &at(&prefix, &["u", &i.to_string()]),
-                format!("{v} N·m exceeds the torque limit {limit} N·m; design the throws again for this limit"),
             ));
         }
         let (xs, ks) = match (x, k) {

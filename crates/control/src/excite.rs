@@ -12,6 +12,7 @@
 //! Real-time contract: [`Law::step`] allocates nothing and does not panic.
 
 use crate::excitation::Excitation;
+use crate::observer::ObserverGain;
 use crate::{Jump, Law, Mode, Observer, Output, Plan, Q, Reason, Stabilizer};
 use nalgebra::Vector2;
 use pendubot_model::{State, Theta, saturate};
@@ -43,7 +44,7 @@ impl Excite {
     pub fn new(
         excitation: Excitation,
         theta: Theta,
-        l: [[f64; 2]; 4],
+        l: ObserverGain,
         kappa_u: Stabilizer,
         kappa_r: Stabilizer,
         ts: f64,
@@ -139,7 +140,7 @@ mod tests {
         Excite::new(
             Excitation::new(&ec, 3).unwrap(),
             Theta::PAPER,
-            [[0.0; 2]; 4],
+            ObserverGain::zeros(),
             Stabilizer::new(Equilibrium::Upright, [0.0; 4], Matrix4::identity()),
             Stabilizer::new(Equilibrium::Rest, [0.0; 4], Matrix4::identity()),
             0.0005,

@@ -12,7 +12,17 @@ use pendubot_model::{State, Theta, wrap_angle, wrap_state};
 /// The observer gain `L` (4×2).
 pub type ObserverGain = SMatrix<f64, 4, 2>;
 
-/// The paper's observer gain (section III-E).
+/// `L` from its rows as the gains file writes them (`observer.l = [[l11, l12], …, [l41, l42]]`).
+pub fn gain_from_rows(rows: &[[f64; 2]; 4]) -> ObserverGain {
+    ObserverGain::from_fn(|i, j| rows[i][j])
+}
+
+/// The rows of `L`, as the gains file writes them.
+pub fn gain_rows(l: &ObserverGain) -> [[f64; 2]; 4] {
+    std::array::from_fn(|i| [l[(i, 0)], l[(i, 1)]])
+}
+
+/// The paper's observer gain (section III-E), as rows.
 #[rustfmt::skip]
 pub const L_PAPER: [[f64; 2]; 4] = [
     [15.2, -3.90],
@@ -35,11 +45,11 @@ pub struct Observer {
 }
 
 impl Observer {
-    /// An observer with gain `l` (rows as printed) started at `x0`.
-    pub fn new(theta: Theta, l: [[f64; 2]; 4], x0: State) -> Observer {
+    /// An observer with gain `l` started at `x0`.
+    pub fn new(theta: Theta, l: ObserverGain, x0: State) -> Observer {
         Observer {
             theta,
-            l: ObserverGain::from_fn(|i, j| l[i][j]),
+            l,
             x_hat: wrap_state(&x0),
             y_prev: Vector2::new(x0[0], x0[2]),
         }
@@ -104,7 +114,9 @@ mod tests {
     #[test]
     fn error_dynamics_are_stable_at_all_four_equilibria() {
         let th = Theta::PAPER;
-        let l = ObserverGain::from_fn(|i, j| L_PAPER[i][j]);
+        let l = gain_from_rows(&L_PAPER);
+        assert_eq!(gain_rows(&l), L_PAPER);
+        assert_eq!((l[(1, 0)], l[(3, 1)]), (123.0, 233.0));
         let mut c = SMatrix::<f64, 2, 4>::zeros();
         c[(0, 0)] = 1.0;
         c[(1, 2)] = 1.0;
@@ -124,7 +136,7 @@ mod tests {
         // The true arm falls from near the top; the observer is locked on it, then 9 periods
         // pass unseen (a stall) and the 10th measurement arrives.
         let mut x = State::new(0.3, 0.0, -0.2, 0.0);
-        let mut obs = Observer::new(th, L_PAPER, x);
+        let mut obs = Observer::new(th, gain_from_rows(&L_PAPER), x);
         for _ in 0..400 {
             x = integrate(&th, &x, 0.0, Vector2::zeros(), ts, 4);
             obs.step(Vector2::new(x[0], x[2]), 0.0, ts);
@@ -155,7 +167,11 @@ mod tests {
         let th = Theta::PAPER;
         let ts = 0.0005;
         let mut x = State::new(2.0, 1.0, -1.0, -2.0);
-        let mut obs = Observer::new(th, L_PAPER, State::new(2.0, 0.0, -1.0, 0.0));
+        let mut obs = Observer::new(
+            th,
+            gain_from_rows(&L_PAPER),
+            State::new(2.0, 0.0, -1.0, 0.0),
+        );
         for k in 0..6000 {
             let u = (k as f64 * 0.003).sin();
             x = integrate(&th, &x, u, Vector2::zeros(), ts, 4);
@@ -169,7 +185,11 @@ mod tests {
     #[allow(clippy::approx_constant)] // 3.14: an angle just below π, not π
     fn wraps_the_output_error() {
         // True angle just past −π, estimate just below +π: the error is small, not ≈ 2π.
-        let mut obs = Observer::new(Theta::PAPER, L_PAPER, State::new(3.14, 0.0, 0.0, 0.0));
+        let mut obs = Observer::new(
+            Theta::PAPER,
+            gain_from_rows(&L_PAPER),
+            State::new(3.14, 0.0, 0.0, 0.0),
+        );
         obs.step(Vector2::new(-3.14, 0.0), 0.0, 0.0005);
         assert!(
             obs.x_hat[1].abs() < 1.0,

@@ -318,14 +318,30 @@ mod tests {
             max_joint_speed_rad_s: 10.0,
             speed_limit_rad_s: 20.0,
         };
-        assert_eq!(bad.validate().unwrap_err().key, "safety.speed_limit_rad_s");
+        assert_eq!(
+            bad.validate().unwrap_err().key.as_deref(),
+            Some("safety.speed_limit_rad_s")
+        );
         let bad = SafetyConfig {
             max_joint_speed_rad_s: f64::INFINITY,
             speed_limit_rad_s: 20.0,
         };
         assert_eq!(
-            bad.validate().unwrap_err().key,
-            "safety.max_joint_speed_rad_s"
+            bad.validate().unwrap_err().key.as_deref(),
+            Some("safety.max_joint_speed_rad_s")
+        );
+        // Without the file, the message still names the key and quotes the value.
+        let e = SafetyMonitor::new(
+            &SafetyConfig {
+                max_joint_speed_rad_s: 60.0,
+                speed_limit_rad_s: 40.0,
+            },
+            0.0,
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "key `rt.period_us`: must be positive, got 0 s"
         );
     }
 }

@@ -160,13 +160,13 @@ pub struct HybridParams {
     pub kappa_r: Stabilizer,
     /// κ0.
     pub kappa0: Bootstrap,
-    /// The observer gain `L` as printed (rows).
-    pub l: [[f64; 2]; 4],
-    /// The observer gain while a throw runs (rows); None: `l` throughout. A throw accelerates
+    /// The observer gain `L`.
+    pub l: ObserverGain,
+    /// The observer gain while a throw runs; None: `l` throughout. A throw accelerates
     /// the links hard, so a model error shows as a large acceleration error that a slow
     /// observer turns into a velocity error; a faster gain during the throw keeps the
     /// tracking law's x̂ true, while the catches keep the quieter `l` (docs/deviations.md).
-    pub l_throw: Option<[[f64; 2]; 4]>,
+    pub l_throw: Option<ObserverGain>,
     /// The jump-set constants.
     pub sets: Sets,
     /// α_r→u, α_ur→r, α_ru→r.
@@ -423,9 +423,7 @@ impl Hybrid {
     pub fn new(params: HybridParams) -> Hybrid {
         let observer = Observer::new(params.theta, params.l, State::zeros());
         let l_catch = observer.l;
-        let l_throw = params
-            .l_throw
-            .map_or(l_catch, |l| ObserverGain::from_fn(|i, j| l[i][j]));
+        let l_throw = params.l_throw.unwrap_or(l_catch);
         Hybrid {
             params,
             observer,
@@ -844,7 +842,7 @@ impl Hybrid {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::observer::L_PAPER;
+    use crate::observer::{L_PAPER, gain_from_rows};
     use nalgebra::Matrix4;
 
     /// The DARE solutions of the paper's design (docs/paper-notes: P_u, P_r).
@@ -870,7 +868,7 @@ pub(crate) mod tests {
             kappa_u: Stabilizer::new(Equilibrium::Upright, [-91.75, -15.22, -89.15, -10.63], p_u),
             kappa_r: Stabilizer::new(Equilibrium::Rest, [-6.683, 1.950, -9.300, -0.9662], p_r),
             kappa0: Bootstrap { lambda: 0.2 },
-            l: L_PAPER,
+            l: gain_from_rows(&L_PAPER),
             l_throw: None,
             sets: Sets {
                 c_hat_u: 15000.0, c_u: 14250.0, c_hat_r: 1000.0, c_r: 950.0,

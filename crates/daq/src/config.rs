@@ -354,7 +354,10 @@ impl ComediConfig {
     /// device when it is opened).
     pub fn validate_with(&self, _rig: &RigCalibration) -> Result<(), ConfigError> {
         if self.device.is_empty() {
-            return Err(ConfigError::at_key("board.comedi.device", "must not be empty"));
+            return Err(ConfigError::at_key(
+                "board.comedi.device",
+                "must not be empty",
+            ));
         }
         if self.enable_line.is_some() && self.dio_subdevice.is_none() {
             return Err(ConfigError::at_key(
@@ -569,7 +572,10 @@ mod tests {
 
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().analog_channel = 8;
-        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.quanser_hil.analog_channel"));
+        assert_eq!(
+            b.spec().unwrap_err().key.as_deref(),
+            Some("board.quanser_hil.analog_channel")
+        );
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 9;
@@ -579,19 +585,31 @@ mod tests {
 
         let mut b = q8();
         b.joint1.as_mut().unwrap().sign = 0;
-        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.joint1.sign"));
+        assert_eq!(
+            b.spec().unwrap_err().key.as_deref(),
+            Some("board.joint1.sign")
+        );
 
         let mut b = q8();
         b.motor.as_mut().unwrap().torque_limit_nm = f64::NAN;
-        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.motor.torque_limit_nm"));
+        assert_eq!(
+            b.spec().unwrap_err().key.as_deref(),
+            Some("board.motor.torque_limit_nm")
+        );
 
         let mut b = q8();
         b.joint2.as_mut().unwrap().encoder_channel = 0;
-        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.joint2.encoder_channel"));
+        assert_eq!(
+            b.spec().unwrap_err().key.as_deref(),
+            Some("board.joint2.encoder_channel")
+        );
 
         let mut b = q8();
         b.quanser_hil.as_mut().unwrap().watchdog_periods = 1;
-        assert_eq!(b.spec().unwrap_err().key.as_deref(), Some("board.quanser_hil.watchdog_periods"));
+        assert_eq!(
+            b.spec().unwrap_err().key.as_deref(),
+            Some("board.quanser_hil.watchdog_periods")
+        );
     }
 
     #[test]
@@ -599,7 +617,10 @@ mod tests {
         let mut j = q8().joint1.unwrap();
         j.counter_bits = 12;
         j.counts_per_rev = 2048;
-        assert_eq!(j.validate("joint1").unwrap_err().key.as_deref(), Some("board.joint1.counts_per_rev"));
+        assert_eq!(
+            j.validate("joint1").unwrap_err().key.as_deref(),
+            Some("board.joint1.counts_per_rev")
+        );
         j.counts_per_rev = 2047;
         j.zero_offset_counts = 0;
         j.validate("joint1").unwrap();

@@ -15,6 +15,8 @@
 //! ([`calibration`]), the fault latch ([`latch`]), the library loader ([`dynlib`]) and the one
 //! error type, [`DaqError`] (the simulated board's too). The per-period safety monitor is in
 //! `pendubot_control::safety`, the `board check` / `board calibrate-zero` tools in the CLI.
+//! With the `testing` feature, [`testing::ExpectBoard`] is an expectation-list board double for
+//! the tests of the code that drives a board.
 //! Wiring and calibration for users: `docs/hardware.md`.
 #![cfg_attr(
     not(test),
@@ -29,6 +31,8 @@ pub mod error;
 pub mod latch;
 mod pulse_arg;
 pub mod sim;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 
 pub use emergency::EmergencyZero;
 pub use error::{ConfigError, DaqError};

@@ -75,7 +75,10 @@ mod tests {
             (p.t_start_s, p.joint, p.torque_nm, p.duration_s),
             (12.0, 1, 2.5, 0.05)
         );
-        assert_eq!(" 1 : 2 : -3 : 0.1".parse::<Pulse>().unwrap().torque_nm, -3.0);
+        assert_eq!(
+            " 1 : 2 : -3 : 0.1".parse::<Pulse>().unwrap().torque_nm,
+            -3.0
+        );
         for (bad, why) in [
             ("1:3:1:1", "joint `3` must be 1 or 2"),
             ("1:1:1", "expected T:JOINT:TORQUE:DURATION"),
@@ -86,7 +89,10 @@ mod tests {
             ("1:1:1001:1", "|torque| <= 1000"),
         ] {
             let e = bad.parse::<Pulse>().unwrap_err().to_string();
-            assert!(e.contains(&format!("`{bad}`")) && e.contains(why), "{bad}: {e}");
+            assert!(
+                e.contains(&format!("`{bad}`")) && e.contains(why),
+                "{bad}: {e}"
+            );
         }
         assert!("1:1:-1000:1".parse::<Pulse>().is_ok());
     }

@@ -4,13 +4,13 @@
 //! come from the sets file.
 
 use crate::robust::{RobustSetup, Uncertainty};
-use pendubot_runner::bench::par_map;
 use crate::throws::{
     Designed, LandingReport, Policy, SearchOptions, ThrowKind, ThrowSet, ThrowSetup,
 };
 use pendubot_config::Config;
 use pendubot_control::Schedule;
 use pendubot_control::supervisor::Schedules;
+use pendubot_runner::bench::par_map;
 
 /// The setup of one throw from the configuration.
 pub fn throw_setup(c: &Config, kind: ThrowKind) -> (ThrowSetup, ThrowSet) {
@@ -202,7 +202,10 @@ pub fn nominal_seeds(c: &Config, kind: ThrowKind, n: usize) -> Vec<Policy> {
     }
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
     let mut scored: Vec<(f64, Policy)> = par_map(grid.len(), threads, &|_| {}, |i| {
-        (crate::throws::record(&setup, &grid[i], &node).min_v, grid[i])
+        (
+            crate::throws::record(&setup, &grid[i], &node).min_v,
+            grid[i],
+        )
     });
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut seeds: Vec<Policy> = Vec::new();

@@ -9,6 +9,7 @@
 
 use crate::lqr::{LqrError, dlqr, zoh};
 use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, Vector4};
+use pendubot_control::observer::ObserverGain;
 use pendubot_model::{Equilibrium, Theta};
 
 /// `C`: the measured outputs φ1 and φ2.
@@ -26,7 +27,7 @@ pub fn design_l(
     ts: f64,
     q_vel: f64,
     r: f64,
-) -> Result<[[f64; 2]; 4], LqrError> {
+) -> Result<ObserverGain, LqrError> {
     if !(q_vel > 0.0 && r > 0.0) {
         return Err(LqrError::BadWeights("q_vel and r must be positive"));
     }
@@ -35,20 +36,13 @@ pub fn design_l(
     let q = Matrix4::from_diagonal(&Vector4::new(0.0, q_vel, 0.0, q_vel));
     let rr = Matrix2::identity() * r;
     let (k, _) = dlqr(&ad.transpose(), &c_matrix().transpose(), &q, &rr)?;
-    let l = k.transpose() / ts;
-    Ok([
-        [l[(0, 0)], l[(0, 1)]],
-        [l[(1, 0)], l[(1, 1)]],
-        [l[(2, 0)], l[(2, 1)]],
-        [l[(3, 0)], l[(3, 1)]],
-    ])
+    Ok(k.transpose() / ts)
 }
 
 /// The eigenvalues of the error dynamics `F − L C` at an equilibrium.
-pub fn error_poles(theta: &Theta, at: Equilibrium, l: &[[f64; 2]; 4]) -> Vec<Complex<f64>> {
+pub fn error_poles(theta: &Theta, at: Equilibrium, l: &ObserverGain) -> Vec<Complex<f64>> {
     let (f, _) = theta.linearize(at);
-    let lm = SMatrix::<f64, 4, 2>::from_fn(|i, j| l[i][j]);
-    (f - lm * c_matrix())
+    (f - l * c_matrix())
         .complex_eigenvalues()
         .iter()
         .copied()
@@ -58,21 +52,21 @@ pub fn error_poles(theta: &Theta, at: Equilibrium, l: &[[f64; 2]; 4]) -> Vec<Com
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const L_PAPER: [[f64; 2]; 4] = [[15.2, -3.90], [123.0, -64.7], [-3.90, 21.2], [-77.7, 233.0]];
+    use pendubot_control::observer::{L_PAPER, gain_from_rows};
 
     #[test]
     fn the_kalman_gain_is_stable_at_all_equilibria_and_faster_than_the_papers() {
         let th = Theta::PAPER;
         let l = design_l(&th, Equilibrium::Upright, 0.0005, 1.0, 1.0).unwrap();
-        let slowest = |l: &[[f64; 2]; 4]| {
+        let paper = gain_from_rows(&L_PAPER);
+        let slowest = |l: &ObserverGain| {
             Equilibrium::ALL
                 .iter()
                 .flat_map(|e| error_poles(&th, *e, l))
                 .map(|z| z.re)
                 .fold(f64::NEG_INFINITY, f64::max)
         };
-        assert!(slowest(&L_PAPER) < 0.0 && slowest(&L_PAPER) > -7.0);
+        assert!(slowest(&paper) < 0.0 && slowest(&paper) > -7.0);
         let s = slowest(&l);
         assert!(s < -30.0, "slowest error pole {s}");
         // More measurement noise: a slower observer.

@@ -60,7 +60,7 @@ use pendubot_control::safety::SafetyMonitor;
 use pendubot_control::{Hybrid, Law};
 use pendubot_daq::Board;
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
+use pendubot_log::{Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_model::Equilibrium;
 use pendubot_planner::handoff::LoopSide;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
@@ -324,7 +324,7 @@ fn with_controller<B: Board + Send + 'static>(
             let period = Duration::from_secs_f64(params.ts * f64::from(every));
             let stop = Arc::new(AtomicBool::new(false));
             // Off the loop's core: the planner computes for milliseconds at a time.
-            let loop_cpu = cfg.rt.cpu;
+            let loop_cpu = cfg.rt.cpu.core();
             let off_loop_core = move || {
                 if let Some(cpu) = loop_cpu
                     && let Err(e) = pendubot_rt::keep_off_cpu(cpu)
@@ -509,11 +509,7 @@ where
     let path = log_path(&cfg.log.dir, start_time);
     let (live, tap) = start_live(cfg, start_time);
     let opts = WriterOptions {
-        compression: if cfg.log.compression == "none" {
-            Compression::None
-        } else {
-            Compression::Zstd
-        },
+        compression: cfg.log.compression,
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
         queue_capacity: cfg.log.queue_capacity,
         rotate_after: (cfg.log.rotate_minutes > 0)

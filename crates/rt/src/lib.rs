@@ -29,6 +29,6 @@ pub use clock::{Clock, ClockError, MonotonicClock, VirtualClock};
 pub use histogram::{Histogram, Stats};
 pub use runner::{Cycle, RunOutcome, Runner, RunnerConfig, StopReason, TimingTotals, TimingWindow};
 pub use setup::{
-    CpuDmaLatency, RtError, RtReport, RtSettings, apply_rt_settings, hold_cpu_dma_latency,
+    CpuDmaLatency, CpuPin, RtError, RtReport, RtSettings, apply_rt_settings, hold_cpu_dma_latency,
     keep_off_cpu,
 };

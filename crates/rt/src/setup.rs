@@ -18,11 +18,41 @@ use nix::sys::mman::{MlockAllFlags, mlockall};
 use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit};
 use nix::unistd::Pid;
 
+/// Where the loop thread runs (`rt.cpu`): pinned to one core, or wherever the scheduler puts it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CpuPin {
+    /// Leave the affinity alone (`rt.cpu = "none"`).
+    #[default]
+    Unpinned,
+    /// Pin to this CPU index (`rt.cpu = 1`).
+    Core(usize),
+}
+
+impl CpuPin {
+    /// The core, when pinned.
+    pub fn core(self) -> Option<usize> {
+        match self {
+            CpuPin::Unpinned => None,
+            CpuPin::Core(c) => Some(c),
+        }
+    }
+}
+
+impl std::fmt::Display for CpuPin {
+    /// As the configuration writes it: `none` or the index.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CpuPin::Unpinned => f.write_str("none"),
+            CpuPin::Core(c) => write!(f, "{c}"),
+        }
+    }
+}
+
 /// What real-time treatment the loop thread asks for.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RtSettings {
-    /// Pin the thread to this CPU (`None`: leave the affinity alone).
-    pub cpu: Option<usize>,
+    /// Pin the thread to a CPU, or leave the affinity alone.
+    pub cpu: CpuPin,
     /// `SCHED_FIFO` priority, 1..=99; 0 leaves the thread under the normal scheduler.
     pub priority: i32,
     /// `mlockall(MCL_CURRENT | MCL_FUTURE)`.
@@ -36,7 +66,7 @@ pub struct RtSettings {
 impl Default for RtSettings {
     fn default() -> Self {
         Self {
-            cpu: None,
+            cpu: CpuPin::Unpinned,
             priority: 80,
             lock_memory: true,
             prefault_stack_bytes: 256 * 1024,
@@ -241,7 +271,7 @@ pub fn apply_rt_settings(settings: &RtSettings) -> Result<RtReport, RtError> {
             Err(e) => refuse(&mut report, e)?,
         }
     }
-    if let Some(cpu) = settings.cpu {
+    if let CpuPin::Core(cpu) = settings.cpu {
         match pin_to_cpu(cpu) {
             Ok(()) => report.pinned_cpu = Some(cpu),
             Err(e) => refuse(&mut report, e)?,
@@ -577,6 +607,30 @@ mod tests {
     }
 
     #[test]
+    fn an_unpinned_loop_leaves_the_affinity_alone() {
+        let before = allowed_cpus();
+        let settings = RtSettings {
+            cpu: CpuPin::Unpinned,
+            priority: 0,
+            lock_memory: false,
+            prefault_stack_bytes: 0,
+            require_realtime: true,
+        };
+        let report = std::thread::spawn(move || apply_rt_settings(&settings).unwrap())
+            .join()
+            .unwrap();
+        assert_eq!(report.pinned_cpu, None);
+        assert!(report.is_full(), "{report:?}");
+        assert_eq!(allowed_cpus(), before);
+        assert_eq!(CpuPin::Unpinned.core(), None);
+        assert_eq!(CpuPin::Core(3).core(), Some(3));
+        assert_eq!(
+            (CpuPin::Unpinned.to_string(), CpuPin::Core(3).to_string()),
+            ("none".to_string(), "3".to_string())
+        );
+    }
+
+    #[test]
     fn out_of_range_priority_is_rejected_before_any_system_call() {
         let e = set_fifo_priority(150).unwrap_err();
         assert_eq!(
@@ -592,7 +646,7 @@ mod tests {
     #[test]
     fn without_require_realtime_refusals_are_reported_as_degraded() {
         let settings = RtSettings {
-            cpu: Some(100_000),
+            cpu: CpuPin::Core(100_000),
             priority: 0,
             lock_memory: false,
             prefault_stack_bytes: 64 * 1024,

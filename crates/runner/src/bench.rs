@@ -146,7 +146,7 @@ pub fn par_map<T: Send>(
 pub fn shell_quote(s: &str) -> String {
     if !s.is_empty()
         && s.chars()
-        .all(|c| c.is_ascii_alphanumeric() || "-_.=/:,+".contains(c))
+            .all(|c| c.is_ascii_alphanumeric() || "-_.=/:,+".contains(c))
     {
         s.to_string()
     } else {

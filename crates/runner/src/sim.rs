@@ -132,9 +132,8 @@ pub fn simulate_scripted(
     let mut planner = VirtualPlanner::of(&params);
     let mut lp = ControlLoop::new(board, Hybrid::new(params));
     if let Some(cfg) = &run.safety {
-        let mon = SafetyMonitor::new(cfg, ts).map_err(|e| {
-            pendubot_daq::sim::settings_error(e.to_string())
-        })?;
+        let mon = SafetyMonitor::new(cfg, ts)
+            .map_err(|e| pendubot_daq::sim::settings_error(e.to_string()))?;
         lp = lp.with_safety(mon);
     }
     let steps = (run.duration_s / ts).round() as u64;

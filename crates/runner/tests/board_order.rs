@@ -1,122 +1,16 @@
-//! The control period's conversation with the board, checked against an expectation list: a
-//! board double that fails on any call it was not told to expect, or in another order, and on
-//! any expected call left unmade. The period must read, then write, then reload the watchdog;
-//! on any fault it must write zero and disable the amplifier before it returns the error.
+//! The control period's conversation with the board, checked against an expectation list
+//! (`pendubot_daq::testing::ExpectBoard`): a board double that fails on any call it was not told
+//! to expect, or in another order, and on any expected call left unmade. The period must read,
+//! then write, then reload the watchdog; on any fault it must write zero and disable the
+//! amplifier before it returns the error.
 
 use pendubot_control::Hybrid;
-use pendubot_daq::{Angles, Board, BoardError, ErrorKind};
+use pendubot_daq::Angles;
+use pendubot_daq::testing::{Expect as Call, ExpectBoard, ExpectError};
 use pendubot_runner::{ControlLoop, LoopFault};
-use std::collections::VecDeque;
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("scripted board failure")]
-struct Scripted;
-
-impl BoardError for Scripted {
-    fn kind(&self) -> ErrorKind {
-        ErrorKind::Fault
-    }
-}
-
-/// One expected call and what the double answers.
-#[derive(Debug, Clone, PartialEq)]
-enum Call {
-    Read(Result<Angles, Scripted>),
-    /// A write; `Some(v)`: it must be exactly `v` (zero on a stop), None: any finite value.
-    Write(Option<f64>, Result<(), Scripted>),
-    Heartbeat(Result<(), Scripted>),
-    Amplifier(bool),
-}
-
-#[derive(Debug, Default)]
-struct Expecting {
-    calls: VecDeque<Call>,
-    wrong: Vec<String>,
-}
-
-impl Expecting {
-    fn new(calls: impl IntoIterator<Item = Call>) -> Expecting {
-        Expecting {
-            calls: calls.into_iter().collect(),
-            wrong: Vec::new(),
-        }
-    }
-
-    fn next(&mut self, what: &str) -> Option<Call> {
-        let c = self.calls.pop_front();
-        if c.is_none() {
-            self.wrong
-                .push(format!("unexpected {what}: no call was expected"));
-        }
-        c
-    }
-
-    /// Every expected call was made, and nothing else.
-    fn done(&self) {
-        assert!(self.wrong.is_empty(), "wrong calls: {:?}", self.wrong);
-        assert!(self.calls.is_empty(), "calls not made: {:?}", self.calls);
-    }
-}
-
-impl Board for Expecting {
-    type Error = Scripted;
-
-    fn read_angles(&mut self) -> Result<Angles, Scripted> {
-        match self.next("read") {
-            Some(Call::Read(r)) => r,
-            other => {
-                self.wrong.push(format!("read, expected {other:?}"));
-                Err(Scripted)
-            }
-        }
-    }
-
-    fn write_torque(&mut self, tau_nm: f64) -> Result<(), Scripted> {
-        match self.next("write") {
-            Some(Call::Write(want, r)) => {
-                let ok = match want {
-                    Some(v) => tau_nm == v,
-                    None => tau_nm.is_finite(),
-                };
-                if !ok {
-                    self.wrong
-                        .push(format!("write {tau_nm}, expected {want:?}"));
-                }
-                r
-            }
-            other => {
-                self.wrong
-                    .push(format!("write {tau_nm}, expected {other:?}"));
-                Err(Scripted)
-            }
-        }
-    }
-
-    fn set_amplifier(&mut self, enabled: bool) -> Result<(), Scripted> {
-        match self.next("amplifier") {
-            Some(Call::Amplifier(want)) if want == enabled => Ok(()),
-            other => {
-                self.wrong
-                    .push(format!("amplifier {enabled}, expected {other:?}"));
-                Ok(())
-            }
-        }
-    }
-
-    fn torque_limit_nm(&self) -> f64 {
-        10.0
-    }
-
-    fn heartbeat(&mut self) -> Result<(), Scripted> {
-        match self.next("heartbeat") {
-            Some(Call::Heartbeat(r)) => r,
-            other => {
-                self.wrong.push(format!("heartbeat, expected {other:?}"));
-                Err(Scripted)
-            }
-        }
-    }
-}
+/// The scripted failure.
+const SCRIPTED: ExpectError = ExpectError::FAULT;
 
 fn hybrid() -> Hybrid {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
@@ -143,7 +37,7 @@ const STOP: [Call; 2] = [Call::Write(Some(0.0), Ok(())), Call::Amplifier(false)]
 #[test]
 fn a_healthy_period_reads_then_writes_then_reloads_the_watchdog() {
     let calls: Vec<Call> = (0..3).flat_map(|_| healthy()).collect();
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
     for k in 0..3 {
         assert_eq!(lp.period().unwrap().k, k);
     }
@@ -153,30 +47,30 @@ fn a_healthy_period_reads_then_writes_then_reloads_the_watchdog() {
 #[test]
 fn a_failed_read_stops_safely_without_writing_the_command() {
     let mut calls: Vec<Call> = healthy().into();
-    calls.push(Call::Read(Err(Scripted)));
+    calls.push(Call::Read(Err(SCRIPTED)));
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
     lp.period().unwrap();
-    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    assert!(matches!(lp.period(), Err(LoopFault::Board(SCRIPTED))));
     lp.board.done();
 }
 
 #[test]
 fn a_failed_write_or_heartbeat_stops_safely() {
-    let mut calls: Vec<Call> = vec![Call::Read(Ok(AT_REST)), Call::Write(None, Err(Scripted))];
+    let mut calls: Vec<Call> = vec![Call::Read(Ok(AT_REST)), Call::Write(None, Err(SCRIPTED))];
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
-    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
+    assert!(matches!(lp.period(), Err(LoopFault::Board(SCRIPTED))));
     lp.board.done();
 
     let mut calls: Vec<Call> = vec![
         Call::Read(Ok(AT_REST)),
         Call::Write(None, Ok(())),
-        Call::Heartbeat(Err(Scripted)),
+        Call::Heartbeat(Err(SCRIPTED)),
     ];
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
-    assert!(matches!(lp.period(), Err(LoopFault::Board(Scripted))));
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
+    assert!(matches!(lp.period(), Err(LoopFault::Board(SCRIPTED))));
     lp.board.done();
 }
 
@@ -188,7 +82,7 @@ fn a_non_finite_estimate_stops_safely_instead_of_writing() {
         phi2: 0.0,
     })));
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid());
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
     lp.period().unwrap();
     assert!(matches!(lp.period(), Err(LoopFault::Estimate)));
     lp.board.done();
@@ -196,13 +90,17 @@ fn a_non_finite_estimate_stops_safely_instead_of_writing() {
 
 #[test]
 fn the_double_itself_fails_on_a_missing_or_extra_call() {
+    use std::panic::{AssertUnwindSafe, catch_unwind};
     // Expected but not made.
-    let b = Expecting::new(healthy());
-    assert!(std::panic::catch_unwind(|| b.done()).is_err());
-    // Made but not expected.
-    let mut lp = ControlLoop::new(Expecting::new([]), hybrid());
-    let _ = lp.period();
-    assert!(std::panic::catch_unwind(move || lp.board.done()).is_err());
+    let mut b = ExpectBoard::new(healthy());
+    assert!(catch_unwind(AssertUnwindSafe(|| b.done())).is_err());
+    // Made but not expected: the period fails at its first call (the read).
+    let mut lp = ControlLoop::new(ExpectBoard::new([]), hybrid());
+    assert!(catch_unwind(AssertUnwindSafe(|| lp.period())).is_err());
+    // A write where a heartbeat was expected.
+    let calls = [Call::Read(Ok(AT_REST)), Call::Heartbeat(Ok(()))];
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid());
+    assert!(catch_unwind(AssertUnwindSafe(|| lp.period())).is_err());
 }
 
 #[test]
@@ -220,7 +118,7 @@ fn a_safety_trip_stops_safely_before_the_command_is_written() {
         phi2: 0.0,
     })));
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), hybrid()).with_safety(mon);
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), hybrid()).with_safety(mon);
     lp.period().unwrap();
     assert!(matches!(lp.period(), Err(LoopFault::Safety(_))));
     lp.board.done();
@@ -244,7 +142,7 @@ fn the_excitation_law_runs_the_same_period_and_stops_safely_on_a_bad_estimate() 
         phi2: 0.0,
     })));
     calls.extend(STOP);
-    let mut lp = ControlLoop::new(Expecting::new(calls), law);
+    let mut lp = ControlLoop::new(ExpectBoard::new(calls), law);
     let first = lp.period().unwrap();
     assert_eq!(first.out.mode, EXCITE_MODE);
     assert_eq!(

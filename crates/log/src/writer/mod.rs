@@ -53,6 +53,37 @@ pub enum Compression {
     None,
 }
 
+impl Compression {
+    /// Every choice, in the order the documentation lists them.
+    pub const ALL: [Compression; 2] = [Compression::Zstd, Compression::None];
+
+    /// The name the configuration uses (`log.compression`): `"zstd"` or `"none"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Compression::Zstd => "zstd",
+            Compression::None => "none",
+        }
+    }
+}
+
+impl std::fmt::Display for Compression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+
+    /// `"zstd"` or `"none"`; anything else is refused with a message that quotes it.
+    fn from_str(s: &str) -> Result<Compression, String> {
+        Compression::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| format!("must be \"zstd\" or \"none\", got \"{s}\""))
+    }
+}
+
 /// How often the writer drains the queue unless told otherwise.
 pub const DEFAULT_DRAIN_INTERVAL: Duration = Duration::from_millis(2);
 
