@@ -31,6 +31,7 @@ toml_rt() {
 [ -n "$CPU" ] || CPU="$(toml_rt cpu)"
 [ -n "$PRIO" ] || PRIO="$(toml_rt priority)"
 CPU="${CPU:-1}"
+CPU="${CPU//\"/}"   # rt.cpu = "none" is written quoted
 PRIO="${PRIO:-80}"
 
 FAILS=0
@@ -52,6 +53,12 @@ in_list() {
 }
 
 echo "pendubotd host check: cpu $CPU, SCHED_FIFO priority $PRIO (config: $CONFIG)"
+# rt.cpu = "none": the loop is not pinned, so there is no core to check (items 2-5, 7, 10, 11).
+PINNED=1
+if [ "$CPU" = none ]; then
+  PINNED=0
+  fail "rt.cpu" "\"none\": the loop is not pinned to an isolated core, as a rig needs; set rt.cpu (or pass --cpu N to check a core)"
+fi
 echo "kernel $(uname -r); $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //')"
 
 # 1. PREEMPT_RT
@@ -61,6 +68,7 @@ else
   fail "PREEMPT_RT kernel" "not PREEMPT_RT: $(uname -v)"
 fi
 
+if [ "$PINNED" = 1 ]; then
 # 2. The configured core exists and is online.
 if [ -d "/sys/devices/system/cpu/cpu$CPU" ]; then
   online="$(cat "/sys/devices/system/cpu/cpu$CPU/online" 2>/dev/null || echo 1)"
@@ -86,6 +94,8 @@ for param in isolcpus nohz_full rcu_nocbs; do
   fi
 done
 
+fi
+
 # 6. RT throttling: -1 (off) is best for a pinned loop; the default 950000 leaves 5 % to others.
 rt_runtime="$(cat /proc/sys/kernel/sched_rt_runtime_us 2>/dev/null || echo unknown)"
 case "$rt_runtime" in
@@ -94,6 +104,7 @@ case "$rt_runtime" in
   *) warn "RT throttling" "sched_rt_runtime_us = $rt_runtime: a runaway loop is throttled, not fatal; -1 disables" ;;
 esac
 
+if [ "$PINNED" = 1 ]; then
 # 7. CPU frequency governor of the core.
 gov_file="/sys/devices/system/cpu/cpu$CPU/cpufreq/scaling_governor"
 if [ -r "$gov_file" ]; then
@@ -102,6 +113,8 @@ if [ -r "$gov_file" ]; then
   else fail "cpu $CPU governor" "$gov: set 'performance' (cpupower frequency-set -g performance)"; fi
 else
   warn "cpu $CPU governor" "no cpufreq (virtual machine or fixed clock)"
+fi
+
 fi
 
 # 8-9. Limits: RLIMIT_RTPRIO and RLIMIT_MEMLOCK.
@@ -137,6 +150,7 @@ else
   fi
 fi
 
+if [ "$PINNED" = 1 ]; then
 # 10. Nothing else pinned at a higher SCHED_FIFO priority on the core (best effort).
 if command -v ps >/dev/null; then
   others="$(ps -eLo pid=,rtprio=,psr=,comm= 2>/dev/null | awk -v c="$CPU" -v p="$PRIO" '$2 != "-" && $2 >= p && $3 == c && $4 !~ /^(migration|watchdog|ksoftirqd|irq\/|rcu|cpuhp|pendubot)/' | head -n 5)"
@@ -158,6 +172,8 @@ for d in /proc/irq/[0-9]*; do
 done
 if [ -z "$irqs_here" ]; then pass "device IRQs on cpu $CPU" "none active"
 else warn "device IRQs on cpu $CPU" "active:$irqs_here; move them (/proc/irq/N/smp_affinity_list, irqaffinity=) or choose another rt.cpu"; fi
+
+fi
 
 # 12. The PM QoS device the daemon holds (rt.cpu_dma_latency_us): root's, unless the udev rule
 # of scripts/install.sh gives it to the group pendubot.

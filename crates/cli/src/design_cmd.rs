@@ -1,7 +1,7 @@
 //! `pendubot design lqr|throws|basins`.
 
 use crate::common::ConfigArgs;
-use crate::design_files::{u_array, write_time_outs};
+use crate::design_files::{schedule_path, u_array, write_time_outs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
@@ -236,11 +236,7 @@ fn run_open_loop_throws(
             report.max_landing_s()
         );
         if write {
-            let path = match kind {
-                ThrowKind::RToU => &c.files.schedule_r_to_u,
-                ThrowKind::UrToR => &c.files.schedule_ur_to_r,
-                ThrowKind::RuToR => &c.files.schedule_ru_to_r,
-            };
+            let path = schedule_path(&c, kind);
             write_schedule(
                 path,
                 &c,

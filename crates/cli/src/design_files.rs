@@ -4,6 +4,17 @@
 
 use anyhow::Result;
 use pendubot_config::{Config, update_file};
+use pendubot_design::throws::ThrowKind;
+use std::path::Path;
+
+/// The schedule file the configuration names for the throw `kind` (`files.schedule_*`).
+pub fn schedule_path(c: &Config, kind: ThrowKind) -> &Path {
+    match kind {
+        ThrowKind::RToU => &c.files.schedule_r_to_u,
+        ThrowKind::UrToR => &c.files.schedule_ur_to_r,
+        ThrowKind::RuToR => &c.files.schedule_ru_to_r,
+    }
+}
 
 /// Writes the chosen time-outs `tau_*` into the sets file (rounded to 1 µs).
 pub fn write_time_outs(c: &Config, updates: &[(String, f64)]) -> Result<()> {
@@ -40,6 +51,21 @@ pub fn u_array(u: &[f64]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_throw_is_written_to_the_file_the_configuration_names() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/pendubot.toml");
+        let c = pendubot_config::load(&path, &[], pendubot_config::ScheduleRequirement::Ignored)
+            .unwrap();
+        for (kind, name) in [
+            (ThrowKind::RToU, "r_to_u.toml"),
+            (ThrowKind::UrToR, "ur_to_r.toml"),
+            (ThrowKind::RuToR, "ru_to_r.toml"),
+        ] {
+            assert!(schedule_path(&c, kind).ends_with(name), "{kind:?}");
+        }
+    }
 
     #[test]
     fn u_array_puts_eight_exact_samples_a_line() {

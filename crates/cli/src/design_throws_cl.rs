@@ -2,7 +2,7 @@
 //! designed for an uncertain plant ([`pendubot_design::robust`]), written as throw families of
 //! `x*`, `u*`, `K` schedules, with the time-outs τ chosen from the trials.
 
-use crate::design_files::{u_array, write_time_outs};
+use crate::design_files::{schedule_path, u_array, write_time_outs};
 use anyhow::{Context, Result};
 use pendubot_config::Config;
 use pendubot_control::Schedule;
@@ -68,11 +68,7 @@ pub fn run(
             kind.name()
         );
         if write {
-            let path = match kind {
-                ThrowKind::RToU => &c.files.schedule_r_to_u,
-                ThrowKind::UrToR => &c.files.schedule_ur_to_r,
-                ThrowKind::RuToR => &c.files.schedule_ru_to_r,
-            };
+            let path = schedule_path(c, kind);
             let text = schedule_file(c, kind, &family, tau);
             if let Some(dir) = path.parent() {
                 std::fs::create_dir_all(dir)?;

@@ -979,3 +979,177 @@ fn the_configurations_in_docs_hardware_md_parse_and_validate() {
     }
     assert_eq!(kinds, [BoardKind::QuanserHil, BoardKind::Comedi]);
 }
+
+/// The `toml` block that follows `heading` in docs/hardware.md.
+fn hardware_example(heading: &str) -> String {
+    let doc = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/hardware.md"),
+    )
+    .unwrap();
+    let at = doc
+        .find(heading)
+        .unwrap_or_else(|| panic!("no {heading:?}"));
+    let start = at + doc[at..].find("```toml\n").unwrap() + "```toml\n".len();
+    let end = start + doc[start..].find("```").unwrap();
+    doc[start..end].to_string()
+}
+
+impl Fixture {
+    /// The repository's schedules too (designed for the simulator's 10 N·m).
+    fn with_schedules(self) -> Fixture {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/schedules");
+        for name in ["r_to_u", "ur_to_r", "ru_to_r"] {
+            let file = format!("{name}.toml");
+            std::fs::copy(src.join(&file), self.path("schedules").join(&file)).unwrap();
+        }
+        self
+    }
+
+    /// The main file's `[board]` table replaced by `board` (which may bring more tables).
+    fn with_board(self, board: &str) -> Fixture {
+        let main = self.path("pendubot.toml");
+        let text = std::fs::read_to_string(&main).unwrap();
+        let start = text.find("[board]").unwrap();
+        let end = start + text[start..].find("\n[sim]").unwrap();
+        std::fs::write(&main, format!("{}{board}{}", &text[..start], &text[end..])).unwrap();
+        self
+    }
+}
+
+#[test]
+fn the_hardware_examples_are_refused_against_throws_designed_for_more_torque() {
+    for heading in ["### Quanser Q8-USB", "### MultiQ-3 under comedi"] {
+        let f = Fixture::new()
+            .with_schedules()
+            .with_board(&hardware_example(heading));
+        let e = f
+            .load_as(&[], ScheduleRequirement::Required)
+            .expect_err(heading);
+        let text = e.to_string();
+        assert!(e.file.ends_with("r_to_u.toml"), "{heading}: {text}");
+        assert_eq!(e.key.as_deref(), Some("design.torque_limit_nm"), "{text}");
+        assert_eq!(
+            e.line,
+            Some(f.line_of("schedules/r_to_u.toml", "torque_limit_nm = 10.0")),
+            "{text}"
+        );
+        for part in [
+            "designed for a torque limit of 10 N·m",
+            "board.motor.torque_limit_nm = 1.5 N·m",
+            "pendubot design throws --write --config",
+            "pendubot.toml",
+        ] {
+            assert!(
+                text.contains(part),
+                "{heading}: {part:?} missing from {text}"
+            );
+        }
+        // The excitation (identify's first step on a new rig) still loads; the hybrid
+        // controller is refused with the same error.
+        let c = f.load_as(&[], ScheduleRequirement::Optional).unwrap();
+        assert!(c.schedules.is_none());
+        assert_eq!(c.torque_limit_nm(), 1.5);
+        assert_eq!(c.hybrid_params().unwrap_err(), e);
+        // A design tool that rewrites the schedules does not read them.
+        f.load_as(&[], ScheduleRequirement::Ignored).unwrap();
+        // A motor that gives the designed 10 N·m loads.
+        let c = f
+            .load_as(
+                &[
+                    "board.motor.torque_limit_nm=10.0",
+                    "board.motor.torque_to_volts=0.5",
+                ],
+                ScheduleRequirement::Required,
+            )
+            .unwrap();
+        assert!(c.hybrid_params().is_ok());
+    }
+}
+
+#[test]
+fn the_simulator_s_limit_below_the_design_is_refused_and_names_its_key() {
+    let f = Fixture::new().with_schedules();
+    let e = f
+        .load_as(&["sim.torque_limit_nm=5"], ScheduleRequirement::Required)
+        .unwrap_err();
+    assert!(
+        e.message.contains("sim.torque_limit_nm = 5 N·m") && e.message.contains("10 N·m"),
+        "{e}"
+    );
+    // Above the design's limit is fine: the throws fit.
+    f.load_as(&["sim.torque_limit_nm=20"], ScheduleRequirement::Required)
+        .unwrap();
+}
+
+#[test]
+fn compression_and_rt_cpu_are_typed_at_load_and_bad_ones_name_key_and_line() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.log.compression, Compression::Zstd);
+    assert_eq!(c.rt.cpu, CpuPin::Core(1));
+    let c = f.load(&["log.compression=none", "rt.cpu=none"]).unwrap();
+    assert_eq!(c.log.compression, Compression::None);
+    assert_eq!(c.rt.cpu, CpuPin::Unpinned);
+    assert_eq!(f.load(&["rt.cpu=3"]).unwrap().rt.cpu, CpuPin::Core(3));
+    for (k, value, quoted) in [
+        ("cpu", "\"all\"", "\"all\""),
+        ("cpu", "-1", "-1"),
+        ("cpu", "8192", "8192"),
+        ("cpu", "1.5", "1.5"),
+    ] {
+        let f = Fixture::new();
+        f.set_key("pendubot.toml", k, value);
+        let e = f.load(&[]).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("rt.cpu"), "{e}");
+        assert_eq!(
+            e.line,
+            Some(f.line_of("pendubot.toml", &format!("{k} = {value}"))),
+            "{e}"
+        );
+        assert!(
+            e.message.contains(quoted) && e.message.contains("\"none\""),
+            "{e}"
+        );
+    }
+    let f = Fixture::new();
+    f.set_key("pendubot.toml", "compression", "\"lz4\"");
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("log.compression"), "{e}");
+    assert_eq!(
+        e.line,
+        Some(f.line_of("pendubot.toml", "compression = \"lz4\"")),
+        "{e}"
+    );
+    assert!(e.message.contains("\"lz4\""), "{e}");
+}
+
+#[test]
+fn the_observer_gains_are_typed_matrices_in_the_file_s_row_order() {
+    let f = Fixture::new();
+    let c = f
+        .load(&["gains.observer.l_throw=[[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]"])
+        .unwrap();
+    let lt = c.gains.l_throw.unwrap();
+    assert_eq!((lt[(0, 1)], lt[(2, 0)], lt[(3, 1)]), (2.0, 5.0, 8.0));
+    assert_eq!(
+        pendubot_control::observer::gain_rows(&lt),
+        [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]
+    );
+    let e = f
+        .load(&["gains.observer.l=[[1.0, 2.0], [3.0, 4.0]]"])
+        .unwrap_err();
+    assert!(e.to_string().contains("observer.l"), "{e}");
+}
+
+#[test]
+fn the_safety_monitor_is_built_once_from_the_configuration() {
+    let f = Fixture::new();
+    assert!(f.load(&[]).unwrap().safety_monitor().unwrap().is_none());
+    let c = f
+        .load(&[
+            "safety.max_joint_speed_rad_s=60.0",
+            "safety.speed_limit_rad_s=40.0",
+        ])
+        .unwrap();
+    assert!(c.safety_monitor().unwrap().is_some());
+}

@@ -36,7 +36,7 @@ pub mod testing;
 
 pub use emergency::EmergencyZero;
 pub use error::{ConfigError, DaqError};
-pub use pulse_arg::{MAX_PULSE_TORQUE_NM, PulseParseError};
+pub use pulse_arg::PulseParseError;
 
 /// What went wrong, in terms the loop can act on without knowing the backend.
 #[non_exhaustive]

@@ -5,9 +5,6 @@ use crate::sim::Pulse;
 use std::fmt;
 use std::str::FromStr;
 
-/// The largest `|TORQUE|` a `--disturb` pulse may ask for, N·m.
-pub const MAX_PULSE_TORQUE_NM: f64 = 1e3;
-
 /// A `--disturb` argument that is not `T:JOINT:TORQUE:DURATION`; the message quotes it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PulseParseError(String);
@@ -24,7 +21,8 @@ impl FromStr for Pulse {
     type Err = PulseParseError;
 
     /// Parses `T:JOINT:TORQUE:DURATION` (s, 1 or 2, N·m, s), e.g. `12:1:2.0:0.05`: T ≥ 0,
-    /// DURATION > 0, |TORQUE| ≤ [`MAX_PULSE_TORQUE_NM`], all finite.
+    /// DURATION > 0, all finite. TORQUE is not bounded: a pulse may knock the simulated arm
+    /// into a runaway on purpose (`docs/cli.md`), which the simulation reports as a fault.
     fn from_str(s: &str) -> Result<Pulse, PulseParseError> {
         let err = |m: String| PulseParseError(format!("--disturb `{s}`: {m}"));
         let parts: Vec<&str> = s.split(':').collect();
@@ -50,10 +48,8 @@ impl FromStr for Pulse {
             j => return Err(err(format!("joint `{j}` must be 1 or 2"))),
         };
         let (t, torque, duration) = (num(0, "time")?, num(2, "torque")?, num(3, "duration")?);
-        if t < 0.0 || duration <= 0.0 || torque.abs() > MAX_PULSE_TORQUE_NM {
-            return Err(err(format!(
-                "time must be >= 0, duration > 0 and |torque| <= {MAX_PULSE_TORQUE_NM} N·m"
-            )));
+        if t < 0.0 || duration <= 0.0 {
+            return Err(err("time must be >= 0 and duration > 0".into()));
         }
         Ok(Pulse {
             t_start_s: t,
@@ -86,7 +82,6 @@ mod tests {
             ("1:1:1:0", "duration > 0"),
             ("-1:1:1:1", "time must be >= 0"),
             ("1:1:nan:1", "torque must be finite"),
-            ("1:1:1001:1", "|torque| <= 1000"),
         ] {
             let e = bad.parse::<Pulse>().unwrap_err().to_string();
             assert!(
@@ -94,6 +89,6 @@ mod tests {
                 "{bad}: {e}"
             );
         }
-        assert!("1:1:-1000:1".parse::<Pulse>().is_ok());
+        assert_eq!("0.5:1:1e6:0.2".parse::<Pulse>().unwrap().torque_nm, 1e6);
     }
 }

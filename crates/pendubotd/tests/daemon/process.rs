@@ -376,12 +376,9 @@ fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() 
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
 }
 
-#[test]
-fn a_hardware_board_whose_library_is_missing_exits_3_through_the_shared_opener() {
-    let _turn = turn();
-    let f = Fixture::new();
-    f.edit(
-        "kind = \"sim\"",
+/// A Quanser board whose library does not exist, its motor limited to `torque_limit_nm`.
+fn missing_library_board(torque_limit_nm: f64) -> String {
+    format!(
         r#"kind = "quanser-hil"
 
 [board.quanser_hil]
@@ -401,10 +398,19 @@ counts_per_rev = 4096
 sign = 1
 
 [board.motor]
-torque_to_volts = 2.0
+torque_to_volts = 1.0
 dac_range_v = 10.0
-torque_limit_nm = 1.5"#,
-    );
+torque_limit_nm = {torque_limit_nm:?}"#
+    )
+}
+
+#[test]
+fn a_hardware_board_whose_library_is_missing_exits_3_through_the_shared_opener() {
+    let _turn = turn();
+    let f = Fixture::new();
+    // 10 N·m: what the repository's throws are designed for (a lower limit is refused at load,
+    // before the opener: a_rig_below_the_throws_torque_limit_is_refused_at_load).
+    f.edit("kind = \"sim\"", &missing_library_board(10.0));
     let mut d = Daemon::start(&f, &[]);
     let (code, stderr) = d.wait();
     assert_eq!(code, Some(3), "{stderr}");
@@ -415,6 +421,37 @@ torque_limit_nm = 1.5"#,
     );
     assert!(!d.seen.iter().any(|m| m == "READY=1"));
     assert!(f.log_files().is_empty(), "no log file without a board");
+}
+
+/// Issue 20: docs/hardware.md's rigs (1.5 N·m) loaded silently against throws designed for
+/// 10 N·m, and the arm was thrown every 1.5 s for ever.
+#[test]
+fn a_rig_below_the_throws_torque_limit_is_refused_at_load() {
+    let _turn = turn();
+    let f = Fixture::new();
+    f.edit("kind = \"sim\"", &missing_library_board(1.5));
+    let mut d = Daemon::start(&f, &[]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(2), "{stderr}");
+    for part in [
+        "r_to_u.toml",
+        "designed for a torque limit of 10 N·m",
+        "board.motor.torque_limit_nm = 1.5 N·m",
+        "pendubot design throws --write",
+    ] {
+        assert!(stderr.contains(part), "{part:?} missing: {stderr}");
+    }
+    assert!(
+        !stderr.contains("cannot open"),
+        "refused before the opener: {stderr}"
+    );
+    assert!(!d.seen.iter().any(|m| m == "READY=1"));
+    // The excitation plays no throw: it passes the load and reaches the opener (exit 3 here,
+    // the library being missing).
+    let mut d = Daemon::start(&f, &["--mode", "excite", "--duration", "0.5"]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(stderr.contains("/nonexistent/libhil.so"), "{stderr}");
 }
 
 // ---- Regression tests of issue 13 ("Hardening"), each named after what broke. ----
