@@ -16,6 +16,7 @@
 
 mod error;
 pub mod raw;
+mod schedule;
 mod source;
 mod validate;
 mod write;
@@ -23,6 +24,7 @@ mod write;
 pub use error::ConfigError;
 pub use source::{Override, read_bounded};
 use source::{Source, key};
+use schedule::{TorqueLimit, check_schedule_limit, validate_schedule};
 use validate::*;
 pub use write::{float_array, float_matrix, update_file, write_atomically};
 

@@ -283,10 +283,6 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     .map_err(|e| Failure::start(anyhow!("{e}")))?
 }
 
-fn main_file(cfg: &Config) -> String {
-    cfg.files.main.display().to_string()
-}
-
 struct Ctx<'a> {
     cfg: &'a Config,
     safety: Option<SafetyMonitor>,
@@ -302,7 +298,12 @@ fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
             ExcitationError::Invalid { field, .. } => format!("excite.{field}"),
             _ => "excite".to_string(),
         };
-        Failure::config(anyhow!("{}: key `{key}`: {err}", main_file(cfg)))
+        Failure::config(anyhow!(ConfigError {
+            file: cfg.files.main.display().to_string(),
+            key: Some(key),
+            line: None,
+            message: err.to_string(),
+        }))
     })
 }
 
