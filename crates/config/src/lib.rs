@@ -22,9 +22,9 @@ mod validate;
 mod write;
 
 pub use error::ConfigError;
+use schedule::{TorqueLimit, check_schedule_limit, validate_schedule};
 pub use source::{Override, read_bounded};
 use source::{Source, key};
-use schedule::{TorqueLimit, check_schedule_limit, validate_schedule};
 use validate::*;
 pub use write::{float_array, float_matrix, update_file, write_atomically};
 
