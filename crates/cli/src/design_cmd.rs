@@ -1,6 +1,7 @@
 //! `pendubot design lqr|throws|basins`.
 
 use crate::common::ConfigArgs;
+use crate::design_files::{schedule_path, u_array, write_time_outs};
 use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
@@ -235,11 +236,7 @@ fn run_open_loop_throws(
             report.max_landing_s()
         );
         if write {
-            let path = match kind {
-                ThrowKind::RToU => &c.files.schedule_r_to_u,
-                ThrowKind::UrToR => &c.files.schedule_ur_to_r,
-                ThrowKind::RuToR => &c.files.schedule_ru_to_r,
-            };
+            let path = schedule_path(&c, kind);
             write_schedule(
                 path,
                 &c,
@@ -258,38 +255,6 @@ fn run_open_loop_throws(
         write_time_outs(&c, &sets_updates)?;
     }
     Ok(())
-}
-
-/// Writes the chosen time-outs `tau_*` into the sets file (rounded to 1 µs).
-pub(crate) fn write_time_outs(c: &Config, updates: &[(String, f64)]) -> Result<()> {
-    if updates.is_empty() {
-        return Ok(());
-    }
-    let items: Vec<(&str, toml_edit::Item)> = updates
-        .iter()
-        .map(|(k, v)| (k.as_str(), toml_edit::value((v * 1e6).round() / 1e6)))
-        .collect();
-    update_file(&c.files.sets, &items)?;
-    errln!("wrote the time-outs to {}", c.files.sets.display());
-    Ok(())
-}
-
-/// `u = [...]`, eight samples a line.
-pub(crate) fn u_array(u: &[f64]) -> String {
-    let mut text = String::from("u = [\n");
-    for chunk in u.chunks(8) {
-        text.push_str("  ");
-        text.push_str(
-            &chunk
-                .iter()
-                .map(|v| format!("{v:?}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-        );
-        text.push_str(",\n");
-    }
-    text.push(']');
-    text
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -559,6 +524,7 @@ fn run_observer(
     write: bool,
     config: &ConfigArgs,
 ) -> Result<()> {
+    use pendubot_control::observer::gain_rows;
     use pendubot_design::observer::{design_l, error_poles};
     let c = config.load(ScheduleRequirement::Ignored)?;
     let l = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, r).context("designing L")?;
@@ -588,9 +554,12 @@ fn run_observer(
         }
     }
     if json {
-        outln!("{}", serde_json::json!({ "L": l, "poles": poles }));
+        outln!(
+            "{}",
+            serde_json::json!({ "L": gain_rows(&l), "poles": poles })
+        );
     } else {
-        outln!("L = {l:?}");
+        outln!("L = {:?}", gain_rows(&l));
     }
     let l_throw = design_l(&c.plant, Equilibrium::Upright, c.ts(), q_vel, throw_r)
         .context("designing the throw gain")?;
@@ -606,7 +575,8 @@ fn run_observer(
     if !json {
         let p = error_poles(&c.plant, Equilibrium::Upright, &l_throw);
         outln!(
-            "L_throw (r = {throw_r}) = {l_throw:?}; error poles at A_u: {}",
+            "L_throw (r = {throw_r}) = {:?}; error poles at A_u: {}",
+            gain_rows(&l_throw),
             p.iter()
                 .map(|z| format!("{:.1}{:+.1}i", z.re, z.im))
                 .collect::<Vec<_>>()
@@ -617,8 +587,8 @@ fn run_observer(
         update_file(
             &c.files.gains,
             &[
-                ("observer.l", float_matrix(&l)),
-                ("observer.l_throw", float_matrix(&l_throw)),
+                ("observer.l", float_matrix(&gain_rows(&l))),
+                ("observer.l_throw", float_matrix(&gain_rows(&l_throw))),
             ],
         )?;
         errln!("wrote L and L_throw to {}", c.files.gains.display());

@@ -77,10 +77,7 @@ pub(crate) fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSpe
         .unwrap_or_default();
     let table: pendubot_daq::config::BoardConfig =
         src.deserialize_at(&["board"], toml::Value::Table(table))?;
-    table.spec().map_err(|e| {
-        let at: Vec<String> = e.key.split('.').map(str::to_string).collect();
-        src.error(&at, e.message.clone())
-    })
+    table.spec().map_err(|e| src.locate(e))
 }
 
 pub(crate) fn validate_sim(
@@ -198,7 +195,7 @@ const MAX_CPU_DMA_LATENCY_US: u32 = 2_000_000;
 pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
     let mut rt = RtConfig {
         period_us: r.period_us.unwrap_or(500),
-        cpu: r.cpu.or(Some(1)),
+        cpu: CpuPin::Core(1),
         priority: r.priority.unwrap_or(80),
         require_realtime: r.require_realtime.unwrap_or(false),
         max_consecutive_overruns: r.max_consecutive_overruns.unwrap_or(10),
@@ -230,12 +227,18 @@ pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, Conf
             ),
         );
     }
-    if let Some(cpu) = rt.cpu
-        && cpu > 8191
-    {
-        // Linux's largest NR_CPUS.
-        return bad("cpu", format!("must be 0..=8191, got {cpu}"));
-    }
+    rt.cpu = match &r.cpu {
+        None => CpuPin::Core(1),
+        Some(toml::Value::String(s)) if s == "none" => CpuPin::Unpinned,
+        // Linux's largest NR_CPUS is 8192.
+        Some(toml::Value::Integer(i)) if (0..=8191).contains(i) => CpuPin::Core(*i as usize),
+        Some(other) => {
+            return bad(
+                "cpu",
+                format!("must be a core index 0..=8191, or \"none\" to not pin, got {other}"),
+            );
+        }
+    };
     if !(1..=10_000).contains(&rt.max_gap_ms)
         || u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us)
     {
@@ -338,18 +341,16 @@ pub(crate) fn validate_log(
     };
     let log = LogConfig {
         dir: dir.join(l.dir.as_deref().unwrap_or("../logs")),
-        compression: l.compression.clone().unwrap_or_else(|| "zstd".into()),
+        compression: match l.compression.as_deref().map(str::parse::<Compression>) {
+            None => Compression::default(),
+            Some(Ok(c)) => c,
+            Some(Err(m)) => return bad("compression", m),
+        },
         flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
         queue_capacity: l.queue_capacity.unwrap_or(8192),
         on_failure,
         rotate_minutes: l.rotate_minutes.unwrap_or(10),
     };
-    if log.compression != "zstd" && log.compression != "none" {
-        return bad(
-            "compression",
-            format!("must be \"zstd\" or \"none\", got \"{}\"", log.compression),
-        );
-    }
     if !(1..=1000).contains(&log.flush_interval_ms) {
         return bad(
             "flush_interval_ms",
@@ -427,8 +428,8 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
         lqr_r: g.lqr.r,
         kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u),
         kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
-        l: g.observer.l,
-        l_throw: g.observer.l_throw,
+        l: gain_from_rows(&g.observer.l),
+        l_throw: g.observer.l_throw.as_ref().map(gain_from_rows),
         kappa0: Bootstrap {
             lambda: g.bootstrap.lambda,
         },
@@ -667,143 +668,4 @@ pub(crate) fn validate_throw(src: &Source, t: &raw::RawThrow) -> Result<ThrowCon
         );
     }
     Ok(x)
-}
-
-/// One member of a schedule file as read: its key prefix, `u`, `x`, `k`.
-type RawMemberRef<'a> = (
-    Vec<String>,
-    &'a Vec<f64>,
-    Option<&'a Vec<[f64; 4]>>,
-    Option<&'a Vec<[f64; 4]>>,
-);
-
-pub(crate) fn validate_schedule(
-    src: &Source,
-    s: &raw::RawSchedule,
-    ts: f64,
-    limit: f64,
-    tracking: Tracking,
-) -> Result<Vec<Schedule>, ConfigError> {
-    if (s.period_s - ts).abs() > 1e-12 {
-        return Err(src.error(
-            &key(&["period_s"]),
-            format!(
-                "schedule step {} s is not the control period T_s = {ts} s (rt.period_us); record it again with `pendubot design throws --write`",
-                s.period_s
-            ),
-        ));
-    }
-    // The members: `[[member]]` tables, or the single top-level recording of older files.
-    let mut members: Vec<RawMemberRef<'_>> = Vec::new();
-    match (&s.u, &s.member) {
-        (Some(_), Some(_)) => {
-            return Err(src.error(
-                &key(&["member"]),
-                "give either a top-level u (one recording) or [[member]] tables, not both".into(),
-            ));
-        }
-        (Some(u), None) => members.push((Vec::new(), u, s.x.as_ref(), s.k.as_ref())),
-        (None, Some(ms)) => {
-            if s.x.is_some() || s.k.is_some() {
-                return Err(src.error(
-                    &key(&["x"]),
-                    "top-level x and k belong to a top-level u; put them in the [[member]] tables"
-                        .into(),
-                ));
-            }
-            for (i, m) in ms.iter().enumerate() {
-                members.push((
-                    key(&["member", &i.to_string()]),
-                    &m.u,
-                    m.x.as_ref(),
-                    m.k.as_ref(),
-                ));
-            }
-        }
-        (None, None) => {
-            return Err(src.error(
-                &key(&["u"]),
-                "the schedule has no recording (u, or [[member]] tables)".into(),
-            ));
-        }
-    }
-    if members.is_empty() {
-        return Err(src.error(&key(&["member"]), "the throw family is empty".into()));
-    }
-    let at = |prefix: &[String], rest: &[&str]| -> Vec<String> {
-        prefix
-            .iter()
-            .cloned()
-            .chain(rest.iter().map(|r| r.to_string()))
-            .collect()
-    };
-    let mut out = Vec::with_capacity(members.len());
-    for (prefix, u, x, k) in members {
-        if u.is_empty() {
-            return Err(src.error(&at(&prefix, &["u"]), "the schedule is empty".into()));
-        }
-        if u.len() as f64 * ts > MAX_SCHEDULE_S + 1e-9 {
-            return Err(src.error(
-                &at(&prefix, &["u"]),
-                format!(
-                    "{} samples is {:.1} s at T_s, longer than the {MAX_SCHEDULE_S} s allowed",
-                    u.len(),
-                    u.len() as f64 * ts
-                ),
-            ));
-        }
-        if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| v.abs() > limit + 1e-9) {
-            return Err(src.error(
-                &at(&prefix, &["u", &i.to_string()]),
-                format!("{v} N·m exceeds the torque limit {limit} N·m; design the throws again for this limit"),
-            ));
-        }
-        let (xs, ks) = match (x, k) {
-            (None, None) => {
-                if tracking == Tracking::Tvlqr {
-                    return Err(src.error(
-                        &at(&prefix, &["x"]),
-                        "an open-loop recording (no x* and K) cannot be tracked with throw.tracking = \"tvlqr\": record it again with `pendubot design throws --write`, or set throw.tracking = \"open-loop\"".into(),
-                    ));
-                }
-                (Vec::new(), Vec::new())
-            }
-            (Some(_), None) | (None, Some(_)) => {
-                let missing = if x.is_none() { "x" } else { "k" };
-                return Err(src.error(
-                    &at(&prefix, &[missing]),
-                    "x* and K come together: both or neither".into(),
-                ));
-            }
-            (Some(x), Some(k)) => {
-                for (name, v) in [("x", x), ("k", k)] {
-                    if v.len() != u.len() {
-                        return Err(src.error(
-                            &at(&prefix, &[name]),
-                            format!(
-                                "{} rows, but u has {} samples: one row of 4 per period",
-                                v.len(),
-                                u.len()
-                            ),
-                        ));
-                    }
-                }
-                (
-                    x.iter()
-                        .map(|r| State::new(r[0], r[1], r[2], r[3]))
-                        .collect(),
-                    k.iter()
-                        .map(|r| RowVector4::new(r[0], r[1], r[2], r[3]))
-                        .collect(),
-                )
-            }
-        };
-        out.push(Schedule {
-            u: u.clone(),
-            x: xs,
-            k: ks,
-            ts: s.period_s,
-        });
-    }
-    Ok(out)
 }

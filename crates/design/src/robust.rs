@@ -30,6 +30,7 @@ use pendubot_log::NoLog;
 use pendubot_model::{State, Theta};
 use pendubot_planner::NoPlans;
 use pendubot_rt::VirtualClock;
+use pendubot_runner::bench::par_map;
 use pendubot_runner::sim::{period_ns, sim_runner};
 use pendubot_runner::{ControlLoop, Runtime};
 use std::ops::ControlFlow;
@@ -380,7 +381,8 @@ pub fn score(
         .flat_map(|p| (0..starts.len()).map(move |s| (p, s)))
         .collect();
     let b = budget(setup);
-    let results = parallel_map(&jobs, threads, |&(p, s)| {
+    let results = par_map(jobs.len(), threads, &|_| {}, |i| {
+        let (p, s) = jobs[i];
         trial(&params, setup.kind, &plants.boards[p], &starts[s], b)
     });
     let mut landed = vec![vec![false; starts.len()]; plants.boards.len()];
@@ -398,30 +400,6 @@ pub fn score(
         worst_log_min_v: worst,
         slowest_catch_s: slowest,
     }
-}
-
-/// Maps `f` over `items` on `threads` scoped threads, keeping the order.
-pub fn parallel_map<T: Sync, R: Send>(
-    items: &[T],
-    threads: usize,
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
-    let threads = threads.max(1).min(items.len().max(1));
-    if threads == 1 {
-        return items.iter().map(&f).collect();
-    }
-    let chunk = items.len().div_ceil(threads);
-    let f = &f;
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = items
-            .chunks(chunk)
-            .map(|part| scope.spawn(move || part.iter().map(f).collect::<Vec<R>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-            .collect()
-    })
 }
 
 /// How a robust search is run.

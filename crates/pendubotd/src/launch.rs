@@ -13,7 +13,7 @@ use pendubot_config::{Config, OnLogFailure};
 use pendubot_control::Law;
 use pendubot_daq::Board;
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{Compression, Level, RingSink, WriterOptions, spawn_writer};
+use pendubot_log::{Level, RingSink, WriterOptions, spawn_writer};
 use pendubot_planner::PlanSource;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
 use pendubot_runner::runtime::panic::RT_THREAD;
@@ -180,11 +180,7 @@ where
     let path = log_path(&cfg.log.dir, start_time);
     let (live, tap) = start_live(cfg, start_time);
     let opts = WriterOptions {
-        compression: if cfg.log.compression == "none" {
-            Compression::None
-        } else {
-            Compression::Zstd
-        },
+        compression: cfg.log.compression,
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
         queue_capacity: cfg.log.queue_capacity,
         rotate_after: (cfg.log.rotate_minutes > 0)

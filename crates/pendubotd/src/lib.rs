@@ -63,7 +63,7 @@ use pendubot_planner::NoPlans;
 use pendubot_planner::handoff::Pacing;
 use pendubot_runner::{ControlLoop, Shared};
 
-pub use args::{Args, MAX_DURATION_S, RunMode, parse_pulse};
+pub use args::{Args, MAX_DURATION_S, RunMode};
 pub use pendubot_runner::runtime::panic::install_panic_hook;
 
 /// Exit code of a clean stop.
@@ -183,7 +183,7 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     let pulses = args
         .disturb
         .iter()
-        .map(|d| parse_pulse(d))
+        .map(|d| d.parse::<pendubot_daq::sim::Pulse>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| Failure {
             code: EXIT_CONFIG,
@@ -197,17 +197,8 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     }
     let ts = cfg.ts();
     let safety = cfg
-        .safety
-        .map(|s| SafetyMonitor::new(&s, ts))
-        .transpose()
-        .map_err(|e| {
-            Failure::config(anyhow!(
-                "{}: key `{}`: {}",
-                main_file(&cfg),
-                e.key,
-                e.message
-            ))
-        })?;
+        .safety_monitor()
+        .map_err(|e| Failure::config(anyhow!(e)))?;
     let ctx = Ctx {
         cfg: &cfg,
         safety,
@@ -243,10 +234,6 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     .map_err(|e| Failure::start(anyhow!("{e}")))?
 }
 
-fn main_file(cfg: &Config) -> String {
-    cfg.files.main.display().to_string()
-}
-
 pub(crate) struct Ctx<'a> {
     cfg: &'a Config,
     safety: Option<SafetyMonitor>,
@@ -263,7 +250,12 @@ fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
             ExcitationError::Invalid { field, .. } => format!("excite.{field}"),
             _ => "excite".to_string(),
         };
-        Failure::config(anyhow!("{}: key `{key}`: {err}", main_file(cfg)))
+        Failure::config(anyhow!(ConfigError {
+            file: cfg.files.main.display().to_string(),
+            key: Some(key),
+            line: None,
+            message: err.to_string(),
+        }))
     })
 }
 
@@ -288,7 +280,7 @@ fn with_controller<B: Board + Send + 'static>(
             let period = Duration::from_secs_f64(params.ts * f64::from(every));
             let stop = Arc::new(AtomicBool::new(false));
             // Off the loop's core: the planner computes for milliseconds at a time.
-            let loop_cpu = cfg.rt.cpu;
+            let loop_cpu = cfg.rt.cpu.core();
             let off_loop_core = move || {
                 if let Some(cpu) = loop_cpu
                     && let Err(e) = pendubot_rt::keep_off_cpu(cpu)

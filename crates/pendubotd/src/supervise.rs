@@ -57,9 +57,7 @@ pub(crate) fn supervise<T>(
     let mut last_wd = Instant::now();
     let mut wd_beat = 0;
     let log_stopped = std::cell::Cell::new(false);
-    let status = |_hb: u64| {
-        status_text(shared, drops.load(Ordering::Relaxed), log_stopped.get())
-    };
+    let status = |_hb: u64| status_text(shared, drops.load(Ordering::Relaxed), log_stopped.get());
     let mut deaths_seen = 0;
     while !rt.is_finished() {
         std::thread::sleep(Duration::from_millis(20));

@@ -162,14 +162,6 @@ pub fn simulate_scripted(
     )
 }
 
-/// The loop's safety monitor of `[safety]` at the period `ts`, its error as the simulated
-/// board's settings error.
-pub fn safety_monitor(cfg: &SafetyConfig, ts: f64) -> Result<SafetyMonitor, DaqError> {
-    SafetyMonitor::new(cfg, ts).map_err(|e| {
-        pendubot_daq::sim::settings_error(format!("[safety]: {}: {}", e.key, e.message))
-    })
-}
-
 /// The control period in ns.
 pub fn period_ns(ts: f64) -> u64 {
     (ts * 1e9).round().max(1.0) as u64
@@ -226,7 +218,10 @@ pub fn simulate_with<S: LogSink>(
     let safety = run
         .safety
         .as_ref()
-        .map(|c| safety_monitor(c, ts))
+        .map(|c| {
+            SafetyMonitor::new(c, ts)
+                .map_err(|e| pendubot_daq::sim::settings_error(format!("[safety]: {e}")))
+        })
         .transpose()?;
     let planner = match opts.driver {
         PlannerDriver::Virtual => None,

@@ -97,13 +97,13 @@ pub struct HybridParams {
     pub kappa_r: Stabilizer,
     /// κ0.
     pub kappa0: Bootstrap,
-    /// The observer gain `L` as printed (rows).
-    pub l: [[f64; 2]; 4],
-    /// The observer gain while a throw runs (rows); None: `l` throughout. A throw accelerates
+    /// The observer gain `L`.
+    pub l: ObserverGain,
+    /// The observer gain while a throw runs; None: `l` throughout. A throw accelerates
     /// the links hard, so a model error shows as a large acceleration error that a slow
     /// observer turns into a velocity error; a faster gain during the throw keeps the
     /// tracking law's x̂ true, while the catches keep the quieter `l` (docs/deviations.md).
-    pub l_throw: Option<[[f64; 2]; 4]>,
+    pub l_throw: Option<ObserverGain>,
     /// The jump-set constants.
     pub sets: Sets,
     /// α_r→u, α_ur→r, α_ru→r.
@@ -177,9 +177,7 @@ impl Hybrid {
     pub fn new(params: HybridParams) -> Hybrid {
         let observer = Observer::new(params.theta, params.l, State::zeros());
         let l_catch = observer.l;
-        let l_throw = params
-            .l_throw
-            .map_or(l_catch, |l| ObserverGain::from_fn(|i, j| l[i][j]));
+        let l_throw = params.l_throw.unwrap_or(l_catch);
         Hybrid {
             params,
             observer,

@@ -1,7 +1,7 @@
 //! The supervisor's unit tests: the jump table, the families and the planned throw.
 
 use super::*;
-use crate::observer::L_PAPER;
+use crate::observer::{L_PAPER, gain_from_rows};
 use crate::schedule::Schedule;
 use nalgebra::Matrix4;
 use pendubot_model::Equilibrium;
@@ -29,7 +29,7 @@ pub(crate) fn paper_params() -> HybridParams {
         kappa_u: Stabilizer::new(Equilibrium::Upright, [-91.75, -15.22, -89.15, -10.63], p_u),
         kappa_r: Stabilizer::new(Equilibrium::Rest, [-6.683, 1.950, -9.300, -0.9662], p_r),
         kappa0: Bootstrap { lambda: 0.2 },
-        l: L_PAPER,
+        l: gain_from_rows(&L_PAPER),
         l_throw: None,
         sets: Sets {
             c_hat_u: 15000.0, c_u: 14250.0, c_hat_r: 1000.0, c_r: 950.0,
