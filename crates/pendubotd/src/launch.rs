@@ -132,7 +132,7 @@ where
             // The daemon watches nothing per period but the test hook of `--test-panic-at`.
             let observe = move |p: &pendubot_runner::Period, _: &B| {
                 if panic_at == Some(p.k) {
-                    panic!("loop panicked by --test-panic-at");
+                    crate::test_panic("loop panicked by --test-panic-at");
                 }
                 std::ops::ControlFlow::Continue(())
             };

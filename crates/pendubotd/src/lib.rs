@@ -234,6 +234,13 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     .map_err(|e| Failure::start(anyhow!("{e}")))?
 }
 
+/// The panic of the daemon's test hooks (`--test-panic-at`, `--test-kill-planner-after`): the
+/// process tests of the panic path and of the planner's supervision.
+#[allow(clippy::panic, reason = "a test hook that asks for a panic")]
+pub(crate) fn test_panic(why: &'static str) -> ! {
+    panic!("{why}")
+}
+
 pub(crate) struct Ctx<'a> {
     cfg: &'a Config,
     safety: Option<SafetyMonitor>,
@@ -292,7 +299,7 @@ fn with_controller<B: Board + Send + 'static>(
             let kill_after = ctx.kill_planner_after;
             let fault = move |wakeups: u64| {
                 if kill_after.is_some_and(|n| wakeups >= n) {
-                    panic!("planner killed by --test-kill-planner-after");
+                    test_panic("planner killed by --test-kill-planner-after");
                 }
             };
             let thread = pendubot_planner::handoff::spawn(
