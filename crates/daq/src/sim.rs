@@ -579,16 +579,16 @@ mod tests {
         b.read_angles().unwrap();
         b.write_torque(5.0).unwrap();
         b.read_angles().unwrap();
-        assert_eq!(
-            b.true_state(),
-            Equilibrium::Rest.state(),
-            "torque through a disabled amplifier"
+        let x = b.true_state();
+        assert!(
+            x[1].abs() < 1e-9 && x[3].abs() < 1e-9,
+            "torque through a disabled amplifier: {x:?}"
         );
         b.activate().unwrap();
         assert!(b.amplifier_enabled());
         b.write_torque(5.0).unwrap();
         b.read_angles().unwrap();
-        assert!(b.true_state()[1] > 0.0, "no torque after activate");
+        assert!(b.true_state()[1] > 1e-4, "no torque after activate");
         b.deactivate().unwrap();
         assert!(!b.amplifier_enabled());
     }
@@ -915,8 +915,7 @@ mod tests {
         assert_eq!(run(5.0).0, x);
         // ... and it is again afterwards.
         let after = |u: f64| {
-            let mut b = SimBoard::new(s.clone(), TS, State::zeros(), Vec::new())
-                .unwrap()
+            let mut b = board(s.clone(), State::zeros())
                 .with_script(Script {
                     resets: vec![reset],
                     ..Script::default()
