@@ -77,6 +77,7 @@ fn no_code_outside_the_boards_and_the_control_path_reads_and_writes_a_board() {
     let allowed = [
         "daq/src/lib.rs",
         "daq/src/sim.rs",
+        "daq/src/testing.rs",
         "quanser/src/lib.rs",
         "comedi/src/lib.rs",
         "runner/src/lib.rs",
