@@ -17,3 +17,49 @@ mod robustness;
 #[global_allocator]
 static ALLOCATOR: pendubot_rt::alloc_count::CountingAllocator =
     pendubot_rt::alloc_count::CountingAllocator;
+
+use pendubot_daq::sim::SimBoard;
+use pendubot_log::LogSink;
+use pendubot_planner::PlanSource;
+use pendubot_rt::alloc_count::count_allocations_with;
+use pendubot_rt::{StopReason, VirtualClock};
+use pendubot_runner::sim::sim_runner;
+use pendubot_runner::{Period, Runtime, Stop};
+use std::ops::ControlFlow;
+
+/// Runs `rt` to its end on a virtual clock, counting this thread's allocations over every whole
+/// cycle (the period, the plan source, the records, the timing windows). Returns the q of the
+/// first eight jumps, the allocations, and that the run went to its duration.
+pub(crate) fn run_counting_allocations<L, S, P>(
+    rt: &mut Runtime<SimBoard, L, S, P>,
+) -> (Vec<i8>, u64)
+where
+    L: pendubot_control::Law,
+    S: LogSink,
+    P: PlanSource,
+{
+    let mut qs = [0i8; 8];
+    let mut n = 0usize;
+    let mut observe = |p: &Period, _: &SimBoard| {
+        if let Some(j) = p.out.jump
+            && n < qs.len()
+        {
+            qs[n] = j.to.q.value();
+            n += 1;
+        }
+        ControlFlow::Continue(())
+    };
+    let mut allocations = 0u64;
+    let mut runner = sim_runner(VirtualClock::new(0), rt.ts());
+    let out = runner.run(|c| {
+        let (flow, a) = count_allocations_with(|| rt.cycle(c, &mut observe)).unwrap();
+        allocations += a;
+        flow
+    });
+    assert!(
+        matches!(out.reason, StopReason::Body(Stop::Duration)),
+        "{:?}",
+        out.reason
+    );
+    (qs[..n].to_vec(), allocations)
+}

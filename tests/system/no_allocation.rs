@@ -7,11 +7,9 @@ use pendubot_daq::sim::SimBoard;
 use pendubot_log::RingSink;
 use pendubot_model::Equilibrium;
 use pendubot_planner::NoPlans;
-use pendubot_rt::alloc_count::{count_allocations, count_allocations_with};
-use pendubot_rt::{StopReason, VirtualClock};
-use pendubot_runner::sim::{period_ns, sim_runner};
-use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
-use std::ops::ControlFlow;
+use pendubot_rt::alloc_count::count_allocations;
+use pendubot_runner::sim::period_ns;
+use pendubot_runner::{ControlLoop, Runtime};
 use system_tests::config;
 
 #[test]
@@ -31,31 +29,7 @@ fn a_swing_up_allocates_nothing_in_the_loop() {
     // whole cycle counted: the period, the records to the sink, the timing windows.
     let (sink, _rx) = RingSink::with_capacity(1 << 16);
     let mut rt = Runtime::new(lp, NoPlans, sink, period_ns(ts)).with_duration(Some(10.0));
-    let mut modes = Vec::with_capacity(64);
-    let mut qs = [0i8; 8];
-    let mut n_jumps = 0usize;
-    let mut observe = |p: &Period, _: &SimBoard| {
-        if let Some(j) = p.out.jump
-            && n_jumps < qs.len()
-        {
-            qs[n_jumps] = j.to.q.value();
-            n_jumps += 1;
-        }
-        ControlFlow::Continue(())
-    };
-    let mut allocations = 0;
-    let mut runner = sim_runner(VirtualClock::new(0), ts);
-    let out = runner.run(|c| {
-        let (flow, a) = count_allocations_with(|| rt.cycle(c, &mut observe)).unwrap();
-        allocations += a;
-        flow
-    });
-    assert!(
-        matches!(out.reason, StopReason::Body(Stop::Duration)),
-        "{:?}",
-        out.reason
-    );
-    modes.extend_from_slice(&qs[..n_jumps]);
+    let (modes, allocations) = crate::run_counting_allocations(&mut rt);
     // The counted stretch did go through every kind of period.
     assert_eq!(
         modes,

@@ -6,13 +6,10 @@ use pendubot_control::Hybrid;
 use pendubot_daq::sim::SimBoard;
 use pendubot_log::NoLog;
 use pendubot_planner::VirtualPlanner;
-use pendubot_rt::alloc_count::count_allocations_with;
-use pendubot_rt::{StopReason, VirtualClock};
 use pendubot_runner::bench::{GlobalOptions, KnockdownOptions, global, knockdown};
 use pendubot_runner::sim::PlannerDriver;
-use pendubot_runner::sim::{period_ns, sim_runner};
-use pendubot_runner::{ControlLoop, Period, Runtime, Stop};
-use std::ops::ControlFlow;
+use pendubot_runner::sim::period_ns;
+use pendubot_runner::{ControlLoop, Runtime};
 use system_tests::{bench, config};
 
 fn knockdown_score(overrides: &[&str]) -> (f64, usize, usize, Option<f64>) {
@@ -54,34 +51,11 @@ fn planned_throws_allocate_nothing_in_the_loop() {
     // The one runtime, as `pendubot sim` runs it: each whole cycle is counted (the plan's
     // release, read in place, the control period, the planning cycle after it, the records).
     let mut rt = Runtime::new(lp, planner, NoLog, period_ns(ts)).with_duration(Some(5.0));
-    let mut qs = [0i8; 8];
-    let mut n = 0usize;
-    let mut observe = |p: &Period, _: &SimBoard| {
-        if let Some(j) = p.out.jump
-            && n < qs.len()
-        {
-            qs[n] = j.to.q.value();
-            n += 1;
-        }
-        ControlFlow::Continue(())
-    };
-    let mut allocations = 0u64;
-    let mut runner = sim_runner(VirtualClock::new(0), ts);
-    let out = runner.run(|c| {
-        let (flow, a) = count_allocations_with(|| rt.cycle(c, &mut observe)).unwrap();
-        allocations += a;
-        flow
-    });
-    assert!(
-        matches!(out.reason, StopReason::Body(Stop::Duration)),
-        "{:?}",
-        out.reason
-    );
+    let (qs, allocations) = crate::run_counting_allocations(&mut rt);
     assert!(rt.plans.published > 0, "no plan was published");
     assert!(
-        qs[..n].contains(&3) && qs[..n].contains(&-3),
-        "no planned throw landed: {:?}",
-        &qs[..n]
+        qs.contains(&3) && qs.contains(&-3),
+        "no planned throw landed: {qs:?}"
     );
     // The planner's buffers are all made at construction: a cycle allocates nothing either.
     assert_eq!(allocations, 0, "the runtime's cycles allocated");
