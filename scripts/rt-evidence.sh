@@ -26,6 +26,8 @@ while [ $# -gt 0 ]; do
   esac
 done
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+# shellcheck source=scripts/loop-thread.sh
+. "$ROOT/scripts/loop-thread.sh"
 WORK="$(mktemp -d /tmp/pendubot-rt-evidence.XXXXXX)"
 PID=
 cleanup() {
@@ -51,17 +53,10 @@ echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(np
 echo "kernel: $(uname -r); load average: $(cut -d' ' -f1-3 /proc/loadavg); $(date -u '+%F %T UTC')"
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
-  --duration $((2 * SECS + 8)) --set rt.max_gap_ms=2000 --set rt.cpu=1 "${SETS[@]}" \
+  --duration $((2 * SECS + 8)) --set rt.max_gap_ms=2000 --set rt.max_consecutive_overruns=100000 --set rt.cpu=1 "${SETS[@]}" \
   2>"$WORK/pendubotd.stderr" &
 PID=$!
-TID=
-for _ in $(seq 1 100); do
-  for t in /proc/"$PID"/task/*; do
-    if [ "$(cat "$t/comm" 2>/dev/null)" = pendubot-rt ]; then TID=${t##*/}; fi
-  done
-  [ -n "$TID" ] && grep -q 'control loop running' "$WORK/pendubotd.stderr" 2>/dev/null && break
-  sleep 0.1
-done
+TID=$(loop_thread_of "$PID" "$WORK/pendubotd.stderr")
 [ -n "$TID" ] || { echo "rt-evidence.sh: no pendubot-rt thread" >&2; cat "$WORK/pendubotd.stderr" >&2; exit 1; }
 sleep 1
 
@@ -75,10 +70,10 @@ CT=$!
 timeout -s INT "$SECS" perf record -q -F 2000 -g -t "$TID" -o "$WORK/perf.data" >/dev/null 2>&1 || true
 wait "$CT" || true
 perf report -i "$WORK/perf.data" --no-children --stdio --sort symbol 2>/dev/null \
-  | grep -E '^ +[0-9]' | head -15
+  | grep -E '^ +[0-9]' | awk 'NR<=15'
 echo "-- allocator, lock and syscall symbols among the loop's samples (none expected but the sleep):"
 perf report -i "$WORK/perf.data" --no-children --stdio --sort symbol 2>/dev/null \
-  | grep -E '^ +[0-9]' | grep -iE 'malloc|free|alloc|futex|mutex|pthread_mutex|write|mmap|brk' || echo "   none"
+  | grep -E '^ +[0-9]' | grep -iE 'malloc|calloc|realloc|cfree|[^_]free\b|futex|mutex|mmap|munmap|brk|libc_write|__write' || echo "   none"
 echo "-- cyclictest (cpu 0, SCHED_FIFO 80, 500 µs):"
 grep -E '^# (Min|Avg|Max) Latencies' "$WORK/cyclictest.txt" || tail -3 "$WORK/cyclictest.txt"
 

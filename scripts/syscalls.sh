@@ -25,6 +25,8 @@ while [ $# -gt 0 ]; do
   esac
 done
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+# shellcheck source=scripts/loop-thread.sh
+. "$ROOT/scripts/loop-thread.sh"
 WORK="$(mktemp -d /tmp/pendubot-syscalls.XXXXXX)"
 PID=
 cleanup() {
@@ -50,18 +52,11 @@ echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(np
 echo "kernel: $(uname -r); clocksource: $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource 2>/dev/null || echo ?); load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
-  --duration $((SECS + 6)) --set rt.max_gap_ms=2000 "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
+  --duration $((SECS + 6)) --set rt.max_gap_ms=2000 --set rt.max_consecutive_overruns=100000 "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
 PID=$!
 
 # The loop thread, by name, once it runs; then a second of steady state before counting.
-TID=
-for _ in $(seq 1 100); do
-  for t in /proc/"$PID"/task/*; do
-    if [ "$(cat "$t/comm" 2>/dev/null)" = pendubot-rt ]; then TID=${t##*/}; fi
-  done
-  [ -n "$TID" ] && grep -q 'control loop running' "$WORK/pendubotd.stderr" 2>/dev/null && break
-  sleep 0.1
-done
+TID=$(loop_thread_of "$PID" "$WORK/pendubotd.stderr")
 if [ -z "$TID" ]; then
   echo "syscalls.sh: no pendubot-rt thread in pid $PID" >&2
   cat "$WORK/pendubotd.stderr" >&2
