@@ -3,9 +3,13 @@
 use pendubot_config::{Config, Override, ScheduleRequirement, load};
 use pendubot_daq::sim::Pulse;
 use pendubot_model::State;
-use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global};
+use pendubot_runner::bench::{
+    Bench, GlobalOptions, available_jobs, global, random_start, run_seed,
+};
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use std::path::Path;
+
+pub mod rate;
 
 /// The repository's `config/pendubot.toml` with `overrides` applied.
 pub fn config(overrides: &[&str]) -> Config {
@@ -126,4 +130,22 @@ pub fn run_cases(
         };
         simulate(params.clone(), board.clone(), &run, |_, _| {}).unwrap()
     })
+}
+
+/// The cases of `bench global`'s runs `range` with the bench seed `seed` (run i: the start and
+/// the board's noise seed [`run_seed`]`(seed, i)`, as `pendubot sim --start random --seed` has
+/// them), on `config`'s simulated board: the same runs as [`monte_carlo`], a range at a time.
+pub fn global_cases(
+    config: &Config,
+    seed: u64,
+    range: std::ops::Range<usize>,
+) -> Vec<(pendubot_daq::sim::SimSettings, State)> {
+    range
+        .map(|i| {
+            let s = run_seed(seed, i);
+            let mut board = config.sim.clone();
+            board.seed = s;
+            (board, random_start(s))
+        })
+        .collect()
 }

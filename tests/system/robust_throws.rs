@@ -7,6 +7,7 @@
 use pendubot_model::{State, Theta};
 use pendubot_runner::grid::{GridOptions, SCALES, grid};
 use pendubot_runner::sim::random_state;
+use system_tests::rate::{RateCheck, check_rate};
 use system_tests::{bench, config, run_cases};
 
 /// Simulated duration of each run, s.
@@ -74,10 +75,9 @@ fn joint_mismatch_every_theta_within_five_percent() {
             (board, *x0)
         })
         .collect();
-    let results = run_cases(&c, &cases, DURATION_S);
-    let ok = results.iter().filter(|r| r.upright).count();
-    println!("joint ±5 % mismatch: {ok}/1000 upright");
-    assert!(ok >= 980, "only {ok}/1000 upright");
+    let outcome = rate_of(&c, &cases);
+    println!("joint ±5 % mismatch: {outcome}");
+    assert!(outcome.passed, "joint ±5 % mismatch: {outcome}");
 }
 
 #[test]
@@ -94,8 +94,21 @@ fn unmodelled_coulomb_friction() {
             (board, *x0)
         })
         .collect();
-    let results = run_cases(&c, &cases, DURATION_S);
-    let ok = results.iter().filter(|r| r.upright).count();
-    println!("Coulomb 0.05 / 0.02 N·m: {ok}/1000 upright");
-    assert!(ok >= 980, "only {ok}/1000 upright");
+    let outcome = rate_of(&c, &cases);
+    println!("Coulomb 0.05 / 0.02 N·m: {outcome}");
+    assert!(outcome.passed, "Coulomb 0.05 / 0.02 N·m: {outcome}");
+}
+
+/// "At least 98 % upright" over `cases`, taken in order, as many as the rate check needs
+/// (tests/common/rate.rs).
+fn rate_of(
+    c: &pendubot_config::Config,
+    cases: &[(pendubot_daq::sim::SimSettings, State)],
+) -> system_tests::rate::RateOutcome {
+    check_rate(&RateCheck::at_least(0.98), |range| {
+        run_cases(c, &cases[range], DURATION_S)
+            .iter()
+            .map(|s| s.upright)
+            .collect()
+    })
 }

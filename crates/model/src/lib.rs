@@ -299,51 +299,55 @@ impl Theta {
     /// the quadratic Coriolis terms drop out: `∂φ̈/∂φ = −N⁻¹ ∂P/∂φ`, `∂φ̈/∂φ̇ = −N⁻¹ diag(θ6, θ7)`.
     #[allow(non_snake_case)]
     pub fn linearize(&self, at: Equilibrium) -> (Matrix4, InputVector) {
-        let a = at.state();
-        let N_inv = self
-            .n(a[2])
-            .try_inverse()
-            .unwrap_or_else(|| Matrix2::from_element(f64::NAN));
-        let c1 = a[0].cos();
-        let c12 = (a[0] + a[2]).cos();
-        let g = self.gravity;
-        #[rustfmt::skip]
-        let dP = Matrix2::new(
-            -g * self.theta4 * c1 - g * self.theta5 * c12, -g * self.theta5 * c12,
-            -g * self.theta5 * c12,                        -g * self.theta5 * c12,
-        );
-        let dphi = -N_inv * dP;
-        let ddphi = -N_inv * Matrix2::new(self.theta6, 0.0, 0.0, self.theta7);
-        let mut F = Matrix4::zeros();
-        F[(0, 1)] = 1.0;
-        F[(2, 3)] = 1.0;
-        for (row, i) in [(1usize, 0usize), (3, 1)] {
-            F[(row, 0)] = dphi[(i, 0)];
-            F[(row, 2)] = dphi[(i, 1)];
-            F[(row, 1)] = ddphi[(i, 0)];
-            F[(row, 3)] = ddphi[(i, 1)];
-        }
-        let G = InputVector::new(0.0, N_inv[(0, 0)], 0.0, N_inv[(1, 0)]);
-        (F, G)
+        jacobian(self, &at.state(), 0.0)
     }
 }
 
-/// `(F, G) = (∂f/∂x, ∂f/∂u)` at `(x, u)`, by central differences.
+/// `(F, G) = (∂f/∂x, ∂f/∂u)` at `(x, u)`, the exact derivatives of eq. (2) built from eq. (1).
+///
+/// With `r = R − O φ̇ − P − Q` the right-hand side of eq. (1), `φ̈ = N⁻¹ r` and, for each
+/// coordinate `z`, `∂φ̈/∂z = N⁻¹ (∂r/∂z − (∂N/∂z) φ̈)`; `N` depends on `φ2` alone. (The
+/// planner linearizes every knot of every iteration with it: analytic, it costs about a
+/// fifth of the nine evaluations of `f` that central differences took, issue 24.)
 #[allow(non_snake_case)]
 pub fn jacobian(theta: &Theta, x: &State, u: f64) -> (Matrix4, InputVector) {
-    let mut F = Matrix4::zeros();
-    for j in 0..4 {
-        let h = 1e-6 * (1.0 + x[j].abs());
-        let mut xp = *x;
-        let mut xm = *x;
-        xp[j] += h;
-        xm[j] -= h;
-        let col = (theta.f(&xp, u) - theta.f(&xm, u)) / (2.0 * h);
-        F.set_column(j, &col);
-    }
-    let h = 1e-6 * (1.0 + u.abs());
-    let G = (theta.f(x, u + h) - theta.f(x, u - h)) / (2.0 * h);
-    (F, G)
+    let th = theta;
+    let (dphi1, dphi2) = (x[1], x[3]);
+    let (s1, c1) = sin_cos(x[0]);
+    let (s2, c2) = sin_cos(x[2]);
+    let c12 = c1 * c2 - s1 * s2;
+    let a = th.accelerations(x, u, Vector2::zeros());
+    let n11 = th.theta1 + th.theta2 + 2.0 * th.theta3 * c2;
+    let n12 = th.theta2 + th.theta3 * c2;
+    let n22 = th.theta2;
+    let inv_det = 1.0 / (n11 * n22 - n12 * n12);
+    // N⁻¹ v.
+    let solve = |v1: f64, v2: f64| {
+        (
+            (n22 * v1 - n12 * v2) * inv_det,
+            (n11 * v2 - n12 * v1) * inv_det,
+        )
+    };
+    let s = th.theta3 * s2;
+    let g5 = th.gravity * th.theta5 * c12;
+    // ∂r/∂φ1, ∂r/∂φ2 (with −(∂N/∂φ2) φ̈, ∂N/∂φ2 = −θ3 sin φ2 [[2, 1], [1, 0]]), ∂r/∂φ̇1, ∂r/∂φ̇2.
+    let d_phi1 = solve(th.gravity * th.theta4 * c1 + g5, g5);
+    let dn_a = (s * (2.0 * a[0] + a[1]), s * a[0]);
+    let d_phi2 = solve(
+        th.theta3 * c2 * (2.0 * dphi1 * dphi2 + dphi2 * dphi2) + g5 + dn_a.0,
+        -th.theta3 * c2 * dphi1 * dphi1 + g5 + dn_a.1,
+    );
+    let d_dphi1 = solve(2.0 * s * dphi2 - th.theta6, -2.0 * s * dphi1);
+    let d_dphi2 = solve(2.0 * s * (dphi1 + dphi2), -th.theta7);
+    let d_u = solve(1.0, 0.0);
+    #[rustfmt::skip]
+    let F = Matrix4::new(
+        0.0,       1.0,        0.0,       0.0,
+        d_phi1.0,  d_dphi1.0,  d_phi2.0,  d_dphi2.0,
+        0.0,       0.0,        0.0,       1.0,
+        d_phi1.1,  d_dphi1.1,  d_phi2.1,  d_dphi2.1,
+    );
+    (F, InputVector::new(0.0, d_u.0, 0.0, d_u.1))
 }
 
 /// `(A_d, B_d)`: the ZOH discretization of `(F, G)` over `ts`, by the fifth-order series.
@@ -522,7 +526,7 @@ mod tests {
 
     const TH: Theta = Theta::PAPER;
 
-    fn numerical_jacobian(th: &Theta, x: &State) -> (Matrix4, InputVector) {
+    fn numerical_jacobian(th: &Theta, x: &State, u: f64) -> (Matrix4, InputVector) {
         let eps = 1e-6;
         let mut jf = Matrix4::zeros();
         for j in 0..4 {
@@ -530,11 +534,38 @@ mod tests {
             let mut xm = *x;
             xp[j] += eps;
             xm[j] -= eps;
-            let col = (th.f(&xp, 0.0) - th.f(&xm, 0.0)) / (2.0 * eps);
+            let col = (th.f(&xp, u) - th.f(&xm, u)) / (2.0 * eps);
             jf.set_column(j, &col);
         }
-        let g = (th.f(x, eps) - th.f(x, -eps)) / (2.0 * eps);
+        let g = (th.f(x, u + eps) - th.f(x, u - eps)) / (2.0 * eps);
         (jf, g)
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences_away_from_the_equilibria() {
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        // The paper's plant and one with every θ changed, so that no term hides behind another.
+        let other = Theta::from_array([0.05, 0.02, 0.015, 0.4, 0.12, 0.01, 0.007], TH.gravity);
+        for th in [TH, other] {
+            for _ in 0..200 {
+                let x = State::new(4.0 * next(), 8.0 * next(), 4.0 * next(), 12.0 * next());
+                let u = 10.0 * next();
+                let (f, g) = jacobian(&th, &x, u);
+                let (fnum, gnum) = numerical_jacobian(&th, &x, u);
+                let scale = 1.0 + fnum.abs().max();
+                assert!(
+                    (f - fnum).abs().max() < 1e-6 * scale,
+                    "at {x}, u {u}: {f} vs {fnum}"
+                );
+                assert!((g - gnum).abs().max() < 1e-6 * (1.0 + gnum.abs().max()));
+            }
+        }
     }
 
     #[test]
@@ -600,7 +631,7 @@ mod tests {
     fn analytic_linearization_matches_finite_differences_at_all_equilibria() {
         for e in Equilibrium::ALL {
             let (f, g) = TH.linearize(e);
-            let (fnum, gnum) = numerical_jacobian(&TH, &e.state());
+            let (fnum, gnum) = numerical_jacobian(&TH, &e.state(), 0.0);
             assert!((f - fnum).abs().max() < 1e-5, "{e:?}: {f} vs {fnum}");
             assert!((g - gnum).abs().max() < 1e-5, "{e:?}: {g} vs {gnum}");
         }

@@ -28,7 +28,7 @@
 use nalgebra::{RowVector4, Vector4};
 use pendubot_control::{Bootstrap, HybridParams, Plan, PlannerSettings as Settings, Q, Stabilizer};
 use pendubot_model::{
-    Equilibrium, InputVector, Matrix4, State, Theta, delta, jacobian, rk4_step, zoh_series,
+    Equilibrium, InputVector, Matrix4, State, Theta, delta, jacobian, rk4_step, sin_cos, zoh_series,
 };
 
 /// What the controller's design gives the planner.
@@ -127,6 +127,8 @@ pub struct Planner {
 
 const MU_MIN: f64 = 1e-6;
 const MU_MAX: f64 = 1e8;
+/// Relative cost reduction below which the iterations stop.
+const CONVERGED: f64 = 1e-5;
 
 impl Planner {
     /// A planner; its plans have room for `max_horizon_s / dt` knots.
@@ -183,7 +185,9 @@ impl Planner {
 
     #[inline]
     fn running(&self, x: &State, u: f64) -> f64 {
-        let h = (1.0 - x[0].cos()) + (1.0 - (x[0] + x[2]).cos());
+        let (s1, c1) = sin_cos(x[0]);
+        let (s2, c2) = sin_cos(x[2]);
+        let h = (1.0 - c1) + (1.0 - (c1 * c2 - s1 * s2));
         self.s.dt_s * (self.s.r * u * u + self.s.w_height * h)
     }
 
@@ -235,9 +239,11 @@ impl Planner {
         }
     }
 
-    /// The backward pass; false if `Q_uu` was not positive (μ is then raised).
+    /// The backward pass: the reduction of the cost its step promises at `α = 1` (the
+    /// quadratic model's `−Σ (k Q_u + ½ k² Q_uu)`), or `None` if `Q_uu` was not positive (μ is
+    /// then raised).
     #[allow(non_snake_case)]
-    fn backward(&mut self) -> bool {
+    fn backward(&mut self) -> Option<f64> {
         let n = self.n;
         let lim = self.target.u_max;
         let dt = self.s.dt_s;
@@ -245,11 +251,13 @@ impl Planner {
         let d_n = delta(&self.xs[n], &self.a_u);
         let mut Vx: Vector4<f64> = self.target.p_u * d_n * (2.0 * scale);
         let mut Vxx: Matrix4 = self.target.p_u * (2.0 * scale);
+        let mut promised = 0.0;
         for k in (0..n).rev() {
             let x = &self.xs[k];
             let u = self.us[k];
-            let s1 = x[0].sin();
-            let s12 = (x[0] + x[2]).sin();
+            let (s1, c1) = sin_cos(x[0]);
+            let (s2, c2) = sin_cos(x[2]);
+            let s12 = s1 * c2 + c1 * s2;
             let lx = Vector4::new(s1 + s12, 0.0, s12, 0.0) * (dt * self.s.w_height);
             let lu = 2.0 * dt * self.s.r * u;
             let luu = 2.0 * dt * self.s.r;
@@ -264,7 +272,7 @@ impl Planner {
             let Qux: RowVector4<f64> = VxxB.transpose() * A;
             let Quu_reg = Quu + self.mu;
             if Quu_reg.is_nan() || Quu_reg <= 0.0 {
-                return false;
+                return None;
             }
             let mut kff = -Qu / Quu_reg;
             let mut K = -Qux / Quu_reg;
@@ -276,10 +284,11 @@ impl Planner {
             Vx = Qx + K.transpose() * (Quu * kff + Qu) + Qux.transpose() * kff;
             let m = Qxx + K.transpose() * (K * Quu) + K.transpose() * Qux + Qux.transpose() * K;
             Vxx = (m + m.transpose()) * 0.5;
+            promised -= kff * Qu + 0.5 * kff * kff * Quu;
             self.kff[k] = kff;
             self.kfb[k] = K;
         }
-        true
+        Some(promised)
     }
 
     /// Time-varying LQR gains along the current trajectory (κ_u's weights, terminal `P_u`).
@@ -311,9 +320,14 @@ impl Planner {
         while done < iterations {
             done += 1;
             self.linearize();
-            if !self.backward() {
+            let Some(promised) = self.backward() else {
                 self.mu = (self.mu * 10.0).min(MU_MAX);
                 continue;
+            };
+            if promised < CONVERGED * cost.abs().max(1e-12) {
+                // Converged: the step promises less than a successful one that ends the
+                // iterations would bring (no line search spent on it, issue 24).
+                break;
             }
             let mut improved = false;
             let mut alpha = 1.0;
@@ -324,7 +338,7 @@ impl Planner {
                     cost = c;
                     self.accept();
                     improved = true;
-                    if gain < 1e-5 {
+                    if gain < CONVERGED {
                         done = iterations; // converged
                     }
                     break;
