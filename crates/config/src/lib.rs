@@ -378,6 +378,13 @@ pub fn load(
     let excite = validate_excite(&main, &raw.excite)?;
     let throw = validate_throw(&main, &raw.throw)?;
     let mut planner = validate_planner(&main, &raw.planner)?;
+    if let Some(p) = &planner {
+        // Issue 23: a cycle's indivisible work must fit its replanning period.
+        pendubot_planner::check_fits(&p.settings, f64::from(rt.period_us) * 1e-6).map_err(|m| {
+            let k = planner_fit_key(&raw.planner);
+            main.error(&key(&["planner", k]), m)
+        })?;
+    }
 
     for (k, rel) in [
         ("gains", &raw.files.gains),
@@ -554,3 +561,17 @@ pub const MAX_SCHEDULE_S: f64 = 60.0;
 
 #[cfg(test)]
 mod tests;
+
+/// The `[planner]` key a refused planner cost is reported at: the first of the keys that set it
+/// that the file (or a `--set`) gives, else `max_horizon_s`.
+fn planner_fit_key(p: &raw::RawPlanner) -> &'static str {
+    if p.max_horizon_s.is_some() {
+        "max_horizon_s"
+    } else if p.dt_s.is_some() {
+        "dt_s"
+    } else if p.every_periods.is_some() {
+        "every_periods"
+    } else {
+        "max_horizon_s"
+    }
+}

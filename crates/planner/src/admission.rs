@@ -8,6 +8,7 @@
 //! [`Planning`] is the planning half both drivers share: the iLQR [`Planner`], the rules, and
 //! the plan the loop currently tracks (whose law the cycle holds over the lead).
 
+use crate::budget::Budget;
 use crate::ilqr::{Cycle, Hold, Planner, Target};
 use pendubot_control::{Estimate, HybridParams, Plan, PlanRules};
 
@@ -119,12 +120,20 @@ impl Planning {
 
     /// One planning cycle from the estimate `e` into `out`, for the loop time
     /// [`Admission::lead_s`] ahead, holding the law of `e.q` (with the current plan in the
-    /// planned throw) over the lead. Returns the cycle and whether its plan lands.
-    pub fn plan(&mut self, e: &Estimate, out: &mut Plan) -> (Cycle, bool) {
+    /// planned throw) over the lead, within `budget`. Returns the cycle and whether its plan
+    /// lands.
+    pub fn plan(&mut self, e: &Estimate, out: &mut Plan, budget: &Budget<'_>) -> (Cycle, bool) {
         let hold = Hold::of(e.q, Some(&self.current));
         let lead = self.admission.lead_s();
-        let c = self.planner.plan_ahead(&e.x_hat, e.t, hold, lead, out);
+        let c = self
+            .planner
+            .plan_ahead(&e.x_hat, e.t, hold, lead, out, budget);
         (c, self.admission.lands(out))
+    }
+
+    /// The budget of a cycle in virtual time (see [`crate::budget`]).
+    pub fn virtual_budget(&self) -> Budget<'static> {
+        Budget::virtual_time(self.planner.settings(), self.admission.ts())
     }
 
     /// Admits `candidate` against the latest estimate `now`: if it passes, it becomes the

@@ -67,7 +67,8 @@ impl PlanSource for VirtualPlanner {
             return;
         }
         self.cycles += 1;
-        let (c, lands) = self.planning.plan(e, &mut self.pending);
+        let budget = self.planning.virtual_budget();
+        let (c, lands) = self.planning.plan(e, &mut self.pending, &budget);
         if lands {
             self.release_at = Some(k + self.planning.admission.latency_periods());
         }

@@ -21,6 +21,7 @@
 //! had taken exactly that long: what the virtual driver models.
 
 use crate::admission::{PlanSource, Planning};
+use crate::budget::Budget;
 use crate::ilqr::Cycle;
 use pendubot_control::{Estimate, HybridParams, Plan};
 use std::panic::AssertUnwindSafe;
@@ -205,10 +206,10 @@ impl PlannerSide {
     /// One cycle from the estimate `e`: plan, wait until the loop reaches the plan's start (or
     /// `stop`), and publish the plan if the rules admit it then. Returns the cycle and whether
     /// its plan landed.
-    fn run_cycle(&mut self, e: &Estimate, stop: &AtomicBool) -> (Cycle, bool) {
+    fn run_cycle(&mut self, e: &Estimate, stop: &AtomicBool, budget: &Budget<'_>) -> (Cycle, bool) {
         let out = self.plans.input_buffer_mut();
-        let (c, lands) = self.planning.plan(e, out);
-        if lands {
+        let (c, lands) = self.planning.plan(e, out, budget);
+        if lands && !c.cancelled {
             let adm = self.planning.admission;
             let mut now = self.estimate.read().e;
             while !stop.load(Ordering::Relaxed) && !adm.reached(self.plans.input_buffer_mut(), &now)
@@ -229,9 +230,9 @@ impl PlannerSide {
     }
 
     /// One real-time cycle: if the supervisor wants a plan and the estimate is new, plan from
-    /// it. None when there was nothing to do; else the cycle and its computing time (without
-    /// the wait), s.
-    pub fn cycle(&mut self, stop: &AtomicBool) -> Option<(Cycle, f64)> {
+    /// it within `period` of the real clock (a stop cancels it). None when there was nothing to
+    /// do; else the cycle and its computing time (without the wait), s.
+    pub fn cycle(&mut self, stop: &AtomicBool, period: Duration) -> Option<(Cycle, f64)> {
         let Seq { e, seq } = *self.estimate.read();
         if seq == 0 || seq == self.last_seq {
             return None;
@@ -242,7 +243,11 @@ impl PlannerSide {
             return None;
         }
         let start = Instant::now();
-        let (c, _) = self.run_cycle(&e, stop);
+        let budget = Budget::Clock {
+            deadline: start + period,
+            stop,
+        };
+        let (c, _) = self.run_cycle(&e, stop, &budget);
         Some((c, start.elapsed().as_secs_f64()))
     }
 
@@ -270,7 +275,9 @@ impl PlannerSide {
         }
         self.link.taken.store(s, Ordering::Release);
         let start = Instant::now();
-        let (c, landed) = self.run_cycle(&e, stop);
+        // Lockstep runs in virtual time: the virtual driver's budget, so both give the same runs.
+        let budget = self.planning.virtual_budget();
+        let (c, landed) = self.run_cycle(&e, stop, &budget);
         self.link
             .done
             .store((s << 1) | u64::from(landed), Ordering::Release);
@@ -360,7 +367,7 @@ pub fn spawn(
                     fault(wakeups);
                     wakeups += 1;
                     let c = match pacing {
-                        Pacing::RealTime => side.cycle(&stop),
+                        Pacing::RealTime => side.cycle(&stop, period),
                         Pacing::Lockstep => side.lockstep_cycle(&stop),
                     };
                     if let Some((_, d)) = c {

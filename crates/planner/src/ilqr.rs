@@ -25,6 +25,7 @@
 //! its end time (a shrinking horizon), or — without one — from the best of a few short
 //! torque pulses, each given a few iterations.
 
+use crate::budget::{BACKWARD_WORK, Budget, LINEARIZE_WORK, Spent};
 use nalgebra::{RowVector4, Vector4};
 use pendubot_control::{Bootstrap, HybridParams, Plan, PlannerSettings as Settings, Q, Stabilizer};
 use pendubot_model::{
@@ -98,6 +99,12 @@ pub struct Cycle {
     pub v_end: f64,
     /// Whether it started from the previous plan.
     pub warm: bool,
+    /// Work done (units of [`crate::budget`]).
+    pub work: u64,
+    /// Whether the budget ended the iterations early.
+    pub over_budget: bool,
+    /// Whether a stop cancelled the cycle (its plan is empty and does not land).
+    pub cancelled: bool,
 }
 
 /// The planner: settings, target, and every buffer a cycle needs, allocated once.
@@ -123,10 +130,15 @@ pub struct Planner {
     /// The previous cycle's start time and horizon end (for the warm start).
     prev: Option<(f64, f64)>,
     cycles: u64,
+    /// Work done in the current cycle, and what the last check of its budget said.
+    work: u64,
+    spent: Spent,
 }
 
 const MU_MIN: f64 = 1e-6;
 const MU_MAX: f64 = 1e8;
+/// Rollouts of one line search at most (α = 1, ½, …, 1/128).
+const LINE_SEARCH_TRIES: usize = 8;
 /// Relative cost reduction below which the iterations stop.
 const CONVERGED: f64 = 1e-5;
 
@@ -154,6 +166,8 @@ impl Planner {
             mu: MU_MIN,
             prev: None,
             cycles: 0,
+            work: 0,
+            spent: Spent::Within,
         }
     }
 
@@ -202,6 +216,7 @@ impl Planner {
         let lim = self.target.u_max;
         let mut x = *x0;
         let mut cost = 0.0;
+        self.work += self.n as u64;
         self.xs_new[0] = x;
         for k in 0..self.n {
             let u = match feedback {
@@ -230,6 +245,7 @@ impl Planner {
     }
 
     fn linearize(&mut self) {
+        self.work += self.n as u64 * LINEARIZE_WORK;
         let th = self.target.theta;
         for k in 0..self.n {
             let (f, g) = jacobian(&th, &self.xs[k], self.us[k]);
@@ -252,6 +268,7 @@ impl Planner {
         let mut Vx: Vector4<f64> = self.target.p_u * d_n * (2.0 * scale);
         let mut Vxx: Matrix4 = self.target.p_u * (2.0 * scale);
         let mut promised = 0.0;
+        self.work += n as u64 * BACKWARD_WORK;
         for k in (0..n).rev() {
             let x = &self.xs[k];
             let u = self.us[k];
@@ -298,6 +315,7 @@ impl Planner {
         let Q = Matrix4::from_diagonal(&Vector4::from(self.s.q_track)) * per;
         let R = self.s.r_track * per;
         let mut P = self.target.p_u;
+        self.work += self.n as u64 * BACKWARD_WORK;
         for k in (0..self.n).rev() {
             let A = &self.a[k];
             let B = &self.b[k];
@@ -314,10 +332,25 @@ impl Planner {
         }
     }
 
-    /// Up to `iterations` iLQR iterations on the current guess; returns (iterations, cost).
-    fn iterate(&mut self, x0: &State, iterations: usize, mut cost: f64) -> (usize, f64) {
+    /// Whether the cycle may go on: checks `budget` (and remembers what it said).
+    fn within(&mut self, budget: &Budget<'_>) -> bool {
+        if self.spent == Spent::Within {
+            self.spent = budget.check(self.work);
+        }
+        self.spent == Spent::Within
+    }
+
+    /// Up to `iterations` iLQR iterations on the current guess, while `budget` lasts; returns
+    /// (iterations, cost).
+    fn iterate(
+        &mut self,
+        x0: &State,
+        iterations: usize,
+        mut cost: f64,
+        budget: &Budget<'_>,
+    ) -> (usize, f64) {
         let mut done = 0;
-        while done < iterations {
+        while done < iterations && self.within(budget) {
             done += 1;
             self.linearize();
             let Some(promised) = self.backward() else {
@@ -331,7 +364,10 @@ impl Planner {
             }
             let mut improved = false;
             let mut alpha = 1.0;
-            for _ in 0..8 {
+            for _ in 0..LINE_SEARCH_TRIES {
+                if !self.within(budget) {
+                    break;
+                }
                 let c = self.rollout(x0, Some(alpha));
                 if c < cost {
                     let gain = (cost - c) / cost.abs().max(1e-12);
@@ -365,6 +401,7 @@ impl Planner {
         let old_n = self.n;
         let mut x = *x0;
         let mut cost = 0.0;
+        self.work += n as u64;
         self.xs_new[0] = x;
         for k in 0..n {
             let j = k + shift;
@@ -388,7 +425,13 @@ impl Planner {
     /// Cold starts over `n` knots: a few torque pulses (none, ±u_max/2 for 0.1 s or 0.25 s),
     /// each improved by half a cycle's iterations; the best replaces the current trajectory if
     /// it beats `incumbent`. Returns (iterations, cost, whether a cold start won).
-    fn cold(&mut self, x0: &State, n: usize, incumbent: f64) -> (usize, f64, bool) {
+    fn cold(
+        &mut self,
+        x0: &State,
+        n: usize,
+        incumbent: f64,
+        budget: &Budget<'_>,
+    ) -> (usize, f64, bool) {
         let dt = self.s.dt_s;
         let keep_n = self.n;
         if incumbent.is_finite() {
@@ -405,6 +448,10 @@ impl Planner {
             (0.5, 0.25),
             (-0.5, 0.25),
         ] {
+            // (The first candidate runs whatever the budget when there is nothing to keep.)
+            if best.0.is_finite() && !self.within(budget) {
+                break;
+            }
             self.n = n;
             let pulse = (len / dt).round() as usize;
             for k in 0..n {
@@ -418,7 +465,7 @@ impl Planner {
             self.mu = MU_MIN;
             let c0 = self.rollout(x0, None);
             self.accept();
-            let (it, c) = self.iterate(x0, few, c0);
+            let (it, c) = self.iterate(x0, few, c0, budget);
             iterations += it;
             if c < best.0 {
                 best = (c, n, true);
@@ -446,6 +493,7 @@ impl Planner {
         hold: Hold<'_>,
         lead_s: f64,
         out: &mut Plan,
+        budget: &Budget<'_>,
     ) -> Cycle {
         let ts = self.target.ts;
         let steps = (lead_s / ts).round().max(0.0) as u64;
@@ -461,14 +509,28 @@ impl Planner {
             .clamp(-self.target.u_max, self.target.u_max);
             x = rk4_step(&th, &x, u, nalgebra::Vector2::zeros(), ts);
         }
-        self.plan(&x, t + steps as f64 * ts, out)
+        self.plan_within(&x, t + steps as f64 * ts, out, budget)
     }
 
     /// One planning cycle from the estimate `x0` at loop time `t0`: writes the plan into `out`
     /// (its buffers are reused) and returns what the cycle did.
     pub fn plan(&mut self, x0: &State, t0: f64, out: &mut Plan) -> Cycle {
+        self.plan_within(x0, t0, out, &Budget::Unlimited)
+    }
+
+    /// [`Planner::plan`] within `budget`: the iterations end when it is spent (the plan is
+    /// the best trajectory so far), and a cancelled cycle leaves `out` empty, not landing.
+    pub fn plan_within(
+        &mut self,
+        x0: &State,
+        t0: f64,
+        out: &mut Plan,
+        budget: &Budget<'_>,
+    ) -> Cycle {
         let dt = self.s.dt_s;
         self.cycles += 1;
+        self.work = 0;
+        self.spent = Spent::Within;
         let min_n = ((self.s.min_horizon_s / dt).round() as usize).clamp(1, self.cap);
         let cold_n = ((self.s.horizon_s / dt).round() as usize).clamp(min_n, self.cap);
         let mut cost = f64::INFINITY;
@@ -495,20 +557,38 @@ impl Planner {
             warm = true;
             if !self.lands() {
                 // Stuck: let the cold starts compete with it.
-                let (it, c) = self.iterate(x0, self.s.iterations, cost);
+                let (it, c) = self.iterate(x0, self.s.iterations, cost, budget);
                 iterations += it;
                 cost = c;
             }
         }
         if !warm || !self.lands() {
-            let (it, c, took) = self.cold(x0, cold_n, cost);
+            let (it, c, took) = self.cold(x0, cold_n, cost, budget);
             iterations += it;
             cost = c;
             warm &= !took;
         }
-        let (it, c) = self.iterate(x0, self.s.iterations, cost);
+        let (it, c) = self.iterate(x0, self.s.iterations, cost, budget);
         iterations += it;
         cost = c;
+        if self.spent == Spent::Cancelled {
+            // A stop: nothing is handed on, and the next cycle starts cold.
+            self.prev = None;
+            out.id = self.cycles;
+            out.x.clear();
+            out.u.clear();
+            out.k.clear();
+            out.v_end = f64::INFINITY;
+            return Cycle {
+                iterations,
+                cost,
+                v_end: f64::INFINITY,
+                warm,
+                work: self.work,
+                over_budget: false,
+                cancelled: true,
+            };
+        }
         self.linearize();
         self.tracking_gains();
         self.prev = Some((t0, t0 + self.n as f64 * dt));
@@ -529,6 +609,9 @@ impl Planner {
             cost,
             v_end: out.v_end,
             warm,
+            work: self.work,
+            over_budget: self.spent == Spent::Over,
+            cancelled: false,
         }
     }
 }

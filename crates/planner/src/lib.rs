@@ -6,10 +6,12 @@
 //! a triple buffer of preallocated plans: no lock, no allocation, no system call.
 
 pub mod admission;
+pub mod budget;
 pub mod drive;
 pub mod handoff;
 pub mod ilqr;
 
 pub use admission::{Admission, NoPlans, PlanSource, Planning};
+pub use budget::{Budget, check_fits};
 pub use drive::VirtualPlanner;
 pub use ilqr::{Cycle, Planner, Target};

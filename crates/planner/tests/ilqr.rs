@@ -204,3 +204,69 @@ fn a_planner_thread_that_panics_is_seen_at_the_next_period_and_offers_no_plans()
     assert!(stats.panicked);
     assert!(stats.cycles <= 3, "{} cycles in 3 wake-ups", stats.cycles);
 }
+
+/// Issue 23, row 2: a cycle stops at its budget of work, whatever the settings, and still
+/// hands on a whole plan (the best trajectory so far); HEAVY's settings are in range, so the
+/// configuration's own check is left out here (`load` would refuse them).
+#[test]
+fn row2_a_cycle_ends_at_its_work_budget_with_a_whole_plan() {
+    use pendubot_planner::Budget;
+    use pendubot_planner::budget::indivisible_work;
+    let p = params(&[]);
+    let heavy = pendubot_control::PlannerSettings {
+        dt_s: 0.0005,
+        horizon_s: 10.0,
+        max_horizon_s: 10.0,
+        iterations: 1000,
+        every_periods: 1,
+        ..p.planner.unwrap().settings
+    };
+    let x0 = State::new(1.8, 2.0, -1.0, -3.0);
+    for settings in [p.planner.unwrap().settings, heavy] {
+        let limit = 5_000;
+        let mut planner = Planner::new(settings, Target::of(&p));
+        let mut plan = planner.empty_plan();
+        let c = planner.plan_within(&x0, 0.0, &mut plan, &Budget::Work(limit));
+        assert!(c.over_budget && !c.cancelled, "{c:?}");
+        assert!(
+            c.work <= limit + indivisible_work(&settings),
+            "{} units against {limit} + {}",
+            c.work,
+            indivisible_work(&settings)
+        );
+        assert!(!plan.u.is_empty() && plan.x.len() == plan.u.len() + 1);
+        assert!(plan.u.iter().all(|u| u.abs() <= p.torque_limit_nm));
+        // Unbounded, the same start does more.
+        let mut free = Planner::new(settings, Target::of(&p));
+        let mut out = free.empty_plan();
+        if settings.iterations < 100 {
+            let all = free.plan(&x0, 0.0, &mut out);
+            assert!(all.work > limit && !all.over_budget, "{all:?}");
+        }
+    }
+}
+
+/// Issue 23, row 1: a stop cancels a cycle on the real clock: nothing is handed on.
+#[test]
+fn row1_a_stop_cancels_a_real_clock_cycle_and_leaves_no_plan() {
+    use pendubot_planner::Budget;
+    use std::sync::atomic::AtomicBool;
+    let p = params(&[]);
+    let settings = p.planner.unwrap().settings;
+    let stop = AtomicBool::new(true);
+    let budget = Budget::Clock {
+        deadline: std::time::Instant::now() + std::time::Duration::from_secs(60),
+        stop: &stop,
+    };
+    let mut planner = Planner::new(settings, Target::of(&p));
+    let mut plan = planner.empty_plan();
+    let c = planner.plan_within(&State::new(1.8, 2.0, -1.0, -3.0), 0.0, &mut plan, &budget);
+    assert!(c.cancelled && !c.over_budget, "{c:?}");
+    assert!(plan.u.is_empty() && plan.v_end.is_infinite());
+    // (The first cold candidate runs whatever the budget; only it.)
+    assert!(c.work < 4 * planner_knots(&settings), "{c:?}");
+}
+
+fn planner_knots(s: &pendubot_control::PlannerSettings) -> u64 {
+    (s.horizon_s / s.dt_s).round() as u64 * 10
+}

@@ -13,3 +13,4 @@ mod commands;
 mod common;
 mod hardening;
 mod logs;
+mod planner_budget;

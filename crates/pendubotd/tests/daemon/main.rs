@@ -8,6 +8,7 @@ mod diskfull;
 mod hardware;
 mod inproc;
 mod live;
+mod planner_stop;
 mod process;
 
 use std::path::{Path, PathBuf};

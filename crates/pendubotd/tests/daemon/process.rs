@@ -108,6 +108,12 @@ impl Daemon {
         }
     }
 
+    /// [`Daemon::wait_note`], returning when the message arrived.
+    pub(crate) fn wait_note_at(&mut self, prefix: &str) -> Instant {
+        self.wait_note(prefix);
+        Instant::now()
+    }
+
     pub(crate) fn signal(&self, sig: Signal) {
         kill(Pid::from_raw(self.child.id() as i32), sig).unwrap();
     }
