@@ -212,8 +212,11 @@ mod tests {
         // One in 60 fails: 98.3 %, never proven at the bound, 16 failures in 1000 ≤ 20.
         let (o, asked) = outcome(60, &check);
         assert!(o.passed && o.runs == 1000 && asked == 1000, "{o}");
-        // One in 45: 23 failures by 1000, so it fails once the 21st failure arrives.
+        // One in 45: 23 failures by 1000, 20 by the look at 900: the full count decides, no.
         let (o, _) = outcome(45, &check);
-        assert!(!o.passed && o.runs < 1000, "{o}");
+        assert!(!o.passed && o.runs == 1000, "{o}");
+        // One in 30: 24 failures by the look at 700, more than 1000 runs allow: no at 700.
+        let (o, _) = outcome(30, &check);
+        assert!(!o.passed && o.runs == 700, "{o}");
     }
 }
