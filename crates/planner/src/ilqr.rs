@@ -350,6 +350,7 @@ impl Planner {
         budget: &Budget<'_>,
     ) -> (usize, f64) {
         let mut done = 0;
+        let mut alpha0: f64 = 1.0;
         while done < iterations && self.within(budget) {
             done += 1;
             self.linearize();
@@ -363,7 +364,7 @@ impl Planner {
                 break;
             }
             let mut improved = false;
-            let mut alpha = 1.0;
+            let mut alpha = alpha0;
             for _ in 0..LINE_SEARCH_TRIES {
                 if !self.within(budget) {
                     break;
@@ -374,6 +375,7 @@ impl Planner {
                     cost = c;
                     self.accept();
                     improved = true;
+                    alpha0 = (2.0 * alpha).min(1.0);
                     if gain < CONVERGED {
                         done = iterations; // converged
                     }
