@@ -62,11 +62,20 @@ pub fn run(
             .iter()
             .map(|m| m.score.slowest_catch_s)
             .fold(0.0, f64::max);
-        let tau = (((slowest + 0.25) / 0.05).ceil() * 0.05).min(setup.horizon_s);
-        outln!(
-            "  time-out τ_{} = {tau:.2} s (slowest catch {slowest:.3} s + 0.25 s)",
-            kind.name()
-        );
+        let wanted = ((slowest + 0.25) / 0.05).ceil() * 0.05;
+        let tau = wanted.min(setup.horizon_s);
+        if tau < wanted {
+            outln!(
+                "  time-out τ_{} = {tau:.2} s: the throw's horizon (the slowest catch {slowest:.3} s + 0.25 s would be {wanted:.2} s)",
+                kind.name()
+            );
+        } else {
+            outln!(
+                "  time-out τ_{} = {tau:.2} s (the slowest catch {slowest:.3} s + 0.25 s, rounded up to 0.05 s)",
+                kind.name()
+            );
+        }
+        outln!("{}", verdict(kind, &plants.names, &family.rates()).1);
         if write {
             let path = schedule_path(c, kind);
             let text = schedule_file(c, kind, &family, tau);
@@ -141,6 +150,59 @@ pub fn report(kind: ThrowKind, family: &Family, plants: &PlantSet) -> String {
         );
     }
     out
+}
+
+/// The landing rate each plant of the design set must reach for a throw to be reported OK.
+const OK_RATE: f64 = 0.95;
+
+/// The verdict on a family from each plant's landing rate (`names` and `rates` in the plant
+/// set's order): OK when every plant lands at least [`OK_RATE`] of its starts, else WARN with
+/// the plants below it (worst first) and what to try. Returns (ok, the line).
+pub fn verdict(kind: ThrowKind, names: &[String], rates: &[f64]) -> (bool, String) {
+    let mut weak: Vec<(&String, f64)> = names
+        .iter()
+        .zip(rates)
+        .filter(|(_, r)| **r < OK_RATE)
+        .map(|(n, r)| (n, *r))
+        .collect();
+    weak.sort_by(|a, b| a.1.total_cmp(&b.1));
+    if weak.is_empty() {
+        let worst = names
+            .iter()
+            .zip(rates)
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(String::new(), |(n, r)| {
+                format!(" (the worst, {n}: {:.0} %)", 100.0 * r)
+            });
+        return (
+            true,
+            format!(
+                "  OK: α_{} lands at least {:.0} % of the starts on every one of the {} plants{worst}",
+                kind.name(),
+                100.0 * OK_RATE,
+                names.len()
+            ),
+        );
+    }
+    let list: Vec<String> = weak
+        .iter()
+        .take(5)
+        .map(|(n, r)| format!("{n} {:.0} %", 100.0 * r))
+        .collect();
+    let more = if weak.len() > 5 { ", …" } else { "" };
+    (
+        false,
+        format!(
+            "  WARN: α_{} lands less than {:.0} % of the starts on {} of the {} plants ({}{more}); \
+             try more search (`--refine-steps 200`), more members (`throw.design_family_max`), \
+             or a smaller box (`throw.design_box`, with the rig identified closer to it)",
+            kind.name(),
+            100.0 * OK_RATE,
+            weak.len(),
+            names.len(),
+            list.join(", ")
+        ),
+    )
 }
 
 /// "the model", or the θ scale factors of a perturbed design model relative to `nominal`.
@@ -229,4 +291,28 @@ fn schedule_file(c: &Config, kind: ThrowKind, family: &Family, tau: f64) -> Stri
         );
     }
     text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(n: &[&str]) -> Vec<String> {
+        n.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn every_plant_at_95_percent_is_ok_and_one_below_is_a_warning_naming_it() {
+        let n = names(&["nominal", "theta1x0.80", "random0"]);
+        let (ok, line) = verdict(ThrowKind::RToU, &n, &[1.0, 0.96, 0.95]);
+        assert!(ok && line.starts_with("  OK: α_r_to_u"), "{line}");
+        assert!(line.contains("the worst, random0: 95 %"), "{line}");
+        let (ok, line) = verdict(ThrowKind::RToU, &n, &[1.0, 0.4, 0.9]);
+        assert!(!ok && line.starts_with("  WARN: α_r_to_u"), "{line}");
+        assert!(
+            line.contains("on 2 of the 3 plants (theta1x0.80 40 %, random0 90 %)"),
+            "{line}"
+        );
+        assert!(line.contains("--refine-steps"), "{line}");
+    }
 }
