@@ -1,10 +1,13 @@
 //! `pendubot bench global|robustness|knockdown`: the bench engine of `pendubot_runner::bench`
 //! on the configured controller and simulated board, on every core, with a progress bar on
-//! stderr, a short summary on stdout, the full report as JSON (`--json`) and a plot (`--plot`).
-//! See docs/cli.md for the JSON keys.
+//! stderr, a short summary on stdout, the full report as JSON (`--json`, `-` for stdout: the
+//! summary then goes to stderr) and a plot (`--plot`). Every argument is checked by clap
+//! (`crate::args`, `crate::output`) before a run starts. See docs/cli.md for the JSON keys.
 
-use crate::common::{ConfigArgs, progress_bar};
-use anyhow::{Context, Result, bail};
+use crate::args;
+use crate::common::{ConfigArgs, Lines, progress_bar, usage};
+use crate::output::{self, Output};
+use anyhow::Result;
 use clap::{Args, Subcommand};
 use pendubot::plot::bench as bench_plot;
 use pendubot_config::{Config, ScheduleRequirement};
@@ -23,14 +26,15 @@ pub struct CommonArgs {
     /// The bench's seed: run i uses seed·10⁶ + i.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Worker threads (default: every core). Results do not depend on it.
-    #[arg(long)]
+    /// Worker threads, 1…1024 (default: every core). Results do not depend on it.
+    #[arg(long, value_parser = args::jobs)]
     pub jobs: Option<usize>,
-    /// Write the full report (configuration, seeds, every case) as JSON.
-    #[arg(long, value_name = "FILE")]
-    pub json: Option<PathBuf>,
+    /// Write the full report (configuration, seeds, every case) as JSON; `-` for stdout (the
+    /// summary then goes to stderr).
+    #[arg(long, value_name = "FILE", value_parser = output::file_or_stdout)]
+    pub json: Option<Output>,
     /// Draw the bench's plot to a PNG.
-    #[arg(long, value_name = "FILE.png")]
+    #[arg(long, value_name = "FILE.png", value_parser = output::png_file)]
     pub plot: Option<PathBuf>,
     /// The planner driver: `virtual` (the planner in the loop's thread, its latency modelled;
     /// the default) or `thread` (the daemon's planner thread, in lockstep with the virtual
@@ -54,11 +58,11 @@ pub enum BenchCommand {
     Global {
         #[command(flatten)]
         common: CommonArgs,
-        /// Number of random starts.
-        #[arg(long, default_value_t = 1000)]
+        /// Number of random starts, 1…10⁶.
+        #[arg(long, default_value_t = 1000, value_parser = args::runs)]
         runs: usize,
-        /// Simulated duration of each run, s.
-        #[arg(long, default_value_t = 30.0)]
+        /// Simulated duration of each run, s (more than 0, at most 86400).
+        #[arg(long, default_value_t = 30.0, value_parser = args::duration_s)]
         duration: f64,
     },
     /// The double-pendulum robustness criteria (model mismatch, noise, motor, delay,
@@ -66,15 +70,15 @@ pub enum BenchCommand {
     Robustness {
         #[command(flatten)]
         common: CommonArgs,
-        /// Values per criterion (the benchmark's 21; fewer only for a quick check, whose
-        /// scores are not comparable).
-        #[arg(long, default_value_t = 21)]
+        /// Values per criterion, 2…1000 (the benchmark's 21; fewer only for a quick check,
+        /// whose scores are not comparable).
+        #[arg(long, default_value_t = 21, value_parser = args::values)]
         values: usize,
         /// Runs per σ of the noise criteria (the benchmark's 10).
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, value_parser = args::runs)]
         noise_runs: usize,
         /// Runs of the perturbation criterion (the benchmark's 50).
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = args::runs)]
         perturbation_runs: usize,
     },
     /// The per-parameter grid: each θi of the true plant alone scaled by each factor, random
@@ -83,24 +87,24 @@ pub enum BenchCommand {
         #[command(flatten)]
         common: CommonArgs,
         /// Random starts per cell.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 20, value_parser = args::runs)]
         runs: usize,
-        /// Simulated duration of each run, s.
-        #[arg(long, default_value_t = 30.0)]
+        /// Simulated duration of each run, s (more than 0, at most 86400).
+        #[arg(long, default_value_t = 30.0, value_parser = args::duration_s)]
         duration: f64,
-        /// The scale factors (default: 0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2).
-        #[arg(long, value_delimiter = ',')]
+        /// The scale factors, positive (default: 0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2).
+        #[arg(long, value_delimiter = ',', value_parser = args::scale)]
         scales: Vec<f64>,
         /// The θ indices to scale, 1…7 (default all).
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', value_parser = args::theta_index)]
         thetas: Vec<usize>,
     },
     /// 60 s episodes with 15 scripted resets to random angles: uptime score.
     Knockdown {
         #[command(flatten)]
         common: CommonArgs,
-        /// Number of episodes.
-        #[arg(long, default_value_t = 10)]
+        /// Number of episodes, 1…10⁶.
+        #[arg(long, default_value_t = 10, value_parser = args::runs)]
         runs: usize,
     },
 }
@@ -117,35 +121,26 @@ struct Header<'a> {
     config: &'a str,
 }
 
-/// The loaded configuration and the engine's inputs.
+/// The loaded configuration, the engine's inputs, and where the summary lines go.
 struct Prepared {
     config: Config,
     bench: Bench,
+    lines: Lines,
+}
+
+/// Refuses a bench of more than [`args::MAX_RUNS`] runs in all (their seeds would repeat
+/// those of the next bench seed): a usage error, before any run.
+fn check_total(total: usize, what: &str) -> Result<()> {
+    if total > args::MAX_RUNS {
+        return Err(usage(format!(
+            "{what} make {total} runs; at most {} (run i is seeded seed·10⁶ + i)",
+            args::MAX_RUNS
+        )));
+    }
+    Ok(())
 }
 
 fn prepare(common: &CommonArgs) -> Result<Prepared> {
-    if common.jobs == Some(0) {
-        bail!("--jobs must be at least 1");
-    }
-    for (flag, p) in [("--json", &common.json), ("--plot", &common.plot)] {
-        if let Some(p) = p {
-            let dir = p.parent().filter(|d| !d.as_os_str().is_empty());
-            if let Some(d) = dir
-                && !d.is_dir()
-            {
-                bail!(
-                    "{flag} {}: folder {} does not exist",
-                    p.display(),
-                    d.display()
-                );
-            }
-        }
-    }
-    if let Some(p) = &common.plot
-        && p.extension().is_none_or(|e| e != "png")
-    {
-        bail!("--plot {}: the plot is a PNG (FILE.png)", p.display());
-    }
     let config = common.config.load(ScheduleRequirement::Required)?;
     let params = config.hybrid_params()?;
     let mut prefix = format!(
@@ -166,7 +161,15 @@ fn prepare(common: &CommonArgs) -> Result<Prepared> {
             DriverArg::Thread => PlannerDriver::Thread,
         },
     };
-    Ok(Prepared { config, bench })
+    let lines = match common.json {
+        Some(Output::Stdout) => Lines::Stderr,
+        _ => Lines::Stdout,
+    };
+    Ok(Prepared {
+        config,
+        bench,
+        lines,
+    })
 }
 
 /// The SHA-256 of the resolved configuration, hex.
@@ -183,14 +186,14 @@ fn invocation() -> String {
 }
 
 /// Writes `header` and `report` merged into one JSON object.
-fn write_json(path: &Path, header: &Header, report: &impl Serialize) -> Result<()> {
+fn write_json(out: &Output, header: &Header, report: &impl Serialize) -> Result<()> {
     let mut v = serde_json::to_value(header)?;
     let r = serde_json::to_value(report)?;
     if let (Some(obj), serde_json::Value::Object(r)) = (v.as_object_mut(), r) {
         obj.extend(r);
     }
     let text = serde_json::to_string_pretty(&v)? + "\n";
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    out.write_all(text.as_bytes())
 }
 
 fn fmt_q(q: &Quantiles) -> String {
@@ -204,17 +207,21 @@ fn fmt_q(q: &Quantiles) -> String {
     )
 }
 
-fn print_failures(failures: &[Failure], what: &str) -> Result<()> {
+fn print_failures(lines: Lines, failures: &[Failure], what: &str) -> Result<()> {
     const SHOWN: usize = 10;
     if failures.is_empty() {
         return Ok(());
     }
-    outln!("{} {what} (reproduce with):", failures.len());
+    sayln!(lines, "{} {what} (reproduce with):", failures.len());
     for f in failures.iter().take(SHOWN) {
-        outln!("  {}", f.command);
+        sayln!(lines, "  {}", f.command);
     }
     if failures.len() > SHOWN {
-        outln!("  … and {} more (all in --json)", failures.len() - SHOWN);
+        sayln!(
+            lines,
+            "  … and {} more (all in --json)",
+            failures.len() - SHOWN
+        );
     }
     Ok(())
 }
@@ -232,11 +239,6 @@ pub fn run(command: &BenchCommand) -> Result<()> {
             noise_runs,
             perturbation_runs,
         } => {
-            if *values < 2 || *noise_runs == 0 || *perturbation_runs == 0 {
-                bail!(
-                    "--values must be at least 2, --noise-runs and --perturbation-runs at least 1"
-                );
-            }
             let opts = bench::RobustnessOptions {
                 seed: common.seed,
                 values: *values,
@@ -268,12 +270,6 @@ fn header<'a>(config: &'a Config, common: &CommonArgs, jobs: usize, wall_s: f64)
 }
 
 fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
-    if runs == 0 {
-        bail!("--runs must be at least 1");
-    }
-    if !(duration > 0.0 && duration.is_finite()) {
-        bail!("--duration must be a positive number of seconds, got {duration}");
-    }
     let p = prepare(common)?;
     let pb = progress_bar(runs as u64, "global");
     let start = Instant::now();
@@ -285,7 +281,8 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
     let report = bench::global(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    outln!(
+    sayln!(
+        p.lines,
         "global: {}/{} upright ({:.1} %) in {:.1} s wall on {} jobs",
         report.succeeded,
         report.runs,
@@ -293,19 +290,28 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
         wall_s,
         p.bench.jobs
     );
-    outln!("upright_since_s: {}", fmt_q(&report.upright_since_s));
-    outln!(
+    sayln!(
+        p.lines,
+        "upright_since_s: {}",
+        fmt_q(&report.upright_since_s)
+    );
+    sayln!(
+        p.lines,
         "throws: {} attempted, {} timed out",
         report.throws.attempted,
         report.throws.timed_out
     );
-    print_failures(&report.failures, "runs not upright")?;
+    print_failures(p.lines, &report.failures, "runs not upright")?;
     save(&p, common, wall_s, &report, |path| {
         bench_plot::global(path, &report)
     })
 }
 
 fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()> {
+    check_total(
+        opts.episodes(),
+        "--values, --noise-runs and --perturbation-runs",
+    )?;
     let p = prepare(common)?;
     let pb = progress_bar(opts.episodes() as u64, "robustness");
     let start = Instant::now();
@@ -313,7 +319,8 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let c = &report.criteria;
-    outln!(
+    sayln!(
+        p.lines,
         "robustness: overall {:.3} ({} episodes in {:.1} s wall on {} jobs)",
         report.overall,
         report.episodes,
@@ -329,22 +336,20 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
         ("perturbation", &c.perturbation),
     ] {
         let passed = crit.cases.iter().filter(|c| c.success).count();
-        outln!(
+        sayln!(
+            p.lines,
             "  {name:<18} {:.3}  ({passed}/{} cases)",
             crit.score,
             crit.cases.len()
         );
     }
-    print_failures(&report.failures, "episodes not near A_u at 10 s")?;
+    print_failures(p.lines, &report.failures, "episodes not near A_u at 10 s")?;
     save(&p, common, wall_s, &report, |path| {
         bench_plot::robustness(path, &report)
     })
 }
 
 fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
-    if runs == 0 {
-        bail!("--runs must be at least 1");
-    }
     let p = prepare(common)?;
     let scene = pendubot_log::SceneOptions::default();
     let opts = bench::KnockdownOptions {
@@ -358,7 +363,8 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
     let report = bench::knockdown(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    outln!(
+    sayln!(
+        p.lines,
         "knockdown: score {:.3} (uptime {:.1} of 60 s per episode) over {} episodes in {:.1} s wall on {} jobs",
         report.score,
         report.uptime_s,
@@ -366,19 +372,25 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
         wall_s,
         p.bench.jobs
     );
-    outln!(
+    sayln!(
+        p.lines,
         "swing-ups {}; recovery after a reset: {}; {} of {} resets not recovered from",
         report.swingups,
         fmt_q(&report.recovery_s),
         report.unrecovered,
         report.runs * bench::KNOCKDOWN_RESETS
     );
-    outln!(
+    sayln!(
+        p.lines,
         "\"up\": tip above 0.9·(l1 + l2) with the scene's l1 = {} m, l2 = {} m",
         opts.l1_m,
         opts.l2_m
     );
-    print_failures(&report.failures, "episodes with a reset not recovered from")?;
+    print_failures(
+        p.lines,
+        &report.failures,
+        "episodes with a reset not recovered from",
+    )?;
     save(&p, common, wall_s, &report, |path| {
         let seed = report.episodes.first().map_or(0, |e| e.seed);
         let (episode, resets, trace) = bench::knockdown_trace(&p.bench, &opts, seed, 10)?;
@@ -393,19 +405,6 @@ fn grid(
     scales: &[f64],
     thetas: &[usize],
 ) -> Result<()> {
-    if runs == 0 {
-        bail!("--runs must be at least 1");
-    }
-    if !(duration > 0.0 && duration.is_finite()) {
-        bail!("--duration must be a positive number of seconds, got {duration}");
-    }
-    if let Some(s) = scales.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-        bail!("--scales: {s} is not a positive factor");
-    }
-    if let Some(t) = thetas.iter().find(|t| !(1..=7).contains(*t)) {
-        bail!("--thetas: {t} is not a θ index 1…7");
-    }
-    let p = prepare(common)?;
     let opts = pendubot_runner::grid::GridOptions {
         thetas: if thetas.is_empty() {
             (1..=7).collect()
@@ -422,18 +421,16 @@ fn grid(
         seed: common.seed,
     };
     let n = opts.thetas.len() * opts.scales.len() * runs;
+    check_total(n, "--thetas × --scales × --runs")?;
+    let p = prepare(common)?;
     let pb = progress_bar(n as u64, "grid");
     let start = Instant::now();
     let report = pendubot_runner::grid::grid(&p.bench, &opts, &|k| pb.set_position(k as u64))?;
     let wall_s = start.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    {
-        use std::io::Write;
-        std::io::stdout()
-            .write_all(report.markdown().as_bytes())
-            .map_err(|e| anyhow::Error::new(crate::common::StdoutError(e)))?;
-    }
-    outln!(
+    p.lines.text(&report.markdown())?;
+    sayln!(
+        p.lines,
         "grid: {}/{} upright ({:.1} %) in {:.1} s wall on {} jobs",
         report.upright,
         report.runs,
@@ -441,7 +438,7 @@ fn grid(
         wall_s,
         p.bench.jobs
     );
-    print_failures(&report.failures, "runs not upright")?;
+    print_failures(p.lines, &report.failures, "runs not upright")?;
     save(&p, common, wall_s, &report, |path| {
         pendubot::plot::grid::heat_map(path, &report)
     })
@@ -455,9 +452,9 @@ fn save(
     report: &impl Serialize,
     plot: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<()> {
-    if let Some(path) = &common.json {
+    if let Some(out) = &common.json {
         write_json(
-            path,
+            out,
             &header(&p.config, common, p.bench.jobs, wall_s),
             report,
         )?;

@@ -1,4 +1,6 @@
-//! Options every command that reads the configuration shares.
+//! What the commands share: the configuration options (`--config`, `--set`) and the rule for a
+//! flag that contradicts them, the progress bar, the error types that choose the exit code,
+//! and the stdout/stderr writers that never panic.
 
 use anyhow::Result;
 use clap::Args;
@@ -26,6 +28,29 @@ impl ConfigArgs {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(pendubot_config::load(&self.config, &overrides, schedules)?)
     }
+
+    /// The last `--set KEY=…` of `key` (dotted), as typed; the one that takes effect.
+    pub fn set_of(&self, key: &str) -> Option<&str> {
+        self.set
+            .iter()
+            .rev()
+            .find(|s| Override::parse(s).is_ok_and(|o| o.key.join(".") == key))
+            .map(String::as_str)
+    }
+}
+
+/// The one rule for a command-line flag and a configuration key that say different things
+/// (`sim --live` and `live.enabled = false`, `sim --seed` and `--set sim.seed`): the flag
+/// wins, and this warning on stderr names both — the key's `--set` when one set it, else
+/// the configuration file. See docs/cli.md.
+pub fn warn_flag_wins(flag: &str, key: &str, config: &ConfigArgs) {
+    let origin = match config.set_of(key) {
+        Some(set) => format!("--set {set}"),
+        None => format!("{key} of {}", config.config.display()),
+    };
+    err_line(format_args!(
+        "warning: {flag} wins over {origin} (a command-line flag overrides the configuration)"
+    ));
 }
 
 /// A progress bar on stderr for long work (hidden when stderr is not a terminal).
@@ -82,6 +107,33 @@ impl std::fmt::Display for StdoutError {
 
 impl std::error::Error for StdoutError {}
 
+/// Whether `e` is a write to a reader that went away (`EPIPE`: `| head`), on stdout or on a
+/// path to it (`/dev/stdout`, a FIFO): `main` ends quietly with exit 0.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    let pipe = |io: &std::io::Error| io.kind() == std::io::ErrorKind::BrokenPipe;
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>().is_some_and(pipe)
+            || c.downcast_ref::<StdoutError>().is_some_and(|s| pipe(&s.0))
+    })
+}
+
+/// `e` and its causes, `: `-separated, each cause once: a cause whose text an outer message
+/// already quotes (a library error that prints its source too) is not repeated.
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
 /// Writes one line to stdout; a closed or full stdout is an error (never a panic): `main`
 /// ends quietly with exit 0 on a broken pipe, and with exit 1 on any other write error.
 pub fn out_line(args: std::fmt::Arguments<'_>) -> Result<()> {
@@ -98,6 +150,48 @@ pub fn err_line(args: std::fmt::Arguments<'_>) {
     let _ = writeln!(std::io::stderr(), "{args}");
 }
 
+/// Where a command's lines for people go: stdout, or stderr while stdout carries a document
+/// (`bench --json -`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lines {
+    /// Stdout (its errors as [`out_line`]'s).
+    Stdout,
+    /// Stderr (never an error).
+    Stderr,
+}
+
+impl Lines {
+    /// Writes one line.
+    pub fn line(self, args: std::fmt::Arguments<'_>) -> Result<()> {
+        match self {
+            Lines::Stdout => out_line(args),
+            Lines::Stderr => {
+                err_line(args);
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes `text` as it is (its own newlines).
+    pub fn text(self, text: &str) -> Result<()> {
+        use std::io::Write;
+        match self {
+            Lines::Stdout => std::io::stdout()
+                .write_all(text.as_bytes())
+                .map_err(|e| anyhow::Error::new(StdoutError(e))),
+            Lines::Stderr => {
+                let _ = std::io::stderr().write_all(text.as_bytes());
+                Ok(())
+            }
+        }
+    }
+}
+
+/// `outln!` to a [`Lines`]: `sayln!(lines, "…", …)`.
+macro_rules! sayln {
+    ($lines:expr, $($t:tt)*) => { $lines.line(format_args!($($t)*))? };
+}
+
 /// `println!` that returns the write error with `?` instead of panicking (see [`out_line`]).
 macro_rules! outln {
     () => { $crate::common::out_line(format_args!(""))? };
@@ -107,4 +201,51 @@ macro_rules! outln {
 /// `eprintln!` that never panics (see [`err_line`]).
 macro_rules! errln {
     ($($t:tt)*) => { $crate::common::err_line(format_args!($($t)*)) };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anyhow::Context;
+
+    /// A library error that prints its source in its own message, as `pendubot_log`'s
+    /// `WriterError::Write` does.
+    #[derive(Debug)]
+    struct Quoting(std::io::Error);
+
+    impl std::fmt::Display for Quoting {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "writing log file x.mcap failed: {}", self.0)
+        }
+    }
+
+    impl std::error::Error for Quoting {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn an_error_prints_each_cause_once() {
+        let io = std::io::Error::other("File too large (os error 27)");
+        let e = anyhow::Error::new(Quoting(io)).context("finishing the MCAP log");
+        assert_eq!(
+            error_text(&e),
+            "finishing the MCAP log: writing log file x.mcap failed: File too large (os error 27)"
+        );
+        let e: anyhow::Error = Err::<(), _>(std::io::Error::other("disk full"))
+            .context("writing a.csv")
+            .unwrap_err();
+        assert_eq!(error_text(&e), "writing a.csv: disk full");
+    }
+
+    #[test]
+    fn a_broken_pipe_is_found_behind_a_file_name_or_on_stdout() {
+        let pipe = || std::io::Error::from(std::io::ErrorKind::BrokenPipe);
+        let on_path = anyhow::Error::new(pipe()).context("writing /dev/stdout");
+        assert!(is_broken_pipe(&on_path));
+        assert!(is_broken_pipe(&anyhow::Error::new(StdoutError(pipe()))));
+        let full = anyhow::Error::new(std::io::Error::from(std::io::ErrorKind::StorageFull));
+        assert!(!is_broken_pipe(&full.context("writing x.csv")));
+    }
 }

@@ -2,10 +2,10 @@
 //! Also [`open_log`], the one place the CLI reads a log (shared with `identify` and `plot`),
 //! so every command reports a bad file the same way.
 
-use anyhow::{Context, Result, bail};
+use crate::output::{self, Output};
+use anyhow::{Result, bail};
 use clap::Subcommand;
 use pendubot_log::{LogContents, ReadOptions, StateSample, read_log_with};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(Subcommand, Debug)]
@@ -22,9 +22,9 @@ pub enum LogCommand {
     Export {
         /// The MCAP log.
         log: PathBuf,
-        /// The CSV file to write.
-        #[arg(long, value_name = "OUT.csv")]
-        csv: PathBuf,
+        /// The CSV file to write, or `-` for stdout.
+        #[arg(long, value_name = "OUT.csv", value_parser = output::file_or_stdout)]
+        csv: Output,
         /// Read what precedes damage in a truncated file instead of failing.
         #[arg(long)]
         tolerant: bool,
@@ -96,17 +96,15 @@ pub fn csv_line(s: &StateSample) -> String {
     )
 }
 
-fn export(path: &Path, out: &Path, tolerant: bool) -> Result<()> {
+fn export(path: &Path, out: &Output, tolerant: bool) -> Result<()> {
     let log = open_log(path, tolerant)?;
-    let f = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "{CSV_HEADER}")?;
+    let mut w = out.create()?;
+    w.line(CSV_HEADER)?;
     for s in &log.states {
-        writeln!(w, "{}", csv_line(s))?;
+        w.line(&csv_line(s))?;
     }
-    w.flush()
-        .with_context(|| format!("writing {}", out.display()))?;
-    errln!("wrote {} states to {}", log.states.len(), out.display());
+    w.finish()?;
+    errln!("wrote {} states to {}", log.states.len(), out.name());
     Ok(())
 }
 

@@ -6,6 +6,7 @@
 
 #[macro_use]
 mod common;
+mod args;
 mod bench_cmd;
 mod board_cmd;
 mod design_cmd;
@@ -14,6 +15,7 @@ mod design_throws_cl;
 mod identify_cmd;
 mod log_cmd;
 mod model_cmd;
+mod output;
 mod plot_cmd;
 mod sim_cmd;
 
@@ -92,13 +94,11 @@ fn main() -> ExitCode {
 /// The exit code of a command's result, its error printed on stderr (never panicking).
 fn exit_code(result: anyhow::Result<()>) -> u8 {
     let Err(e) = result else { return 0 };
-    if let Some(common::StdoutError(io)) = e.downcast_ref::<common::StdoutError>()
-        && io.kind() == std::io::ErrorKind::BrokenPipe
-    {
-        // The reader went away (`| head`): a normal end, quietly.
+    if common::is_broken_pipe(&e) {
+        // The reader went away (`| head`, also through `/dev/stdout`): a normal end, quietly.
         return 0;
     }
-    errln!("error: {e:#}");
+    errln!("error: {}", common::error_text(&e));
     if e.downcast_ref::<pendubot_config::ConfigError>().is_some()
         || e.downcast_ref::<common::UsageError>().is_some()
     {

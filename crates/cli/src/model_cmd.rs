@@ -1,7 +1,7 @@
 //! `pendubot model linearize --at upright|rest|ur|ru [--json]`.
 
 use crate::common::ConfigArgs;
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use clap::Subcommand;
 use pendubot_config::ScheduleRequirement;
 use pendubot_model::Equilibrium;
@@ -11,8 +11,8 @@ pub enum ModelCommand {
     /// The linearization ẋ = F (x − A) + G u at an equilibrium (eq. 4 at upright, eq. 5 at rest).
     Linearize {
         /// upright | rest | ur | ru
-        #[arg(long)]
-        at: String,
+        #[arg(long, value_parser = crate::args::equilibrium)]
+        at: Equilibrium,
         /// Print {"A": [[4x4]], "B": [4]} as JSON.
         #[arg(long)]
         json: bool,
@@ -24,9 +24,7 @@ pub enum ModelCommand {
 pub fn run(cmd: &ModelCommand) -> Result<()> {
     match cmd {
         ModelCommand::Linearize { at, json, config } => {
-            let eq = Equilibrium::from_name(at).ok_or_else(|| {
-                anyhow!("unknown equilibrium `{at}` (expected upright, rest, ur or ru)")
-            })?;
+            let eq = *at;
             let c = config.load(ScheduleRequirement::Ignored)?;
             let (f, g) = c.plant.linearize(eq);
             let a: Vec<Vec<f64>> = (0..4)

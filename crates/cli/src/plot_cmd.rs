@@ -12,23 +12,23 @@
 //! headless machine with no fonts installed.
 
 use crate::log_cmd::open_log;
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use clap::Args;
-use pendubot::plot::{draw_log, error_text, register_font};
+use pendubot::plot::{draw_log, register_font};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
     /// The MCAP log.
     pub log: PathBuf,
-    /// The PNG to write.
-    #[arg(short = 'o', long = "output", value_name = "FIG.png")]
+    /// The PNG to write (its folder must exist).
+    #[arg(short = 'o', long = "output", value_name = "FIG.png", value_parser = crate::output::png_file)]
     pub output: PathBuf,
-    /// Image width, px.
-    #[arg(long, default_value_t = 1200)]
+    /// Image width, px (300…10000).
+    #[arg(long, default_value_t = 1200, value_parser = clap::value_parser!(u32).range(300..=10_000))]
     pub width: u32,
-    /// Image height, px.
-    #[arg(long, default_value_t = 900)]
+    /// Image height, px (300…10000).
+    #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u32).range(300..=10_000))]
     pub height: u32,
     /// Read what precedes damage in a truncated file instead of failing.
     #[arg(long)]
@@ -40,17 +40,6 @@ pub struct PlotArgs {
 }
 
 pub fn run(args: &PlotArgs) -> Result<()> {
-    if args.width < 300 || args.height < 300 || args.width > 10_000 || args.height > 10_000 {
-        return Err(crate::common::usage(
-            "--width and --height must be between 300 and 10000 px",
-        ));
-    }
-    if args.output.is_dir() {
-        return Err(crate::common::usage(format!(
-            "-o {}: is a directory; give the PNG file to write, e.g. -o run.png",
-            args.output.display()
-        )));
-    }
     let log = open_log(&args.log, args.tolerant)?;
     register_font()?;
     draw_log(
@@ -58,14 +47,7 @@ pub fn run(args: &PlotArgs) -> Result<()> {
         &args.output,
         (args.width, args.height),
         args.dashboard,
-    )
-    .map_err(|e| {
-        anyhow!(
-            "drawing {}: {}",
-            args.output.display(),
-            error_text(e.as_ref())
-        )
-    })?;
+    )?;
     errln!(
         "wrote {} ({} states, {} mode changes)",
         args.output.display(),

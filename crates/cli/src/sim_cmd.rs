@@ -1,7 +1,8 @@
 //! `pendubot sim`: the hybrid controller (or the identification excitation) on the simulated
 //! board, in virtual time or paced to the wall clock (`--realtime`). See docs/cli.md.
 
-use crate::common::{ConfigArgs, usage};
+use crate::common::{ConfigArgs, usage, warn_flag_wins};
+use crate::output::{OutWriter, Output, is_csv_name};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use pendubot_config::{Config, ScheduleRequirement};
@@ -17,7 +18,6 @@ use pendubot_runner::sim::{
     simulate_with, state_fault,
 };
 use pendubot_runner::{Runtime, Stop};
-use std::io::Write;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -36,7 +36,7 @@ pub struct SimArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
     /// Simulated duration, s (more than 0, at most 86400).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = crate::args::duration_s)]
     pub duration: f64,
     /// Where the true plant starts: rest, upright, ur, ru or random (angles uniform on the
     /// circle, velocities uniform in ±5 rad/s, from --seed).
@@ -63,25 +63,23 @@ pub struct SimArgs {
     /// to (PHI1, PHI2) and ignores the controller's command meanwhile; may be repeated.
     #[arg(long, value_name = "T:DURATION:PHI1:PHI2", allow_hyphen_values = true)]
     pub reset: Vec<String>,
-    /// Write the run to an MCAP file (or CSV when the name ends in .csv).
-    #[arg(long)]
+    /// Write the run to a new MCAP file (or CSV when the name ends in .csv); not `-`.
+    #[arg(long, value_parser = crate::output::log_file)]
     pub log: Option<PathBuf>,
     /// Write the JSON summary to a file, or to stdout with `-`.
-    #[arg(long)]
-    pub summary: Option<String>,
+    #[arg(long, value_parser = crate::output::file_or_stdout)]
+    pub summary: Option<Output>,
     /// Pace the simulation to the wall clock.
     #[arg(long)]
     pub realtime: bool,
-    /// Serve the run live to Foxglove on `[live] bind` (needs --realtime; docs/foxglove.md).
+    /// Serve the run live to Foxglove on `[live] bind` (needs --realtime; docs/foxglove.md);
+    /// wins over `live.enabled = false`, with a warning.
     #[arg(long, requires = "realtime")]
     pub live: bool,
     /// hybrid (default) or excite.
     #[arg(long, value_enum, default_value_t = SimMode::Hybrid)]
     pub mode: SimMode,
 }
-
-/// The longest `--duration`, s (a day of simulated time, 1.7e8 periods at 2 kHz).
-pub const MAX_DURATION_S: f64 = 86_400.0;
 
 /// The `/log` message of a simulation fault (the summary's `fault` says which).
 pub const FAULT_MESSAGE: &str =
@@ -176,7 +174,7 @@ enum LogOut {
         sink: RingSink,
         handle: WriterHandle,
     },
-    Csv(std::io::BufWriter<std::fs::File>),
+    Csv(OutWriter),
 }
 
 impl LogOut {
@@ -185,16 +183,12 @@ impl LogOut {
         let Some(path) = path else {
             return Ok(LogOut::None);
         };
-        if path.extension().is_some_and(|e| e == "csv") {
-            let f = std::fs::File::create(path)
-                .with_context(|| format!("creating {}", path.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "{}", crate::log_cmd::CSV_HEADER)?;
+        if is_csv_name(path) {
+            let mut w = Output::File(path.to_path_buf()).create()?;
+            w.line(crate::log_cmd::CSV_HEADER)?;
             return Ok(LogOut::Csv(w));
         }
-        if path.exists() {
-            bail!("{} exists; not overwriting a log", path.display());
-        }
+        // `--log` refused an existing file already; the writer creates it with `create_new`.
         let options = pendubot_log::WriterOptions {
             compression: config.log.compression,
             flush_interval: Duration::from_millis(config.log.flush_interval_ms),
@@ -213,12 +207,16 @@ impl LogOut {
     fn push(&mut self, r: Record) -> Result<()> {
         match self {
             LogOut::None => Ok(()),
-            LogOut::Mcap { sink, .. } => sink
-                .push_blocking(&r)
-                .map_err(|_| anyhow!("the log writer stopped")),
+            // The writer's own error (named file, cause) comes from `finish`.
+            LogOut::Mcap { sink, handle } => sink.push_blocking(&r).map_err(|_| {
+                anyhow!(
+                    "writing {}: the log writer stopped",
+                    handle.path().display()
+                )
+            }),
             LogOut::Csv(w) => {
                 if let Record::State(s) = r {
-                    writeln!(w, "{}", crate::log_cmd::csv_line(&s))?;
+                    w.line(&crate::log_cmd::csv_line(&s))?;
                 }
                 Ok(())
             }
@@ -228,7 +226,7 @@ impl LogOut {
     fn finish(self) -> Result<()> {
         match self {
             LogOut::None => Ok(()),
-            LogOut::Csv(mut w) => Ok(w.flush()?),
+            LogOut::Csv(w) => w.finish(),
             LogOut::Mcap { sink, handle } => {
                 drop(sink);
                 let stats = handle.join().context("finishing the MCAP log")?;
@@ -246,17 +244,17 @@ impl LogOut {
 }
 
 pub fn run(args: &SimArgs) -> Result<()> {
-    if !(args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
-        return Err(usage(format!(
-            "--duration must be a number of seconds in (0, {MAX_DURATION_S}], got {:?}",
-            args.duration
-        )));
-    }
     let required = match args.mode {
         SimMode::Hybrid => ScheduleRequirement::Required,
         SimMode::Excite => ScheduleRequirement::Optional,
     };
     let config = args.config.load(required)?;
+    if let Some(seed) = args.seed
+        && seed != config.sim.seed
+        && args.config.set_of("sim.seed").is_some()
+    {
+        warn_flag_wins(&format!("--seed {seed}"), "sim.seed", &args.config);
+    }
     let seed = args.seed.unwrap_or(config.sim.seed);
     let x0 = initial_state(args, seed)?;
     let pulses = args
@@ -278,6 +276,11 @@ pub fn run(args: &SimArgs) -> Result<()> {
     };
     let mut settings = config.sim.clone();
     settings.seed = seed;
+    if args.live && !config.live.enabled {
+        // `live.enabled = false` is a deliberate choice (the default is true): say it is
+        // overridden, wherever it was set.
+        warn_flag_wins("--live", "live.enabled", &args.config);
+    }
     let (live, mut tap) = if args.live {
         let opts = LiveOptions {
             bind: config.live.bind,
@@ -297,25 +300,31 @@ pub fn run(args: &SimArgs) -> Result<()> {
         kind: LogOut::open(args.log.as_deref(), &config, &mut tap)?,
         tap,
     };
-    let summary = match args.mode {
-        SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &script, &mut log)?,
-        SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &script, &mut log)?,
+    let ran = match args.mode {
+        SimMode::Hybrid => run_hybrid(args, &config, settings, x0, pulses, &script, &mut log),
+        SimMode::Excite => run_excite(args, &config, settings, x0, pulses, &script, &mut log),
     };
-    if summary.fault.is_some() {
-        // The log says why it ends early; it is finished (readable), never silently short.
-        log.push(Record::Log(pendubot_log::LogEvent {
-            t: summary.steps as f64 * config.ts(),
-            level: pendubot_log::Level::Error,
-            message: FAULT_MESSAGE,
-            value: f64::NAN,
-        }))?;
-    }
+    let ran = ran.and_then(|summary| {
+        if summary.fault.is_some() {
+            // The log says why it ends early; it is finished (readable), never silently short.
+            log.push(Record::Log(pendubot_log::LogEvent {
+                t: summary.steps as f64 * config.ts(),
+                level: pendubot_log::Level::Error,
+                message: FAULT_MESSAGE,
+                value: f64::NAN,
+            }))?;
+        }
+        Ok(summary)
+    });
+    // The log is finished whatever the run's end: a writer that failed says why (its file and
+    // cause), which says more than a push that found it gone.
     let finished = log.finish();
     if let Some(live) = live {
         live.stop();
     }
     finished?;
-    let quiet = args.summary.as_deref() == Some("-");
+    let summary = ran?;
+    let quiet = args.summary.as_ref().is_some_and(Output::is_stdout);
     report(args, &summary, quiet)?;
     match &summary.fault {
         Some(f) => bail!(
@@ -388,7 +397,7 @@ fn run_hybrid(
         pulses,
         safety: config.safety,
     };
-    let quiet = args.summary.as_deref() == Some("-");
+    let quiet = args.summary.as_ref().is_some_and(Output::is_stdout);
     let mut out_error = None;
     let opts = SimOptions {
         realtime: args.realtime,
@@ -452,12 +461,8 @@ fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
         );
     }
     if let Some(dest) = &args.summary {
-        let json = serde_json::to_string_pretty(summary)?;
-        if dest == "-" {
-            outln!("{json}");
-        } else {
-            std::fs::write(dest, json + "\n").with_context(|| format!("writing {dest}"))?;
-        }
+        let json = serde_json::to_string_pretty(summary)? + "\n";
+        dest.write_all(json.as_bytes())?;
     }
     Ok(())
 }
@@ -510,7 +515,7 @@ fn run_excite(
     let board = rt.ctrl.board;
     sink.result()?;
     let x = pendubot_model::wrap_state(&board.true_state());
-    if args.summary.as_deref() != Some("-") {
+    if !args.summary.as_ref().is_some_and(Output::is_stdout) {
         outln!(
             "excitation: {:.1} s of u uniform in [{}, {}] N·m held {} s, max |u| = {max_abs_u:.3} N·m",
             excitation_config.duration_s,

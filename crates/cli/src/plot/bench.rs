@@ -2,18 +2,17 @@
 //! (robustness) and a Figure-4-style strip of one episode with its resets shaded (knockdown).
 //! Fonts as in `plot_cmd` (bundled, no system fonts needed).
 
-use super::{Axes, DrawResult, FAMILY, Q_AXES, display_wrap, legend, register_font, strip};
-use anyhow::{Result, anyhow};
+use super::{
+    Area, Axes, DrawResult, FAMILY, Q_AXES, display_wrap, legend, register_font, save_png, strip,
+};
+use anyhow::Result;
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
     CriterionScore, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode, RobustnessReport,
     TracePoint,
 };
-use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
 const PASS: RGBColor = RGBColor(30, 150, 60);
 const FAIL: RGBColor = RGBColor(200, 40, 40);
@@ -21,18 +20,13 @@ const PHI1: RGBColor = RGBColor(200, 20, 20);
 const PHI2: RGBColor = RGBColor(20, 40, 200);
 const SHADE: RGBColor = RGBColor(235, 200, 120);
 
-fn finish(path: &Path, r: DrawResult) -> Result<()> {
-    r.map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    Ok(())
-}
-
 /// Histogram of `upright_since_s` of the successful runs.
 pub fn global(path: &Path, report: &GlobalReport) -> Result<()> {
     register_font()?;
-    finish(path, draw_global(path, report))
+    save_png(path, (1000, 600), |root| draw_global(root, report))
 }
 
-fn draw_global(path: &Path, report: &GlobalReport) -> DrawResult {
+fn draw_global(root: &Area<'_>, report: &GlobalReport) -> DrawResult {
     let times: Vec<f64> = report
         .results
         .iter()
@@ -47,8 +41,6 @@ fn draw_global(path: &Path, report: &GlobalReport) -> DrawResult {
         counts[((t / width) as usize).min(bins - 1)] += 1;
     }
     let c_max = counts.iter().copied().max().unwrap_or(1).max(1);
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
     let caption = format!(
         "bench global: {}/{} upright ({:.1} %), {} s runs; median {} s",
         report.succeeded,
@@ -60,7 +52,7 @@ fn draw_global(path: &Path, report: &GlobalReport) -> DrawResult {
             .median
             .map_or("–".into(), |m| format!("{m:.2}"))
     );
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(root)
         .caption(caption, (FAMILY, 20))
         .margin(15)
         .x_label_area_size(45)
@@ -80,19 +72,16 @@ fn draw_global(path: &Path, report: &GlobalReport) -> DrawResult {
             PHI2.mix(0.7).filled(),
         )
     }))?;
-    root.present()?;
     Ok(())
 }
 
 /// One panel per criterion: success against the parameter.
 pub fn robustness(path: &Path, report: &RobustnessReport) -> Result<()> {
     register_font()?;
-    finish(path, draw_robustness(path, report))
+    save_png(path, (1400, 900), |root| draw_robustness(root, report))
 }
 
-fn draw_robustness(path: &Path, report: &RobustnessReport) -> DrawResult {
-    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
-    root.fill(&WHITE)?;
+fn draw_robustness(root: &Area<'_>, report: &RobustnessReport) -> DrawResult {
     let (title, body) = root.split_vertically(40);
     title.draw(&Text::new(
         format!(
@@ -130,7 +119,6 @@ fn draw_robustness(path: &Path, report: &RobustnessReport) -> DrawResult {
         "run (3 Gaussian pulses)",
         &c.perturbation,
     )?;
-    root.present()?;
     Ok(())
 }
 
@@ -234,7 +222,9 @@ pub fn knockdown(
     trace: &[TracePoint],
 ) -> Result<()> {
     register_font()?;
-    finish(path, draw_knockdown(path, episode, resets, trace))
+    save_png(path, (1400, 900), |root| {
+        draw_knockdown(root, episode, resets, trace)
+    })
 }
 
 fn shade<DB: DrawingBackend>(
@@ -256,14 +246,12 @@ fn shade<DB: DrawingBackend>(
 }
 
 fn draw_knockdown(
-    path: &Path,
+    root: &Area<'_>,
     episode: &KnockdownEpisode,
     resets: &[Reset],
     trace: &[TracePoint],
 ) -> DrawResult {
     let t1 = trace.last().map_or(60.0, |p| p.t).max(1.0);
-    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
-    root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(40);
     title.draw(&Text::new(
         format!(
@@ -338,6 +326,5 @@ fn draw_knockdown(
         trace.iter().map(|p| (p.t, f64::from(p.q))),
         BLACK.stroke_width(2),
     ))?;
-    root.present()?;
     Ok(())
 }

@@ -1,13 +1,11 @@
 //! The heat map of `pendubot bench grid`: θ rows, scale-factor columns, each cell coloured by
 //! its upright rate and labelled `upright/runs`. Fonts as in `plot_cmd`.
 
-use super::{FAMILY, register_font};
-use anyhow::{Result, anyhow};
+use super::{Area, DrawResult, FAMILY, register_font, save_png};
+use anyhow::Result;
 use pendubot_runner::grid::GridReport;
 use plotters::prelude::*;
 use std::path::Path;
-
-type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 /// Red (0 %) through yellow to green (100 %).
 fn colour(rate: f64) -> RGBColor {
@@ -26,17 +24,22 @@ fn colour(rate: f64) -> RGBColor {
 /// Draws the grid to `path` (PNG).
 pub fn heat_map(path: &Path, report: &GridReport) -> Result<()> {
     register_font()?;
-    draw(path, report).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    Ok(())
+    let (params, scales) = report.axes();
+    let w = (LEFT + CELL_W * scales.len() as i32 + 20) as u32;
+    let h = (TOP + CELL_H * params.len() as i32 + 40) as u32;
+    save_png(path, (w, h), |root| draw(root, report))
 }
 
-fn draw(path: &Path, report: &GridReport) -> DrawResult {
+/// A cell's width and height, px.
+const CELL_W: i32 = 90;
+const CELL_H: i32 = 50;
+/// The margins left and top of the cells, px.
+const LEFT: i32 = 90;
+const TOP: i32 = 70;
+
+fn draw(root: &Area<'_>, report: &GridReport) -> DrawResult {
     let (params, scales) = report.axes();
-    let (cw, ch, left, top) = (90i32, 50i32, 90i32, 70i32);
-    let w = (left + cw * scales.len() as i32 + 20) as u32;
-    let h = (top + ch * params.len() as i32 + 40) as u32;
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    root.fill(&WHITE)?;
+    let (cw, ch, left, top) = (CELL_W, CELL_H, LEFT, TOP);
     let title = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
     let label = TextStyle::from((FAMILY, 15).into_font()).color(&BLACK);
     root.draw(&Text::new(
@@ -83,6 +86,5 @@ fn draw(path: &Path, report: &GridReport) -> DrawResult {
             ))?;
         }
     }
-    root.present()?;
     Ok(())
 }

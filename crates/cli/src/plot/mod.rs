@@ -13,12 +13,15 @@
 
 //!
 //! [`bench`] draws the figures of `pendubot bench` and [`grid`] the heat map of `bench grid`.
-//! Nothing here prints; the command line reports what it wrote.
+//! Nothing here prints; the command line reports what it wrote. Every figure is drawn in
+//! memory and encoded there ([`save_png`]), then written with one `std::fs::write`: a write
+//! error is then a plain I/O error naming the file (plotters' own file output reports it as
+//! `ImageError(IoError(…))` Debug text).
 
 pub mod bench;
 pub mod grid;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use pendubot_log::{LogContents, ModeRecord};
 use pendubot_model::wrap_angle;
 use plotters::coord::Shift;
@@ -96,7 +99,8 @@ fn decimated(n: usize, max_points: usize) -> Vec<usize> {
     idx
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// A drawing area on an in-memory RGB canvas.
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
 /// A chart of a time strip: t and the value on linear axes.
 type StripChart<'a, 'b> = ChartContext<
@@ -185,9 +189,46 @@ pub fn error_text(e: &dyn std::error::Error) -> String {
 /// What drawing returns: plotters' errors boxed.
 pub type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
+/// Draws with `draw` on a white-filled canvas of `size` px and writes it to `path` as a PNG.
+/// Errors name the file: `drawing P: …` (plotters), `writing P: <the I/O error>`.
+pub fn save_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Area<'_>) -> DrawResult,
+) -> Result<()> {
+    let (w, h) = size;
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        let drawn: DrawResult = root
+            .fill(&WHITE)
+            .map_err(Into::into)
+            .and_then(|()| draw(&root))
+            .and_then(|()| root.present().map_err(Into::into));
+        drawn.map_err(|e| anyhow!("drawing {}: {}", path.display(), error_text(e.as_ref())))?;
+    }
+    let mut png = Vec::new();
+    {
+        use image::ImageEncoder;
+        image::codecs::png::PngEncoder::new(&mut png)
+            .write_image(&rgb, w, h, image::ExtendedColorType::Rgb8)
+            .with_context(|| format!("encoding {}", path.display()))?;
+    }
+    std::fs::write(path, png).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Draws `log` to the PNG `out` of `size` px: the paper's Figure 4 panels, or with `dashboard`
 /// a still of the Foxglove layout. [`register_font`] must have been called.
-pub fn draw_log(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool) -> DrawResult {
+pub fn draw_log(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool) -> Result<()> {
+    save_png(out, size, |root| draw_log_on(root, log, size, dashboard))
+}
+
+fn draw_log_on(
+    root: &Area<'_>,
+    log: &LogContents,
+    size: (u32, u32),
+    dashboard: bool,
+) -> DrawResult {
     let idx = decimated(log.states.len(), 4 * size.0 as usize);
     let s: Vec<_> = idx.iter().map(|&i| log.states[i]).collect();
     let t: Vec<f64> = s.iter().map(|s| s.t).collect();
@@ -199,8 +240,6 @@ pub fn draw_log(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool
     let col =
         |f: &dyn Fn(&pendubot_log::StateSample) -> f64| -> Vec<f64> { s.iter().map(f).collect() };
 
-    let root = BitMapBackend::new(out, size).into_drawing_area();
-    root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(36);
     title.draw(&Text::new(
         "pendubot run: φ1, φ2 and the mode q (cf. Fig. 4 of the paper)",
@@ -262,7 +301,6 @@ pub fn draw_log(log: &LogContents, out: &Path, size: (u32, u32), dashboard: bool
             ],
         )?;
     }
-    root.present()?;
     Ok(())
 }
 

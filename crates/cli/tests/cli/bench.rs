@@ -364,7 +364,8 @@ fn bad_arguments_give_a_clear_error() {
     ];
     for (args, expect) in cases {
         let out = pendubot(args);
-        assert!(!out.status.success(), "{args:?} succeeded");
+        // Usage and configuration errors alike: exit 2 (issue 23 row 6; they exited 1).
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(expect), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");

@@ -2,52 +2,8 @@
 //! stdout, bad arguments, a runaway simulation, damaged logs and empty ones. Each test is named
 //! after what broke; the row of the table is in its first comment.
 
-use crate::common::{config, pendubot, root, stderr};
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-
-/// Runs `args` with stdout a pipe that is closed after the first line.
-fn first_line_then_close(args: &[&str]) -> (Option<i32>, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    {
-        let mut out = BufReader::new(child.stdout.take().unwrap());
-        out.read_line(&mut line).unwrap();
-        // `out` is dropped here: the reader goes away, as `| head -1` does.
-    }
-    let o = child.wait_with_output().unwrap();
-    (o.status.code(), line, stderr(&o))
-}
-
-fn dev_full() -> std::fs::File {
-    std::fs::OpenOptions::new()
-        .write(true)
-        .open("/dev/full")
-        .unwrap()
-}
-
-/// A short hybrid run's MCAP log in `dir`.
-fn short_log(dir: &Path) -> PathBuf {
-    let log = dir.join("run.mcap");
-    let o = pendubot(&[
-        "sim",
-        "--config",
-        &config(),
-        "--duration",
-        "2",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    log
-}
+use crate::common::{config, dev_full, first_line_then_close, pendubot, root, short_log, stderr};
+use std::process::Command;
 
 #[test]
 fn a_closed_stdout_is_a_quiet_end_with_exit_0_not_a_broken_pipe_panic() {

@@ -5,6 +5,7 @@
 //! - `bench`: `pendubot bench` on small N;
 //! - `logs`: `identify`, `plot`, `log` and the Foxglove layout on logs `sim` writes;
 //! - `hardening`: the regression tests of issue 13;
+//! - `hardening2`: those of issue 23's command-line rows, and the proptest of usage errors;
 //! - `board_check`: the interactive board tools on the stand-in HIL library.
 
 mod bench;
@@ -12,4 +13,5 @@ mod board_check;
 mod commands;
 mod common;
 mod hardening;
+mod hardening2;
 mod logs;
