@@ -97,6 +97,12 @@ pub fn csv_line(s: &StateSample) -> String {
 }
 
 fn export(path: &Path, out: &Output, tolerant: bool) -> Result<()> {
+    if out.is_file(path) {
+        return Err(crate::common::usage(format!(
+            "--csv {}: that is the log itself; give another file",
+            out.name()
+        )));
+    }
     let log = open_log(path, tolerant)?;
     let mut w = out.create()?;
     w.line(CSV_HEADER)?;

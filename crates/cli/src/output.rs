@@ -34,6 +34,17 @@ impl Output {
         }
     }
 
+    /// Whether this output is the existing file `input` (by device and inode, so through any
+    /// link): writing it would truncate what is to be read.
+    pub fn is_file(&self, input: &Path) -> bool {
+        use std::os::unix::fs::MetadataExt;
+        let Output::File(p) = self else { return false };
+        match (std::fs::metadata(p), std::fs::metadata(input)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+
     /// Writes `bytes` as the whole output.
     pub fn write_all(&self, bytes: &[u8]) -> Result<()> {
         let mut w = self.create()?;

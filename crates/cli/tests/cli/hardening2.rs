@@ -611,3 +611,25 @@ fn row16_live_wins_over_live_enabled_false_with_a_warning_and_a_flag_over_its_se
         stderr(&o)
     );
 }
+
+#[test]
+fn log_export_refuses_to_write_over_the_log_it_reads() {
+    // Found beside row 11: `--csv` naming the log itself (or a link to it) truncated the log.
+    let dir = tempfile::tempdir().unwrap();
+    let log = short_log(dir.path());
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&log, &link).unwrap();
+    let before = std::fs::read(&log).unwrap();
+    for out in [&log, &link] {
+        let o = pendubot(&[
+            "log",
+            "export",
+            log.to_str().unwrap(),
+            "--csv",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("the log itself"), "{}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(&log).unwrap(), before);
+}
