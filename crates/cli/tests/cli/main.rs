@@ -5,6 +5,7 @@
 //! - `bench`: `pendubot bench` on small N;
 //! - `logs`: `identify`, `plot`, `log` and the Foxglove layout on logs `sim` writes;
 //! - `hardening`: the regression tests of issue 13;
+//! - `hardening2`: those of issue 23's command-line rows, and the proptest of usage errors;
 //! - `board_check`: the interactive board tools on the stand-in HIL library.
 
 mod bench;
@@ -12,5 +13,6 @@ mod board_check;
 mod commands;
 mod common;
 mod hardening;
+mod hardening2;
 mod logs;
 mod planner_budget;
