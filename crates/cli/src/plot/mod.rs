@@ -211,7 +211,7 @@ pub fn save_png(
     {
         use image::ImageEncoder;
         image::codecs::png::PngEncoder::new(&mut png)
-            .write_image(&rgb, w, h, image::ExtendedColorType::Rgb8)
+            .write_image(&rgb, w, h, image::ColorType::Rgb8)
             .with_context(|| format!("encoding {}", path.display()))?;
     }
     std::fs::write(path, png).with_context(|| format!("writing {}", path.display()))
