@@ -6,24 +6,37 @@
 //! left by SIGKILL, everything up to the last completed chunk, i.e. up to the writer's last
 //! flush — and says where reading stopped in [`LogContents::damage`].
 //!
-//! Before any message is decoded, [`integrity::check`](crate::integrity::check) verifies every
-//! chunk's CRC and the data section's CRC. Strict reading fails on a mismatch with
-//! [`ReadError::Corrupt`], naming the byte offset; tolerant reading skips the damaged chunks and
-//! says how many bytes it skipped.
+//! Before any message is decoded, [`integrity::check`](crate::integrity::check) verifies the
+//! framing, every chunk's CRC, the data section's CRC and the summary section's CRC. Strict
+//! reading fails on a mismatch with [`ReadError::Corrupt`], or on broken framing with
+//! [`ReadError::Damaged`], naming the byte offset; tolerant reading skips the damaged chunks
+//! (and says how many bytes it skipped), ignores a damaged summary (the records are read from
+//! the chunks) and stops where the framing breaks.
+//!
+//! Both passes stream the file through bounded buffers, never holding it whole: memory is the
+//! decoded records plus a few buffers of at most [`MAX_RECORD_BYTES`] each, whatever the
+//! file's size or the lengths it claims.
 
 use std::collections::HashMap;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::records::Record as McapRecord;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde::Deserialize;
 
+use crate::integrity::{MAX_RECORD_BYTES, Spliced};
 use crate::proto::{ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, StateSample, TimingSnapshot};
 use crate::schema::{self, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC_TIMING};
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
-/// The largest log read, bytes (16 GiB: about 36 h at 2 kHz; the whole file is read into memory).
+/// Bytes handed to the MCAP reader at a time (more when one record needs more).
+const READ_BYTES: usize = 64 * 1024;
+
+/// The largest log read, bytes (16 GiB: about 36 h at 2 kHz). The file is streamed, never held
+/// whole; this bounds the decoded records [`LogContents`] holds.
 pub const MAX_LOG_BYTES: u64 = 16 << 30;
 
 /// A failure to read a log.
@@ -46,16 +59,15 @@ pub enum ReadError {
     },
     /// Strict mode: the file is truncated or damaged.
     #[error(
-        "{path} is truncated or damaged after {messages} messages ({}); read it in tolerant mode to recover what precedes the damage",
-        crate::writer::error_chain(source)
+        "{path} is truncated or damaged after {messages} messages ({reason}); read it in tolerant mode to recover what precedes the damage"
     )]
     Damaged {
         /// The file.
         path: PathBuf,
-        /// Messages read before the damage.
+        /// Messages before the damage.
         messages: u64,
-        /// What the MCAP reader reported.
-        source: mcap::McapError,
+        /// Where and what (the integrity scan's damage, or what the MCAP reader reported).
+        reason: String,
     },
     /// Strict mode: a chunk or the data section does not match its CRC.
     #[error("{path} is damaged {damage}; read it in tolerant mode to skip the damaged chunks")]
@@ -202,8 +214,13 @@ pub fn read_log_with(path: impl AsRef<Path>, opts: ReadOptions) -> Result<LogCon
             ),
         )));
     }
-    let buf = std::fs::read(path).map_err(io)?;
-    parse(&buf, path, opts)
+    let file = std::fs::File::open(path).map_err(io)?;
+    parse_from(
+        std::io::BufReader::with_capacity(READ_BYTES, file),
+        meta.len(),
+        path,
+        opts,
+    )
 }
 
 /// A channel: its topic and whether its messages are JSON (logs before protobuf).
@@ -252,107 +269,164 @@ fn log_line(log_time_ns: u64, level: i64, message: String, name: String) -> LogL
     }
 }
 
+#[cfg(test)]
 pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogContents, ReadError> {
-    if !buf.starts_with(MAGIC) {
+    parse_from(std::io::Cursor::new(buf), buf.len() as u64, path, opts)
+}
+
+/// Reads the `len` bytes of `file`: the integrity scan, then the records through the MCAP
+/// reader, both streamed through bounded buffers (at most one record of
+/// [`MAX_RECORD_BYTES`] held at a time), so memory holds the decoded records and not the file.
+fn parse_from<R: Read + Seek>(
+    mut file: R,
+    len: u64,
+    path: &Path,
+    opts: ReadOptions,
+) -> Result<LogContents, ReadError> {
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut magic = [0u8; MAGIC.len()];
+    if len < MAGIC.len() as u64 || file.read_exact(&mut magic).is_err() || magic[..] != *MAGIC {
         return Err(ReadError::NotMcap {
             path: path.to_path_buf(),
         });
     }
-    let integrity = crate::integrity::check(buf);
-    let mut skipped_note = None;
-    let whole = buf;
-    let repaired;
-    let buf: &[u8] = if opts.tolerant {
+    file.seek(SeekFrom::Start(0)).map_err(io)?;
+    let integrity = crate::integrity::check_stream(&mut file, len).map_err(io)?;
+    let mut notes = Vec::new();
+    let mut end = len;
+    let mut skip = Vec::new();
+    if opts.tolerant {
         if let Some(d) = &integrity.bad_data_crc
             && integrity.bad_chunks.is_empty()
         {
-            skipped_note = Some(format!("{d}; records outside the chunks may be damaged"));
+            notes.push(format!("{d}; records outside the chunks may be damaged"));
         }
-        if integrity.bad_chunks.is_empty() {
-            buf
-        } else {
-            let ranges: Vec<_> = integrity
+        if let Some((_, first)) = integrity.bad_chunks.first() {
+            skip = integrity
                 .bad_chunks
                 .iter()
-                .map(|(r, _)| r.clone())
+                .map(|(r, _)| r.start as u64..r.end as u64)
                 .collect();
-            let bytes: usize = ranges.iter().map(|r| r.len()).sum();
-            skipped_note = Some(format!(
-                "skipped {} damaged chunk(s) of {} ({bytes} bytes), the first {}",
-                ranges.len(),
+            let bytes: u64 = skip.iter().map(|r| r.end - r.start).sum();
+            notes.push(format!(
+                "skipped {} damaged chunk(s) of {} ({bytes} bytes), the first {first}",
+                skip.len(),
                 integrity.chunks,
-                integrity.bad_chunks[0].1
             ));
-            repaired = crate::integrity::without_chunks(buf, &ranges);
-            &repaired
         }
-    } else {
-        if let Some(d) = integrity
-            .bad_chunks
-            .first()
-            .map(|(_, d)| d)
-            .or(integrity.bad_data_crc.as_ref())
-        {
-            return Err(ReadError::Corrupt {
+        if let (Some(d), Some(start)) = (&integrity.bad_summary, integrity.summary_start) {
+            // The summary is only an index of the chunks: read without it.
+            notes.push(format!(
+                "{d}; the summary was ignored and the records read from the chunks"
+            ));
+            end = start;
+        }
+        if let Some(d) = &integrity.broken_at {
+            end = end.min(d.offset);
+        }
+    } else if let Some(d) = integrity.first() {
+        return Err(if integrity.broken_at.as_ref() == Some(d) {
+            ReadError::Damaged {
+                path: path.to_path_buf(),
+                messages: integrity.messages,
+                reason: d.to_string(),
+            }
+        } else {
+            ReadError::Corrupt {
                 path: path.to_path_buf(),
                 damage: d.clone(),
-            });
-        }
-        buf
-    };
-    let reader = if opts.tolerant {
-        // A truncated file has no end magic; everything else is read as usual.
-        mcap::read::ChunkFlattener::new_with_options(
-            buf,
-            mcap::read::Options::IgnoreEndMagic.into(),
-        )
-    } else {
-        mcap::read::ChunkFlattener::new_with_options(
-            buf,
-            mcap::read::Options::ValidateChunkCrcs.into(),
-        )
-    };
-    let reader = reader.map_err(|source| ReadError::Damaged {
-        path: path.to_path_buf(),
-        messages: 0,
-        source,
-    })?;
-    let mut out = LogContents {
-        file_bytes: buf.len() as u64,
-        ..LogContents::default()
-    };
-    let mut topics: HashMap<u16, Chan> = HashMap::new();
-    let mut messages = 0u64;
-    let mut meta_config = None;
-    for rec in reader {
-        let rec = match rec {
-            Ok(r) => r,
-            Err(source) if opts.tolerant => {
-                let stop = match &integrity.broken_at {
-                    Some(d) => format!("reading stopped after {messages} messages {d}: {source}"),
-                    None => format!("reading stopped after {messages} messages: {source}"),
-                };
-                out.damage = Some(match skipped_note.take() {
-                    Some(n) => format!("{n}; {stop}"),
-                    None => stop,
-                });
+            }
+        });
+    }
+
+    let mut stream = Spliced::new(file, end, skip).map_err(io)?;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            // A truncated file has no end magic; everything else is read as usual.
+            .with_skip_end_magic(opts.tolerant)
+            .with_validate_chunk_crcs(!opts.tolerant)
+            .with_record_length_limit(MAX_RECORD_BYTES as usize),
+    );
+    let mut contents = Contents::new(path, len);
+    let mut stopped = None;
+    while let Some(event) = reader.next_event() {
+        let rec = match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = stream
+                    .read(reader.insert(need.max(READ_BYTES)))
+                    .map_err(io)?;
+                reader.notify_read(n);
+                continue;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => mcap::parse_record(opcode, data),
+            Err(e) => Err(e),
+        };
+        match rec {
+            Ok(rec) => contents.record(rec)?,
+            Err(e) if opts.tolerant => {
+                stopped = Some(e);
                 break;
             }
-            Err(source) => {
+            Err(e) => {
                 return Err(ReadError::Damaged {
                     path: path.to_path_buf(),
-                    messages,
-                    source,
+                    messages: contents.messages,
+                    reason: crate::writer::error_chain(&e),
                 });
             }
-        };
+        }
+    }
+    let messages = contents.messages;
+    match (stopped, &integrity.broken_at) {
+        (Some(e), _) => notes.push(format!(
+            "reading stopped after {messages} messages: {}",
+            crate::writer::error_chain(&e)
+        )),
+        (None, Some(d)) if opts.tolerant => {
+            notes.push(format!("reading stopped after {messages} messages {d}"));
+        }
+        _ => {}
+    }
+    let mut out = contents.finish()?;
+    out.damage = (!notes.is_empty()).then(|| notes.join("; "));
+    out.summary_present = out.damage.is_none() && integrity.summary_present;
+    Ok(out)
+}
+
+/// The records of a log decoded into its [`LogContents`], one at a time.
+struct Contents<'p> {
+    path: &'p Path,
+    out: LogContents,
+    topics: HashMap<u16, Chan>,
+    messages: u64,
+    meta_config: Option<String>,
+}
+
+impl<'p> Contents<'p> {
+    fn new(path: &'p Path, file_bytes: u64) -> Contents<'p> {
+        Contents {
+            path,
+            out: LogContents {
+                file_bytes,
+                ..LogContents::default()
+            },
+            topics: HashMap::new(),
+            messages: 0,
+            meta_config: None,
+        }
+    }
+
+    fn record(&mut self, rec: McapRecord<'_>) -> Result<(), ReadError> {
         match rec {
             McapRecord::Channel(c) => {
                 if c.topic == TOPIC_STATE {
-                    out.state_encoding = c.message_encoding.clone();
+                    self.out.state_encoding = c.message_encoding.clone();
                 }
                 let json = c.message_encoding == "json";
-                topics.insert(
+                self.topics.insert(
                     c.id,
                     Chan {
                         topic: c.topic,
@@ -361,37 +435,42 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
                 );
             }
             McapRecord::Message { header, data } => {
-                messages += 1;
-                let Some(ch) = topics.get(&header.channel_id) else {
-                    continue;
+                self.messages += 1;
+                let Some(ch) = self.topics.get(&header.channel_id) else {
+                    return Ok(());
                 };
                 let seq = header.sequence;
                 let d = &data[..];
                 match ch.topic.as_str() {
-                    TOPIC_STATE => out
-                        .states
-                        .push(decode(d, ch, path, seq, id, |p: StatePb| p.sample())?),
-                    TOPIC_MODE => {
-                        out.modes
-                            .push(decode(d, ch, path, seq, id, |p: ModeChangePb| {
-                                ModeRecord {
-                                    t: p.t,
-                                    from_q: i8::try_from(p.from).unwrap_or(i8::MIN),
-                                    to_q: i8::try_from(p.to).unwrap_or(i8::MIN),
-                                    p: u8::try_from(p.p).unwrap_or(u8::MAX),
-                                    reason: p.reason,
-                                }
-                            })?)
+                    TOPIC_STATE => {
+                        self.out
+                            .states
+                            .push(decode(d, ch, self.path, seq, id, |p: StatePb| p.sample())?)
                     }
-                    TOPIC_TIMING => {
-                        out.timings
-                            .push(decode(d, ch, path, seq, id, |p: TimingPb| p.record())?)
-                    }
-                    TOPIC_SCENE => out.scene_messages += 1,
-                    TOPIC_LOG => out.logs.push(decode(
+                    TOPIC_MODE => self.out.modes.push(decode(
                         d,
                         ch,
-                        path,
+                        self.path,
+                        seq,
+                        id,
+                        |p: ModeChangePb| ModeRecord {
+                            t: p.t,
+                            from_q: i8::try_from(p.from).unwrap_or(i8::MIN),
+                            to_q: i8::try_from(p.to).unwrap_or(i8::MIN),
+                            p: u8::try_from(p.p).unwrap_or(u8::MAX),
+                            reason: p.reason,
+                        },
+                    )?),
+                    TOPIC_TIMING => {
+                        self.out
+                            .timings
+                            .push(decode(d, ch, self.path, seq, id, |p: TimingPb| p.record())?)
+                    }
+                    TOPIC_SCENE => self.out.scene_messages += 1,
+                    TOPIC_LOG => self.out.logs.push(decode(
+                        d,
+                        ch,
+                        self.path,
                         seq,
                         |l: FoxgloveLog| {
                             let ns = l
@@ -412,31 +491,34 @@ pub(crate) fn parse(buf: &[u8], path: &Path, opts: ReadOptions) -> Result<LogCon
             McapRecord::Attachment { header, data, .. }
                 if header.name == schema::CONFIG_ATTACHMENT =>
             {
-                out.config_toml = Some(String::from_utf8_lossy(&data).into_owned());
+                self.out.config_toml = Some(String::from_utf8_lossy(&data).into_owned());
             }
             McapRecord::Metadata(m) if m.name == schema::RUN_METADATA => {
-                meta_config = m.metadata.get("config.toml").cloned();
-                out.start_unix_ns = m.metadata.get("start_unix_ns").and_then(|s| s.parse().ok());
+                self.meta_config = m.metadata.get("config.toml").cloned();
+                self.out.start_unix_ns =
+                    m.metadata.get("start_unix_ns").and_then(|s| s.parse().ok());
             }
             _ => {}
         }
+        Ok(())
     }
-    if out.config_toml.is_none() {
-        out.config_toml = meta_config;
-    }
-    if let Some(n) = skipped_note {
-        out.damage = Some(n);
-    }
-    for topic in schema::TOPICS {
-        if !topics.values().any(|c| c.topic == topic) {
-            return Err(ReadError::MissingTopic {
-                path: path.to_path_buf(),
-                topic,
-            });
+
+    /// The contents, the configuration taken from the metadata when there is no attachment;
+    /// an error if a topic every pendubot log has is missing.
+    fn finish(mut self) -> Result<LogContents, ReadError> {
+        if self.out.config_toml.is_none() {
+            self.out.config_toml = self.meta_config;
         }
+        for topic in schema::TOPICS {
+            if !self.topics.values().any(|c| c.topic == topic) {
+                return Err(ReadError::MissingTopic {
+                    path: self.path.to_path_buf(),
+                    topic,
+                });
+            }
+        }
+        Ok(self.out)
     }
-    out.summary_present = out.damage.is_none() && matches!(mcap::Summary::read(whole), Ok(Some(_)));
-    Ok(out)
 }
 
 #[cfg(test)]

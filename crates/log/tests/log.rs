@@ -430,6 +430,127 @@ fn bad_files_give_clear_errors() {
     assert!(e.to_string().contains("no /pendubot/state channel"));
 }
 
+/// The variable that makes the test binary, run again by
+/// `a_sparse_multi_gib_file_is_read_in_bounded_memory`, read the files it names and report its
+/// peak RSS.
+const RSS_CHILD: &str = "PENDUBOT_LOG_RSS_CHILD";
+
+/// This process's peak resident set size (VmHWM), KiB.
+fn peak_rss_kib() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_sparse_multi_gib_file_is_read_in_bounded_memory() {
+    // Regression (issue 23, row 15): the reader loaded the whole file before checking it; a
+    // 2 GiB sparse file with the MCAP magic took 2 GB of RSS. Read in a child process (this
+    // test binary run again), whose peak RSS is its own.
+    if let Ok(paths) = std::env::var(RSS_CHILD) {
+        for path in paths.split(':') {
+            for tolerant in [false, true] {
+                let r = read_log_with(path, ReadOptions { tolerant });
+                let what = match &r {
+                    Ok(log) => format!("ok {} states", log.states.len()),
+                    Err(e) => format!("error {e}"),
+                };
+                println!("RESULT {tolerant} {path} {what}");
+            }
+        }
+        println!("PEAK_KIB {}", peak_rss_kib());
+        return;
+    }
+    const GIB: u64 = 1 << 30;
+    let dir = TempDir::new("sparse");
+    let magic = b"\x89MCAP0\r\n";
+    // 1. The magic and 4 GiB of holes (zeros): set_len costs no disk.
+    let zeros = dir.file("zeros.mcap");
+    {
+        let f = std::fs::File::create(&zeros).unwrap();
+        std::io::Write::write_all(&mut &f, magic).unwrap();
+        f.set_len(4 * GIB).unwrap();
+    }
+    // 2. A chunk record of 1 GiB of (sparse) uncompressed records, claiming every length it
+    //    may, then holes to 3 GiB: the scan must stream it, not hold it.
+    let chunk = dir.file("chunk.mcap");
+    {
+        let f = std::fs::File::create(&chunk).unwrap();
+        let records = GIB;
+        let body = 32 + 8 + records;
+        let mut head = magic.to_vec();
+        head.push(0x06);
+        head.extend_from_slice(&body.to_le_bytes());
+        head.extend_from_slice(&[0; 16]); // message start and end times
+        head.extend_from_slice(&records.to_le_bytes()); // uncompressed size
+        head.extend_from_slice(&[0; 4]); // CRC: not stored
+        head.extend_from_slice(&0u32.to_le_bytes()); // compression: none
+        head.extend_from_slice(&records.to_le_bytes());
+        std::io::Write::write_all(&mut &f, &head).unwrap();
+        f.set_len(3 * GIB).unwrap();
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "a_sparse_multi_gib_file_is_read_in_bounded_memory",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(
+            RSS_CHILD,
+            format!("{}:{}", zeros.display(), chunk.display()),
+        )
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let peak: u64 = stdout
+        .lines()
+        .find_map(|l| l.find("PEAK_KIB ").map(|i| &l[i + 9..]))
+        .unwrap_or_else(|| panic!("no peak in {stdout}"))
+        .parse()
+        .unwrap();
+    assert!(
+        peak <= 64 * 1024,
+        "peak RSS {peak} KiB reading a 4 GiB and a 3 GiB file"
+    );
+    // libtest may print the test's name on the line of the first result.
+    let results: Vec<&str> = stdout
+        .lines()
+        .filter_map(|l| l.find("RESULT ").map(|i| &l[i..]))
+        .collect();
+    assert_eq!(results.len(), 4, "{stdout}");
+    let line = |tolerant: bool, path: &PathBuf| {
+        let prefix = format!("RESULT {tolerant} {} ", path.display());
+        results
+            .iter()
+            .find_map(|l| l.strip_prefix(prefix.as_str()))
+            .unwrap()
+            .to_string()
+    };
+    // Strict: where and what, and how to recover; tolerant: there is nothing to recover.
+    let e = line(false, &zeros);
+    assert!(
+        e.contains("truncated or damaged after 0 messages")
+            && e.contains("at byte offset 8: opcode 0x00 is not an MCAP record")
+            && e.contains("tolerant"),
+        "{e}"
+    );
+    let e = line(true, &zeros);
+    assert!(e.contains("not a pendubot log"), "{e}");
+    let e = line(false, &chunk);
+    assert!(
+        e.contains("is damaged at byte offset 8") && e.contains("opcode 0x00"),
+        "{e}"
+    );
+    let e = line(true, &chunk);
+    assert!(e.contains("not a pendubot log"), "{e}");
+}
+
 #[test]
 fn a_file_that_cannot_be_created_is_an_error_at_spawn() {
     let dir = TempDir::new("create");
