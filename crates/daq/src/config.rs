@@ -402,6 +402,10 @@ pub struct JointCalibration {
     pub counter_encoding: CounterEncoding,
 }
 
+/// The fewest encoder counts per revolution a joint may have: a 16-line encoder read in
+/// quadrature (one count is 0.1 rad); fewer cannot estimate a velocity to balance on.
+pub const MIN_COUNTS_PER_REV: u32 = 64;
+
 fn default_counter_bits() -> u32 {
     32
 }
@@ -417,11 +421,12 @@ impl JointCalibration {
             ));
         }
         let half = 1i64 << (self.counter_bits - 1);
-        if self.counts_per_rev == 0 || i64::from(self.counts_per_rev) >= half {
+        if self.counts_per_rev < MIN_COUNTS_PER_REV || i64::from(self.counts_per_rev) >= half {
             return Err(ConfigError::at_key(
                 k("counts_per_rev"),
                 format!(
-                    "must be in 1..{half} (half the {}-bit counter), got {}",
+                    "must be in {MIN_COUNTS_PER_REV}..{half} (a 16-line encoder in quadrature at \
+                     least, below half the {}-bit counter), got {}",
                     self.counter_bits, self.counts_per_rev
                 ),
             ));
@@ -623,6 +628,14 @@ mod tests {
         );
         j.counts_per_rev = 2047;
         j.zero_offset_counts = 0;
+        j.validate("joint1").unwrap();
+        // Regression (issue 23, row 8): a 1-count encoder was accepted.
+        j.counts_per_rev = MIN_COUNTS_PER_REV - 1;
+        assert_eq!(
+            j.validate("joint1").unwrap_err().key.as_deref(),
+            Some("board.joint1.counts_per_rev")
+        );
+        j.counts_per_rev = MIN_COUNTS_PER_REV;
         j.validate("joint1").unwrap();
     }
 

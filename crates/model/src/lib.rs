@@ -23,7 +23,9 @@
 )]
 
 mod config_error;
+mod theta_range;
 pub use config_error::ConfigError;
+pub use theta_range::{MAX_GRAVITY, MAX_THETA, THETA_KEYS};
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 use std::f64::consts::PI;

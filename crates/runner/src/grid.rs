@@ -5,7 +5,7 @@
 
 use crate::bench::{Bench, Failure, par_map, random_start, run_seed};
 use crate::sim::SimRun;
-use pendubot_daq::DaqError;
+use pendubot_daq::{DaqError, ErrorKind};
 use pendubot_model::Theta;
 use serde::Serialize;
 
@@ -26,6 +26,43 @@ pub struct GridOptions {
     /// The bench's seed: run i (over all cells) uses `run_seed(seed, i)` for its start and its
     /// board's noise.
     pub seed: u64,
+}
+
+impl GridOptions {
+    /// Checks the options against the nominal true plant before any run: θ indices 1…7, a
+    /// positive finite scale, and every scaled plant inside the plant's physical range
+    /// ([`Theta::check_range`]), so that a factor of 1e308 (or one that makes N singular) is
+    /// refused, naming θi, the factor and the range. The message starts with the option it
+    /// blames (`--thetas:` or `--scales:`).
+    pub fn check(&self, nominal: &Theta) -> Result<(), String> {
+        if let Some(t) = self.thetas.iter().find(|t| !(1..=7).contains(*t)) {
+            return Err(format!("--thetas: {t} is not a θ index 1…7"));
+        }
+        for s in &self.scales {
+            if !(s.is_finite() && *s > 0.0) {
+                return Err(format!("--scales: {s:?} is not a positive factor"));
+            }
+            for &t in &self.thetas {
+                let plant = scaled(nominal, t, *s);
+                if let Err(e) = plant.check_range() {
+                    return Err(format!(
+                        "--scales: θ{t} × {s:?} = {:e} is outside the plant's range ({}: {})",
+                        plant.to_array()[t - 1],
+                        e.key.unwrap_or_default(),
+                        e.message
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `nominal` with θ`theta` scaled by `scale`.
+fn scaled(nominal: &Theta, theta: usize, scale: f64) -> Theta {
+    let mut t = nominal.to_array();
+    t[theta - 1] *= scale;
+    Theta::from_array(t, nominal.gravity)
 }
 
 /// One cell: θi × scale.
@@ -125,12 +162,9 @@ pub fn grid(
         .flat_map(|t| opts.scales.iter().map(move |s| (*t, *s)))
         .collect();
     let n = cells.len() * opts.runs_per_cell;
-    let nominal = bench.sim.plant.to_array();
-    let plant = |theta: usize, scale: f64| {
-        let mut t = nominal;
-        t[theta - 1] *= scale;
-        Theta::from_array(t, bench.sim.plant.gravity)
-    };
+    opts.check(&bench.sim.plant)
+        .map_err(|m| DaqError::new(ErrorKind::OutOfRange, m))?;
+    let plant = |theta: usize, scale: f64| scaled(&bench.sim.plant, theta, scale);
     let results = par_map(n, bench.jobs, done, |i| {
         let (theta, scale) = cells[i / opts.runs_per_cell.max(1)];
         let seed = run_seed(opts.seed, i);
@@ -186,4 +220,53 @@ pub fn grid(
         cells: out,
         failures,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(thetas: Vec<usize>, scales: Vec<f64>) -> GridOptions {
+        GridOptions {
+            thetas,
+            scales,
+            runs_per_cell: 1,
+            duration_s: 1.0,
+            seed: 0,
+        }
+    }
+
+    #[test]
+    fn a_scale_outside_the_plants_range_is_refused_naming_theta_and_factor() {
+        // Regression (issue 23, row 8): `bench grid --scales 1e308` ran, never upright.
+        let all: Vec<usize> = (1..=7).collect();
+        options(all.clone(), SCALES.to_vec())
+            .check(&Theta::PAPER)
+            .unwrap();
+        let e = options(all.clone(), vec![1.0, 1e308])
+            .check(&Theta::PAPER)
+            .unwrap_err();
+        assert!(
+            e.starts_with("--scales:") && e.contains("θ1 × 1e308") && e.contains("theta1"),
+            "{e}"
+        );
+        // θ3 × 10 makes N singular (θ1 θ2 < θ3²), a factor that no θ bound alone catches.
+        let e = options(vec![3], vec![10.0])
+            .check(&Theta::PAPER)
+            .unwrap_err();
+        assert!(e.contains("singular"), "{e}");
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(
+                options(all.clone(), vec![bad])
+                    .check(&Theta::PAPER)
+                    .is_err()
+            );
+        }
+        assert!(
+            options(vec![8], vec![1.0])
+                .check(&Theta::PAPER)
+                .unwrap_err()
+                .starts_with("--thetas:")
+        );
+    }
 }
