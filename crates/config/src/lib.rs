@@ -15,6 +15,7 @@
 //! starts on a bad file.
 
 mod error;
+pub mod ranges;
 pub mod raw;
 mod schedule;
 mod source;
@@ -390,29 +391,40 @@ pub fn load(
             return Err(main.error(&key(&["files", k]), "must name a file, got \"\"".into()));
         }
     }
-    let named = |k: &str, e: ConfigError| -> ConfigError {
-        // Say which key named the file that cannot be read.
-        if e.key.is_none() && e.line.is_none() {
-            let mut n = main.error(&key(&["files", k]), String::new());
-            n.message = format!("{}: {}", e.file, e.message);
-            n
-        } else {
-            e
+    for (k, p) in [
+        ("gains", &files.gains),
+        ("sets", &files.sets),
+        ("schedule_r_to_u", &files.schedule_r_to_u),
+        ("schedule_ur_to_r", &files.schedule_ur_to_r),
+        ("schedule_ru_to_r", &files.schedule_ru_to_r),
+    ] {
+        if same_file(p, path) {
+            return Err(main.error(
+                &key(&["files", k]),
+                format!("names {}, the main configuration file itself", p.display()),
+            ));
         }
-    };
-    let mut gains_src = Source::read(&files.gains).map_err(|e| named("gains", e))?;
+    }
+    let included = |k: &str, e: ConfigError| included_error(&main, k, e);
+    let mut gains_src = Source::read(&files.gains).map_err(|e| included("gains", e))?;
+    gains_src.prefix = "gains.";
     for o in gains_overrides {
         gains_src.apply(&o.key[1..], &o.value, &o.text)?;
     }
-    gains_src.check_finite()?;
-    let gains = validate_gains(&gains_src, &gains_src.deserialize()?)?;
+    let gains = gains_src
+        .check_finite()
+        .and_then(|()| validate_gains(&gains_src, &gains_src.deserialize()?))
+        .map_err(|e| included("gains", e))?;
 
-    let mut sets_src = Source::read(&files.sets).map_err(|e| named("sets", e))?;
+    let mut sets_src = Source::read(&files.sets).map_err(|e| included("sets", e))?;
+    sets_src.prefix = "sets.";
     for o in sets_overrides {
         sets_src.apply(&o.key[1..], &o.value, &o.text)?;
     }
-    sets_src.check_finite()?;
-    let sets = validate_sets(&sets_src, &sets_src.deserialize()?)?;
+    let sets = sets_src
+        .check_finite()
+        .and_then(|()| validate_sets(&sets_src, &sets_src.deserialize()?, &plant, &gains))
+        .map_err(|e| included("sets", e))?;
     if let Some(p) = planner.as_mut() {
         // The plans are tracked with κ_u's LQR weights.
         p.settings.q_track = gains.lqr_q;
@@ -440,20 +452,22 @@ pub fn load(
         {
             return Ok(None);
         }
-        let src = Source::read(p).map_err(|e| named(&format!("schedule_{name}"), e))?;
-        src.check_finite()?;
-        let raw: raw::RawSchedule = src.deserialize()?;
+        let files_key = format!("schedule_{name}");
+        let included = |e| included_error(&main, &files_key, e);
+        let src = Source::read(p).map_err(included)?;
+        src.check_finite().map_err(included)?;
+        let raw: raw::RawSchedule = src.deserialize().map_err(included)?;
         if let Err(e) = check_schedule_limit(&src, &raw, &limit) {
             if schedules == ScheduleRequirement::Optional {
                 // Excite (Optional) plays no throw: it runs on a rig the throws do not fit yet
                 // (the first step of identify → design); the controller is refused later, by
                 // hybrid_params, with this error.
-                refused.get_or_insert(e);
+                refused.get_or_insert(included(e));
                 return Ok(None);
             }
-            return Err(e);
+            return Err(included(e));
         }
-        let s = validate_schedule(&src, &raw, ts, throw.tracking)?;
+        let s = validate_schedule(&src, &raw, ts, throw.tracking).map_err(included)?;
         schedule_tables.insert(
             name.to_string(),
             toml::Value::Table(schedule_record(&src, &s)),
@@ -498,6 +512,40 @@ pub fn load(
     })
 }
 
+/// `e`, an error of the file that the main file's `files.KEY` names, said to come from there: a
+/// file that cannot be read becomes an error of `files.KEY` itself (with its line); any other
+/// (a syntax error, a bad value) keeps its own file, key and line and says which key included
+/// the file. Errors of a `--set` are left as they are.
+fn included_error(main: &Source, files_key: &str, mut e: ConfigError) -> ConfigError {
+    if e.file == "--set" {
+        return e;
+    }
+    let by = main.error(&key(&["files", files_key]), String::new());
+    if e.key.is_none() && e.line.is_none() {
+        let mut named = by;
+        named.message = format!("{}: {}", e.file, e.message);
+        return named;
+    }
+    let at = match by.line {
+        Some(l) => format!("{}:{l}", by.file),
+        None => by.file,
+    };
+    e.message = format!(
+        "{} (this file is files.{files_key}, named at {at})",
+        e.message
+    );
+    e
+}
+
+/// Whether `a` and `b` are the same file (both exist and resolve to one inode).
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
 /// What the resolved configuration (stored in every log) keeps of a schedule file: its path, the
 /// SHA-256 of its text, and per member the length and how it was designed. The samples
 /// themselves (megabytes for a throw family) stay in the file the hash names.
@@ -535,22 +583,14 @@ fn schedule_record(src: &Source, members: &[Schedule]) -> toml::Table {
 
 /// The largest configuration file read, bytes (a schedule of 60 s at 2 kHz is about 1.5 MB).
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
-/// `log.queue_capacity` at most (2^18 records, about 2 min at 2 kHz; 32 MiB).
-pub const MAX_QUEUE_CAPACITY: usize = 1 << 18;
-/// `sim.substeps` at most.
-pub const MAX_SUBSTEPS: u32 = 1000;
-/// `sim.encoder_counts_per_rev` at most (2^24).
-pub const MAX_COUNTS_PER_REV: u32 = 1 << 24;
 /// θ1..θ7 at most.
-pub const MAX_THETA: f64 = 1e3;
+pub use pendubot_model::MAX_THETA;
 /// Torque limits and excitation bounds at most, N·m.
-pub const MAX_TORQUE_NM: f64 = 1e3;
-/// `rt.period_us` range.
-pub const MIN_PERIOD_US: u32 = 50;
-/// `rt.period_us` range.
-pub const MAX_PERIOD_US: u32 = 100_000;
+pub use ranges::MAX_TORQUE_NM;
 /// Longest throw schedule and timer τ, s.
 pub const MAX_SCHEDULE_S: f64 = 60.0;
 
+#[cfg(test)]
+mod range_tests;
 #[cfg(test)]
 mod tests;

@@ -50,6 +50,8 @@ pub(crate) struct Source {
     pub(crate) table: toml::Table,
     /// The overrides applied to this file (key relative to the file).
     pub(crate) overridden: Vec<(Vec<String>, String)>,
+    /// What `--set` puts before this file's keys: `gains.`, `sets.`, or nothing.
+    pub(crate) prefix: &'static str,
 }
 
 impl Source {
@@ -77,6 +79,7 @@ impl Source {
             text,
             table,
             overridden: Vec::new(),
+            prefix: "",
         })
     }
 
@@ -101,6 +104,78 @@ impl Source {
             line: line_of_key(&self.text, key),
             message,
         }
+    }
+
+    /// An error of two keys each in range but not together (`a` `relation` `b`): it names both
+    /// keys, their values and where each came from (a `--set`, a line of this file, or the
+    /// default), and is placed on the key the user gave — a `--set` before a key written in the
+    /// file, a written key before a default, `a` when both came the same way; the other, if it
+    /// is a default, is named as one to set too.
+    pub(crate) fn relation_error(
+        &self,
+        a: &[&str],
+        a_value: impl std::fmt::Display,
+        relation: &str,
+        b: &[&str],
+        b_value: impl std::fmt::Display,
+    ) -> ConfigError {
+        let (a, b) = (key(a), key(b));
+        let rank = |k: &[String]| {
+            if self.overridden.iter().any(|(o, _)| o == k) {
+                2
+            } else {
+                u8::from(self.written(k))
+            }
+        };
+        let (blamed, other) = if rank(&b) > rank(&a) {
+            (&b, &a)
+        } else {
+            (&a, &b)
+        };
+        let mut message = format!(
+            "{} = {a_value} ({}) {relation} {} = {b_value} ({})",
+            self.name(&a),
+            self.origin(&a),
+            self.name(&b),
+            self.origin(&b)
+        );
+        if rank(other) == 0 {
+            let o = self.name(other);
+            message.push_str(&format!("; set {o} too, e.g. `--set {o}=…`"));
+        }
+        self.error(blamed, message)
+    }
+
+    /// A key of this file as `--set` names it.
+    fn name(&self, k: &[String]) -> String {
+        format!("{}{}", self.prefix, k.join("."))
+    }
+
+    /// Where the value of `k` comes from: the last `--set` of it, its line, or the default.
+    fn origin(&self, k: &[String]) -> String {
+        if let Some((_, text)) = self.overridden.iter().rev().find(|(o, _)| o == k) {
+            return format!("from --set {text}");
+        }
+        if !self.written(k) {
+            return "the default".into();
+        }
+        match line_of_key(&self.text, k) {
+            Some(l) => format!("{}:{l}", self.path.display()),
+            None => format!("in {}", self.path.display()),
+        }
+    }
+
+    /// Whether the table (the file with its overrides) holds `k`.
+    fn written(&self, k: &[String]) -> bool {
+        let mut v: Option<&toml::Value> = None;
+        for (i, part) in k.iter().enumerate() {
+            v = if i == 0 {
+                self.table.get(part)
+            } else {
+                v.and_then(|t| t.get(part.as_str()))
+            };
+        }
+        v.is_some()
     }
 
     /// `e`, from a crate that knew only its key, placed in this file: the file and the line of
@@ -263,8 +338,9 @@ pub(crate) fn line_of_key(text: &str, key: &[String]) -> Option<usize> {
     best.map(|o| line_of_offset(text, o))
 }
 
-/// Reads a regular file of at most `limit` bytes; a FIFO, a device, a directory or a larger
-/// file is refused before it is opened, so nothing blocks or reads without end.
+/// Reads a regular file of at most `limit` bytes; a FIFO, a device, a directory, a larger file
+/// or a file of a kernel pseudo file system (`/proc`, `/sys`, whose "files" are generated as
+/// they are read) is refused before it is opened, so nothing blocks or reads without end.
 pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
     use std::io::Read;
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
@@ -275,6 +351,11 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
             "not a regular file (a FIFO, socket or device)"
         };
         return Err(format!("cannot read: {what}"));
+    }
+    if let Some(fs) = pseudo_file_system(path) {
+        return Err(format!(
+            "cannot read: a file of {fs}, not a configuration file on disk"
+        ));
     }
     if meta.len() > limit {
         return Err(format!(
@@ -291,6 +372,28 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
         return Err(format!("cannot read: more than the {limit} bytes allowed"));
     }
     Ok(bytes)
+}
+
+/// The kernel pseudo file system `path` lives on (by the file system's magic number, which a
+/// bind mount or a symlink does not hide), if it is one.
+fn pseudo_file_system(path: &Path) -> Option<&'static str> {
+    use nix::sys::statfs::{
+        CGROUP_SUPER_MAGIC, CGROUP2_SUPER_MAGIC, DEBUGFS_MAGIC, PROC_SUPER_MAGIC, SECURITYFS_MAGIC,
+        SYSFS_MAGIC, TRACEFS_MAGIC,
+    };
+    let kind = nix::sys::statfs::statfs(path).ok()?.filesystem_type();
+    [
+        (PROC_SUPER_MAGIC, "procfs (/proc)"),
+        (SYSFS_MAGIC, "sysfs (/sys)"),
+        (DEBUGFS_MAGIC, "debugfs"),
+        (TRACEFS_MAGIC, "tracefs"),
+        (SECURITYFS_MAGIC, "securityfs"),
+        (CGROUP_SUPER_MAGIC, "cgroupfs"),
+        (CGROUP2_SUPER_MAGIC, "cgroup2fs"),
+    ]
+    .into_iter()
+    .find(|(magic, _)| *magic == kind)
+    .map(|(_, name)| name)
 }
 
 pub(crate) fn key(path: &[&str]) -> Vec<String> {

@@ -6,12 +6,12 @@ use super::*;
 type Member = (Vec<f64>, Vec<[f64; 4]>, Vec<[f64; 4]>);
 
 /// A copy of the repository's `config/` folder in a temporary directory.
-struct Fixture {
+pub(crate) struct Fixture {
     dir: tempfile::TempDir,
 }
 
 impl Fixture {
-    fn new() -> Fixture {
+    pub(crate) fn new() -> Fixture {
         let dir = tempfile::tempdir().unwrap();
         let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
         for name in ["pendubot.toml", "gains.toml", "sets.toml"] {
@@ -21,11 +21,11 @@ impl Fixture {
         Fixture { dir }
     }
 
-    fn path(&self, name: &str) -> PathBuf {
+    pub(crate) fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
     }
 
-    fn edit(&self, name: &str, from: &str, to: &str) {
+    pub(crate) fn edit(&self, name: &str, from: &str, to: &str) {
         let p = self.path(name);
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.contains(from), "{name} does not contain {from:?}");
@@ -33,7 +33,7 @@ impl Fixture {
     }
 
     /// Replaces the value of the first line that starts with `key =`.
-    fn set_key(&self, name: &str, key: &str, value: &str) {
+    pub(crate) fn set_key(&self, name: &str, key: &str, value: &str) {
         let p = self.path(name);
         let text = std::fs::read_to_string(&p).unwrap();
         let prefix = format!("{key} =");
@@ -76,7 +76,7 @@ impl Fixture {
         std::fs::write(&p, lines.join("\n") + "\n").unwrap();
     }
 
-    fn load(&self, overrides: &[&str]) -> Result<Config, ConfigError> {
+    pub(crate) fn load(&self, overrides: &[&str]) -> Result<Config, ConfigError> {
         self.load_as(overrides, ScheduleRequirement::Optional)
     }
 
@@ -88,7 +88,7 @@ impl Fixture {
         load(&self.path("pendubot.toml"), &o, req)
     }
 
-    fn write_schedule(&self, name: &str, period: f64, u: &[f64]) {
+    pub(crate) fn write_schedule(&self, name: &str, period: f64, u: &[f64]) {
         let body = format!(
             "period_s = {period}\nu = [{}]\n",
             u.iter()
@@ -108,7 +108,7 @@ impl Fixture {
         std::fs::write(self.path(&format!("schedules/{name}.toml")), body).unwrap();
     }
 
-    fn line_of(&self, name: &str, needle: &str) -> usize {
+    pub(crate) fn line_of(&self, name: &str, needle: &str) -> usize {
         let text = std::fs::read_to_string(self.path(name)).unwrap();
         text.lines().position(|l| l.contains(needle)).unwrap() + 1
     }
@@ -466,7 +466,13 @@ fn sim_rig_effects_load_and_out_of_range_ones_name_key_and_line() {
         let f = Fixture::new();
         f.set_key("pendubot.toml", k, value);
         let e = f.load(&[]).unwrap_err();
-        assert_eq!(e.key.as_deref(), Some(format!("sim.{k}").as_str()), "{e}");
+        // An array's element is named by its index (`sim.coulomb_friction_nm.1`).
+        assert!(
+            e.key
+                .as_deref()
+                .is_some_and(|ek| ek.starts_with(&format!("sim.{k}"))),
+            "{e}"
+        );
         assert_eq!(
             e.line,
             Some(f.line_of("pendubot.toml", &format!("{k} = {value}"))),
@@ -572,8 +578,10 @@ fn bad_safety_and_excite_values_name_their_keys() {
         "{e}"
     );
     let f = Fixture::new();
+    // Blamed on the `--set` (issue 23, row 13), naming the default it collides with.
     let e = f.load(&["excite.u_min=2.0"]).unwrap_err();
-    assert_eq!(e.key.as_deref(), Some("excite.u_max"), "{e}");
+    assert_eq!(e.key.as_deref(), Some("excite.u_min"), "{e}");
+    assert!(e.message.contains("excite.u_max = 1 (the default)"), "{e}");
     let e = f.load(&["excite.bogus=1"]).unwrap_err();
     assert_eq!(e.key.as_deref(), Some("excite.bogus"), "{e}");
 }

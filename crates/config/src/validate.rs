@@ -1,8 +1,54 @@
-//! Validation of the raw shapes into the real types: every range, with the file, key and line
-//! of the value that is out of it.
+//! Validation of the raw shapes into the real types: every range of [`crate::ranges`] and the
+//! relations between keys, with the file, key and line of the value that is out of it.
 
 use super::*;
+use crate::ranges::*;
 
+/// `v` checked against `r`; the error names `r`'s key in `src`.
+pub(crate) fn check(src: &Source, r: &Range, v: f64) -> Result<(), ConfigError> {
+    check_at(src, r, &[], v)
+}
+
+/// `v`, the element at `index` of `r`'s array (a row and a column for a matrix), checked
+/// against `r`; the error names the element's key (e.g. `upright.k.2`) and its line.
+pub(crate) fn check_at(
+    src: &Source,
+    r: &Range,
+    index: &[usize],
+    v: f64,
+) -> Result<(), ConfigError> {
+    if r.contains(v) {
+        return Ok(());
+    }
+    let mut k = r.file_key();
+    k.extend(index.iter().map(usize::to_string));
+    Err(src.error(&k, r.message(shown(v))))
+}
+
+/// Every element of the array `vs` checked against `r`.
+pub(crate) fn check_each(src: &Source, r: &Range, vs: &[f64]) -> Result<(), ConfigError> {
+    for (i, v) in vs.iter().enumerate() {
+        check_at(src, r, &[i], *v)?;
+    }
+    Ok(())
+}
+
+/// Every element of the matrix `rows` checked against `r`.
+pub(crate) fn check_rows<const N: usize>(
+    src: &Source,
+    r: &Range,
+    rows: &[[f64; N]],
+) -> Result<(), ConfigError> {
+    for (i, row) in rows.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            check_at(src, r, &[i, j], *v)?;
+        }
+    }
+    Ok(())
+}
+
+/// θ of the table at `at` (`plant` or `sim.plant`), in its physical range
+/// ([`Theta::check_range`]).
 pub(crate) fn validate_theta(
     src: &Source,
     at: &[&str],
@@ -14,48 +60,11 @@ pub(crate) fn validate_theta(
         ],
         p.gravity,
     );
-    let names = [
-        "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
-    ];
-    for (i, v) in theta.to_array().iter().enumerate() {
-        if *v > MAX_THETA {
-            let mut k = key(at);
-            k.push(names[i].into());
-            return Err(src.error(&k, format!("must be at most {MAX_THETA}, got {v}")));
-        }
-        let must_be_positive = i < 5;
-        if (must_be_positive && *v <= 0.0) || *v < 0.0 {
-            let what = if must_be_positive {
-                "positive"
-            } else {
-                "non-negative"
-            };
-            let mut k = key(at);
-            k.push(names[i].into());
-            return Err(src.error(&k, format!("must be {what}, got {v}")));
-        }
-    }
-    if theta.gravity <= 0.0 || theta.gravity > 100.0 {
+    theta.check_range().map_err(|e| {
         let mut k = key(at);
-        k.push("gravity".into());
-        return Err(src.error(
-            &k,
-            format!("must be in (0, 100] m/s², got {}", theta.gravity),
-        ));
-    }
-    // N(φ) must be positive definite for every φ2: θ1 θ2 > θ3².
-    if theta.theta1 * theta.theta2 <= theta.theta3 * theta.theta3 {
-        let mut k = key(at);
-        k.push("theta3".into());
-        return Err(src.error(
-            &k,
-            format!(
-                "the inertia matrix N is singular for some φ2: need theta1·theta2 > theta3² ({} <= {})",
-                theta.theta1 * theta.theta2,
-                theta.theta3 * theta.theta3
-            ),
-        ));
-    }
+        k.extend(e.key_path());
+        src.error(&k, e.message)
+    })?;
     Ok(theta)
 }
 
@@ -110,87 +119,19 @@ pub(crate) fn validate_sim(
         torque_noise_nm: s.torque_noise_nm.unwrap_or(d.torque_noise_nm),
         motor_response: s.motor_response.unwrap_or(d.motor_response),
     };
-    let bad = |k: &str, m: String| Err(src.error(&key(&["sim", k]), m));
-    if !(0.0..=1.0).contains(&settings.angle_noise_rad) {
-        return bad(
-            "angle_noise_rad",
-            format!("must be in [0, 1] rad, got {}", settings.angle_noise_rad),
-        );
+    if settings.encoder_counts_per_rev != 0 {
+        check(src, &SIM_COUNTS, f64::from(settings.encoder_counts_per_rev))?;
     }
-    if !(settings.torque_limit_nm > 0.0 && settings.torque_limit_nm <= MAX_TORQUE_NM) {
-        return bad(
-            "torque_limit_nm",
-            format!(
-                "must be in (0, {MAX_TORQUE_NM}] N·m, got {}",
-                settings.torque_limit_nm
-            ),
-        );
-    }
-    if settings.encoder_counts_per_rev > MAX_COUNTS_PER_REV {
-        return bad(
-            "encoder_counts_per_rev",
-            format!(
-                "must be 0 (no quantization) or at most {MAX_COUNTS_PER_REV}, got {}",
-                settings.encoder_counts_per_rev
-            ),
-        );
-    }
-    if settings.dac_bits > 32 {
-        return bad(
-            "dac_bits",
-            format!("must be at most 32, got {}", settings.dac_bits),
-        );
-    }
-    if settings.delay_steps > pendubot_daq::sim::MAX_DELAY_STEPS {
-        return bad(
-            "delay_steps",
-            format!(
-                "must be at most {}, got {}",
-                pendubot_daq::sim::MAX_DELAY_STEPS,
-                settings.delay_steps
-            ),
-        );
-    }
-    if !(1..=MAX_SUBSTEPS).contains(&settings.substeps) {
-        return bad(
-            "substeps",
-            format!("must be 1..={MAX_SUBSTEPS}, got {}", settings.substeps),
-        );
-    }
-    if let Some(c) = settings
-        .coulomb_friction_nm
-        .iter()
-        .find(|c| !(0.0..=MAX_TORQUE_NM).contains(*c))
-    {
-        return bad(
-            "coulomb_friction_nm",
-            format!("each joint's friction must be in [0, {MAX_TORQUE_NM}] N·m, got {c}"),
-        );
-    }
-    if !(0.0..=MAX_TORQUE_NM).contains(&settings.torque_noise_nm) {
-        return bad(
-            "torque_noise_nm",
-            format!(
-                "must be in [0, {MAX_TORQUE_NM}] N·m, got {}",
-                settings.torque_noise_nm
-            ),
-        );
-    }
-    let k_max = pendubot_daq::sim::MAX_MOTOR_RESPONSE;
-    if !(settings.motor_response > 0.0 && settings.motor_response <= k_max) {
-        return bad(
-            "motor_response",
-            format!(
-                "must be in (0, {k_max}] (1.0 is ideal), got {}",
-                settings.motor_response
-            ),
-        );
-    }
+    check(src, &SIM_ANGLE_NOISE, settings.angle_noise_rad)?;
+    check(src, &SIM_TORQUE_LIMIT, settings.torque_limit_nm)?;
+    check(src, &SIM_DAC_BITS, f64::from(settings.dac_bits))?;
+    check(src, &SIM_DELAY_STEPS, settings.delay_steps as f64)?;
+    check(src, &SIM_SUBSTEPS, f64::from(settings.substeps))?;
+    check_each(src, &SIM_COULOMB, &settings.coulomb_friction_nm)?;
+    check(src, &SIM_TORQUE_NOISE, settings.torque_noise_nm)?;
+    check(src, &SIM_MOTOR_RESPONSE, settings.motor_response)?;
     Ok(settings)
 }
-
-/// The largest `rt.cpu_dma_latency_us`: 2 s, far above any idle state's exit latency.
-const MAX_CPU_DMA_LATENCY_US: u32 = 2_000_000;
 
 pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
     let mut rt = RtConfig {
@@ -203,65 +144,33 @@ pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, Conf
         max_gap_ms: r.max_gap_ms.unwrap_or(20),
         cpu_dma_latency_us: None,
     };
-    let bad = |k: &str, m: String| Err(src.error(&key(&["rt", k]), m));
     let dma = r.cpu_dma_latency_us.unwrap_or(0);
     rt.cpu_dma_latency_us = match dma {
         -1 => None,
-        us if (0..=i64::from(MAX_CPU_DMA_LATENCY_US)).contains(&us) => Some(us as u32),
-        _ => {
-            return bad(
-                "cpu_dma_latency_us",
-                format!(
-                    "must be 0..={MAX_CPU_DMA_LATENCY_US} µs, or -1 to leave power management \
-                     alone, got {dma}"
-                ),
-            );
+        us => {
+            check(src, &RT_DMA_LATENCY, us as f64)?;
+            Some(us as u32)
         }
     };
-    if !(MIN_PERIOD_US..=MAX_PERIOD_US).contains(&rt.period_us) {
-        return bad(
-            "period_us",
-            format!(
-                "must be {MIN_PERIOD_US}..={MAX_PERIOD_US} µs, got {}",
-                rt.period_us
-            ),
-        );
-    }
+    check(src, &RT_PERIOD, f64::from(rt.period_us))?;
     rt.cpu = match &r.cpu {
         None => CpuPin::Core(1),
         Some(toml::Value::String(s)) if s == "none" => CpuPin::Unpinned,
-        // Linux's largest NR_CPUS is 8192.
-        Some(toml::Value::Integer(i)) if (0..=8191).contains(i) => CpuPin::Core(*i as usize),
-        Some(other) => {
-            return bad(
-                "cpu",
-                format!("must be a core index 0..=8191, or \"none\" to not pin, got {other}"),
-            );
-        }
+        Some(toml::Value::Integer(i)) if RT_CPU.contains(*i as f64) => CpuPin::Core(*i as usize),
+        Some(other) => return Err(src.error(&RT_CPU.file_key(), RT_CPU.message(other))),
     };
-    if !(1..=10_000).contains(&rt.max_gap_ms)
-        || u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us)
-    {
-        return bad(
-            "max_gap_ms",
-            format!(
-                "must be 1..=10000 ms and more than two periods (rt.period_us = {} µs), got {}",
-                rt.period_us, rt.max_gap_ms
-            ),
-        );
+    check(src, &RT_MAX_GAP, f64::from(rt.max_gap_ms))?;
+    if u64::from(rt.max_gap_ms) * 1000 <= 2 * u64::from(rt.period_us) {
+        return Err(src.relation_error(
+            &["rt", "max_gap_ms"],
+            format!("{} ms", rt.max_gap_ms),
+            "must be more than two periods of",
+            &["rt", "period_us"],
+            format!("{} µs", rt.period_us),
+        ));
     }
-    if !(1..=99).contains(&rt.priority) {
-        return bad(
-            "priority",
-            format!("SCHED_FIFO priority must be 1..=99, got {}", rt.priority),
-        );
-    }
-    if !(1..=100_000).contains(&rt.max_consecutive_overruns) {
-        return bad(
-            "max_consecutive_overruns",
-            format!("must be 1..=100000, got {}", rt.max_consecutive_overruns),
-        );
-    }
+    check(src, &RT_PRIORITY, f64::from(rt.priority))?;
+    check(src, &RT_OVERRUNS, f64::from(rt.max_consecutive_overruns))?;
     Ok(rt)
 }
 
@@ -276,27 +185,19 @@ pub(crate) fn validate_excite(
         duration_s: e.duration_s.unwrap_or(15.0),
         seed: e.seed.unwrap_or(0),
     };
-    let bad = |k: &str, m: String| Err(src.error(&key(&["excite", k]), m));
-    for (k, v) in [("u_min", x.u_min), ("u_max", x.u_max)] {
-        if v.abs() > MAX_TORQUE_NM {
-            return bad(k, format!("must be within ±{MAX_TORQUE_NM} N·m, got {v}"));
-        }
-    }
+    check(src, &EXCITE_U_MIN, x.u_min)?;
+    check(src, &EXCITE_U_MAX, x.u_max)?;
     if x.u_max < x.u_min {
-        return bad(
-            "u_max",
-            format!("{} is below excite.u_min = {}", x.u_max, x.u_min),
-        );
+        return Err(src.relation_error(
+            &["excite", "u_min"],
+            x.u_min,
+            "must not exceed",
+            &["excite", "u_max"],
+            x.u_max,
+        ));
     }
-    if !(0.0..=60.0).contains(&x.hold_s) {
-        return bad("hold_s", format!("must be in [0, 60] s, got {}", x.hold_s));
-    }
-    if !(0.0..=3600.0).contains(&x.duration_s) {
-        return bad(
-            "duration_s",
-            format!("must be in [0, 3600] s, got {}", x.duration_s),
-        );
-    }
+    check(src, &EXCITE_HOLD, x.hold_s)?;
+    check(src, &EXCITE_DURATION, x.duration_s)?;
     Ok(x)
 }
 
@@ -310,12 +211,7 @@ pub(crate) fn validate_live(src: &Source, l: &raw::RawLive) -> Result<LiveConfig
         );
     };
     let state_rate_hz = l.state_rate_hz.unwrap_or(100.0);
-    if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 2000.0) {
-        return bad(
-            "state_rate_hz",
-            format!("must be in (0, 2000], got {state_rate_hz}"),
-        );
-    }
+    check(src, &LIVE_RATE, state_rate_hz)?;
     Ok(LiveConfig {
         enabled: l.enabled.unwrap_or(true),
         bind,
@@ -351,33 +247,9 @@ pub(crate) fn validate_log(
         on_failure,
         rotate_minutes: l.rotate_minutes.unwrap_or(10),
     };
-    if !(1..=1000).contains(&log.flush_interval_ms) {
-        return bad(
-            "flush_interval_ms",
-            format!(
-                "must be 1..=1000 so a crash loses at most a second, got {}",
-                log.flush_interval_ms
-            ),
-        );
-    }
-    if !(16..=MAX_QUEUE_CAPACITY).contains(&log.queue_capacity) {
-        return bad(
-            "queue_capacity",
-            format!(
-                "must be 16..={MAX_QUEUE_CAPACITY} records, got {}",
-                log.queue_capacity
-            ),
-        );
-    }
-    if log.rotate_minutes > 1440 {
-        return bad(
-            "rotate_minutes",
-            format!(
-                "must be 0..=1440 minutes (0: one file per run), got {}",
-                log.rotate_minutes
-            ),
-        );
-    }
+    check(src, &LOG_FLUSH, log.flush_interval_ms as f64)?;
+    check(src, &LOG_QUEUE, log.queue_capacity as f64)?;
+    check(src, &LOG_ROTATE, f64::from(log.rotate_minutes))?;
     Ok(log)
 }
 
@@ -403,24 +275,17 @@ pub(crate) fn validate_p(
 }
 
 pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, ConfigError> {
-    if g.lqr.q.iter().any(|q| *q < 0.0) {
-        return Err(src.error(
-            &key(&["lqr", "q"]),
-            format!("weights must be >= 0, got {:?}", g.lqr.q),
-        ));
+    check_each(src, &GAINS_Q, &g.lqr.q)?;
+    check(src, &GAINS_R, g.lqr.r)?;
+    check_each(src, &GAINS_K_U, &g.upright.k)?;
+    check_rows(src, &GAINS_P_U, &g.upright.p)?;
+    check_each(src, &GAINS_K_R, &g.rest.k)?;
+    check_rows(src, &GAINS_P_R, &g.rest.p)?;
+    check_rows(src, &GAINS_L, &g.observer.l)?;
+    if let Some(l) = &g.observer.l_throw {
+        check_rows(src, &GAINS_L_THROW, l)?;
     }
-    if g.lqr.r <= 0.0 {
-        return Err(src.error(
-            &key(&["lqr", "r"]),
-            format!("must be positive, got {}", g.lqr.r),
-        ));
-    }
-    if g.bootstrap.lambda <= 0.0 {
-        return Err(src.error(
-            &key(&["bootstrap", "lambda"]),
-            format!("λ must be positive, got {}", g.bootstrap.lambda),
-        ));
-    }
+    check(src, &GAINS_LAMBDA, g.bootstrap.lambda)?;
     let p_u = validate_p(src, "upright", &g.upright.p)?;
     let p_r = validate_p(src, "rest", &g.rest.p)?;
     Ok(Gains {
@@ -436,53 +301,78 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
     })
 }
 
-pub(crate) fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, ConfigError> {
-    let positive = [
-        ("c_hat_u", s.c_hat_u),
-        ("c_u", s.c_u),
-        ("c_hat_r", s.c_hat_r),
-        ("c_r", s.c_r),
-        ("c_r_to_u", s.c_r_to_u),
-        ("c_ur_to_r", s.c_ur_to_r),
-        ("c_ru_to_r", s.c_ru_to_r),
-        ("rho_ur", s.rho_ur),
-        ("rho_ru", s.rho_ru),
-        ("tau_r_to_u", s.tau_r_to_u),
-        ("tau_ur_to_r", s.tau_ur_to_r),
-        ("tau_ru_to_r", s.tau_ru_to_r),
-    ];
-    for (k, v) in positive {
-        if v <= 0.0 {
-            return Err(src.error(&key(&[k]), format!("must be positive, got {v}")));
-        }
-        if k.starts_with("tau") && v > MAX_SCHEDULE_S {
-            return Err(src.error(
-                &key(&[k]),
-                format!("must be at most {MAX_SCHEDULE_S} s, got {v}"),
+/// The sets file against its ranges, its hysteresis (c < ĉ) and the physics of the plant and
+/// gains it belongs to: {V ≤ ĉ} must stay within ±π of its equilibrium in each angle (beyond,
+/// the quadratic V measures the wrong copy of the angle), and the energy levels c' must be
+/// below the energy from rest to upright 2γ(θ4 + θ5) (a larger one tells no two equilibria
+/// apart).
+pub(crate) fn validate_sets(
+    src: &Source,
+    s: &raw::RawSets,
+    plant: &Theta,
+    gains: &Gains,
+) -> Result<Sets, ConfigError> {
+    for (r, v) in [
+        (SETS_C_HAT_U, s.c_hat_u),
+        (SETS_C_U, s.c_u),
+        (SETS_C_HAT_R, s.c_hat_r),
+        (SETS_C_R, s.c_r),
+        (SETS_C_R_TO_U, s.c_r_to_u),
+        (SETS_C_UR_TO_R, s.c_ur_to_r),
+        (SETS_C_RU_TO_R, s.c_ru_to_r),
+        (SETS_RHO_UR, s.rho_ur),
+        (SETS_RHO_RU, s.rho_ru),
+        (SETS_TAU_R_TO_U, s.tau_r_to_u),
+        (SETS_TAU_UR_TO_R, s.tau_ur_to_r),
+        (SETS_TAU_RU_TO_R, s.tau_ru_to_r),
+    ] {
+        check(src, &r, v)?;
+    }
+    for (c, c_hat, c_v, c_hat_v) in [
+        ("c_u", "c_hat_u", s.c_u, s.c_hat_u),
+        ("c_r", "c_hat_r", s.c_r, s.c_hat_r),
+    ] {
+        if c_v >= c_hat_v {
+            return Err(src.relation_error(
+                &[c],
+                c_v,
+                "must be below (hysteresis)",
+                &[c_hat],
+                c_hat_v,
             ));
         }
     }
-    if s.c_u >= s.c_hat_u {
-        return Err(src.error(
-            &key(&["c_u"]),
-            format!(
-                "hysteresis needs c_u < c_hat_u, got {} >= {}",
-                s.c_u, s.c_hat_u
-            ),
-        ));
+    for (k, c_hat, v, a) in [
+        ("c_hat_u", s.c_hat_u, &gains.kappa_u, "A_u"),
+        ("c_hat_r", s.c_hat_r, &gains.kappa_r, "A_r"),
+    ] {
+        let max = level_within_pi(&v.p);
+        if c_hat > max {
+            return Err(src.error(
+                &key(&[k]),
+                format!(
+                    "{{V ≤ ĉ}} reaches beyond ±π of {a} in an angle (the P of the gains file \
+                     allows ĉ up to {max:.4e}), got {}",
+                    shown(c_hat)
+                ),
+            ));
+        }
     }
-    if s.c_r >= s.c_hat_r {
-        return Err(src.error(
-            &key(&["c_r"]),
-            format!(
-                "hysteresis needs c_r < c_hat_r, got {} >= {}",
-                s.c_r, s.c_hat_r
-            ),
-        ));
-    }
-    for (k, v) in [("rho_ur", s.rho_ur), ("rho_ru", s.rho_ru)] {
-        if v > std::f64::consts::PI {
-            return Err(src.error(&key(&[k]), format!("must be at most π, got {v}")));
+    let gap = 2.0 * plant.gravity * (plant.theta4 + plant.theta5);
+    for (k, v) in [
+        ("c_r_to_u", s.c_r_to_u),
+        ("c_ur_to_r", s.c_ur_to_r),
+        ("c_ru_to_r", s.c_ru_to_r),
+    ] {
+        if v >= gap {
+            return Err(src.error(
+                &key(&[k]),
+                format!(
+                    "must be below the energy from rest to upright of [plant], \
+                     2γ(θ4 + θ5) = {gap:.4} J, got {}",
+                    shown(v)
+                ),
+            ));
         }
     }
     Ok(Sets {
@@ -501,6 +391,20 @@ pub(crate) fn validate_sets(src: &Source, s: &raw::RawSets) -> Result<Sets, Conf
     })
 }
 
+/// The largest level c whose set {Δxᵀ P Δx ≤ c} stays within ±π in both angles: the set
+/// reaches `sqrt(c (P⁻¹)_ii)` along coordinate i, so c ≤ π² / max((P⁻¹)₁₁, (P⁻¹)₃₃).
+fn level_within_pi(p: &Matrix4) -> f64 {
+    let Some(inv) = p.try_inverse() else {
+        return 0.0;
+    };
+    let widest = inv[(0, 0)].max(inv[(2, 2)]);
+    if widest > 0.0 {
+        std::f64::consts::PI.powi(2) / widest
+    } else {
+        0.0
+    }
+}
+
 pub(crate) fn validate_planner(
     src: &Source,
     p: &raw::RawPlanner,
@@ -508,113 +412,80 @@ pub(crate) fn validate_planner(
     let d = PlannerConfig::default();
     let (ds, dr) = (d.settings, d.rules);
     let mut err = None;
-    let mut num = |k: &str, v: Option<f64>, default: f64, lo: f64, hi: f64| -> f64 {
+    let mut num = |r: &Range, v: Option<f64>, default: f64| -> f64 {
         let x = v.unwrap_or(default);
-        if err.is_none() && !(lo..=hi).contains(&x) {
-            err = Some(src.error(
-                &key(&["planner", k]),
-                format!("must be in [{lo}, {hi}], got {x}"),
-            ));
+        if err.is_none()
+            && let Err(e) = check(src, r, x)
+        {
+            err = Some(e);
         }
         x
     };
+    let int = |v: Option<u32>| v.map(f64::from);
     let settings = PlannerSettings {
-        dt_s: num("dt_s", p.dt_s, ds.dt_s, 0.0005, 0.05),
-        horizon_s: num("horizon_s", p.horizon_s, ds.horizon_s, 0.05, 10.0),
-        max_horizon_s: num(
-            "max_horizon_s",
-            p.max_horizon_s,
-            ds.max_horizon_s,
-            0.05,
-            10.0,
-        ),
-        min_horizon_s: num(
-            "min_horizon_s",
-            p.min_horizon_s,
-            ds.min_horizon_s,
-            0.0,
-            10.0,
-        ),
-        iterations: num(
-            "iterations",
-            p.iterations.map(f64::from),
-            ds.iterations as f64,
-            1.0,
-            1000.0,
-        ) as usize,
-        r: num("r", p.r, ds.r, 1e-9, 1e6),
-        w_height: num("w_height", p.w_height, ds.w_height, 0.0, 1e6),
-        w_terminal: num("w_terminal", p.w_terminal, ds.w_terminal, 1e-9, 1e9),
+        dt_s: num(&PLANNER_DT, p.dt_s, ds.dt_s),
+        horizon_s: num(&PLANNER_HORIZON, p.horizon_s, ds.horizon_s),
+        max_horizon_s: num(&PLANNER_MAX_HORIZON, p.max_horizon_s, ds.max_horizon_s),
+        min_horizon_s: num(&PLANNER_MIN_HORIZON, p.min_horizon_s, ds.min_horizon_s),
+        iterations: num(&PLANNER_ITERATIONS, int(p.iterations), ds.iterations as f64) as usize,
+        r: num(&PLANNER_R, p.r, ds.r),
+        w_height: num(&PLANNER_W_HEIGHT, p.w_height, ds.w_height),
+        w_terminal: num(&PLANNER_W_TERMINAL, p.w_terminal, ds.w_terminal),
         every_periods: num(
-            "every_periods",
-            p.every_periods.map(f64::from),
+            &PLANNER_EVERY,
+            int(p.every_periods),
             f64::from(ds.every_periods),
-            1.0,
-            100_000.0,
         ) as u32,
         latency_periods: num(
-            "latency_periods",
-            p.latency_periods.map(f64::from),
+            &PLANNER_LATENCY,
+            int(p.latency_periods),
             f64::from(ds.latency_periods),
-            0.0,
-            100_000.0,
         ) as u32,
         ..ds
     };
     let rules = PlanRules {
-        land_fraction: num(
-            "land_fraction",
-            p.land_fraction,
-            dr.land_fraction,
-            1e-6,
-            1.0,
-        ),
-        max_age_s: num("max_age_s", p.max_age_s, dr.max_age_s, 0.0, 10.0),
+        land_fraction: num(&PLANNER_LAND, p.land_fraction, dr.land_fraction),
+        max_age_s: num(&PLANNER_MAX_AGE, p.max_age_s, dr.max_age_s),
         funnel_angle_rad: num(
-            "funnel_angle_rad",
+            &PLANNER_FUNNEL_ANGLE,
             p.funnel_angle_rad,
             dr.funnel_angle_rad,
-            1e-6,
-            std::f64::consts::PI,
         ),
         funnel_rate_rad_s: num(
-            "funnel_rate_rad_s",
+            &PLANNER_FUNNEL_RATE,
             p.funnel_rate_rad_s,
             dr.funnel_rate_rad_s,
-            1e-6,
-            1e3,
         ),
-        tau_plan_s: num("tau_plan_s", p.tau_plan_s, dr.tau_plan_s, 0.01, 60.0),
-        max_misses: num(
-            "max_misses",
-            p.max_misses.map(f64::from),
-            f64::from(dr.max_misses),
-            1.0,
-            1000.0,
-        ) as u32,
-        backoff_s: num("backoff_s", p.backoff_s, dr.backoff_s, 0.0, 3600.0),
+        tau_plan_s: num(&PLANNER_TAU, p.tau_plan_s, dr.tau_plan_s),
+        max_misses: num(&PLANNER_MISSES, int(p.max_misses), f64::from(dr.max_misses)) as u32,
+        backoff_s: num(&PLANNER_BACKOFF, p.backoff_s, dr.backoff_s),
     };
     if let Some(e) = err {
         return Err(e);
     }
-    let bad = |k: &str, m: String| Err(src.error(&key(&["planner", k]), m));
-    if settings.horizon_s > settings.max_horizon_s {
-        return bad(
+    for (lesser, greater, l, g) in [
+        (
             "horizon_s",
-            format!(
-                "must not exceed planner.max_horizon_s = {}, got {}",
-                settings.max_horizon_s, settings.horizon_s
-            ),
-        );
-    }
-    if settings.min_horizon_s > settings.horizon_s {
-        return bad(
+            "max_horizon_s",
+            settings.horizon_s,
+            settings.max_horizon_s,
+        ),
+        (
             "min_horizon_s",
-            format!(
-                "must not exceed planner.horizon_s = {}, got {}",
-                settings.horizon_s, settings.min_horizon_s
-            ),
-        );
+            "horizon_s",
+            settings.min_horizon_s,
+            settings.horizon_s,
+        ),
+    ] {
+        if l > g {
+            return Err(src.relation_error(
+                &["planner", lesser],
+                format!("{l} s"),
+                "must not exceed",
+                &["planner", greater],
+                format!("{g} s"),
+            ));
+        }
     }
     Ok(p.enabled
         .unwrap_or(false)
@@ -643,29 +514,9 @@ pub(crate) fn validate_throw(src: &Source, t: &raw::RawThrow) -> Result<ThrowCon
         design_coulomb_nm: t.design_coulomb_nm.unwrap_or(d.design_coulomb_nm),
         design_family_max: t.design_family_max.unwrap_or(d.design_family_max),
     };
-    if !(0.0..=0.9).contains(&x.design_box) {
-        return bad(
-            "design_box",
-            format!("must be in [0, 0.9], got {}", x.design_box),
-        );
-    }
-    if x.design_random_plants > 10_000 {
-        return bad(
-            "design_random_plants",
-            format!("must be at most 10000, got {}", x.design_random_plants),
-        );
-    }
-    if x.design_coulomb_nm.iter().any(|c| !(0.0..=5.0).contains(c)) {
-        return bad(
-            "design_coulomb_nm",
-            format!("each must be in [0, 5] N·m, got {:?}", x.design_coulomb_nm),
-        );
-    }
-    if !(1..=16).contains(&x.design_family_max) {
-        return bad(
-            "design_family_max",
-            format!("must be in [1, 16], got {}", x.design_family_max),
-        );
-    }
+    check(src, &THROW_BOX, x.design_box)?;
+    check(src, &THROW_RANDOM, f64::from(x.design_random_plants))?;
+    check_each(src, &THROW_COULOMB, &x.design_coulomb_nm)?;
+    check(src, &THROW_FAMILY, f64::from(x.design_family_max))?;
     Ok(x)
 }

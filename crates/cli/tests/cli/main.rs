@@ -11,5 +11,7 @@ mod bench;
 mod board_check;
 mod commands;
 mod common;
+mod config_ranges;
 mod hardening;
+mod log_checks;
 mod logs;
