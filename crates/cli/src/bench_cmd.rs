@@ -423,6 +423,8 @@ fn grid(
     let n = opts.thetas.len() * opts.scales.len() * runs;
     check_total(n, "--thetas × --scales × --runs")?;
     let p = prepare(common)?;
+    // A scale that takes a θi out of the plant's range: a usage error, before any run.
+    opts.check(&p.bench.sim.plant).map_err(usage)?;
     let pb = progress_bar(n as u64, "grid");
     let start = Instant::now();
     let report = pendubot_runner::grid::grid(&p.bench, &opts, &|k| pb.set_position(k as u64))?;
