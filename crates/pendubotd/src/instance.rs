@@ -8,10 +8,18 @@
 //!   `comedi-<device>`): two daemons driving one board from different configurations.
 //!
 //! The holder writes its pid into the file, so the refusal names it.
+//!
+//! A lock file is opened without following a symbolic link (`O_NOFOLLOW`, and `O_CLOEXEC` so
+//! no child inherits it) and must be a regular file with one link, owned by the daemon's user:
+//! `/run/lock` is writable by every user, and a daemon run as root that followed a planted
+//! symbolic or hard link would overwrite the file it points to with its pid. Anything else is
+//! refused (exit 3) naming the path. Any future file the daemon creates in a shared place (the
+//! control socket) must follow the same rule.
 
 use std::fs::File;
 use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
 use pendubot_config::{BoardSpec, Config};
@@ -27,18 +35,7 @@ pub struct InstanceLock {
 /// Takes an exclusive lock on `path`, writing this process's pid into it; an error naming the
 /// holder's pid if another process holds it.
 pub fn lock(path: &Path, what: &str) -> Result<InstanceLock, String> {
-    let mut file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(path)
-        .map_err(|e| {
-            format!(
-                "refusing to start: cannot open the lock file {}: {e}",
-                path.display()
-            )
-        })?;
+    let mut file = open_lock_file(path)?;
     // SAFETY: flock on a file descriptor we own; no memory is passed.
     let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
     if r != 0 {
@@ -66,6 +63,62 @@ pub fn lock(path: &Path, what: &str) -> Result<InstanceLock, String> {
         _file: file,
         path: path.to_path_buf(),
     })
+}
+
+/// This process's effective user id.
+fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+/// Opens (creating it, mode 0644, if missing) the lock file `path` without following a
+/// symbolic link, and checks that it is a regular file with one link owned by this process's
+/// user (see the module docs); the refusal names the path and what is wrong with it.
+fn open_lock_file(path: &Path) -> Result<File, String> {
+    let refuse = |why: String| {
+        format!(
+            "refusing to start: the lock file {} {why}; a lock file must be a regular file \
+             with one link owned by uid {} (remove it, and find out who made it)",
+            path.display(),
+            euid()
+        )
+    };
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode(0o644)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .open(path)
+        .map_err(|e| match e.raw_os_error() {
+            // O_NOFOLLOW on a symbolic link (Linux: ELOOP; some systems: EMLINK).
+            Some(libc::ELOOP | libc::EMLINK) => refuse("is a symbolic link".into()),
+            _ => format!(
+                "refusing to start: cannot open the lock file {}: {e}",
+                path.display()
+            ),
+        })?;
+    // Checked on the open file (fstat), so nothing can be swapped in between.
+    let meta = file.metadata().map_err(|e| {
+        format!(
+            "refusing to start: cannot inspect the lock file {}: {e}",
+            path.display()
+        )
+    })?;
+    if !meta.file_type().is_file() {
+        return Err(refuse("is not a regular file".into()));
+    }
+    if meta.uid() != euid() {
+        return Err(refuse(format!("is owned by uid {}", meta.uid())));
+    }
+    if meta.nlink() != 1 {
+        return Err(refuse(format!(
+            "has {} hard links (another name points at the same file)",
+            meta.nlink()
+        )));
+    }
+    Ok(file)
 }
 
 /// A file-name-safe form of `s`.
@@ -137,6 +190,72 @@ mod tests {
         );
         drop(first);
         lock(&p, "the test").unwrap();
+    }
+
+    /// A victim file and a lock path in a fresh directory.
+    fn with_victim() -> (tempfile::TempDir, PathBuf, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        std::fs::write(&victim, "precious\n").unwrap();
+        let lock = dir.path().join(".pendubotd.lock");
+        (dir, victim, lock)
+    }
+
+    #[test]
+    fn a_symlinked_lock_is_refused_and_its_target_unchanged() {
+        // Issue 23, row 3: the lock followed a symbolic link and wrote the pid into its target.
+        let (_dir, victim, lock_path) = with_victim();
+        std::os::unix::fs::symlink(&victim, &lock_path).unwrap();
+        let err = lock(&lock_path, "the test").unwrap_err();
+        assert!(
+            err.contains(&lock_path.display().to_string()) && err.contains("symbolic link"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+        // A dangling link creates nothing at its target either.
+        let (_dir2, _, lock2) = with_victim();
+        let target = lock2.with_file_name("not-there");
+        std::os::unix::fs::symlink(&target, &lock2).unwrap();
+        assert!(
+            lock(&lock2, "the test")
+                .unwrap_err()
+                .contains("symbolic link")
+        );
+        assert!(!target.exists());
+    }
+
+    #[test]
+    fn a_hard_linked_lock_is_refused_and_its_target_unchanged() {
+        let (_dir, victim, lock_path) = with_victim();
+        std::fs::hard_link(&victim, &lock_path).unwrap();
+        let err = lock(&lock_path, "the test").unwrap_err();
+        assert!(err.contains("2 hard links"), "{err}");
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+    }
+
+    #[test]
+    fn a_lock_that_is_not_a_regular_file_is_refused() {
+        let (dir, _, _) = with_victim();
+        let err = lock(dir.path(), "the test").unwrap_err();
+        assert!(err.contains(&dir.path().display().to_string()), "{err}");
+        let fifo = dir.path().join("fifo.lock");
+        nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+        let err = lock(&fifo, "the test").unwrap_err();
+        assert!(err.contains("is not a regular file"), "{err}");
+    }
+
+    #[test]
+    fn a_lock_owned_by_another_user_is_refused() {
+        if euid() != 0 {
+            eprintln!("SKIPPED: giving a file to another user needs root");
+            return;
+        }
+        let (_dir, victim, lock_path) = with_victim();
+        std::fs::rename(&victim, &lock_path).unwrap();
+        std::os::unix::fs::chown(&lock_path, Some(65534), Some(65534)).unwrap();
+        let err = lock(&lock_path, "the test").unwrap_err();
+        assert!(err.contains("owned by uid 65534"), "{err}");
+        assert_eq!(std::fs::read_to_string(&lock_path).unwrap(), "precious\n");
     }
 
     #[test]
