@@ -17,7 +17,10 @@
 //! file, so a SIGKILL or power loss loses at most that much. When the sink is dropped, or on
 //! [`WriterHandle::stop`] (or the handle being dropped), it writes what is still queued and
 //! finishes the file (summary and footer). Any I/O error ends the thread and is returned by `join`/`stop`; the loop notices as
-//! pushes failing with [`Dropped::WriterGone`](crate::Dropped::WriterGone).
+//! pushes failing with [`Dropped::WriterGone`](crate::Dropped::WriterGone). Each file, when
+//! finished (at the stop and at each rotation), must still be at its path (same device and
+//! inode): one removed, renamed or replaced meanwhile (the log directory deleted during a run)
+//! is [`WriterError::Gone`], not a silent loss.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Seek, Write};
@@ -207,6 +210,16 @@ pub enum WriterError {
         path: PathBuf,
         /// Why.
         source: io::Error,
+    },
+    /// The file is no longer at its path: removed, renamed or replaced while it was written
+    /// (the log directory deleted during a run). Checked when a file is finished, at the stop
+    /// and at each rotation.
+    #[error("log file {path} is gone: {why}; what was written to it is lost")]
+    Gone {
+        /// The file.
+        path: PathBuf,
+        /// What is at the path now.
+        why: &'static str,
     },
     /// A message could not be encoded.
     #[error("encoding a {topic} message failed: {source}")]
@@ -447,5 +460,91 @@ mod tests {
         assert!(matches!(e, WriterError::DirNotWritable { .. }), "{e}");
         assert!(e.to_string().contains("pendubot-log-no-such-dir"));
         check_dir_writable(std::env::temp_dir()).unwrap();
+    }
+
+    /// A fresh directory for one test (removed by the test or left in the temporary one).
+    fn fresh_dir(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("pendubot-log-unit-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn push_states(sink: &mut RingSink, from: u64, to: u64) {
+        for k in from..to {
+            let r = Record::State(crate::records::StateSample {
+                t: k as f64 * 5e-4,
+                ..Default::default()
+            });
+            sink.push_blocking(&r).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_log_whose_directory_was_removed_is_gone_at_the_stop() {
+        // Issue 23, row 17: `rm -rf` of the log directory during a run ended in "log
+        // finished" for a file that no longer existed.
+        let dir = fresh_dir("gone-at-stop");
+        let path = dir.join("run.mcap");
+        let (handle, mut sink) = spawn_writer(&path, WriterOptions::default()).unwrap();
+        push_states(&mut sink, 0, 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+        drop(sink);
+        let e = handle.join().unwrap_err();
+        assert!(matches!(e, WriterError::Gone { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!("log file {} is gone: no file", path.display())),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn a_log_replaced_at_its_path_is_gone_and_the_new_file_untouched() {
+        let dir = fresh_dir("replaced");
+        let path = dir.join("run.mcap");
+        let (handle, mut sink) = spawn_writer(&path, WriterOptions::default()).unwrap();
+        push_states(&mut sink, 0, 100);
+        std::fs::rename(&path, dir.join("moved.mcap")).unwrap();
+        std::fs::write(&path, b"someone else's").unwrap();
+        drop(sink);
+        let e = handle.join().unwrap_err();
+        assert!(
+            e.to_string().contains("another file is at that path"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read(&path).unwrap(), b"someone else's");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_removed_before_a_rotation_stops_logging_naming_it() {
+        let dir = fresh_dir("gone-at-rotation");
+        let path = dir.join("run.mcap");
+        let opts = WriterOptions {
+            rotate_after: Some(Duration::from_secs(1)),
+            ..WriterOptions::default()
+        };
+        let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+        push_states(&mut sink, 0, 1_000);
+        std::fs::remove_file(&path).unwrap();
+        // Past 1 s of sample time: the first part is finished, the second started.
+        push_states(&mut sink, 1_000, 2_400);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let failure = loop {
+            if let Some(f) = handle.failure() {
+                break f;
+            }
+            assert!(Instant::now() < deadline, "no failure reported");
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        assert!(
+            failure.contains(&format!("log file {} is gone", path.display())),
+            "{failure}"
+        );
+        drop(sink);
+        assert!(matches!(handle.join(), Err(WriterError::Gone { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

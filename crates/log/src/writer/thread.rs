@@ -123,8 +123,32 @@ impl Part {
         self.sync_file.sync_data().map_err(|e| self.sync_err(e))
     }
 
-    /// Writes the summary and footer, syncs, and returns this file's figures.
+    /// Whether `path` still names the open file (same device and inode).
+    fn check_still_named(&self) -> Result<(), WriterError> {
+        use std::os::unix::fs::MetadataExt;
+        let gone = |why| WriterError::Gone {
+            path: self.path.clone(),
+            why,
+        };
+        let open = self.sync_file.metadata().map_err(|e| self.sync_err(e))?;
+        match std::fs::symlink_metadata(&self.path) {
+            Ok(named) if (named.dev(), named.ino()) == (open.dev(), open.ino()) => Ok(()),
+            Ok(_) => Err(gone("another file is at that path")),
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Err(gone(
+                "no file is at that path (removed, or its directory removed)",
+            )),
+            Err(e) if e.kind() == io::ErrorKind::NotADirectory => {
+                Err(gone("its directory was replaced by a file"))
+            }
+            // Not known to be gone (e.g. the directory made unreadable): the file is kept.
+            Err(_) => Ok(()),
+        }
+    }
+
+    /// Writes the summary and footer, syncs, checks the file is still at its path, and returns
+    /// this file's figures.
     fn finish(self) -> Result<WriterStats, WriterError> {
+        self.check_still_named()?;
         let Part {
             core,
             sync_file,
