@@ -8,12 +8,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, SystemTime};
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use pendubot_config::{Config, OnLogFailure};
 use pendubot_control::Law;
 use pendubot_daq::Board;
 use pendubot_log::live::{LiveOptions, LiveServer};
-use pendubot_log::{Level, RingSink, WriterOptions, spawn_writer};
+use pendubot_log::{Level, RingSink, WriterError, WriterOptions, spawn_writer};
 use pendubot_planner::PlanSource;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
 use pendubot_runner::runtime::panic::RT_THREAD;
@@ -207,13 +207,13 @@ where
         )));
     }
 
-    let log_failed = supervise(&shared, &rt, &writer, &drops, cfg.log.on_failure);
+    let supervised = supervise(&shared, &rt, &writer, &drops, cfg.log.on_failure);
 
     let result = rt
         .join()
         .map_err(|_| anyhow!("the loop thread panicked outside its guard"))
         .and_then(|r| r.ok_or_else(|| anyhow!("the loop thread did not run")));
-    let written = writer.join().context("the log file is incomplete");
+    let written = writer.join();
     if let Some(live) = live {
         tracing::info!(
             published = live.published(),
@@ -221,6 +221,7 @@ where
             "live view stopped"
         );
         live.stop();
+        crate::journal::report_live_server(true);
     }
     let result = match result {
         Ok(r) => r,
@@ -240,21 +241,43 @@ where
         drops = drops.load(Ordering::Relaxed),
         latency_p99_ns = t.latency.p99,
         latency_max_ns = t.latency.max,
-        "loop stopped: {:?}",
-        result.stop
+        "loop stopped: {}",
+        stop_reason(&result.stop, supervised.stopped_for_log)
     );
     let stats = match written {
         Ok(s) => s,
         Err(e) => {
-            return Err(Failure {
-                code: if log_failed { EXIT_LOG_FAILED } else { EXIT_FAULT },
-                error: e.context(match (&result.stop, cfg.log.on_failure) {
-                    (Stop::Fault(_), _) => "logging stopped, then the loop stopped on a fault",
-                    (_, OnLogFailure::Stop) => {
-                        "logging stopped; safe stop with zero torque (log.on_failure = \"stop\")"
-                    }
-                    _ => "logging stopped; the loop went on controlling (log.on_failure = \"continue\")",
-                }),
+            // Found when the file was finished at the stop (a rotation's is a log failure).
+            let gone_at_stop = matches!(e, WriterError::Gone { .. }) && !supervised.log_failed;
+            let why = match (&result.stop, cfg.log.on_failure) {
+                (Stop::Fault(_), _) => "logging stopped, then the loop stopped on a fault",
+                (_, OnLogFailure::Stop) => {
+                    "logging stopped; safe stop with zero torque (log.on_failure = \"stop\")"
+                }
+                _ => {
+                    "logging stopped; the loop went on controlling (log.on_failure = \"continue\")"
+                }
+            };
+            let e = anyhow::Error::new(e);
+            return Err(match (gone_at_stop, &result.stop) {
+                (true, Stop::Fault(f)) => Failure {
+                    code: EXIT_FAULT,
+                    error: anyhow!(
+                        "stopped on a fault, output zeroed and amplifier disabled: {f}; {e}"
+                    ),
+                },
+                (true, _) => Failure {
+                    code: EXIT_LOG_FAILED,
+                    error: e.context("the loop stopped safely"),
+                },
+                (false, _) => Failure {
+                    code: if supervised.log_failed {
+                        EXIT_LOG_FAILED
+                    } else {
+                        EXIT_FAULT
+                    },
+                    error: e.context("the log file is incomplete").context(why),
+                },
             });
         }
     };
@@ -280,6 +303,23 @@ where
             error: anyhow!("stopped on a fault, output zeroed and amplifier disabled: {f}"),
         }),
         _ => Ok(EXIT_OK),
+    }
+}
+
+/// How the loop stopped, for the journal: a stop the supervisor asked for because logging
+/// stopped says so, not "stop requested".
+fn stop_reason<E: std::error::Error>(stop: &Stop<E>, stopped_for_log: bool) -> String {
+    match stop {
+        Stop::Requested if stopped_for_log => {
+            "logging stopped (log.on_failure = \"stop\")".to_string()
+        }
+        Stop::Requested => match signals::received() {
+            0 => "stop requested".to_string(),
+            sig => format!("{} received", signals::name(sig)),
+        },
+        Stop::Duration => "--duration reached".to_string(),
+        Stop::Observer => "ended by the observer".to_string(),
+        Stop::Fault(f) => format!("fault: {f}"),
     }
 }
 

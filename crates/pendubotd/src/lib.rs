@@ -20,7 +20,8 @@
 //!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;
 //! 6. on SIGTERM, SIGINT, SIGHUP or SIGQUIT ([`signals`]) the loop writes zero torque and
 //!    disables the amplifier within one period and stops; the daemon then sends STOPPING=1, lets
-//!    the writer drain the queue and finish the file, and exits 0. A fault (board error,
+//!    the writer drain the queue and finish the file, and exits 0 (a stop signal before the
+//!    board is opened: exit 0 with nothing started and no log). A fault (board error,
 //!    non-finite estimate, safety monitor trip, too many consecutive overruns, a stall longer
 //!    than `rt.max_gap_ms`, a panic in the loop) zeroes the output first, is logged with its
 //!    cause, and exits 1.
@@ -31,7 +32,8 @@
 //!
 //! Exit codes: 0 clean stop, 1 fault while running, 2 usage or configuration error, 3 could not
 //! start (log directory, lock, board, real-time setup, log file), 4 the log stopped early (disk
-//! full; `log.on_failure` decides whether the loop went on or stopped safely).
+//! full, or the file removed while written; `log.on_failure` decides whether the loop went on
+//! or stopped safely).
 //!
 //! The Foxglove live view (`[live]`) is started before the writer and fed from the writer's
 //! side of the hand-off (`WriterOptions::tap`), never from the loop.
@@ -42,6 +44,7 @@
 
 pub mod args;
 pub mod instance;
+pub mod journal;
 mod launch;
 pub mod notify;
 pub mod signals;
@@ -223,6 +226,15 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         mode: args.mode,
         ctx,
     };
+    // A stop asked for during the start-up (e.g. a SIGTERM in the first milliseconds, held
+    // pending since the first instruction): the board is never opened, nor a log begun.
+    if signals::received() != 0 {
+        tracing::info!(
+            "stop requested ({}) before the start: nothing started",
+            signals::name(signals::received())
+        );
+        return Ok(EXIT_OK);
+    }
     boards::open(
         &cfg.board,
         &cfg.sim,

@@ -1,7 +1,20 @@
-//! `pendubotd`: install the signal handling (first, so no signal takes its default action),
-//! fix malloc's thresholds, parse the command line, set up tracing to stderr (the journal), run.
+//! `pendubotd`: block the signals it handles before anything else runs (a pre-main
+//! constructor), install their handlers first in `main`, fix malloc's thresholds, set up the
+//! journal (tracing to stderr), parse the command line, run.
 
 use clap::Parser;
+
+/// The program's first code: the dynamic loader calls `.preinit_array` entries right after
+/// relocating the program, before the shared libraries' constructors and Rust's runtime
+/// start-up, so from here on a signal stays pending until `main` has installed its handler
+/// (`pendubotd::signals`).
+#[used]
+#[unsafe(link_section = ".preinit_array")]
+static BLOCK_SIGNALS_FIRST: extern "C" fn() = block_signals_first;
+
+extern "C" fn block_signals_first() {
+    pendubotd::signals::block();
+}
 
 fn main() {
     if let Err(e) = pendubotd::signals::install() {
@@ -12,19 +25,7 @@ fn main() {
     }
     // Before anything large is allocated (the configuration, the schedules).
     pendubotd::fix_malloc_thresholds();
-    tracing_subscriber::fmt()
-        // A full or closed stderr loses the line but never panics (tracing ignores write
-        // errors).
-        .with_writer(std::io::stderr)
-        // Nor fall back to `eprintln!` (which panics) when stderr fails.
-        .log_internal_errors(false)
-        // Plain text in the journal, colours only on a terminal.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    pendubotd::journal::init();
     let args = pendubotd::Args::parse();
     std::process::exit(pendubotd::main_with(args));
 }

@@ -3,11 +3,28 @@
 //! effect within one period: zero torque, amplifier off, the log finished) and the supervising
 //! thread reads to send STOPPING=1. SIGUSR1 and SIGUSR2 are ignored, so a stray `kill -USR1`
 //! cannot kill the daemon without its zero-torque path; SIGPIPE is ignored (the Rust runtime
-//! already does), so a closed stdout or stderr is a write error, not a death.
+//! already does), so a closed stdout or stderr is a write error, not a death; SIGXFSZ is
+//! ignored, so a file size limit (`LimitFSIZE=`) makes a log write fail (`EFBIG`, the log
+//! failure path of `log.on_failure`) instead of killing the daemon.
 //!
-//! [`install`] is the first thing `main` does, before tracing or argument parsing, so there is
-//! no window in which a signal takes its default action. `SA_RESTART` keeps other threads'
-//! system calls going; the loop's absolute sleep retries `EINTR` itself.
+//! From the first instruction of the program: [`block`] runs from `.preinit_array` (see
+//! `main.rs`), which the dynamic loader calls as soon as it has relocated the program, before
+//! the shared libraries' constructors, Rust's runtime start-up and `main`. It blocks every signal
+//! named here, so one sent from then on stays pending instead of taking its default action.
+//! [`install`], the first thing `main` does, installs the handlers and only then unblocks them:
+//! a pending stop signal is delivered to the handler at that moment and the daemon stops as if
+//! it had come later (before the board is opened: exit 0, nothing started, no log); a pending
+//! ignored signal is discarded. Threads inherit the mask of the thread that starts them, and
+//! none is started before [`install`].
+//!
+//! What no program can cover is the time before its first instruction: the kernel's `execve`
+//! and the dynamic loader's mapping and relocation (90–520 µs of loader time on the
+//! development VM), plus however long the new process waits for a CPU (docs/deployment.md). A
+//! signal in that window takes its default action; only a parent that starts the daemon with
+//! the signals blocked (the mask survives `execve`) closes it.
+//!
+//! `SA_RESTART` keeps other threads' system calls going; the loop's absolute sleep retries
+//! `EINTR` itself.
 
 use std::sync::atomic::{AtomicI32, Ordering};
 
@@ -29,9 +46,33 @@ pub const STOP_SIGNALS: [Signal; 4] = [
 ];
 
 /// The signals that are ignored.
-pub const IGNORED_SIGNALS: [Signal; 3] = [Signal::SIGUSR1, Signal::SIGUSR2, Signal::SIGPIPE];
+pub const IGNORED_SIGNALS: [Signal; 4] = [
+    Signal::SIGUSR1,
+    Signal::SIGUSR2,
+    Signal::SIGPIPE,
+    Signal::SIGXFSZ,
+];
 
-/// Installs the stop handler for [`STOP_SIGNALS`] and ignores [`IGNORED_SIGNALS`]. Idempotent.
+/// [`STOP_SIGNALS`] and [`IGNORED_SIGNALS`].
+fn handled() -> SigSet {
+    let mut set = SigSet::empty();
+    for sig in STOP_SIGNALS.into_iter().chain(IGNORED_SIGNALS) {
+        set.add(sig);
+    }
+    set
+}
+
+/// Blocks [`STOP_SIGNALS`] and [`IGNORED_SIGNALS`] in the calling thread until [`install`]
+/// unblocks them. The program's first code (`main.rs`'s pre-main constructor): it only
+/// fills a signal set on the stack and makes one system call.
+pub fn block() {
+    // Nothing to report to before `main`; `install` checks the mask again.
+    let _ = handled().thread_block();
+}
+
+/// Installs the stop handler for [`STOP_SIGNALS`], ignores [`IGNORED_SIGNALS`], then unblocks
+/// both (a stop signal pending since [`block`] is handled now). Idempotent; call it from the
+/// main thread before any other thread is started.
 pub fn install() -> nix::Result<()> {
     let action = SigAction::new(
         SigHandler::Handler(on_signal),
@@ -47,11 +88,16 @@ pub fn install() -> nix::Result<()> {
         // SAFETY: ignoring a signal installs no code.
         unsafe { sigaction(sig, &ignore) }?;
     }
-    Ok(())
+    handled().thread_unblock()
 }
 
 /// The last stop signal received (0 if none).
 #[inline]
 pub fn received() -> i32 {
     RECEIVED.load(Ordering::Relaxed)
+}
+
+/// The name of signal number `sig` (`"SIGTERM"`), or its number.
+pub fn name(sig: i32) -> String {
+    Signal::try_from(sig).map_or_else(|_| format!("signal {sig}"), |s| s.as_str().to_string())
 }

@@ -30,16 +30,25 @@ pub fn status_text(shared: &Shared, log_drops: u64, log_stopped: bool) -> String
     )
 }
 
+/// How the supervision ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Supervised {
+    /// Logging stopped early (see [`pendubot_log::WriterHandle::failure`]).
+    pub(crate) log_failed: bool,
+    /// The loop was stopped because of it (`log.on_failure = "stop"`), not by a signal.
+    pub(crate) stopped_for_log: bool,
+}
+
 /// The main thread while the loop runs: notify systemd, keep STATUS current, feed the
-/// watchdog only while the heartbeat advances.
-/// Returns whether logging stopped early (see [`pendubot_log::WriterHandle::failure`]).
+/// watchdog only while the heartbeat advances, and print what the live view's server logged
+/// ([`crate::journal`]).
 pub(crate) fn supervise<T>(
     shared: &Shared,
     rt: &std::thread::JoinHandle<T>,
     writer: &pendubot_log::WriterHandle,
     drops: &AtomicU64,
     on_failure: OnLogFailure,
-) -> bool {
+) -> Supervised {
     let notifier = Notifier::from_env().unwrap_or_else(|e| {
         tracing::warn!("NOTIFY_SOCKET unusable, not notifying systemd: {e}");
         Notifier::disabled()
@@ -52,6 +61,7 @@ pub(crate) fn supervise<T>(
     let wd_every = notifier.watchdog_interval().map(|w| w / 2);
     let mut ready = false;
     let mut stopping = false;
+    let mut stopped_for_log = false;
     let mut writer_gone = false;
     let mut last_status = Instant::now();
     let mut last_wd = Instant::now();
@@ -90,10 +100,18 @@ pub(crate) fn supervise<T>(
                 send("WATCHDOG=1");
             }
         }
-        if !stopping && (signals::received() != 0 || shared.finished.load(Ordering::Acquire)) {
+        crate::journal::report_live_server(false);
+        let signal = signals::received();
+        if !stopping && (signal != 0 || shared.finished.load(Ordering::Acquire)) {
             stopping = true;
             send("STOPPING=1");
-            tracing::info!(signal = signals::received(), "stopping");
+            if signal != 0 {
+                tracing::info!(signal, "stopping: {} received", signals::name(signal));
+            } else if stopped_for_log {
+                tracing::info!("stopping: logging stopped (log.on_failure = \"stop\")");
+            } else {
+                tracing::info!("stopping: the loop ended");
+            }
         }
         if !log_stopped.get()
             && let Some(why) = writer.failure()
@@ -103,6 +121,7 @@ pub(crate) fn supervise<T>(
             send(&status(hb));
             if on_failure == OnLogFailure::Stop {
                 tracing::error!("log.on_failure = \"stop\": stopping safely with zero torque");
+                stopped_for_log = true;
                 shared.stop.store(true, Ordering::Relaxed);
             } else {
                 tracing::warn!("log.on_failure = \"continue\": the loop goes on without a log");
@@ -118,7 +137,10 @@ pub(crate) fn supervise<T>(
     if !stopping {
         send("STOPPING=1");
     }
-    log_stopped.get() || writer.failure().is_some()
+    Supervised {
+        log_failed: log_stopped.get() || writer.failure().is_some(),
+        stopped_for_log,
+    }
 }
 
 #[cfg(test)]

@@ -139,6 +139,12 @@ fn a_full_disk_with_on_failure_stop_stops_safely() {
         stderr.contains("stopping safely with zero torque"),
         "{stderr}"
     );
+    // Issue 23, row 18: the stop was reported as `loop stopped: Signal`, `stopping signal=0`.
+    assert!(
+        stderr.contains("loop stopped: logging stopped (log.on_failure = \"stop\")")
+            && !stderr.contains("signal=0"),
+        "{stderr}"
+    );
     let periods = loop_periods(&stderr);
     assert!(
         periods < 11_000,

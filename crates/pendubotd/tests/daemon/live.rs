@@ -401,3 +401,57 @@ fn a_stalled_and_a_vanished_client_leave_the_loop_and_the_file_unchanged() {
         "overruns {o1} with clients, {o0} without"
     );
 }
+
+#[test]
+fn bare_connections_are_counted_in_a_few_warn_lines_not_an_error_each() {
+    // Issue 23, row 14: each bare TCP connection to the live port (a port scan, a health
+    // check) logged an unthrottled ERROR line: 300 connects, 301 lines.
+    let _turn = turn();
+    let f = Fixture::new();
+    let (mut d, addr, rx) = start(&f, &[]);
+    const N: u64 = 300;
+    for _ in 0..N {
+        drop(TcpStream::connect(&addr).unwrap());
+    }
+    // Time for the server to see each handshake fail (a hang guard, not a measurement).
+    std::thread::sleep(Duration::from_secs(1));
+    d.signal(nix::sys::signal::Signal::SIGTERM);
+    let (code, _) = d.wait();
+    let stderr = rest(&rx);
+    assert_eq!(code, Some(0), "{stderr}");
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("live view: "))
+        .collect();
+    assert!(
+        !stderr
+            .lines()
+            .any(|l| l.contains("ERROR") && l.contains("Dropping client")),
+        "{stderr}"
+    );
+    assert!(
+        (2..=6).contains(&lines.len()) && lines.iter().all(|l| l.contains("WARN")),
+        "{lines:#?}"
+    );
+    // Every connection is accounted for: each interval's first message, plus its count.
+    let firsts = lines
+        .iter()
+        .filter(|l| l.contains("Dropping client") && l.contains("are counted"))
+        .count() as u64;
+    let more: u64 = lines
+        .iter()
+        .filter_map(|l| {
+            l.split("live view: ")
+                .nth(1)?
+                .split(" more messages")
+                .next()
+        })
+        .filter_map(|n| n.parse::<u64>().ok())
+        .sum();
+    assert_eq!(firsts + more, N, "{lines:#?}");
+    eprintln!(
+        "{N} bare connections: {} lines\n{}",
+        lines.len(),
+        lines.join("\n")
+    );
+}

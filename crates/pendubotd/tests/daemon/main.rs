@@ -1,10 +1,12 @@
 //! Integration tests of the daemon: the real binary on the simulated board in real time
-//! (`process`), and the loop in-process on a virtual clock (`inproc`).
+//! (`process`; issue 23's rows in `hardening`), and the loop in-process on a virtual clock
+//! (`inproc`).
 //!
 //! The counting allocator is this binary's global allocator; it counts per thread, so only the
 //! in-process allocation test looks at it.
 
 mod diskfull;
+mod hardening;
 mod hardware;
 mod inproc;
 mod live;

@@ -22,6 +22,28 @@ use super::{Fixture, TS};
 
 const BIN: &str = env!("CARGO_BIN_EXE_pendubotd");
 
+/// The daemon's command line as the tests run it (stdout to /dev/null, stderr piped), without
+/// a notify socket: the fixture's configuration with the real-time setup optional, the live
+/// view on a free port, a 1 s stall allowance, the log in `log_dir`, then `extra`.
+pub(crate) fn command(f: &Fixture, log_dir: &std::path::Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(BIN);
+    c.arg("--config")
+        .arg(f.config())
+        .args(["--set", "rt.require_realtime=false"])
+        // The live view on a free loopback port (tests never take 8765).
+        .args(["--set", "live.bind=\"127.0.0.1:0\""])
+        // This shared VM's host takes the vCPU away for tens of ms at times: the tests
+        // allow a 1 s gap between periods, so such a stall is not a fault. The stall test
+        // sets its own gap (a later --set wins).
+        .args(["--set", "rt.max_gap_ms=1000"])
+        .arg("--log-dir")
+        .arg(log_dir)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c
+}
+
 /// A daemon started with a notify socket of our own.
 pub(crate) struct Daemon {
     pub(crate) child: Child,
@@ -61,24 +83,10 @@ impl Daemon {
                 }
             }
         });
-        let child = Command::new(BIN)
-            .arg("--config")
-            .arg(f.config())
-            .args(["--set", "rt.require_realtime=false"])
-            // The live view on a free loopback port (tests never take 8765).
-            .args(["--set", "live.bind=\"127.0.0.1:0\""])
-            // This shared VM's host takes the vCPU away for tens of ms at times: the tests
-            // allow a 1 s gap between periods, so such a stall is not a fault. The stall test
-            // sets its own gap (a later --set wins).
-            .args(["--set", "rt.max_gap_ms=1000"])
-            .arg("--log-dir")
-            .arg(log_dir)
-            .args(extra)
+        let child = command(f, log_dir, extra)
             .env("NOTIFY_SOCKET", &sock_path)
             .env("WATCHDOG_USEC", "200000")
             .envs(env.iter().copied())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         Daemon {
@@ -390,7 +398,7 @@ fn a_refused_real_time_setup_with_require_realtime_exits_3_naming_what_failed() 
 }
 
 /// A Quanser board whose library does not exist, its motor limited to `torque_limit_nm`.
-fn missing_library_board(torque_limit_nm: f64) -> String {
+pub(crate) fn missing_library_board(torque_limit_nm: f64) -> String {
     format!(
         r#"kind = "quanser-hil"
 
@@ -470,7 +478,7 @@ fn a_rig_below_the_throws_torque_limit_is_refused_at_load() {
 // ---- Regression tests of issue 13 ("Hardening"), each named after what broke. ----
 
 /// Waits until process `pid` catches SIGTERM (bit 15 of `SigCgt` in /proc/PID/status).
-fn wait_sigterm_caught(pid: u32) {
+pub(crate) fn wait_sigterm_caught(pid: u32) {
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
@@ -491,7 +499,7 @@ fn wait_sigterm_caught(pid: u32) {
 }
 
 /// The `/log` messages of a log.
-fn log_lines(path: &std::path::Path) -> Vec<String> {
+pub(crate) fn log_lines(path: &std::path::Path) -> Vec<String> {
     read_log(path)
         .unwrap()
         .logs
