@@ -2,20 +2,24 @@
 # Checks this host for running pendubotd in real time. Prints PASS/WARN/FAIL per item and exits
 # 1 if any item FAILs (0 otherwise).
 #   scripts/check-host.sh [--config /etc/pendubot/pendubot.toml] [--cpu N] [--priority P]
+#                         [--stall-seconds S]
 # The core and priority default to rt.cpu / rt.priority of the configuration (1 and 80).
 # Limits are checked for the user pendubot (as systemd would apply them, see the unit) when the
-# unit is installed, else for the calling shell.
+# unit is installed, else for the calling shell. The last item measures the host's stalls with
+# cyclictest for S seconds (default 10; 0 skips it) and recommends an rt.max_gap_ms.
 set -uo pipefail
 
 CONFIG=/etc/pendubot/pendubot.toml
 CPU=""
 PRIO=""
+STALL_S=10
 while [ $# -gt 0 ]; do
   case "$1" in
     --config) CONFIG="$2"; shift 2 ;;
     --cpu) CPU="$2"; shift 2 ;;
     --priority) PRIO="$2"; shift 2 ;;
-    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    --stall-seconds) STALL_S="$2"; shift 2 ;;
+    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
     *) echo "check-host.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -33,6 +37,9 @@ toml_rt() {
 CPU="${CPU:-1}"
 CPU="${CPU//\"/}"   # rt.cpu = "none" is written quoted
 PRIO="${PRIO:-80}"
+MAX_GAP_MS="$(toml_rt max_gap_ms)"
+MAX_GAP_MS="${MAX_GAP_MS:-20}"
+case "$STALL_S" in ''|*[!0-9]*) echo "check-host.sh: --stall-seconds needs a whole number, got $STALL_S" >&2; exit 2 ;; esac
 
 FAILS=0
 pass() { printf 'PASS  %-28s %s\n' "$1" "$2"; }
@@ -183,6 +190,36 @@ elif [ "$(stat -c %G "$dma")" = pendubot ] && [ "$(( 0$(stat -c %a "$dma") & 020
   pass "cpu_dma_latency" "$dma writable by group pendubot"
 else
   warn "cpu_dma_latency" "$dma is $(stat -c '%U:%G %a' "$dma"): the unit's user cannot hold it; install the udev rule (scripts/install.sh)"
+fi
+
+# 13. The host's stalls: the longest wake-up latency cyclictest sees in STALL_S seconds on the
+# loop's core at its priority. rt.max_gap_ms (the longest gap between two periods before the
+# loop stops on a stall fault) must stay well above it; the 20 ms default is for a real
+# real-time host. A short run is a sample: rarer, longer stalls need a longer one.
+if [ "$STALL_S" -gt 0 ]; then
+  if ! command -v cyclictest >/dev/null; then
+    warn "host stalls" "cyclictest not installed: apt-get install rt-tests (then rerun; rt.max_gap_ms = $MAX_GAP_MS is unchecked)"
+  else
+    ct_args=(-q -m -D "$STALL_S" -i 500 -t 1)
+    [ "$PINNED" = 1 ] && ct_args+=(-a "$CPU")
+    [ "$(id -u)" = 0 ] && ct_args+=(-p "$PRIO")
+    echo "measuring the host's stalls: cyclictest ${ct_args[*]} ($STALL_S s)"
+    max_us="$(cyclictest "${ct_args[@]}" 2>/dev/null | sed -n 's/.*Max: *\([0-9]*\).*/\1/p' | sort -n | tail -n1)"
+    if [ -z "$max_us" ]; then
+      warn "host stalls" "cyclictest gave no result (run as root for SCHED_FIFO)"
+    else
+      max_ms=$(( (max_us + 999) / 1000 ))
+      # Twice the longest stall seen, in whole 5 ms, and never below the 20 ms default.
+      rec=$(( (2 * max_ms + 4) / 5 * 5 ))
+      [ "$rec" -lt 20 ] && rec=20
+      what="longest wake-up latency ${max_us} us in ${STALL_S} s"
+      if [ "$(( 2 * max_ms ))" -le "$MAX_GAP_MS" ]; then
+        pass "host stalls" "$what; rt.max_gap_ms = $MAX_GAP_MS has room (recommended: $rec)"
+      else
+        warn "host stalls" "$what; rt.max_gap_ms = $MAX_GAP_MS is too tight here: set rt.max_gap_ms = $rec (a host that stalls this long is no real-time host: sim and development only)"
+      fi
+    fi
+  fi
 fi
 
 echo
