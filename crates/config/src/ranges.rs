@@ -5,7 +5,7 @@
 //! θ ≤ 1000 and the torque limit's 1000 N·m) can have, so that a typo such as a gain of 1e308
 //! or a 1-count encoder is refused at load with its file, key and line. Relations between keys
 //! (a level below its hysteresis partner, a horizon below its maximum) are checked by the
-//! validators with [`Source::relation_error`](crate::source::Source::relation_error).
+//! validators, whose errors name both keys and where each value came from.
 
 use pendubot_model::{MAX_GRAVITY, MAX_THETA};
 use std::f64::consts::PI;
