@@ -2,23 +2,13 @@
 //! section's CRC, and a multi-GiB sparse file (its memory is measured by `pendubot-log`'s
 //! `a_sparse_multi_gib_file_is_read_in_bounded_memory`; here, what the user is told).
 
-use crate::common::{config, pendubot, stderr};
+use crate::common::{pendubot, short_log, stderr};
 
 #[test]
 fn a_flipped_bit_in_the_summary_fails_log_info_naming_the_offset_and_tolerant_reads_the_chunks() {
     // Row 5: a bit flipped in a ChunkIndex of the summary gave "complete (summary present)".
     let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("run.mcap");
-    let o = pendubot(&[
-        "sim",
-        "--config",
-        &config(),
-        "--duration",
-        "2",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let log = short_log(dir.path());
     let mut bytes = std::fs::read(&log).unwrap();
     let start = pendubot_log::integrity::check(&bytes)
         .summary_start

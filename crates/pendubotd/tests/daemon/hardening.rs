@@ -33,6 +33,13 @@ fn a_symlinked_log_dir_lock_is_refused_and_its_target_unchanged() {
     let lock = f.logs().join(".pendubotd.lock");
     std::os::unix::fs::symlink(&victim, &lock).unwrap();
     let mut d = Daemon::start(&f, &["--duration", "1"]);
+    assert_refused_as_a_symlink(&mut d, &lock);
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+    assert!(f.log_files().is_empty(), "a log was begun");
+}
+
+/// The daemon exited 3 naming `lock` as a symbolic link; returns its stderr.
+fn assert_refused_as_a_symlink(d: &mut Daemon, lock: &std::path::Path) -> String {
     let (code, stderr) = d.wait();
     assert_eq!(code, Some(3), "{stderr}");
     assert!(
@@ -42,8 +49,7 @@ fn a_symlinked_log_dir_lock_is_refused_and_its_target_unchanged() {
         )),
         "{stderr}"
     );
-    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
-    assert!(f.log_files().is_empty(), "a log was begun");
+    stderr
 }
 
 /// Removes a board lock path when dropped (the board lock directory is shared).
@@ -70,15 +76,7 @@ fn a_symlinked_board_lock_is_refused_and_its_target_unchanged() {
     std::os::unix::fs::symlink(&victim, &lock).unwrap();
     let _cleanup = Remove(lock.clone());
     let mut d = Daemon::start(&f, &["--duration", "1"]);
-    let (code, stderr) = d.wait();
-    assert_eq!(code, Some(3), "{stderr}");
-    assert!(
-        stderr.contains(&format!(
-            "the lock file {} is a symbolic link",
-            lock.display()
-        )),
-        "{stderr}"
-    );
+    let stderr = assert_refused_as_a_symlink(&mut d, &lock);
     // Refused at the lock, before the board's library is even looked for.
     assert!(!stderr.contains("libhil"), "{stderr}");
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
