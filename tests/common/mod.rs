@@ -3,9 +3,7 @@
 use pendubot_config::{Config, Override, ScheduleRequirement, load};
 use pendubot_daq::sim::Pulse;
 use pendubot_model::State;
-use pendubot_runner::bench::{
-    Bench, GlobalOptions, available_jobs, global, random_start, run_seed,
-};
+use pendubot_runner::bench::{Bench, GlobalOptions, available_jobs, global, random_run, run_seed};
 use pendubot_runner::sim::{SimRun, Summary, simulate};
 use std::path::Path;
 
@@ -142,10 +140,8 @@ pub fn global_cases(
 ) -> Vec<(pendubot_daq::sim::SimSettings, State)> {
     range
         .map(|i| {
-            let s = run_seed(seed, i);
-            let mut board = config.sim.clone();
-            board.seed = s;
-            (board, random_start(s))
+            let (board, run) = random_run(&config.sim, run_seed(seed, i), 0.0);
+            (board, run.x0)
         })
         .collect()
 }

@@ -3,8 +3,7 @@
 //! the controller keeps its nominal design, only the simulated plant changes. A run counts when
 //! its summary says upright. Shared by `pendubot bench grid` and `tests/system/robust_throws.rs`.
 
-use crate::bench::{Bench, Failure, par_map, random_start, run_seed};
-use crate::sim::SimRun;
+use crate::bench::{Bench, Failure, par_map, random_run, run_seed};
 use pendubot_daq::{DaqError, ErrorKind};
 use pendubot_model::Theta;
 use serde::Serialize;
@@ -167,16 +166,8 @@ pub fn grid(
     let plant = |theta: usize, scale: f64| scaled(&bench.sim.plant, theta, scale);
     let results = par_map(n, bench.jobs, done, |i| {
         let (theta, scale) = cells[i / opts.runs_per_cell.max(1)];
-        let seed = run_seed(opts.seed, i);
-        let mut settings = bench.sim.clone();
+        let (mut settings, run) = random_run(&bench.sim, run_seed(opts.seed, i), opts.duration_s);
         settings.plant = plant(theta, scale);
-        settings.seed = seed;
-        let run = SimRun {
-            x0: random_start(seed),
-            duration_s: opts.duration_s,
-            pulses: Vec::new(),
-            safety: None,
-        };
         bench.simulate(
             settings,
             &run,

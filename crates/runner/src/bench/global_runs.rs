@@ -4,7 +4,7 @@
 use super::{Bench, Failure, Quantiles, command, par_map, run_seed};
 use crate::sim::{SimRun, Summary, random_state};
 use pendubot_daq::DaqError;
-use pendubot_daq::sim::Script;
+use pendubot_daq::sim::{Script, SimSettings};
 use pendubot_model::State;
 use serde::Serialize;
 
@@ -64,6 +64,21 @@ pub fn random_start(seed: u64) -> State {
     random_state(&mut fastrand::Rng::with_seed(seed), 5.0)
 }
 
+/// Run `seed` of a bench on the simulated board `sim`: the board with that noise seed and the
+/// run from [`random_start`]`(seed)` for `duration_s`, as `pendubot sim --start random --seed
+/// SEED` has them.
+pub fn random_run(sim: &SimSettings, seed: u64, duration_s: f64) -> (SimSettings, SimRun) {
+    let mut settings = sim.clone();
+    settings.seed = seed;
+    let run = SimRun {
+        x0: random_start(seed),
+        duration_s,
+        pulses: Vec::new(),
+        safety: None,
+    };
+    (settings, run)
+}
+
 /// `bench global`.
 pub fn global(
     bench: &Bench,
@@ -72,14 +87,7 @@ pub fn global(
 ) -> Result<GlobalReport, DaqError> {
     let results = par_map(opts.runs, bench.jobs, done, |i| {
         let seed = run_seed(opts.seed, i);
-        let mut settings = bench.sim.clone();
-        settings.seed = seed;
-        let run = SimRun {
-            x0: random_start(seed),
-            duration_s: opts.duration_s,
-            pulses: Vec::new(),
-            safety: None,
-        };
+        let (settings, run) = random_run(&bench.sim, seed, opts.duration_s);
         bench
             .simulate(settings, &run, &Script::default(), |_, _| {})
             .map(|summary| GlobalRun { seed, summary })
