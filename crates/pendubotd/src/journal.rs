@@ -136,6 +136,14 @@ impl<S: Subscriber> Layer<S> for LiveServerThrottle {
     }
 }
 
+/// The filter `RUST_LOG` asks for: a default level and `target=level` entries, comma-separated
+/// (e.g. `debug` or `info,pendubotd=debug`); unset or unreadable, `info`.
+fn log_filter(rust_log: Option<&str>) -> tracing_subscriber::filter::Targets {
+    rust_log.and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+        tracing_subscriber::filter::Targets::new().with_default(tracing::Level::INFO)
+    })
+}
+
 /// Sets up tracing to stderr: `RUST_LOG` (default `info`), colours only on a terminal, and the
 /// live view server's throttle.
 pub fn init() {
@@ -147,8 +155,7 @@ pub fn init() {
         .log_internal_errors(false)
         // Plain text in the journal, colours only on a terminal.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let filter = log_filter(std::env::var("RUST_LOG").ok().as_deref());
     let _ = tracing_subscriber::registry()
         .with(filter)
         .with(LiveServerThrottle)
@@ -159,6 +166,20 @@ pub fn init() {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tracing::Level;
+
+    #[test]
+    fn rust_log_sets_the_default_and_per_target_levels() {
+        let f = log_filter(None);
+        assert!(f.would_enable("pendubotd", &Level::INFO));
+        assert!(!f.would_enable("pendubotd", &Level::DEBUG));
+        let f = log_filter(Some("warn,pendubotd=debug"));
+        assert!(f.would_enable("pendubotd::launch", &Level::DEBUG));
+        assert!(!f.would_enable("foxglove", &Level::INFO));
+        // Not a filter: the default, not silence.
+        let f = log_filter(Some("=="));
+        assert!(f.would_enable("pendubotd", &Level::INFO));
+    }
 
     #[test]
     fn a_burst_is_one_line_at_once_and_one_count_per_interval() {

@@ -207,14 +207,20 @@ pub fn save_png(
             .and_then(|()| root.present().map_err(Into::into));
         drawn.map_err(|e| anyhow!("drawing {}: {}", path.display(), error_text(e.as_ref())))?;
     }
-    let mut png = Vec::new();
-    {
-        use image::ImageEncoder;
-        image::codecs::png::PngEncoder::new(&mut png)
-            .write_image(&rgb, w, h, image::ColorType::Rgb8)
-            .with_context(|| format!("encoding {}", path.display()))?;
-    }
+    let png = encode_png(&rgb, w, h).with_context(|| format!("encoding {}", path.display()))?;
     std::fs::write(path, png).with_context(|| format!("writing {}", path.display()))
+}
+
+/// `rgb` (8-bit RGB, row by row, `w` × `h`) as the bytes of a PNG file.
+fn encode_png(rgb: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
+    Ok(out)
 }
 
 /// Draws `log` to the PNG `out` of `size` px: the paper's Figure 4 panels, or with `dashboard`
@@ -633,15 +639,23 @@ mod tests {
         register_font().unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.png");
-        {
-            let root = BitMapBackend::new(&path, (200, 50)).into_drawing_area();
-            root.fill(&WHITE).unwrap();
-            root.draw(&Text::new("φ1 κu", (5, 5), (FAMILY, 30).into_font()))
-                .unwrap();
-            root.present().unwrap();
-        }
-        let img = image::open(&path).unwrap().to_rgb8();
-        let dark = img.pixels().filter(|p| p.0[0] < 128).count();
+        save_png(&path, (200, 50), |root| {
+            root.draw(&Text::new("φ1 κu", (5, 5), (FAMILY, 30).into_font()))?;
+            Ok(())
+        })
+        .unwrap();
+        // Decoded back: an 8-bit RGB image of that size, with the text's dark pixels in it.
+        let mut reader = png::Decoder::new(std::fs::File::open(&path).unwrap())
+            .read_info()
+            .unwrap();
+        let mut rgb = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut rgb).unwrap();
+        assert_eq!((frame.width, frame.height), (200, 50));
+        assert_eq!(frame.color_type, png::ColorType::Rgb);
+        let dark = rgb[..frame.buffer_size()]
+            .chunks(3)
+            .filter(|p| p[0] < 128)
+            .count();
         assert!(dark > 50, "no text drawn: {dark} dark pixels");
     }
 }

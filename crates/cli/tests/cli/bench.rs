@@ -3,7 +3,7 @@
 //! that reproduces them (run through the binary), the plots, and clear errors for bad
 //! arguments.
 
-use crate::common::{ok, pendubot};
+use crate::common::{Png, ok, pendubot};
 use serde_json::Value;
 use std::path::Path;
 
@@ -323,8 +323,8 @@ fn knockdown_scores_uptime_the_same_for_any_jobs_and_episodes_reproduce() {
         floats(&s["final_state"]),
         floats(&episodes[0]["final_state"])
     );
-    let img = image::open(&plot).unwrap();
-    assert_eq!((img.width(), img.height()), (1400, 900));
+    let img = Png::open(&plot);
+    assert_eq!(img.dimensions(), (1400, 900));
 }
 
 #[test]
@@ -341,8 +341,8 @@ fn global_plot_is_a_png() {
         "--plot",
         plot.to_str().unwrap(),
     ]);
-    let img = image::open(&plot).unwrap();
-    assert_eq!((img.width(), img.height()), (1000, 600));
+    let img = Png::open(&plot);
+    assert_eq!(img.dimensions(), (1000, 600));
 }
 
 #[test]

@@ -130,3 +130,49 @@ pub fn short_log(dir: &Path) -> PathBuf {
     assert!(o.status.success(), "{}", stderr(&o));
     log
 }
+
+/// A PNG the command wrote, decoded to 8-bit RGB (panics naming the file if it is not one).
+pub struct Png {
+    pub width: u32,
+    pub height: u32,
+    rgb: Vec<u8>,
+}
+
+impl Png {
+    pub fn open(path: &Path) -> Png {
+        let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut decoder = png::Decoder::new(file);
+        decoder.set_transformations(png::Transformations::EXPAND);
+        let mut reader = decoder
+            .read_info()
+            .unwrap_or_else(|e| panic!("{} does not decode as a PNG: {e}", path.display()));
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(
+            (frame.color_type, frame.bit_depth),
+            (png::ColorType::Rgb, png::BitDepth::Eight),
+            "{}",
+            path.display()
+        );
+        buf.truncate(frame.buffer_size());
+        Png {
+            width: frame.width,
+            height: frame.height,
+            rgb: buf,
+        }
+    }
+
+    pub fn dimensions(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Every pixel, row by row.
+    pub fn pixels(&self) -> impl Iterator<Item = [u8; 3]> + '_ {
+        self.rgb.chunks_exact(3).map(|p| [p[0], p[1], p[2]])
+    }
+
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+}

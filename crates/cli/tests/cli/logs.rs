@@ -1,7 +1,7 @@
 //! Integration tests of `pendubot identify`, `plot`, `log` and the Foxglove layout: they run
 //! the built binary on logs that `pendubot sim` writes with the daemon's MCAP writer.
 
-use crate::common::{config, ok, pendubot, root};
+use crate::common::{Png, config, ok, pendubot, root};
 use prost::Message as _;
 use serde_json::Value;
 use std::collections::HashMap;
@@ -449,10 +449,10 @@ fn plot_of_experiment_1_marks_every_mode_change() {
     assert_eq!(summary["upright"], true);
 
     ok(&["plot", log.to_str().unwrap(), "-o", png.to_str().unwrap()]);
-    let img = image::open(&png).expect("the PNG decodes").to_rgb8();
+    let img = Png::open(&png);
     assert_eq!(img.dimensions(), (1200, 900));
     // The φ1 curve is red, the φ2 curve blue.
-    let count = |f: &dyn Fn([u8; 3]) -> bool| img.pixels().filter(|p| f(p.0)).count();
+    let count = |f: &dyn Fn([u8; 3]) -> bool| img.pixels().filter(|p| f(*p)).count();
     assert!(count(&|[r, g, b]| r > 180 && g < 60 && b < 60) > 1000);
     assert!(count(&|[r, g, b]| b > 180 && r < 60 && g < 80) > 1000);
     // One vertical mark per jump (7, the start is not a jump): columns with a tall run of
@@ -461,7 +461,7 @@ fn plot_of_experiment_1_marks_every_mode_change() {
     let marked: Vec<bool> = (0..w)
         .map(|x| {
             (0..h)
-                .filter(|&y| img.get_pixel(x, y).0 == [150, 150, 150])
+                .filter(|&y| img.pixel(x, y) == [150, 150, 150])
                 .count()
                 > 300
         })
@@ -482,10 +482,10 @@ fn plot_of_experiment_1_marks_every_mode_change() {
         "--height",
         "1000",
     ]);
-    let img = image::open(&dash).expect("the PNG decodes").to_rgb8();
+    let img = Png::open(&dash);
     assert_eq!(img.dimensions(), (1600, 1000));
     // W_r's green is only in the dashboard.
-    assert!(img.pixels().any(|p| p.0 == [30, 140, 30]));
+    assert!(img.pixels().any(|p| p == [30, 140, 30]));
 }
 
 #[test]
@@ -650,7 +650,7 @@ fn identify_plot_and_log_read_old_json_logs_and_protobuf_logs_alike() {
         thetas.push(theta4);
         let png = dir.path().join(format!("{name}.png"));
         ok(&["plot", p, "-o", png.to_str().unwrap()]);
-        assert!(image::open(&png).unwrap().width() > 100);
+        assert!(Png::open(&png).width > 100);
         let info = ok(&["log", "info", p]);
         assert!(info.contains("/pendubot/state    6000"), "{info}");
         assert!(info.contains(&format!("messages in {encoding}")), "{info}");
