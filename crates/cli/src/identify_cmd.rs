@@ -1,5 +1,6 @@
 //! `pendubot identify LOG.mcap`: θ1..θ7 from the log of an excitation run (section III-A,
-//! eq. 3), via `pendubot_identify::identify`.
+//! eq. 3), with the Coulomb friction of both joints and the loop delay, each with a 95 %
+//! interval, via `pendubot_identify::rig::identify_rig`.
 //!
 //! The recording is the logged time, the *measured* angles `phi_meas` and the command `u`;
 //! velocities come from smoothing those angles, never from the logged estimate `x_hat`,
@@ -10,7 +11,8 @@
 use crate::log_cmd::open_log;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use pendubot_identify::{Identified, IdentifyOptions, Recording, VelocitySource, identify};
+use pendubot_identify::rig::{RigIdentified, RigOptions, identify_rig};
+use pendubot_identify::{IdentifyOptions, Recording, VelocitySource};
 use pendubot_log::{LogContents, StateSample};
 use std::path::{Path, PathBuf};
 
@@ -18,7 +20,8 @@ use std::path::{Path, PathBuf};
 pub struct IdentifyArgs {
     /// The MCAP log of an excitation run (`pendubot sim --mode excite --log …` or the daemon).
     pub log: PathBuf,
-    /// Print {"theta": {...}, "fit": {...}} as JSON on stdout.
+    /// Print {"theta": {...}, "coulomb_nm": [...], "delay_s": ..., "fit": {...}} as JSON on
+    /// stdout.
     #[arg(long)]
     pub json: bool,
     /// Put θ1..θ7 into the [plant] table of this TOML file, keeping the rest of it.
@@ -81,8 +84,7 @@ pub fn options(log: &LogContents) -> IdentifyOptions {
     }
 }
 
-fn to_json(id: &Identified, samples: usize, duration_s: f64) -> serde_json::Value {
-    let theta = id.theta.to_array();
+fn to_json(id: &RigIdentified, samples: usize, duration_s: f64) -> serde_json::Value {
     let by_name = |v: &[f64; 7]| -> serde_json::Map<String, serde_json::Value> {
         NAMES
             .iter()
@@ -90,26 +92,36 @@ fn to_json(id: &Identified, samples: usize, duration_s: f64) -> serde_json::Valu
             .map(|(n, x)| (n.to_string(), serde_json::json!(x)))
             .collect()
     };
-    let at_bound: Vec<&str> = NAMES
-        .iter()
-        .zip(id.fit.at_bound)
-        .filter(|(_, b)| *b)
-        .map(|(n, _)| *n)
-        .collect();
     serde_json::json!({
-        "theta": by_name(&theta),
+        "theta": by_name(&id.theta.to_array()),
+        "theta_ci95": by_name(&id.theta_ci95),
         "gravity": id.theta.gravity,
+        "coulomb_nm": id.coulomb_nm,
+        "coulomb_ci95_nm": id.coulomb_ci95_nm,
+        "delay_s": id.delay_s,
+        "delay_ci95_s": id.delay_ci95_s,
         "fit": {
-            "relative_residual": id.fit.relative_residual,
-            "r_squared": id.fit.r_squared,
-            "condition_number": id.fit.condition_number,
-            "relative_std_error": by_name(&id.fit.relative_std_error),
-            "at_bound": at_bound,
+            "relative_residual": id.relative_residual,
+            "r_squared": id.r_squared,
+            "condition_number": id.condition_number,
+            "at_bound": bound_names(id),
             "rows": id.rows,
+            "residual_by_delay": id.residual_by_delay,
         },
         "samples": samples,
         "duration_s": duration_s,
     })
+}
+
+/// The parameters the non-negativity constraint holds at zero, by name.
+fn bound_names(id: &RigIdentified) -> Vec<&'static str> {
+    NAMES
+        .iter()
+        .chain(&["coulomb1", "coulomb2"])
+        .zip(id.at_bound)
+        .filter(|(_, b)| *b)
+        .map(|(n, _)| *n)
+        .collect()
 }
 
 pub fn run(args: &IdentifyArgs) -> Result<()> {
@@ -125,7 +137,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         );
     }
     let data = recording(&log.states[run]);
-    let opts = options(&log);
+    let opts = RigOptions {
+        base: options(&log),
+        ..RigOptions::default()
+    };
     let samples = data.t.len();
     let duration_s = data.t.last().copied().unwrap_or(0.0) - data.t.first().copied().unwrap_or(0.0);
     if !args.json {
@@ -135,7 +150,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             args.log.display()
         );
     }
-    let id = identify(&data, &opts).with_context(|| {
+    let id = identify_rig(&data, &opts).with_context(|| {
         format!(
             "identifying θ from {} (it needs the log of an excitation run: `pendubot sim --mode excite` or the daemon's excitation mode, 15 s)",
             args.log.display()
@@ -159,36 +174,31 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_text(id: &Identified, path: &Path) -> Result<()> {
+fn print_text(id: &RigIdentified, path: &Path) -> Result<()> {
     outln!(
-        "θ identified from {} ({} windows):",
+        "θ identified from {} ({} windows), with 95 % intervals:",
         path.display(),
         id.rows
     );
-    for ((name, x), se) in NAMES
-        .iter()
-        .zip(id.theta.to_array())
-        .zip(id.fit.relative_std_error)
-    {
-        outln!(
-            "  {name} = {x:.6}   (relative std. error {:.2} %)",
-            se * 100.0
-        );
+    for ((name, x), ci) in NAMES.iter().zip(id.theta.to_array()).zip(id.theta_ci95) {
+        outln!("  {name} = {x:.6} ± {ci:.6}");
     }
     outln!("  gravity = {} (given, not identified)", id.theta.gravity);
+    let ([c1, c2], [e1, e2]) = (id.coulomb_nm, id.coulomb_ci95_nm);
+    outln!("Coulomb friction: joint 1 {c1:.4} ± {e1:.4} N·m, joint 2 {c2:.4} ± {e2:.4} N·m");
+    outln!(
+        "loop delay (command to measured motion): {:.2} ± {:.2} ms",
+        1e3 * id.delay_s,
+        1e3 * id.delay_ci95_s
+    );
     outln!(
         "fit: relative residual {:.3e}, R² {:.6}, condition number {:.1}",
-        id.fit.relative_residual,
-        id.fit.r_squared,
-        id.fit.condition_number
+        id.relative_residual,
+        id.r_squared,
+        id.condition_number
     );
-    let bound: Vec<&str> = NAMES
-        .iter()
-        .zip(id.fit.at_bound)
-        .filter(|(_, b)| *b)
-        .map(|(n, _)| *n)
-        .collect();
-    if !bound.is_empty() {
+    let bound = bound_names(id);
+    if bound.iter().any(|n| n.starts_with("theta")) {
         outln!(
             "warning: held at zero by the non-negativity constraint: {} (too little excitation or a wrong model?)",
             bound.join(", ")
@@ -198,7 +208,7 @@ fn print_text(id: &Identified, path: &Path) -> Result<()> {
 }
 
 /// Sets `plant.theta1..theta7` in a TOML file (the rest of it untouched).
-fn write_plant(path: &Path, id: &Identified) -> Result<()> {
+fn write_plant(path: &Path, id: &RigIdentified) -> Result<()> {
     let keys: Vec<String> = NAMES.iter().map(|n| format!("plant.{n}")).collect();
     let items: Vec<(&str, toml_edit::Item)> = keys
         .iter()

@@ -24,6 +24,7 @@
 //! explains the choices (velocities, windows, solver) and the accuracy measured.
 
 pub mod nnls;
+pub mod rig;
 pub mod savgol;
 
 use nalgebra::{DMatrix, DVector};
@@ -243,6 +244,12 @@ pub struct Regression {
     pub a: DMatrix<f64>,
     /// The input work of each window, J.
     pub b: DVector<f64>,
+    /// The Coulomb columns, `rows × 2`: `∫ |φ̇1| dt` and `∫ |φ̇2| dt` over each window, the
+    /// work a Coulomb torque `c_i sign(φ̇_i)` dissipates per N·m of `c_i` (used by
+    /// [`rig::identify_rig`]; eq. (3) itself has no Coulomb term).
+    pub coulomb: DMatrix<f64>,
+    /// Each row's window as `(start, end)` sample indices of the recording.
+    pub windows: Vec<(usize, usize)>,
 }
 
 /// Builds the regression of eq. (3) from a recording (validating it and the options).
@@ -303,6 +310,8 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
     let len = interior.len();
     let mut sq1 = vec![0.0; len];
     let mut sq2 = vec![0.0; len];
+    let mut abs1 = vec![0.0; len];
+    let mut abs2 = vec![0.0; len];
     let mut uv = vec![0.0; len];
     for (i, k) in interior.enumerate() {
         let (_, d1) = filter.at(&phi1, k, dt).unwrap_or_default();
@@ -310,6 +319,8 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
         let (d1, d2) = logged.map_or((d1, d2), |v| (v.dphi1[k], v.dphi2[k]));
         sq1[i] = d1 * d1;
         sq2[i] = d2 * d2;
+        abs1[i] = d1.abs();
+        abs2[i] = d2.abs();
         uv[i] = data.u[k] * d1;
     }
 
@@ -341,12 +352,16 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
     // Cumulative integrals from the first interior sample.
     let mut c1 = vec![0.0; len];
     let mut c2 = vec![0.0; len];
+    let mut f1 = vec![0.0; len];
+    let mut f2 = vec![0.0; len];
     let mut work = vec![0.0; len];
     for i in 1..len {
         let k = m + i;
         let h = data.t[k] - data.t[k - 1];
         c1[i] = c1[i - 1] + 0.5 * h * (sq1[i] + sq1[i - 1]);
         c2[i] = c2[i - 1] + 0.5 * h * (sq2[i] + sq2[i - 1]);
+        f1[i] = f1[i - 1] + 0.5 * h * (abs1[i] + abs1[i - 1]);
+        f2[i] = f2[i - 1] + 0.5 * h * (abs2[i] + abs2[i - 1]);
         work[i] = work[i - 1]
             + match opts.work {
                 WorkIntegral::HeldInput | WorkIntegral::HeldInputRefined => {
@@ -363,6 +378,7 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
     let rows = plan.pairs.len();
     let mut a = DMatrix::zeros(rows, 7);
     let mut b = DVector::zeros(rows);
+    let mut coulomb = DMatrix::zeros(rows, 2);
     for (r, &(i, j)) in plan.pairs.iter().enumerate() {
         let (ei, ej) = (energy(i, end_filter), energy(j, end_filter));
         for c in 0..5 {
@@ -370,22 +386,47 @@ pub fn regression(data: &Recording, opts: &IdentifyOptions) -> Result<Regression
         }
         a[(r, 5)] = c1[j - m] - c1[i - m];
         a[(r, 6)] = c2[j - m] - c2[i - m];
+        coulomb[(r, 0)] = f1[j - m] - f1[i - m];
+        coulomb[(r, 1)] = f2[j - m] - f2[i - m];
         b[r] = work[j - m] - work[i - m];
     }
-    Ok(Regression { a, b })
+    Ok(Regression {
+        a,
+        b,
+        coulomb,
+        windows: plan.pairs,
+    })
 }
 
-/// Identifies θ1..θ7 from a recording by non-negative least squares on eq. (3) (section
-/// III-A).
-pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
-    let Regression { a, b } = regression(data, opts)?;
-    let rows = a.nrows();
+/// A non-negative least-squares fit `a x ≈ b` and its statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Solved {
+    /// The solution (unscaled columns).
+    pub x: Vec<f64>,
+    /// `‖a x − b‖²`.
+    pub rss: f64,
+    /// Condition number of the column-scaled regressor.
+    pub condition: f64,
+    /// `√(σ² (AᵀA)⁻¹_jj)` of each x_j, with σ² = rss / (rows − columns).
+    pub std_error: Vec<f64>,
+    /// Which x_j the constraint holds at zero.
+    pub at_bound: Vec<bool>,
+}
+
+/// Solves `a x ≈ b`, x ≥ 0, after scaling the columns to unit norm; refuses a regressor whose
+/// scaled condition number exceeds `max_condition` or a `b` with no positive work.
+pub(crate) fn solve(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    max_condition: f64,
+) -> Result<Solved, IdentifyError> {
+    let (rows, cols) = a.shape();
     // Scale the columns to unit norm for conditioning; an all-zero column is rank deficiency.
-    let scale: Vec<f64> = (0..7).map(|j| a.column(j).norm()).collect();
+    let scale: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
     if scale.iter().any(|&s| !(s > 0.0 && s.is_finite())) {
         return Err(IdentifyError::TooLittleExcitation {
             condition: f64::INFINITY,
-            max: opts.max_condition,
+            max: max_condition,
         });
     }
     let mut scaled = a.clone();
@@ -394,10 +435,10 @@ pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, 
     }
     let sv = scaled.clone().svd(false, false).singular_values;
     let condition = sv.max() / sv.min();
-    if condition.is_nan() || condition > opts.max_condition {
+    if condition.is_nan() || condition > max_condition {
         return Err(IdentifyError::TooLittleExcitation {
             condition,
-            max: opts.max_condition,
+            max: max_condition,
         });
     }
     // The input work is the only term not multiplied by θ: without it θ = 0 fits.
@@ -412,40 +453,50 @@ pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, 
     if largest_work.is_nan() || largest_work <= 0.0 {
         return Err(IdentifyError::NoInputWork { work: largest_work });
     }
-
-    let sol = nnls::nnls(&scaled, &b).map_err(|e| IdentifyError::Solver {
+    let sol = nnls::nnls(&scaled, b).map_err(|e| IdentifyError::Solver {
         iterations: e.iterations,
     })?;
-    let mut theta = [0.0; 7];
-    for j in 0..7 {
-        theta[j] = sol.x[j] / scale[j];
-    }
-
-    let residual = &b - &a * DVector::from_column_slice(&theta);
-    let rss = residual.norm_squared();
-    let mean = b.mean();
-    let tss = b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
-    let dof = (rows as f64 - 7.0).max(1.0);
-    let sigma2 = rss / dof;
+    let x: Vec<f64> = (0..cols).map(|j| sol.x[j] / scale[j]).collect();
+    let rss = (b - a * DVector::from_column_slice(&x)).norm_squared();
+    let sigma2 = rss / (rows as f64 - cols as f64).max(1.0);
     let gram_inv = (scaled.tr_mul(&scaled))
         .try_inverse()
-        .unwrap_or_else(|| DMatrix::from_element(7, 7, f64::NAN));
-    let mut relative_std_error = [0.0; 7];
-    let mut at_bound = [false; 7];
-    for j in 0..7 {
-        // In scaled coordinates the standard error of x_j is √(σ² G⁻¹_jj).
-        relative_std_error[j] = (sigma2 * gram_inv[(j, j)]).sqrt() / sol.x[j].abs();
-        at_bound[j] = sol.x[j] == 0.0;
-    }
+        .unwrap_or_else(|| DMatrix::from_element(cols, cols, f64::NAN));
+    // In scaled coordinates the standard error of x_j is √(σ² G⁻¹_jj).
+    let std_error = (0..cols)
+        .map(|j| (sigma2 * gram_inv[(j, j)]).sqrt() / scale[j])
+        .collect();
+    let at_bound = (0..cols).map(|j| sol.x[j] == 0.0).collect();
+    Ok(Solved {
+        x,
+        rss,
+        condition,
+        std_error,
+        at_bound,
+    })
+}
+
+/// Identifies θ1..θ7 from a recording by non-negative least squares on eq. (3) (section
+/// III-A).
+pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
+    let Regression { a, b, .. } = regression(data, opts)?;
+    let fit = solve(&a, &b, opts.max_condition)?;
+    let theta: [f64; 7] = std::array::from_fn(|j| fit.x[j]);
+    let mean = b.mean();
+    let tss = b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
     Ok(Identified {
         theta: Theta::from_array(theta, opts.gravity),
-        rows,
+        rows: a.nrows(),
         fit: Fit {
-            relative_residual: rss.sqrt() / b.norm(),
-            r_squared: if tss > 0.0 { 1.0 - rss / tss } else { f64::NAN },
-            condition_number: condition,
-            relative_std_error,
-            at_bound,
+            relative_residual: fit.rss.sqrt() / b.norm(),
+            r_squared: if tss > 0.0 {
+                1.0 - fit.rss / tss
+            } else {
+                f64::NAN
+            },
+            condition_number: fit.condition,
+            relative_std_error: std::array::from_fn(|j| fit.std_error[j] / theta[j].abs()),
+            at_bound: std::array::from_fn(|j| fit.at_bound[j]),
         },
     })
 }

@@ -78,6 +78,53 @@ fn identification_recovers_theta_of_two_mismatched_plants_from_quantized_angles(
     }
 }
 
+#[test]
+fn identify_finds_coulomb_friction_and_the_loop_delay_of_a_hidden_rig() {
+    // Issue 22's hidden rig: every θ 15 % off, Coulomb 0.05 / 0.03 N·m, a 4 ms delay (8
+    // periods), through the simulated board's encoders and the excitation under the monitor.
+    let dir = tempfile::tempdir().unwrap();
+    let (truth, mut sets) = true_plant([15.0, -15.0, 15.0, -15.0, 15.0, -15.0, 15.0]);
+    sets.extend(
+        [
+            "--set",
+            "sim.coulomb_friction_nm=[0.05, 0.03]",
+            "--set",
+            "sim.delay_steps=8",
+        ]
+        .map(String::from),
+    );
+    let log = dir.path().join("rig.mcap");
+    excite(&log, &sets, 4);
+    let v: Value = serde_json::from_str(&ok(&["identify", log.to_str().unwrap(), "--json"]))
+        .expect("identify --json prints JSON");
+    for i in 0..7 {
+        let got = v["theta"][format!("theta{}", i + 1)].as_f64().unwrap();
+        let err = got / truth[i] - 1.0;
+        assert!(
+            err.abs() <= 0.03,
+            "theta{} {:.2} % off: {v}",
+            i + 1,
+            100.0 * err
+        );
+        assert!(v["theta_ci95"][format!("theta{}", i + 1)].as_f64().unwrap() > 0.0);
+    }
+    for (j, c) in [0.05, 0.03].iter().enumerate() {
+        let got = v["coulomb_nm"][j].as_f64().unwrap();
+        assert!((got - c).abs() <= 0.01, "Coulomb {}: {got}: {v}", j + 1);
+    }
+    let delay = v["delay_s"].as_f64().unwrap();
+    assert!((delay - 0.004).abs() <= 0.001, "delay {delay} s: {v}");
+    assert!(v["delay_ci95_s"].as_f64().unwrap() >= 0.00025);
+    // The text form says the same, with the intervals.
+    let text = ok(&["identify", log.to_str().unwrap()]);
+    assert!(text.contains("Coulomb friction: joint 1 0.0"), "{text}");
+    assert!(
+        text.contains("loop delay (command to measured motion): "),
+        "{text}"
+    );
+    assert!(text.contains(" ± "), "{text}");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

@@ -96,3 +96,39 @@ pub const PATTERNS: [[f64; 7]; 5] = [
     [0.2, 0.2, 0.2, 0.2, -0.2, -0.2, -0.2],
     [0.15, 0.05, -0.1, 0.2, -0.05, 0.2, -0.2],
 ];
+
+/// A rig the model of eq. (1) does not describe: Coulomb friction `coulomb` N·m on each joint
+/// (smoothed over ±0.01 rad/s, like the simulated board's) and the angles logged `delay`
+/// periods late; encoders of `COUNTS_PER_REV`, no other noise.
+pub fn simulate_rig(
+    theta: &Theta,
+    u: &[f64],
+    x0: State,
+    coulomb: [f64; 2],
+    delay: usize,
+) -> Recording {
+    let q = 2.0 * PI / COUNTS_PER_REV;
+    let mut states = Vec::with_capacity(u.len() + 1);
+    let mut x = x0;
+    states.push(x);
+    for &uk in u {
+        let h = TS_PAPER / 4.0;
+        for _ in 0..4 {
+            let d = Vector2::new(
+                -coulomb[0] * (x[1] / 0.01).tanh(),
+                -coulomb[1] * (x[3] / 0.01).tanh(),
+            );
+            x = integrate(theta, &x, uk, d, h, 1);
+        }
+        states.push(x);
+    }
+    let mut rec = Recording::default();
+    for k in 0..=u.len() {
+        let seen = states[k.saturating_sub(delay)];
+        rec.t.push(k as f64 * TS_PAPER);
+        rec.phi1.push((seen[0] / q).round() * q);
+        rec.phi2.push((seen[2] / q).round() * q);
+        rec.u.push(u.get(k).copied().unwrap_or(0.0));
+    }
+    rec
+}
