@@ -26,7 +26,11 @@ impl ConfigArgs {
             .iter()
             .map(|s| Override::parse(s))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(pendubot_config::load(&self.config, &overrides, schedules)?)
+        let config = pendubot_config::load(&self.config, &overrides, schedules)?;
+        for w in &config.warnings {
+            err_line(format_args!("warning: {w}"));
+        }
+        Ok(config)
     }
 
     /// The last `--set KEY=…` of `key` (dotted), as typed; the one that takes effect.

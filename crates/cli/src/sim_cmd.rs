@@ -249,6 +249,9 @@ pub fn run(args: &SimArgs) -> Result<()> {
         SimMode::Excite => ScheduleRequirement::Optional,
     };
     let config = args.config.load(required)?;
+    if let Some(note) = hardware_board_note(&config, args.mode, &args.config.config) {
+        errln!("{note}");
+    }
     if let Some(seed) = args.seed
         && seed != config.sim.seed
         && args.config.set_of("sim.seed").is_some()
@@ -465,6 +468,28 @@ fn report(args: &SimArgs, summary: &Summary, quiet: bool) -> Result<()> {
         dest.write_all(json.as_bytes())?;
     }
     Ok(())
+}
+
+/// What `sim` says when `[board]` names a hardware board: it runs the simulated board anyway,
+/// and where the same run on the rig is.
+fn hardware_board_note(config: &Config, mode: SimMode, path: &std::path::Path) -> Option<String> {
+    let kind = match config.board.kind() {
+        pendubot_config::BoardKind::Sim => return None,
+        pendubot_config::BoardKind::QuanserHil => "quanser-hil",
+        pendubot_config::BoardKind::Comedi => "comedi",
+    };
+    let on_rig = match mode {
+        SimMode::Excite => {
+            "the excitation on the rig runs in the daemon: `pendubotd --mode excite`"
+        }
+        SimMode::Hybrid => "the controller on the rig runs in the daemon: `pendubotd`",
+    };
+    Some(format!(
+        "note: board.kind = \"{kind}\" in {}, but `pendubot sim` always runs the simulated board \
+         ([sim]); {on_rig} --config {}",
+        path.display(),
+        path.display()
+    ))
 }
 
 fn run_excite(

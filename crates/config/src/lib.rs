@@ -23,7 +23,10 @@ mod validate;
 mod write;
 
 pub use error::ConfigError;
-use schedule::{TorqueLimit, check_schedule_limit, validate_schedule};
+pub use schedule::MODEL_DRIFT_WARN;
+use schedule::{
+    TorqueLimit, check_schedule_limit, model_drift, model_drift_warning, validate_schedule,
+};
 pub use source::{Override, read_bounded};
 use source::{Source, key};
 use validate::*;
@@ -229,6 +232,9 @@ pub struct Config {
     /// Why the schedules were left out of an `Optional` load (`--mode excite`): they need more
     /// torque than the configured limit. [`Config::hybrid_params`] returns it.
     pub schedules_refused: Option<ConfigError>,
+    /// What the load found questionable but not wrong, one sentence each, for the command to
+    /// print as a warning (e.g. a `[plant]` the throws were not designed on).
+    pub warnings: Vec<String>,
     /// The whole resolved configuration as TOML (main file with overrides, plus `gains`,
     /// `sets` and `schedules` tables), stored in every log.
     pub resolved_toml: String,
@@ -453,6 +459,7 @@ pub fn load(
     };
     let mut refused: Option<ConfigError> = None;
     let mut schedule_tables = toml::Table::new();
+    let mut drifted: Vec<(String, f64, usize)> = Vec::new();
     let mut load_schedule = |name: &str, p: &Path| -> Result<Option<Vec<Schedule>>, ConfigError> {
         if schedules == ScheduleRequirement::Ignored
             || (schedules == ScheduleRequirement::Optional && !p.exists())
@@ -475,6 +482,11 @@ pub fn load(
             return Err(included(e));
         }
         let s = validate_schedule(&src, &raw, ts, throw.tracking).map_err(included)?;
+        if let Some((d, i)) = model_drift(&raw, &plant)
+            && d > MODEL_DRIFT_WARN
+        {
+            drifted.push((p.display().to_string(), d, i));
+        }
         schedule_tables.insert(
             name.to_string(),
             toml::Value::Table(schedule_record(&src, &s)),
@@ -493,6 +505,9 @@ pub fn load(
         _ => None,
     };
 
+    let warnings: Vec<String> = model_drift_warning(&path.display().to_string(), &drifted)
+        .into_iter()
+        .collect();
     let mut resolved = main.table.clone();
     resolved.insert("gains".into(), toml::Value::Table(gains_src.table.clone()));
     resolved.insert("sets".into(), toml::Value::Table(sets_src.table.clone()));
@@ -515,6 +530,7 @@ pub fn load(
         sets,
         schedules,
         schedules_refused: refused,
+        warnings,
         resolved_toml,
     })
 }

@@ -87,6 +87,44 @@ pub(crate) fn check_schedule_limit(
     Ok(())
 }
 
+/// How far `[plant]` may move from the θ a schedule was designed on before the load warns.
+pub const MODEL_DRIFT_WARN: f64 = 0.02;
+
+/// The largest relative difference between the schedule's `[design] model_theta` (written by
+/// `pendubot design throws`) and `plant`, with the index of that θ; None without a record.
+pub(crate) fn model_drift(s: &raw::RawSchedule, plant: &Theta) -> Option<(f64, usize)> {
+    let recorded = s.design.as_ref()?.get("model_theta")?.as_array()?;
+    let now = plant.to_array();
+    if recorded.len() != now.len() {
+        return None;
+    }
+    recorded
+        .iter()
+        .zip(now)
+        .enumerate()
+        .filter_map(|(i, (r, p))| {
+            let r = r.as_float().or_else(|| r.as_integer().map(|i| i as f64))?;
+            (r != 0.0).then(|| ((p / r - 1.0).abs(), i))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// The load's warning when `[plant]` has moved more than [`MODEL_DRIFT_WARN`] from the θ the
+/// schedules in `files` (name, drift, θ index) were designed on.
+pub(crate) fn model_drift_warning(main: &str, drifted: &[(String, f64, usize)]) -> Option<String> {
+    let (_, worst, i) = drifted.iter().max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let names: Vec<&str> = drifted.iter().map(|d| d.0.as_str()).collect();
+    Some(format!(
+        "[plant] in {main} differs by up to {:.1} % (theta{}) from the θ that {} were designed on \
+         ([design] model_theta): the gains, sets and throws are for the old model; design them \
+         again, in this order: `pendubot design lqr --write`, `design observer --write`, \
+         `design basins --write`, `design throws --write`, each with `--config {main}`",
+        100.0 * worst,
+        i + 1,
+        names.join(", "),
+    ))
+}
+
 pub(crate) fn validate_schedule(
     src: &Source,
     s: &raw::RawSchedule,

@@ -1161,3 +1161,37 @@ fn the_safety_monitor_is_built_once_from_the_configuration() {
         .unwrap();
     assert!(c.safety_monitor().unwrap().is_some());
 }
+
+#[test]
+fn a_plant_that_moved_from_the_throws_design_model_is_a_warning_naming_the_redesign() {
+    // Issue 22: after `identify --write` the gains, sets and throws were still for the old θ,
+    // and nothing said so.
+    let f = Fixture::new();
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/schedules");
+    for name in ["r_to_u", "ur_to_r", "ru_to_r"] {
+        let file = format!("{name}.toml");
+        std::fs::copy(src.join(&file), f.path(&format!("schedules/{file}"))).unwrap();
+    }
+    let c = f.load(&[]).unwrap();
+    assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+    // 1 % is within the tolerance; 5 % on θ4 is not.
+    let theta4 = c.plant.theta4;
+    let c = f
+        .load(&[&format!("plant.theta4={}", theta4 * 1.01)])
+        .unwrap();
+    assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+    let c = f
+        .load(&[&format!("plant.theta4={}", theta4 * 1.05)])
+        .unwrap();
+    assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
+    let w = &c.warnings[0];
+    for needle in [
+        "differs by up to 5.0 % (theta4)",
+        "r_to_u.toml",
+        "ru_to_r.toml",
+        "pendubot design lqr --write`, `design observer --write`, `design basins --write`, \
+         `design throws --write`",
+    ] {
+        assert!(w.contains(needle), "{needle:?} not in {w}");
+    }
+}

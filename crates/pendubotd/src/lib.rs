@@ -161,6 +161,9 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     };
     let mut cfg =
         pendubot_config::load(&args.config, &overrides, requirement).map_err(Failure::config)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{w}");
+    }
     if let Some(dir) = &args.log_dir {
         cfg.log.dir = dir.clone();
     }

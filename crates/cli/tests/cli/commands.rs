@@ -133,3 +133,41 @@ fn board_tools_refuse_a_hardware_board_whose_library_is_missing_with_exit_3() {
         );
     }
 }
+
+#[test]
+fn sim_says_it_runs_the_simulated_board_when_the_configuration_names_a_hardware_one() {
+    // Issue 22: `sim --mode excite` ignored a hardware [board] without a word.
+    let mut args: Vec<String> = ["sim", "--mode", "excite", "--duration", "0.5"]
+        .map(String::from)
+        .to_vec();
+    for s in [
+        "board.kind=\"quanser-hil\"",
+        "board.quanser_hil.library=\"/nonexistent/libhil.so\"",
+        "board.quanser_hil.card_type=\"q8_usb\"",
+        "board.quanser_hil.analog_channel=0",
+        "board.motor.torque_to_volts=1.0",
+        "board.motor.dac_range_v=10.0",
+        "board.motor.torque_limit_nm=10.0",
+        "board.joint1.encoder_channel=0",
+        "board.joint1.counts_per_rev=4096",
+        "board.joint1.sign=1",
+        "board.joint2.encoder_channel=1",
+        "board.joint2.counts_per_rev=4096",
+        "board.joint2.sign=1",
+    ] {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = pendubot(&a);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("board.kind = \"quanser-hil\"")
+            && err.contains("always runs the simulated board")
+            && err.contains("pendubotd --mode excite"),
+        "{err}"
+    );
+    // The simulated board's own configuration says nothing of the kind.
+    let out = pendubot(&["sim", "--mode", "excite", "--duration", "0.5"]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("always runs the simulated board"));
+}
