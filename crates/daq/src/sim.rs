@@ -433,8 +433,8 @@ impl SimBoard {
         let w = RESET_OMEGA_RAD_S;
         let rhs = |x: &State| {
             let mut tau = d;
-            tau[0] -= c1 * (x[1] / eps).tanh();
-            tau[1] -= c2 * (x[3] / eps).tanh();
+            tau[0] -= c1 * smooth_sign(x[1] / eps);
+            tau[1] -= c2 * smooth_sign(x[3] / eps);
             if let Some([t1, t2]) = reset {
                 let e = Vector2::new(wrap_angle(t1 - x[0]), wrap_angle(t2 - x[2]));
                 let v = Vector2::new(x[1], x[3]);
@@ -448,6 +448,17 @@ impl SimBoard {
             x = rk4_step_by(&x, h, rhs);
         }
         self.x = x;
+    }
+}
+
+/// `tanh(z)`, without evaluating it where it is ±1 in f64 (|z| ≥ 20: tanh(20) = 1 − 8.5·10⁻¹⁸
+/// rounds to 1): the same value, and most of a run's friction evaluations are there.
+#[inline]
+fn smooth_sign(z: f64) -> f64 {
+    if z.abs() >= 20.0 {
+        z.signum()
+    } else {
+        z.tanh()
     }
 }
 
@@ -555,6 +566,17 @@ impl crate::calibration::RawEncoders for SimBoard {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn smooth_sign_is_tanh_exactly() {
+        for k in -400..=400 {
+            let z = f64::from(k) * 0.1 + 1e-3;
+            assert_eq!(smooth_sign(z), z.tanh(), "z = {z}");
+        }
+        assert_eq!(smooth_sign(19.99), 19.99f64.tanh());
+        assert_eq!(smooth_sign(1e300), 1.0);
+        assert_eq!(smooth_sign(-20.0), -1.0);
+    }
     use pendubot_model::{Equilibrium, delta};
 
     const TS: f64 = 0.0005;
