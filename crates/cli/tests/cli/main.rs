@@ -6,7 +6,8 @@
 //! - `logs`: `identify`, `plot`, `log` and the Foxglove layout on logs `sim` writes;
 //! - `hardening`: the regression tests of issue 13;
 //! - `hardening2`: those of issue 23's command-line rows, and the proptest of usage errors;
-//! - `board_check`: the interactive board tools on the stand-in HIL library.
+//! - `board_check`: the interactive board tools on the stand-in HIL library;
+//! - `wiring`: the wiring check on the stand-in HIL library, miswired three ways.
 
 mod bench;
 mod board_check;
@@ -18,3 +19,4 @@ mod hardening2;
 mod log_checks;
 mod logs;
 mod planner_budget;
+mod wiring;
