@@ -33,6 +33,25 @@ pub fn duration_s(s: &str) -> Result<f64, String> {
     }
 }
 
+/// The longest horizon `bench limit --t-max` tries, s.
+pub const MAX_LIMIT_HORIZON_S: f64 = 10.0;
+
+/// `bench limit --t-max`: seconds in [0.05, [`MAX_LIMIT_HORIZON_S`]] (the scan's first step is
+/// 0.05 s).
+pub fn limit_horizon_s(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    if (0.05..=MAX_LIMIT_HORIZON_S).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "must be a number of seconds in [0.05, {MAX_LIMIT_HORIZON_S}], got {s}"
+        ))
+    }
+}
+
 /// A whole number in `lo..=hi`.
 fn count_in(s: &str, lo: usize, hi: usize) -> Result<usize, String> {
     let v: usize = s

@@ -107,6 +107,23 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 10, value_parser = args::runs)]
         runs: usize,
     },
+    /// For the random starts of `bench global`: the shortest time to the upright catch set
+    /// the torque limit allows (the planner's iLQR at a fixed horizon, bisected, checked by
+    /// simulation), against the controller's own swing-up time.
+    Limit {
+        #[command(flatten)]
+        common: CommonArgs,
+        /// Number of random starts, 1…10⁶.
+        #[arg(long, default_value_t = 200, value_parser = args::runs)]
+        runs: usize,
+        /// Simulated duration of the controller's run from each start, s.
+        #[arg(long, default_value_t = 10.0, value_parser = args::duration_s)]
+        duration: f64,
+        /// The longest horizon the bound tries, s (0.05…10); a start not reachable within it
+        /// is listed as unreachable.
+        #[arg(long = "t-max", default_value_t = 2.0, value_parser = args::limit_horizon_s)]
+        t_max: f64,
+    },
 }
 
 /// The keys every report starts with.
@@ -248,6 +265,12 @@ pub fn run(command: &BenchCommand) -> Result<()> {
             robustness(common, &opts)
         }
         BenchCommand::Knockdown { common, runs } => knockdown(common, *runs),
+        BenchCommand::Limit {
+            common,
+            runs,
+            duration,
+            t_max,
+        } => limit(common, *runs, *duration, *t_max),
         BenchCommand::Grid {
             common,
             runs,
@@ -304,6 +327,63 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
     print_failures(p.lines, &report.failures, "runs not upright")?;
     save(&p, common, wall_s, &report, |path| {
         bench_plot::global(path, &report)
+    })
+}
+
+fn limit(common: &CommonArgs, runs: usize, duration: f64, t_max: f64) -> Result<()> {
+    let p = prepare(common)?;
+    let pb = progress_bar(runs as u64, "limit");
+    let start = Instant::now();
+    let opts = bench::LimitOptions {
+        runs,
+        seed: common.seed,
+        duration_s: duration,
+        t_max_s: t_max,
+        ..bench::LimitOptions::default()
+    };
+    let report = bench::limit(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let f = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
+    sayln!(
+        p.lines,
+        "limit: {} starts at {} N·m in {:.1} s wall on {} jobs",
+        report.runs,
+        report.torque_limit_nm,
+        wall_s,
+        p.bench.jobs
+    );
+    sayln!(p.lines, "bound (optimizer): {}", fmt_q(&report.bound_s));
+    sayln!(p.lines, "ours (upright_since_s): {}", fmt_q(&report.ours_s));
+    sayln!(
+        p.lines,
+        "ratio ours / bound: median {}, p95 {}, max {}",
+        f(report.ratio.median),
+        f(report.ratio.p95),
+        f(report.ratio.max)
+    );
+    if let Some(w) = &report.worst {
+        sayln!(
+            p.lines,
+            "worst start: seed {} ({}), bound {} s, ours {} s",
+            w.seed,
+            w.x0.map(|v| format!("{v:.2}")).join(", "),
+            f(w.bound_s),
+            f(w.ours_s)
+        );
+    }
+    if !report.unreachable.is_empty() {
+        sayln!(
+            p.lines,
+            "{} starts the optimizer found no way up from within {} s under the limit (not a number): seeds {:?}",
+            report.unreachable.len(),
+            opts.t_max_s,
+            &report.unreachable[..report.unreachable.len().min(10)]
+        );
+    }
+    print_failures(p.lines, &report.failures, "runs not upright")?;
+    save(&p, common, wall_s, &report, |path| {
+        bench_plot::limit(path, &report)
     })
 }
 

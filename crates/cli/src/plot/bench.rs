@@ -8,8 +8,8 @@ use super::{
 use anyhow::Result;
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
-    CriterionScore, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode, RobustnessReport,
-    TracePoint,
+    CriterionScore, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode, LimitReport,
+    RobustnessReport, TracePoint,
 };
 use plotters::prelude::*;
 use std::path::Path;
@@ -72,6 +72,57 @@ fn draw_global(root: &Area<'_>, report: &GlobalReport) -> DrawResult {
             PHI2.mix(0.7).filled(),
         )
     }))?;
+    Ok(())
+}
+
+/// The controller's time against the bound, one point per start, with the lines ratio 1 and
+/// the median ratio.
+pub fn limit(path: &Path, report: &LimitReport) -> Result<()> {
+    register_font()?;
+    save_png(path, (1000, 700), |root| draw_limit(root, report))
+}
+
+fn draw_limit(root: &Area<'_>, report: &LimitReport) -> DrawResult {
+    let points: Vec<(f64, f64)> = report
+        .results
+        .iter()
+        .filter_map(|r| Some((r.bound_s?, r.ours_s?)))
+        .collect();
+    let top = points.iter().map(|p| p.0.max(p.1)).fold(0.5, f64::max) * 1.1;
+    let median = report.ratio.median.unwrap_or(1.0);
+    let caption = format!(
+        "bench limit: {} starts at {} N·m; ours / bound median {:.2}, p95 {}",
+        report.runs,
+        report.torque_limit_nm,
+        median,
+        report.ratio.p95.map_or("–".into(), |v| format!("{v:.2}"))
+    );
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FAMILY, 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..top, 0.0..top)?;
+    chart
+        .configure_mesh()
+        .x_desc("bound: shortest time to V_u <= c_u under the torque limit [s]")
+        .y_desc("ours: upright_since_s [s]")
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .draw()?;
+    chart.draw_series(LineSeries::new(
+        [(0.0, 0.0), (top, top)],
+        BLACK.stroke_width(1),
+    ))?;
+    chart.draw_series(LineSeries::new(
+        [(0.0, 0.0), (top / median.max(1.0), top)],
+        PASS.stroke_width(1),
+    ))?;
+    chart.draw_series(
+        points
+            .iter()
+            .map(|&(b, o)| Circle::new((b, o), 3, PHI2.mix(0.7).filled())),
+    )?;
     Ok(())
 }
 

@@ -374,3 +374,65 @@ fn bad_arguments_give_a_clear_error() {
     let out = pendubot(&["bench", "global", "--set", "sim.torque_noise_nm=-1"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn limit_reports_the_bound_ours_and_their_ratio_the_same_for_any_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "bench",
+        "limit",
+        "--runs",
+        "4",
+        "--duration",
+        "5",
+        "--seed",
+        "2",
+    ];
+    let one = report(dir.path(), &args, 1);
+    let two = report(dir.path(), &args, 2);
+    assert_eq!(invariant(&one), invariant(&two));
+    assert_common_keys(&one, 2, 1);
+    assert_eq!(one["runs"].as_u64(), Some(4));
+    assert_eq!(one["torque_limit_nm"].as_f64(), Some(10.0));
+    let results = one["results"].as_array().unwrap();
+    assert_eq!(results.len(), 4);
+    for r in results {
+        let (b, o) = (r["bound_s"].as_f64(), r["ours_s"].as_f64());
+        // Every one of these starts swings up under 10 N·m, and the bound is below ours.
+        let (b, o) = (b.expect("a bound"), o.expect("upright"));
+        assert!(b > 0.0 && b <= o, "{r}");
+        assert!((r["ratio"].as_f64().unwrap() - o / b).abs() < 1e-12, "{r}");
+    }
+    for k in ["median", "p95", "max"] {
+        assert!(one["ratio"][k].as_f64().unwrap() >= 1.0, "{k}: {one}");
+    }
+    assert!(one["worst"]["seed"].is_u64(), "{one}");
+    assert_eq!(one["unreachable"].as_array().map(Vec::len), Some(0));
+    // A plant 10 N·m cannot swing up within 0.3 s (links 25 and 30 times heavier): every start
+    // says so, none gets a number.
+    let weak = report(
+        dir.path(),
+        &[
+            "bench",
+            "limit",
+            "--runs",
+            "2",
+            "--duration",
+            "2",
+            "--t-max",
+            "0.3",
+            "--set",
+            "sim.plant.theta4=5.0",
+            "--set",
+            "sim.plant.theta5=2.0",
+        ],
+        2,
+    );
+    assert_eq!(
+        weak["unreachable"].as_array().map(Vec::len),
+        Some(2),
+        "{weak}"
+    );
+    assert!(weak["results"][0]["bound_s"].is_null());
+    assert!(weak["ratio"]["median"].is_null());
+}

@@ -79,6 +79,26 @@ pub fn random_run(sim: &SimSettings, seed: u64, duration_s: f64) -> (SimSettings
     (settings, run)
 }
 
+/// The failure of random run `seed`: the `pendubot sim --start random` command that
+/// reproduces it and the state it ended in.
+pub fn random_failure(bench: &Bench, seed: u64, duration_s: f64, final_state: [f64; 4]) -> Failure {
+    Failure {
+        seed,
+        command: command(
+            &bench.command_prefix,
+            &[
+                "--start".into(),
+                "random".into(),
+                "--seed".into(),
+                seed.to_string(),
+                "--duration".into(),
+                format!("{duration_s:?}"),
+            ],
+        ),
+        final_state,
+    }
+}
+
 /// `bench global`.
 pub fn global(
     bench: &Bench,
@@ -102,21 +122,7 @@ pub fn global(
     let failures = results
         .iter()
         .filter(|r| !r.summary.upright)
-        .map(|r| Failure {
-            seed: r.seed,
-            command: command(
-                &bench.command_prefix,
-                &[
-                    "--start".into(),
-                    "random".into(),
-                    "--seed".into(),
-                    r.seed.to_string(),
-                    "--duration".into(),
-                    format!("{:?}", opts.duration_s),
-                ],
-            ),
-            final_state: r.summary.final_state,
-        })
+        .map(|r| random_failure(bench, r.seed, opts.duration_s, r.summary.final_state))
         .collect();
     Ok(GlobalReport {
         runs: opts.runs,

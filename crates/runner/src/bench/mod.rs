@@ -17,10 +17,12 @@
 
 mod global_runs;
 mod knockdown_episodes;
+mod limit_bound;
 mod robustness_criteria;
 
 pub use global_runs::*;
 pub use knockdown_episodes::*;
+pub use limit_bound::*;
 pub use robustness_criteria::*;
 
 use crate::Period;
