@@ -24,13 +24,25 @@
 //! [`WiringOptions::pulse_s`]); every period the angles are checked against
 //! [`WiringOptions::trip_rad`] around rest, and an excursion beyond it zeroes the torque at once
 //! and ends the check. The amplifier is enabled only for the pulse and its settling, and the
-//! board is safe-stopped on every way out. This is not the loop: it sleeps and allocates.
+//! board is safe-stopped on every way out.
+//!
+//! The pulse runs through the one control path and its runtime (`pendubot_runner::Runtime`),
+//! with [`PulseLaw`] as the law: the board's activation, the trip before the write, and the
+//! deactivation on every way out are the loop's own. The readings at rest only read, with the
+//! amplifier off.
 
+use nalgebra::Vector2;
+use pendubot_control::{Law, Mode, Output, Plan};
 use pendubot_daq::calibration::RawEncoders;
 use pendubot_daq::{Board, DaqError};
-use pendubot_model::wrap_angle;
+use pendubot_log::NoLog;
+use pendubot_model::{State, wrap_angle};
+use pendubot_planner::NoPlans;
+use pendubot_runner::sim::{period_ns, run_on_sim_clock};
+use pendubot_runner::{ControlLoop, Fault, Runtime, Stop};
 use std::f64::consts::PI;
 use std::fmt;
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 /// Settings of [`wiring_check`].
@@ -255,32 +267,58 @@ where
 
     // The pulse, then as long again at zero torque to see the arm settle.
     rep.pulse_nm = opts.pulse_nm.min(0.2 * board.torque_limit_nm());
-    let pulse = (opts.pulse_s / opts.period.as_secs_f64().max(1e-6))
-        .round()
-        .clamp(1.0, 1e5) as u32;
+    let ts = opts.period.as_secs_f64().max(1e-6);
+    let pulse = (opts.pulse_s / ts).round().clamp(1.0, 1e5) as u32;
+    let law = PulseLaw {
+        torque_nm: rep.pulse_nm,
+        pulse_periods: pulse,
+        start: rep.rest_rad,
+        trip_rad: opts.trip_rad,
+        k: 0,
+        tripped: None,
+    };
+    let mut rt = Runtime::new(
+        ControlLoop::new(&mut *board, law),
+        NoPlans,
+        NoLog,
+        period_ns(ts),
+    )
+    .with_duration(Some(f64::from(2 * pulse) * ts));
     let start = rep.rest_rad;
-    board.activate()?;
-    for k in 0..2 * pulse {
-        let a = read(board, opts)?;
-        let away = [wrap_angle(a[0] - start[0]), wrap_angle(a[1] - start[1])];
-        if k == pulse {
-            rep.moved_rad = Some(away);
+    let mut moved = None;
+    let mut max_excursion: f64 = 0.0;
+    let result = run_on_sim_clock(&mut rt, opts.pace, |p, _| {
+        let away = [
+            wrap_angle(p.y.phi1 - start[0]),
+            wrap_angle(p.y.phi2 - start[1]),
+        ];
+        max_excursion = max_excursion.max(away[0].abs()).max(away[1].abs());
+        if p.k == u64::from(pulse) {
+            moved = Some(away);
         }
-        for (j, d) in away.iter().enumerate() {
-            rep.max_excursion_rad = rep.max_excursion_rad.max(d.abs());
-            if d.abs() > opts.trip_rad {
-                board.safe_stop()?;
-                rep.findings.push(Finding::Tripped {
-                    joint: j as u8 + 1,
-                    excursion_rad: d.abs(),
-                    limit_rad: opts.trip_rad,
-                });
-                return Ok(rep);
-            }
+        ControlFlow::Continue(())
+    });
+    rep.max_excursion_rad = max_excursion;
+    rep.moved_rad = moved;
+    match result.stop {
+        Stop::Duration => {}
+        Stop::Fault(Fault::Period(pendubot_runner::LoopFault::Board(e))) => return Err(e),
+        other => {
+            return Err(DaqError::new(
+                pendubot_daq::ErrorKind::Other,
+                format!("the pulse's loop stopped early: {other:?}"),
+            ));
         }
-        board.write_torque(if k < pulse { rep.pulse_nm } else { 0.0 })?;
     }
-    board.safe_stop()?;
+    if let Some((joint, excursion_rad)) = rt.ctrl.law.tripped {
+        rep.max_excursion_rad = rep.max_excursion_rad.max(excursion_rad);
+        rep.findings.push(Finding::Tripped {
+            joint,
+            excursion_rad,
+            limit_rad: opts.trip_rad,
+        });
+        return Ok(rep);
+    }
     let moved = rep.moved_rad.unwrap_or_default();
     let dir = moved.map(|m| {
         if m.abs() < opts.response_rad {
@@ -305,4 +343,55 @@ where
         _ => rep.findings.push(Finding::NoResponse { moved_rad: moved }),
     }
     Ok(rep)
+}
+
+/// The wiring check's law: `torque_nm` for `pulse_periods` periods, then zero; zero from the
+/// first period any joint reads farther than `trip_rad` from `start` (the trip is decided on the
+/// period's reading, before its command is written). An open-loop test input: it logs as the
+/// excitation's mode, with the measured angles as x̂.
+#[derive(Debug, Clone)]
+pub struct PulseLaw {
+    torque_nm: f64,
+    pulse_periods: u32,
+    start: [f64; 2],
+    trip_rad: f64,
+    k: u32,
+    /// The joint (1, 2) that left the band and how far, once it has.
+    tripped: Option<(u8, f64)>,
+}
+
+impl Law for PulseLaw {
+    fn step(&mut self, y: Vector2<f64>, periods: u32, _plan: Option<&Plan>) -> Output {
+        if self.tripped.is_none() {
+            for j in 0..2 {
+                let d = wrap_angle(y[j] - self.start[j]).abs();
+                if d > self.trip_rad {
+                    self.tripped = Some((j as u8 + 1, d));
+                    break;
+                }
+            }
+        }
+        let u = if self.tripped.is_none() && self.k < self.pulse_periods {
+            self.torque_nm
+        } else {
+            0.0
+        };
+        self.k = self.k.saturating_add(periods.max(1));
+        let x_hat = State::new(y[0], 0.0, y[1], 0.0);
+        Output {
+            u,
+            x_hat,
+            mode: Mode::EXCITE,
+            tau: 0.0,
+            jump: None,
+            v_u: f64::NAN,
+            v_r: f64::NAN,
+            w_r: f64::NAN,
+            fault: !x_hat.iter().all(|v| v.is_finite()),
+        }
+    }
+
+    fn mode(&self) -> Mode {
+        Mode::EXCITE
+    }
 }

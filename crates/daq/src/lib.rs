@@ -165,4 +165,50 @@ pub trait Board {
     }
 }
 
+/// A board borrowed: every call goes to the board itself, the provided methods included (a
+/// tool that keeps its board, e.g. the wiring check, runs the one control path on `&mut B`).
+impl<B: Board + ?Sized> Board for &mut B {
+    type Error = B::Error;
+
+    fn read_angles(&mut self) -> Result<Angles, Self::Error> {
+        (**self).read_angles()
+    }
+
+    fn write_torque(&mut self, tau_nm: f64) -> Result<(), Self::Error> {
+        (**self).write_torque(tau_nm)
+    }
+
+    fn set_amplifier(&mut self, enabled: bool) -> Result<(), Self::Error> {
+        (**self).set_amplifier(enabled)
+    }
+
+    fn torque_limit_nm(&self) -> f64 {
+        (**self).torque_limit_nm()
+    }
+
+    fn heartbeat(&mut self) -> Result<(), Self::Error> {
+        (**self).heartbeat()
+    }
+
+    fn activate(&mut self) -> Result<(), Self::Error> {
+        (**self).activate()
+    }
+
+    fn deactivate(&mut self) -> Result<(), Self::Error> {
+        (**self).deactivate()
+    }
+
+    fn zero(&mut self) -> Result<(), Self::Error> {
+        (**self).zero()
+    }
+
+    fn safe_stop(&mut self) -> Result<(), Self::Error> {
+        (**self).safe_stop()
+    }
+
+    fn emergency_zero(&mut self) -> Option<EmergencyZero> {
+        (**self).emergency_zero()
+    }
+}
+
 pub use pendubot_model::saturate;
