@@ -142,6 +142,9 @@ pub fn error_text(e: &anyhow::Error) -> String {
 /// ends quietly with exit 0 on a broken pipe, and with exit 1 on any other write error.
 pub fn out_line(args: std::fmt::Arguments<'_>) -> Result<()> {
     use std::io::Write;
+    if let Some(r) = redirected(|f| f.write_fmt(args).and_then(|()| f.write_all(b"\n"))) {
+        return r.map_err(|e| anyhow::Error::new(StdoutError(e)));
+    }
     let mut out = std::io::stdout().lock();
     out.write_fmt(args)
         .and_then(|()| out.write_all(b"\n"))
@@ -151,7 +154,42 @@ pub fn out_line(args: std::fmt::Arguments<'_>) -> Result<()> {
 /// Writes one line to stderr; a closed or full stderr loses it, never panics.
 pub fn err_line(args: std::fmt::Arguments<'_>) {
     use std::io::Write;
-    let _ = writeln!(std::io::stderr(), "{args}");
+    if redirected(|f| writeln!(f, "{args}")).is_none() {
+        let _ = writeln!(std::io::stderr(), "{args}");
+    }
+}
+
+/// Where [`out_line`] and [`err_line`] write while a [`Transcript`] is open.
+static TRANSCRIPT: std::sync::Mutex<Option<std::fs::File>> = std::sync::Mutex::new(None);
+
+/// `write` on the open transcript, if there is one.
+fn redirected(
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Option<std::io::Result<()>> {
+    let mut t = TRANSCRIPT.lock().unwrap_or_else(|p| p.into_inner());
+    t.as_mut().map(write)
+}
+
+/// While it lives, the commands' stdout and stderr lines go to a file instead (`commission`
+/// keeps each step's full output beside its one-line result).
+pub struct Transcript(());
+
+impl Transcript {
+    /// Sends the lines to `file` (appended) until the transcript is dropped.
+    pub fn to(file: &std::path::Path) -> std::io::Result<Transcript> {
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(file)?;
+        *TRANSCRIPT.lock().unwrap_or_else(|p| p.into_inner()) = Some(f);
+        Ok(Transcript(()))
+    }
+}
+
+impl Drop for Transcript {
+    fn drop(&mut self) {
+        *TRANSCRIPT.lock().unwrap_or_else(|p| p.into_inner()) = None;
+    }
 }
 
 /// Where a command's lines for people go: stdout, or stderr while stdout carries a document
@@ -179,6 +217,9 @@ impl Lines {
     /// Writes `text` as it is (its own newlines).
     pub fn text(self, text: &str) -> Result<()> {
         use std::io::Write;
+        if let Some(r) = redirected(|f| f.write_all(text.as_bytes())) {
+            return r.map_err(|e| anyhow::Error::new(StdoutError(e)));
+        }
         match self {
             Lines::Stdout => std::io::stdout()
                 .write_all(text.as_bytes())

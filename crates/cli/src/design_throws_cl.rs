@@ -51,12 +51,7 @@ pub fn run(
         })
         .with_context(|| format!("no candidate throw for α_{} could be built", kind.name()))?;
         pb.finish_and_clear();
-        {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(report(kind, &family, &plants).as_bytes())
-                .map_err(|e| anyhow::Error::new(crate::common::StdoutError(e)))?;
-        }
+        crate::common::Lines::Stdout.text(&report(kind, &family, &plants))?;
         let slowest = family
             .members
             .iter()

@@ -125,7 +125,27 @@ fn bound_names(id: &RigIdentified) -> Vec<&'static str> {
 }
 
 pub fn run(args: &IdentifyArgs) -> Result<()> {
-    let log = open_log(&args.log, args.tolerant)?;
+    let (id, json) = identify_log(&args.log, args.tolerant, !args.json)?;
+    if args.json {
+        outln!("{}", serde_json::to_string_pretty(&json)?);
+    } else {
+        print_text(&id, &args.log)?;
+    }
+    if let Some(path) = &args.write {
+        write_plant(path, &id)?;
+        errln!("wrote θ1..θ7 into [plant] of {}", path.display());
+    }
+    Ok(())
+}
+
+/// θ, friction and delay identified from the excitation log at `path`, and their JSON (the
+/// keys of `identify --json`); `progress` says what it reads on stderr.
+pub fn identify_log(
+    path: &Path,
+    tolerant: bool,
+    progress: bool,
+) -> Result<(RigIdentified, serde_json::Value)> {
+    let log = open_log(path, tolerant)?;
     let run = longest_uniform_run(&log.states);
     if run.len() < log.states.len() {
         errln!(
@@ -143,35 +163,24 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     };
     let samples = data.t.len();
     let duration_s = data.t.last().copied().unwrap_or(0.0) - data.t.first().copied().unwrap_or(0.0);
-    if !args.json {
+    if progress {
         errln!(
             "identifying from {} states ({duration_s:.2} s) of {}…",
             samples,
-            args.log.display()
+            path.display()
         );
     }
     let id = identify_rig(&data, &opts).with_context(|| {
         format!(
             "identifying θ from {} (it needs the log of an excitation run: `pendubot sim --mode excite` or the daemon's excitation mode, 15 s)",
-            args.log.display()
+            path.display()
         )
     })?;
     if id.theta.to_array().iter().any(|x| !x.is_finite()) {
         bail!("identification gave a non-finite θ: {:?}", id.theta);
     }
-    if args.json {
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&to_json(&id, samples, duration_s))?
-        );
-    } else {
-        print_text(&id, &args.log)?;
-    }
-    if let Some(path) = &args.write {
-        write_plant(path, &id)?;
-        errln!("wrote θ1..θ7 into [plant] of {}", path.display());
-    }
-    Ok(())
+    let json = to_json(&id, samples, duration_s);
+    Ok((id, json))
 }
 
 fn print_text(id: &RigIdentified, path: &Path) -> Result<()> {
@@ -208,7 +217,7 @@ fn print_text(id: &RigIdentified, path: &Path) -> Result<()> {
 }
 
 /// Sets `plant.theta1..theta7` in a TOML file (the rest of it untouched).
-fn write_plant(path: &Path, id: &RigIdentified) -> Result<()> {
+pub fn write_plant(path: &Path, id: &RigIdentified) -> Result<()> {
     let keys: Vec<String> = NAMES.iter().map(|n| format!("plant.{n}")).collect();
     let items: Vec<(&str, toml_edit::Item)> = keys
         .iter()

@@ -9,6 +9,8 @@ mod common;
 mod args;
 mod bench_cmd;
 mod board_cmd;
+mod commission_cmd;
+mod commission_validate;
 mod design_cmd;
 mod design_files;
 mod design_throws_cl;
@@ -68,11 +70,13 @@ enum Command {
         #[command(subcommand)]
         command: log_cmd::LogCommand,
     },
+    /// A new rig in one command: wiring check, excitation and identification, design, validation
+    /// in simulation, and the rig's configuration with a report (docs/commissioning.md).
+    Commission(commission_cmd::CommissionArgs),
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match &cli.command {
+fn run(command: &Command) -> anyhow::Result<()> {
+    match command {
         Command::Sim(a) => sim_cmd::run(a),
         Command::Model { command } => model_cmd::run(command),
         Command::Design { command } => design_cmd::run(command),
@@ -81,7 +85,21 @@ fn main() -> ExitCode {
         Command::Log { command } => log_cmd::run(command),
         Command::Board { command } => board_cmd::run(command),
         Command::Bench { command } => bench_cmd::run(command),
-    };
+        Command::Commission(a) => commission_cmd::run(a),
+    }
+}
+
+/// Runs `pendubot ARGS…` in this process (what `commission` does for each of its steps: the
+/// same commands a lab runs by hand).
+fn run_args<S: AsRef<str>>(args: &[S]) -> anyhow::Result<()> {
+    let argv = std::iter::once("pendubot").chain(args.iter().map(AsRef::as_ref));
+    let cli = Cli::try_parse_from(argv).map_err(|e| common::usage(e.to_string()))?;
+    run(&cli.command)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = run(&cli.command);
     let result = result.and_then(|()| {
         use std::io::Write;
         std::io::stdout()

@@ -45,6 +45,9 @@ use std::fmt;
 use std::ops::ControlFlow;
 use std::time::Duration;
 
+/// Raw counter reads averaged for a zero offset's fix.
+const RAW_READS: u32 = 50;
+
 /// Settings of [`wiring_check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WiringOptions {
@@ -78,7 +81,7 @@ impl Default for WiringOptions {
             rest_tolerance_rad: 0.1,
             still_rad: 0.01,
             pulse_nm: 0.3,
-            pulse_s: 0.03,
+            pulse_s: 0.05,
             response_rad: 0.004,
             trip_rad: 0.35,
         }
@@ -226,15 +229,12 @@ where
     let first = read(board, opts)?;
     let mut sum = [0.0; 2];
     let mut spread = [0.0f64; 2];
-    let mut raw_sum = [0i128; 2];
     for _ in 0..opts.rest_periods.max(1) {
         let a = read(board, opts)?;
-        let raw = board.read_raw_counts()?;
         for j in 0..2 {
             let d = wrap_angle(a[j] - first[j]);
             sum[j] += d;
             spread[j] = spread[j].max(d.abs());
-            raw_sum[j] += i128::from(raw[j]);
         }
     }
     let n = f64::from(opts.rest_periods.max(1));
@@ -250,13 +250,20 @@ where
     if !rep.findings.is_empty() {
         return Ok(rep);
     }
-    for j in 0..2 {
-        if wrap_angle(rep.rest_rad[j] - expected[j]).abs() > opts.rest_tolerance_rad {
+    for (j, &want) in expected.iter().enumerate() {
+        let reads = rep.rest_rad[j];
+        if wrap_angle(reads - want).abs() > opts.rest_tolerance_rad {
+            // The fix is the counts at rest (read only now: a board without counters, the
+            // simulated one, never has a zero offset to fix).
+            let mut raw_sum = 0i128;
+            for _ in 0..RAW_READS {
+                raw_sum += i128::from(board.read_raw_counts()?[j]);
+            }
             rep.findings.push(Finding::ZeroOffset {
                 joint: j as u8 + 1,
-                reads_rad: rep.rest_rad[j],
-                expected_rad: expected[j],
-                counts: (raw_sum[j] / i128::from(opts.rest_periods.max(1))) as i64,
+                reads_rad: reads,
+                expected_rad: want,
+                counts: (raw_sum / i128::from(RAW_READS)) as i64,
             });
         }
     }

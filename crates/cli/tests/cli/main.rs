@@ -7,11 +7,13 @@
 //! - `hardening`: the regression tests of issue 13;
 //! - `hardening2`: those of issue 23's command-line rows, and the proptest of usage errors;
 //! - `board_check`: the interactive board tools on the stand-in HIL library;
-//! - `wiring`: the wiring check on the stand-in HIL library, miswired three ways.
+//! - `wiring`: the wiring check on the stand-in HIL library, miswired three ways;
+//! - `commission`: `pendubot commission` on a hidden simulated plant, killed and resumed.
 
 mod bench;
 mod board_check;
 mod commands;
+mod commission;
 mod common;
 mod config_ranges;
 mod hardening;
