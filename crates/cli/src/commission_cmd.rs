@@ -455,7 +455,9 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
     )?;
     write_plant(&dir.main(), &id)?;
     let theta = id.theta.to_array();
-    let widest = theta
+    // The box scales θ1..θ5 (inertias and gravity); θ6, θ7 are viscous friction, which may be
+    // near zero, where a relative interval says nothing.
+    let widest = theta[..5]
         .iter()
         .zip(id.theta_ci95)
         .map(|(x, ci)| if *x > 0.0 { ci / x } else { f64::INFINITY })
@@ -476,7 +478,7 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
         ],
     )?;
     Ok(format!(
-        "θ = [{}] (widest 95 % interval ±{:.2} %), Coulomb {:.3} / {:.3} N·m, delay {:.2} ± {:.2} ms; design box ±{:.0} %",
+        "θ = [{}] (widest 95 % interval of θ1..θ5 ±{:.2} %), Coulomb {:.3} / {:.3} N·m, delay {:.2} ± {:.2} ms; design box ±{:.0} %",
         theta
             .iter()
             .map(|x| format!("{x:.5}"))
