@@ -20,10 +20,7 @@ pub const MAX_VALUES: usize = 1000;
 
 /// `--duration`: a number of seconds in (0, [`MAX_DURATION_S`]].
 pub fn duration_s(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    let v = seconds(s)?;
     if v > 0.0 && v <= MAX_DURATION_S {
         Ok(v)
     } else {
@@ -39,10 +36,7 @@ pub const MAX_LIMIT_HORIZON_S: f64 = 10.0;
 /// `bench limit --t-max`: seconds in [0.05, [`MAX_LIMIT_HORIZON_S`]] (the scan's first step is
 /// 0.05 s).
 pub fn limit_horizon_s(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    let v = seconds(s)?;
     if (0.05..=MAX_LIMIT_HORIZON_S).contains(&v) {
         Ok(v)
     } else {
@@ -50,6 +44,13 @@ pub fn limit_horizon_s(s: &str) -> Result<f64, String> {
             "must be a number of seconds in [0.05, {MAX_LIMIT_HORIZON_S}], got {s}"
         ))
     }
+}
+
+/// A number of seconds, any value.
+fn seconds(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds"))
 }
 
 /// A whole number in `lo..=hi`.

@@ -36,6 +36,16 @@ fn invariant(v: &Value) -> Value {
     v
 }
 
+/// The report of `args` with `--jobs 1`, checked equal (but for the wall time and the command
+/// line) to the one with `--jobs 2`, with the keys every report has.
+fn same_for_one_and_two_jobs(dir: &Path, args: &[&str], seed: u64) -> Value {
+    let one = report(dir, args, 1);
+    let two = report(dir, args, 2);
+    assert_eq!(invariant(&one), invariant(&two));
+    assert_common_keys(&one, seed, 1);
+    one
+}
+
 fn assert_common_keys(v: &Value, seed: u64, jobs: u64) {
     assert!(v["command"].as_str().unwrap().contains("bench"), "{v}");
     let sha = v["config_sha256"].as_str().unwrap();
@@ -125,10 +135,7 @@ fn global_reports_the_contract_keys_the_same_for_any_jobs_and_failures_reproduce
         "--seed",
         "4",
     ];
-    let one = report(dir.path(), &args, 1);
-    let two = report(dir.path(), &args, 2);
-    assert_eq!(invariant(&one), invariant(&two));
-    assert_common_keys(&one, 4, 1);
+    let one = same_for_one_and_two_jobs(dir.path(), &args, 4);
     assert_eq!(one["runs"].as_u64(), Some(12));
     let succeeded = one["succeeded"].as_u64().unwrap();
     assert!((one["success_rate"].as_f64().unwrap() - succeeded as f64 / 12.0).abs() < 1e-12);
@@ -190,10 +197,7 @@ fn robustness_scores_every_criterion_the_same_for_any_jobs_and_failures_reproduc
         "--seed",
         "2",
     ];
-    let one = report(dir.path(), &args, 1);
-    let two = report(dir.path(), &args, 2);
-    assert_eq!(invariant(&one), invariant(&two));
-    assert_common_keys(&one, 2, 1);
+    let one = same_for_one_and_two_jobs(dir.path(), &args, 2);
     let names = [
         "model",
         "measurement_noise",
@@ -293,10 +297,7 @@ fn knockdown_scores_uptime_the_same_for_any_jobs_and_episodes_reproduce() {
         "--plot",
         plot.to_str().unwrap(),
     ];
-    let one = report(dir.path(), &args, 1);
-    let two = report(dir.path(), &args, 2);
-    assert_eq!(invariant(&one), invariant(&two));
-    assert_common_keys(&one, 3, 1);
+    let one = same_for_one_and_two_jobs(dir.path(), &args, 3);
     assert_eq!(one["runs"].as_u64(), Some(2));
     let episodes = one["episodes"].as_array().unwrap();
     assert_eq!(episodes.len(), 2);
@@ -388,10 +389,7 @@ fn limit_reports_the_bound_ours_and_their_ratio_the_same_for_any_jobs() {
         "--seed",
         "2",
     ];
-    let one = report(dir.path(), &args, 1);
-    let two = report(dir.path(), &args, 2);
-    assert_eq!(invariant(&one), invariant(&two));
-    assert_common_keys(&one, 2, 1);
+    let one = same_for_one_and_two_jobs(dir.path(), &args, 2);
     assert_eq!(one["runs"].as_u64(), Some(4));
     assert_eq!(one["torque_limit_nm"].as_f64(), Some(10.0));
     let results = one["results"].as_array().unwrap();
