@@ -3,8 +3,11 @@
 # knocks (torque pulses on either joint, the hybrid controller must catch the pendubot again),
 # then reports RSS at the start and the end, drops, overruns, skipped periods, mode changes,
 # the log's size and bytes per sample, and whether the log reads back complete (every file of
-# it: the daemon starts a new one every log.rotate_minutes).
-#   scripts/soak.sh [--minutes N] [--knock-every S] [--seed K] [--set KEY=VALUE]... [--no-build]
+# it: the daemon starts a new one every log.rotate_s).
+#   scripts/soak.sh [--minutes N] [--knock-every S] [--seed K] [--rotate-s S] [--set KEY=VALUE]... [--no-build]
+# --rotate-s S (issue 21): a new file every S s of run time (log.rotate_s), and RSS is judged
+# from S s on (after the first rotation) against 256 KiB instead of from 10 s against 1 MiB.
+# The planner is on as configured (planner.enabled = true by default).
 # Builds pendubotd and pendubot (release) unless --no-build, and copies both binaries into its
 # work directory first, so rebuilding the checkout during a soak does not disturb it.
 # SCHED_FIFO and mlockall need root (or CAP_SYS_NICE, CAP_IPC_LOCK); without them the daemon
@@ -15,6 +18,7 @@ set -euo pipefail
 MINUTES=60
 KNOCK_EVERY=20
 SEED=1
+ROTATE_S=
 BUILD=1
 SETS=()
 while [ $# -gt 0 ]; do
@@ -22,9 +26,10 @@ while [ $# -gt 0 ]; do
     --minutes) MINUTES="$2"; shift 2 ;;
     --knock-every) KNOCK_EVERY="$2"; shift 2 ;;
     --seed) SEED="$2"; shift 2 ;;
+    --rotate-s) ROTATE_S="$2"; SETS+=(--set "log.rotate_s=$2"); shift 2 ;;
     --set) SETS+=(--set "$2"); shift 2 ;;
     --no-build) BUILD=0; shift ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "soak.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -62,9 +67,14 @@ rss_kib() { awk '/^VmRSS:/ {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
   --duration "$SECONDS_TOTAL" "${SETS[@]}" "${KNOCKS[@]}" 2>"$WORK/pendubotd.stderr" &
 PID=$!
+# RSS is judged from BASE_AT s on: 10 s, or the first rotation with --rotate-s.
+BASE_AT=10
+LIMIT_KIB=1024
+if [ -n "$ROTATE_S" ]; then BASE_AT=$ROTATE_S; LIMIT_KIB=256; fi
 sleep 10
-RSS_START=$(rss_kib "$PID")
-echo "rss after 10 s: ${RSS_START} KiB"
+RSS_10=$(rss_kib "$PID")
+echo "rss after 10 s: ${RSS_10} KiB"
+RSS_START=$RSS_10
 RSS_END=$RSS_START
 RSS_MAX=$RSS_START
 ELAPSED=10
@@ -72,6 +82,10 @@ while kill -0 "$PID" 2>/dev/null; do
   sleep 5
   ELAPSED=$((ELAPSED + 5))
   r=$(rss_kib "$PID")
+  if [ "$ELAPSED" = "$BASE_AT" ] && [ "${r:-0}" -gt 0 ]; then
+    RSS_START=$r; RSS_MAX=$r
+    echo "rss after ${BASE_AT} s (the base): ${r} KiB"
+  fi
   if [ "${r:-0}" -gt 0 ]; then
     RSS_END=$r
     [ "$r" -gt "$RSS_MAX" ] && RSS_MAX=$r
@@ -85,7 +99,7 @@ wait "$PID"
 RC=$?
 set -e
 
-# The run's files in order: the first, then its rotated parts (log.rotate_minutes).
+# The run's files in order: the first, then its rotated parts (log.rotate_s).
 mapfile -t LOGS < <(ls "$WORK"/logs/*.mcap | sort)
 STOPPED=$(grep 'loop stopped' "$WORK/pendubotd.stderr" | tail -n1 || true)
 field() { echo "$STOPPED" | sed -n "s/.* $1=\([0-9]*\).*/\1/p"; }
@@ -112,7 +126,8 @@ echo "overruns:                $(field overruns)"
 echo "skipped periods:         $(field skipped)"
 echo "drops:                   $(field drops)"
 echo "wake-up latency p99/max: $(field latency_p99_ns) / $(field latency_max_ns) ns"
-echo "rss start/end/max:       ${RSS_START} / ${RSS_END} / ${RSS_MAX} KiB (growth ${GROWTH} KiB)"
+echo "rss at 10 s:             ${RSS_10} KiB"
+echo "rss at ${BASE_AT} s/end/max:    ${RSS_START} / ${RSS_END} / ${RSS_MAX} KiB (growth ${GROWTH} KiB, limit ${LIMIT_KIB} KiB)"
 echo "mode changes:            ${MODES:-?}"
 echo "log file:                $LOG"
 echo "log size:                ${SIZE} bytes in ${#LOGS[@]} files, ${STATES:-0} states, $(awk -v s="$SIZE" -v n="${STATES:-0}" 'BEGIN { if (n > 0) printf "%.1f", s / n; else print "?" }') bytes per state"
@@ -123,7 +138,7 @@ echo "faults and warnings:     $(grep -cE 'WARN|ERROR' "$WORK/pendubotd.stderr" 
 FAIL=0
 [ "$RC" = 0 ] || { echo "FAIL: pendubotd exited $RC"; FAIL=1; }
 [ "$(field drops)" = 0 ] || { echo "FAIL: drops"; FAIL=1; }
-[ "$GROWTH" -le 1024 ] || { echo "FAIL: RSS grew by more than 1 MiB"; FAIL=1; }
+[ "$GROWTH" -le "$LIMIT_KIB" ] || { echo "FAIL: RSS grew by more than ${LIMIT_KIB} KiB after ${BASE_AT} s"; FAIL=1; }
 [ "$COMPLETE" = "${#LOGS[@]}" ] || { echo "FAIL: the log is not complete: $FILE_LINE"; FAIL=1; }
 [ "$FAIL" = 0 ] && echo "PASS"
 exit "$FAIL"

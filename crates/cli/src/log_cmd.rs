@@ -10,9 +10,10 @@ use std::path::{Path, PathBuf};
 
 #[derive(Subcommand, Debug)]
 pub enum LogCommand {
-    /// Topics, message counts, duration, drops, mode changes and the stored configuration.
+    /// Topics, message counts, duration, drops, mode changes and the stored configuration; for
+    /// a directory, its log files (every run's rotated parts) with their time ranges.
     Info {
-        /// The MCAP log.
+        /// The MCAP log, or a directory of logs.
         log: PathBuf,
         /// Read what precedes damage in a truncated file instead of failing.
         #[arg(long)]
@@ -178,6 +179,9 @@ pub fn config_facts(toml_text: &str) -> Vec<String> {
 }
 
 fn info(path: &Path, tolerant: bool) -> Result<()> {
+    if path.is_dir() {
+        return crate::log_dir::info_dir(path);
+    }
     // A log of a run stopped before its first period (`--duration 0`, an early SIGTERM) holds
     // no state: `info` still describes it.
     let log = read_any(path, tolerant)?;

@@ -14,6 +14,7 @@ mod design_files;
 mod design_throws_cl;
 mod identify_cmd;
 mod log_cmd;
+mod log_dir;
 mod model_cmd;
 mod output;
 mod plot_cmd;

@@ -86,9 +86,27 @@ pub struct LogConfig {
     pub queue_capacity: usize,
     /// `log.on_failure`: what the daemon does when writing the log fails (disk full).
     pub on_failure: OnLogFailure,
-    /// `log.rotate_minutes`: the daemon starts a new file every this many minutes of run time
-    /// (0: one file per run), which bounds the writer's in-memory MCAP index.
-    pub rotate_minutes: u32,
+    /// `log.rotate_s`: the daemon starts a new file every this many seconds of run time (at
+    /// most an hour), which bounds the writer's in-memory MCAP index whatever the run length.
+    pub rotate_s: u32,
+    /// `log.rotate_mb`: also a new file once one reaches this many MB (10^6 bytes; 0: no size
+    /// limit).
+    pub rotate_mb: u32,
+    /// `log.keep_mb`: the oldest complete logs in `log.dir` are deleted beyond this many MB
+    /// (0: keep everything).
+    pub keep_mb: u32,
+}
+
+impl LogConfig {
+    /// `log.rotate_mb` in bytes, `None` when 0.
+    pub fn rotate_bytes(&self) -> Option<u64> {
+        (self.rotate_mb > 0).then(|| u64::from(self.rotate_mb) * 1_000_000)
+    }
+
+    /// `log.keep_mb` in bytes, `None` when 0.
+    pub fn keep_bytes(&self) -> Option<u64> {
+        (self.keep_mb > 0).then(|| u64::from(self.keep_mb) * 1_000_000)
+    }
 }
 
 /// `log.on_failure`.

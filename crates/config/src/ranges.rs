@@ -215,7 +215,11 @@ ranges! {
     LOG_FLUSH = Range::closed("log.flush_interval_ms", 1.0, 1000.0).unit("ms");
     /// 2^18 records: 32 MiB, about 2 min at 2 kHz.
     LOG_QUEUE = Range::closed("log.queue_capacity", 16.0, (1u32 << 18) as f64);
-    LOG_ROTATE = Range::closed("log.rotate_minutes", 0.0, 1440.0);
+    /// A file per hour at most: the writer's in-memory chunk index (≈ 150 bytes a chunk, two
+    /// chunks a second) stays under ≈ 1 MiB whatever the run length.
+    LOG_ROTATE_S = Range::closed("log.rotate_s", 1.0, 3600.0).unit("s");
+    LOG_ROTATE_MB = Range::closed("log.rotate_mb", 0.0, 100_000.0).unit("MB");
+    LOG_KEEP_MB = Range::closed("log.keep_mb", 0.0, 100_000_000.0).unit("MB");
     LIVE_RATE = Range::above("live.state_rate_hz", 0.0, 2000.0).unit("Hz");
     EXCITE_U_MIN = Range::closed("excite.u_min", -MAX_TORQUE_NM, MAX_TORQUE_NM).unit("N·m");
     EXCITE_U_MAX = Range::closed("excite.u_max", -MAX_TORQUE_NM, MAX_TORQUE_NM).unit("N·m");

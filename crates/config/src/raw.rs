@@ -171,7 +171,11 @@ pub struct RawLog {
     pub flush_interval_ms: Option<u64>,
     pub queue_capacity: Option<usize>,
     pub on_failure: Option<String>,
-    pub rotate_minutes: Option<u32>,
+    /// Replaced by `rotate_s`: refused with a message naming it.
+    pub rotate_minutes: Option<toml::Value>,
+    pub rotate_s: Option<u32>,
+    pub rotate_mb: Option<u32>,
+    pub keep_mb: Option<u32>,
 }
 
 /// `[live]`.

@@ -605,8 +605,11 @@ fn a_huge_queue_capacity_or_substeps_is_refused_naming_the_key() {
         ("rt.period_us=4000000000", "rt.period_us"),
         ("rt.max_gap_ms=0", "rt.max_gap_ms"),
         ("rt.max_gap_ms=1", "rt.max_gap_ms"),
-        ("log.rotate_minutes=1441", "log.rotate_minutes"),
-        ("log.rotate_minutes=-1", "log.rotate_minutes"),
+        ("log.rotate_s=0", "log.rotate_s"),
+        ("log.rotate_s=3601", "log.rotate_s"),
+        ("log.rotate_mb=-1", "log.rotate_mb"),
+        ("log.rotate_mb=100001", "log.rotate_mb"),
+        ("log.keep_mb=-1", "log.keep_mb"),
         ("rt.cpu_dma_latency_us=-2", "rt.cpu_dma_latency_us"),
         ("rt.cpu_dma_latency_us=2000001", "rt.cpu_dma_latency_us"),
     ] {
@@ -618,13 +621,32 @@ fn a_huge_queue_capacity_or_substeps_is_refused_naming_the_key() {
     let dma = |v: &str| f.load(&[v]).unwrap().rt.cpu_dma_latency_us;
     assert_eq!(dma("rt.cpu_dma_latency_us=-1"), None);
     assert_eq!(dma("rt.cpu_dma_latency_us=20"), Some(20));
-    assert_eq!(f.load(&[]).unwrap().log.rotate_minutes, 10);
+    let log = f.load(&[]).unwrap().log;
     assert_eq!(
-        f.load(&["log.rotate_minutes=0"])
-            .unwrap()
-            .log
-            .rotate_minutes,
-        0
+        (log.rotate_s, log.rotate_mb, log.keep_mb),
+        (600, 100, 10_000)
+    );
+    assert_eq!(log.rotate_bytes(), Some(100_000_000));
+    let log = f.load(&["log.rotate_mb=0", "log.keep_mb=0"]).unwrap().log;
+    assert_eq!((log.rotate_bytes(), log.keep_bytes()), (None, None));
+}
+
+#[test]
+fn log_keep_mb_below_two_files_names_both_keys_and_rotate_minutes_names_its_successor() {
+    let f = Fixture::new();
+    let e = f
+        .load(&["log.rotate_mb=50", "log.keep_mb=99"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("log.keep_mb = 99") && e.contains("log.rotate_mb = 50"),
+        "{e}"
+    );
+    f.load(&["log.rotate_mb=50", "log.keep_mb=100"]).unwrap();
+    let e = f.load(&["log.rotate_minutes=10"]).unwrap_err().to_string();
+    assert!(
+        e.contains("log.rotate_minutes") && e.contains("replaced by log.rotate_s"),
+        "{e}"
     );
 }
 
@@ -753,7 +775,9 @@ mod properties {
         "rt.cpu_dma_latency_us",
         "log.flush_interval_ms",
         "log.queue_capacity",
-        "log.rotate_minutes",
+        "log.rotate_s",
+        "log.rotate_mb",
+        "log.keep_mb",
         "excite.u_min",
         "excite.u_max",
         "excite.hold_s",

@@ -245,11 +245,33 @@ pub(crate) fn validate_log(
         flush_interval_ms: l.flush_interval_ms.unwrap_or(500),
         queue_capacity: l.queue_capacity.unwrap_or(8192),
         on_failure,
-        rotate_minutes: l.rotate_minutes.unwrap_or(10),
+        rotate_s: l.rotate_s.unwrap_or(600),
+        rotate_mb: l.rotate_mb.unwrap_or(100),
+        keep_mb: l.keep_mb.unwrap_or(10_000),
     };
+    if l.rotate_minutes.is_some() {
+        return bad(
+            "rotate_minutes",
+            "was replaced by log.rotate_s (seconds, at most 3600; 600 by default): \
+             write rotate_s = 60 × the minutes"
+                .into(),
+        );
+    }
     check(src, &LOG_FLUSH, log.flush_interval_ms as f64)?;
     check(src, &LOG_QUEUE, log.queue_capacity as f64)?;
-    check(src, &LOG_ROTATE, f64::from(log.rotate_minutes))?;
+    check(src, &LOG_ROTATE_S, f64::from(log.rotate_s))?;
+    check(src, &LOG_ROTATE_MB, f64::from(log.rotate_mb))?;
+    check(src, &LOG_KEEP_MB, f64::from(log.keep_mb))?;
+    // Room for at least two files: the one being written and the last one finished.
+    if log.keep_mb > 0 && log.rotate_mb > 0 && log.keep_mb < 2 * log.rotate_mb {
+        return Err(src.relation_error(
+            &["log", "keep_mb"],
+            log.keep_mb,
+            "must be 0 or at least twice",
+            &["log", "rotate_mb"],
+            log.rotate_mb,
+        ));
+    }
     Ok(log)
 }
 

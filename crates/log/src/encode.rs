@@ -139,6 +139,8 @@ impl Encoder {
             Record::State(s) => {
                 if out.wants(Topic::State) {
                     self.state_pb.fill(s);
+                    // t is the log time (`proto`, "`t` is the log time"): not written.
+                    self.state_pb.t = 0.0;
                     put(&mut self.buf, out, Topic::State, lt, &self.state_pb)?;
                 }
                 if self.scene_due.due(t) && out.wants(Topic::Scene) {
@@ -302,6 +304,7 @@ mod tests {
         assert_eq!(third.1, 1_000_000_000_000 + 1_000_000, "t = 1 ms");
         let pb = StatePb::decode(&third.2[..]).unwrap();
         assert_eq!((pb.q, pb.p), (-3, 1));
+        assert_eq!(pb.t, 0.0, "t is the log time, not in the message");
     }
 
     #[test]

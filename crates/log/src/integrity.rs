@@ -784,16 +784,17 @@ mod tests {
     #[test]
     fn a_flipped_bit_in_the_summary_fails_strict_reading_and_tolerant_reading_ignores_it() {
         // Regression (issue 23, row 5): a bit flipped in a Schema or ChunkIndex record of the
-        // summary gave "complete (summary present)", while Foxglove's indexed reader uses it.
+        // summary gave "complete (summary present)", while Foxglove's reader uses it. Since
+        // issue 21 the summary has no chunk indexes; its Statistics record stands in.
         const SCHEMA: u8 = 0x03;
-        const CHUNK_INDEX: u8 = 0x08;
+        const STATISTICS: u8 = 0x0B;
         for compression in [Compression::None, Compression::Zstd] {
             let good = small_log(compression, 2_000);
             let clean = read(&good, false).unwrap();
             assert!(clean.summary_present && clean.damage.is_none());
             let start = scan(&good).summary_start.unwrap() as usize;
             let summary = records_from(&good, start);
-            for op in [SCHEMA, CHUNK_INDEX] {
+            for op in [SCHEMA, STATISTICS] {
                 let &(_, at) = summary
                     .iter()
                     .find(|(o, _)| *o == op)

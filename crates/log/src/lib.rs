@@ -14,6 +14,7 @@
 //!   times, the scene throttle), shared by the writer and the live view.
 //! * [`reader`]: [`read_log`] for tools and tests, strict or tolerant of a truncated file.
 //! * [`integrity`]: the chunk and data-section CRC checks the reader runs first.
+//! * [`parts`]: a log's files described from their summaries alone (`log info DIR`).
 //! * [`schema`]: the JSON schemas and the JSON shapes of the messages.
 //!
 //! Times inside records are seconds since the run start (`t`); the file's `log_time` is that
@@ -27,6 +28,7 @@ pub(crate) mod encode;
 pub mod integrity;
 #[cfg(feature = "live")]
 pub mod live;
+pub mod parts;
 pub mod proto;
 pub mod reader;
 pub mod records;
@@ -44,3 +46,4 @@ pub use writer::{
     WriterOptions, WriterProgress, WriterStats, check_dir_writable, log_file_name, part_path,
     prepare_log_dir, spawn_writer,
 };
+pub use writer::{LogName, OurFile, our_files, parse_log_name};

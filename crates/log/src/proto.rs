@@ -15,7 +15,7 @@
 //!
 //! | field | stored as | resolution |
 //! | --- | --- | --- |
-//! | `t` | `double` | exact |
+//! | `t` | the message's log time (ns), not in the message (logs before issue 21: `double`) | 1 ns ([`stored_t`]) |
 //! | `x_hat[0]`, `x_hat[2]`, `phi_meas` (angles) | `float` | 2⁻¹⁶ rad ≈ 15 µrad |
 //! | `x_hat[1]`, `x_hat[3]` (rates) | `float` | 2⁻¹⁰ rad/s ≈ 1 mrad/s |
 //! | `u` | `float` | 2⁻¹² N·m ≈ 0.24 mN·m |
@@ -24,6 +24,15 @@
 //! | `q`, `p` | `sint32`, `uint32` | exact |
 //!
 //! [`quantize_state`] is exactly what a reader gets back; mode and timing messages are exact.
+//!
+//! # `t` is the log time
+//!
+//! The message's MCAP log time is `start_unix_ns + round(t · 1e9)` anyway, and a `double`
+//! that changes in every message cost 5 of the 26 compressed bytes a state took (see
+//! `docs/performance.md`, "Where the bytes go"). So the writer leaves field 1 out (proto3 does
+//! not write a zero) and marks the channel with the metadata [`T_FROM_LOG_TIME`]; its schema
+//! ([`pendubot_descriptor_set`]) no longer lists `t`. A reader gets `t` back as
+//! `(log_time − start_unix_ns) / 1e9` ([`stored_t`]); logs without the mark keep their `t`.
 
 use prost::Message;
 use prost_types::field_descriptor_proto::{Label, Type};
@@ -58,6 +67,17 @@ pub fn significant(v: f64, bits: u32) -> f32 {
     let b = f.to_bits();
     let r = (b + (1 << (drop - 1))) & !((1u32 << drop) - 1);
     f32::from_bits(r)
+}
+
+/// The state channel's metadata saying that `t` is the message's log time, not a field:
+/// `("t", "log_time")`.
+pub const T_FROM_LOG_TIME: (&str, &str) = ("t", "log_time");
+
+/// `t` as a reader gets it back from a log time `start_unix_ns + round(t · 1e9)`: rounded to
+/// the nanosecond (negative and NaN times are the start).
+pub fn stored_t(t: f64) -> f64 {
+    let ns = (t.max(0.0) * 1e9).round();
+    if ns.is_nan() { 0.0 } else { ns / 1e9 }
 }
 
 /// The wire form of `pendubot.State`.
@@ -138,11 +158,15 @@ impl StatePb {
     }
 }
 
-/// What a reader gets back for `s`: `s` on the grids of the module docs.
+/// What a reader gets back for `s`: `s` on the grids of the module docs, `t` to the
+/// nanosecond ([`stored_t`]).
 pub fn quantize_state(s: &StateSample) -> StateSample {
     let mut pb = StatePb::default();
     pb.fill(s);
-    pb.sample()
+    StateSample {
+        t: stored_t(s.t),
+        ..pb.sample()
+    }
 }
 
 /// The wire form of `pendubot.ModeChange`.
@@ -302,13 +326,14 @@ fn message(name: &str, fields: Vec<FieldDescriptorProto>) -> DescriptorProto {
 }
 
 /// `pendubot.proto` (proto3) as a `FileDescriptorSet`: the schema data of the three
-/// `pendubot.*` channels. It matches the `prost` structs of this module field by field.
+/// `pendubot.*` channels. It matches the `prost` structs of this module field by field, but
+/// for `State.t` (field 1), which the writer leaves out (see the module docs) and the schema
+/// therefore does not list, so Foxglove shows no `t = 0`.
 pub fn pendubot_descriptor_set() -> Vec<u8> {
     use Type::{Double, Float, Sint32, String as Str, Uint32, Uint64};
     let state = message(
         "State",
         vec![
-            field("t", 1, Double, false),
             field("x_hat", 2, Float, true),
             field("phi_meas", 3, Float, true),
             field("u", 4, Float, false),
@@ -388,9 +413,9 @@ mod tests {
         assert_eq!(file.package(), "pendubot");
         let names: Vec<_> = file.message_type.iter().map(|m| m.name()).collect();
         assert_eq!(names, ["State", "ModeChange", "Stats", "Timing"]);
-        // Every tag the State struct writes is described.
+        // Every tag the State struct writes is described (t is left out: the log time).
         let pb = StatePb {
-            t: 1.0,
+            t: 0.0,
             x_hat: vec![1.0; 4],
             phi_meas: vec![1.0; 2],
             u: 1.0,

@@ -223,10 +223,12 @@ pub fn read_log_with(path: impl AsRef<Path>, opts: ReadOptions) -> Result<LogCon
     )
 }
 
-/// A channel: its topic and whether its messages are JSON (logs before protobuf).
+/// A channel: its topic, whether its messages are JSON (logs before protobuf), and whether a
+/// state's `t` is its log time (`proto::T_FROM_LOG_TIME`, logs since issue 21).
 struct Chan {
     topic: String,
     json: bool,
+    t_from_log_time: bool,
 }
 
 /// Decodes one message as `J` from JSON or as `P` from protobuf, then maps it to `T`.
@@ -426,11 +428,14 @@ impl<'p> Contents<'p> {
                     self.out.state_encoding = c.message_encoding.clone();
                 }
                 let json = c.message_encoding == "json";
+                let (k, v) = crate::proto::T_FROM_LOG_TIME;
+                let t_from_log_time = c.metadata.get(k).is_some_and(|m| m == v);
                 self.topics.insert(
                     c.id,
                     Chan {
                         topic: c.topic,
                         json,
+                        t_from_log_time,
                     },
                 );
             }
@@ -443,9 +448,12 @@ impl<'p> Contents<'p> {
                 let d = &data[..];
                 match ch.topic.as_str() {
                     TOPIC_STATE => {
-                        self.out
-                            .states
-                            .push(decode(d, ch, self.path, seq, id, |p: StatePb| p.sample())?)
+                        let mut s = decode(d, ch, self.path, seq, id, |p: StatePb| p.sample())?;
+                        if ch.t_from_log_time {
+                            let start = self.out.start_unix_ns.unwrap_or(0);
+                            s.t = header.log_time.saturating_sub(start) as f64 / 1e9;
+                        }
+                        self.out.states.push(s);
                     }
                     TOPIC_MODE => self.out.modes.push(decode(
                         d,

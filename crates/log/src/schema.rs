@@ -82,6 +82,10 @@ impl Topic {
 pub const CONFIG_ATTACHMENT: &str = "config.toml";
 /// Name of the metadata record describing the run (also holds `config.toml`).
 pub const RUN_METADATA: &str = "pendubot";
+/// Name of the metadata record a file gets when it is finished: its state samples (`states`)
+/// and the `t` of the first and last (`first_t`, `last_t`, s), so a directory of rotated files
+/// is listed from the summaries alone ([`crate::parts`]).
+pub const PART_METADATA: &str = "pendubot.part";
 /// The frame the scene is drawn in.
 pub const SCENE_FRAME: &str = "pendubot";
 

@@ -71,7 +71,13 @@ fn assert_within_resolution(got: &StateSample, pushed: &StateSample) {
     };
     let angle = (-16f64).exp2();
     let rate = (-10f64).exp2();
-    assert_eq!(got.t, pushed.t, "t is exact");
+    // t is the log time, to the nanosecond.
+    assert!(
+        (got.t - pushed.t).abs() <= 5e-10,
+        "t: got {}, pushed {}",
+        got.t,
+        pushed.t
+    );
     near("x_hat[0]", got.x_hat[0], pushed.x_hat[0], angle);
     near("x_hat[1]", got.x_hat[1], pushed.x_hat[1], rate);
     near("x_hat[2]", got.x_hat[2], pushed.x_hat[2], angle);
@@ -632,4 +638,210 @@ fn rotation_starts_a_new_complete_file_every_period_of_sample_time_losing_nothin
     assert!(states.windows(2).all(|w| w[1].t > w[0].t));
     assert_eq!(states[6_999], quantize_state(&sample(6_999)));
     assert_eq!(stats.bytes, bytes);
+}
+
+/// Pushes the samples `from..to` (a timing snapshot at each whole second) and waits until the
+/// writer has written them.
+fn push_block(sink: &mut pendubot_log::RingSink, handle: &WriterHandle, from: u64, to: u64) {
+    for k in from..to {
+        sink.push_blocking(&Record::State(sample(k))).unwrap();
+        if k % 2_000 == 1_999 {
+            let t = (k + 1) as f64 * TS;
+            sink.push_blocking(&Record::Timing(timing(t, 2_000, 0)))
+                .unwrap();
+        }
+    }
+    wait_for(handle, "the block written", |h| {
+        h.progress().states_written >= to
+    });
+}
+
+/// The files of ours in `dir` and their total size.
+fn ours(dir: &TempDir) -> (Vec<pendubot_log::OurFile>, u64) {
+    let files = pendubot_log::our_files(&dir.0).unwrap();
+    let total = files.iter().map(|f| f.bytes).sum();
+    (files, total)
+}
+
+/// Reads each file strictly: complete, with the configuration; returns their states.
+fn read_parts(files: &[pendubot_log::OurFile]) -> Vec<Vec<StateSample>> {
+    files
+        .iter()
+        .map(|f| {
+            let log = read_log(&f.path).unwrap();
+            assert!(log.summary_present, "{}", f.path.display());
+            assert!(f.complete, "{}", f.path.display());
+            assert_eq!(log.config_toml.as_deref(), Some("[log]\nrotate_s = 2\n"));
+            log.states
+        })
+        .collect()
+}
+
+/// Each file's first period follows the previous file's last one exactly: no gap, no
+/// duplicate at a boundary.
+fn assert_contiguous(parts: &[Vec<StateSample>]) {
+    for w in parts.windows(2) {
+        let (a, b) = (w[0].last().unwrap(), w[1].first().unwrap());
+        let step = ((b.t - a.t) / TS).round();
+        assert_eq!(step, 1.0, "boundary {} s -> {} s", a.t, b.t);
+    }
+    for p in parts {
+        assert!(
+            p.windows(2)
+                .all(|w| ((w[1].t - w[0].t) / TS).round() == 1.0)
+        );
+    }
+}
+
+#[test]
+fn rotation_every_2_s_for_30_s_files_complete_periods_contiguous_keep_held() {
+    // Issue 21, item 5: 30 s at 2 kHz, a new file every 2 s of sample time.
+    let opts = |keep| WriterOptions {
+        queue_capacity: 64 * 1024,
+        rotate_after: Some(Duration::from_secs(2)),
+        keep_bytes: keep,
+        config_toml: "[log]\nrotate_s = 2\n".into(),
+        ..WriterOptions::default()
+    };
+    let n = 60_000u64;
+
+    // Everything kept: 15 files holding every period exactly once.
+    let dir = TempDir::new("rotate-30s");
+    let path = dir.file("pendubot-20261217T120000Z.mcap");
+    let (handle, mut sink) = spawn_writer(&path, opts(None)).unwrap();
+    push_block(&mut sink, &handle, 0, n);
+    drop(sink);
+    let stats = handle.join().unwrap();
+    assert_eq!((stats.files, stats.state, stats.deleted), (15, n, 0));
+    let (files, total) = ours(&dir);
+    assert_eq!(files.len(), 15);
+    assert_eq!(total, stats.bytes);
+    let parts = read_parts(&files);
+    assert!(parts.iter().all(|p| p.len() == 4_000));
+    assert_contiguous(&parts);
+    assert_eq!(parts[0][0].t, 0.0);
+    let last_t = pendubot_log::proto::stored_t((n - 1) as f64 * TS);
+    assert_eq!(parts[14].last().unwrap().t, last_t);
+    // The summaries alone (what `log info DIR` lists) say the same.
+    for (i, (f, states)) in files.iter().zip(&parts).enumerate() {
+        let s = pendubot_log::parts::summarize(&f.path).unwrap();
+        assert!(s.complete);
+        assert_eq!(s.part, Some(i as u32 + 1));
+        assert_eq!(s.states, Some(4_000));
+        let (a, b) = (states[0].t, states.last().unwrap().t);
+        assert_eq!(s.state_t, Some((a, b)));
+    }
+    let file_bytes = files[1].bytes;
+
+    // keep = 4.5 files, with things that are not ours (or not complete) beside them.
+    let dir = TempDir::new("rotate-30s-keep");
+    let foreign = [
+        ("notes.mcap", std::fs::read(&files[0].path).unwrap()),
+        (
+            "pendubot-20000101T000000Z.mcap",
+            b"not an mcap file".to_vec(),
+        ),
+        // Ours by name and head, but cut short (a crash): counted, never deleted.
+        (
+            "pendubot-20000101T000001Z.mcap",
+            std::fs::read(&files[0].path).unwrap()[..4_096].to_vec(),
+        ),
+    ];
+    for (name, bytes) in &foreign {
+        std::fs::write(dir.file(name), bytes).unwrap();
+    }
+    std::os::unix::fs::symlink(&files[3].path, dir.file("pendubot-20000101T000002Z.mcap")).unwrap();
+    let keep = file_bytes * 9 / 2;
+    let path = dir.file("pendubot-20261217T120000Z.mcap");
+    let (handle, mut sink) = spawn_writer(&path, opts(Some(keep))).unwrap();
+    let mut from = 0;
+    for block in 1..=15 {
+        // Up to one sample into the next file: its rotation (and the deletions) done.
+        let to = (block * 4_000 + 1).min(n);
+        push_block(&mut sink, &handle, from, to);
+        from = to;
+        let (_, total) = ours(&dir);
+        // Right after a rotation (the last block has none): the new file is nearly empty.
+        assert!(
+            block == 15 || total <= keep,
+            "after {} s: {total} bytes of ours > keep {keep}",
+            to as f64 * TS
+        );
+    }
+    drop(sink);
+    let stats = handle.join().unwrap();
+    assert_eq!(stats.files, 15);
+    assert!(stats.deleted >= 10, "{stats:?}");
+    let (files, total) = ours(&dir);
+    // The room kept was the last finished file's size; the last file may be a little bigger.
+    assert!(total <= keep + file_bytes / 10, "{total} > {keep}");
+    // The incomplete file survives; the complete survivors are the newest, contiguous.
+    assert_eq!(files[0].path, dir.file("pendubot-20000101T000001Z.mcap"));
+    assert!(!files[0].complete);
+    let survivors = &files[1..];
+    assert_eq!(survivors.len() as u32, 15 - stats.deleted);
+    assert_eq!(
+        survivors.last().unwrap().path,
+        pendubot_log::part_path(&path, 15)
+    );
+    let parts = read_parts(survivors);
+    assert_contiguous(&parts);
+    assert_eq!(parts.last().unwrap().last().unwrap().t, last_t);
+    for (name, bytes) in &foreign {
+        assert_eq!(&std::fs::read(dir.file(name)).unwrap(), bytes, "{name}");
+    }
+    assert!(dir.file("pendubot-20000101T000002Z.mcap").is_symlink());
+    // Each deletion is on /log of the file that was current then.
+    let deletions: usize = survivors
+        .iter()
+        .map(|f| {
+            read_log(&f.path)
+                .unwrap()
+                .logs
+                .iter()
+                .filter(|l| l.message.starts_with("deleted the old log "))
+                .count()
+        })
+        .sum();
+    assert!(deletions >= 1);
+}
+
+#[test]
+fn a_file_at_rotate_bytes_ends_at_the_next_flush_and_the_next_starts_at_a_period() {
+    let dir = TempDir::new("rotate-bytes");
+    let path = dir.file("pendubot-20261217T120000Z.mcap");
+    let limit = 40_000;
+    let opts = WriterOptions {
+        queue_capacity: 64 * 1024,
+        flush_interval: Duration::from_millis(1),
+        rotate_bytes: Some(limit),
+        config_toml: "[log]\nrotate_s = 2\n".into(),
+        ..WriterOptions::default()
+    };
+    let (handle, mut sink) = spawn_writer(&path, opts).unwrap();
+    let n = 20_000u64;
+    for k in (0..n).step_by(250) {
+        push_block(&mut sink, &handle, k, k + 250);
+        // A flush after the block (the size is looked at when flushing).
+        wait_for(&handle, "the block flushed", |h| {
+            h.progress().states_flushed >= k + 250
+        });
+    }
+    drop(sink);
+    let stats = handle.join().unwrap();
+    let (files, _) = ours(&dir);
+    assert_eq!(files.len() as u32, stats.files);
+    assert!(stats.files >= 3, "{stats:?}");
+    for f in &files[..files.len() - 1] {
+        // Past the limit by at most a block of 250 samples (a few kB).
+        assert!(
+            f.bytes >= limit && f.bytes < limit + 16_384,
+            "{}: {} bytes",
+            f.path.display(),
+            f.bytes
+        );
+    }
+    let parts = read_parts(&files);
+    assert_contiguous(&parts);
+    assert_eq!(parts.iter().map(Vec::len).sum::<usize>() as u64, n);
 }

@@ -3,9 +3,17 @@
 //! SIGKILL, so a stale lock file never blocks a restart.
 //!
 //! * `<log.dir>/.pendubotd.lock`: two daemons writing one directory;
-//! * for a hardware board, `/run/lock/pendubotd-<board>.lock` (or the temporary directory when
-//!   `/run/lock` is missing), named after the board (`quanser-hil-<card_type>-<card_id>`,
-//!   `comedi-<device>`): two daemons driving one board from different configurations.
+//! * for a hardware board, `pendubotd-<board>.lock` named after the board
+//!   (`quanser-hil-<card_type>-<card_id>`, `comedi-<device>`): two daemons driving one board
+//!   from different configurations. It is taken in the service's runtime directory
+//!   (`$RUNTIME_DIRECTORY`, systemd's `RuntimeDirectory=pendubot`: `/run/pendubot`, writable
+//!   under `ProtectSystem=strict`, where `/run/lock` is not), else in `/run/pendubot` when it
+//!   exists and is writable (a by-hand run beside the service), else in `/run/lock`, else in
+//!   the temporary directory ([`board_lock_dir`]). The other two of `/run/pendubot` and
+//!   `/run/lock` are honoured too ([`board_lock_paths`]): where writable the lock is taken there
+//!   as well, where not (the service's read-only `/run/lock`) an existing lock file is opened
+//!   read-only and locked, so a by-hand daemon and the service exclude each other whichever
+//!   started first.
 //!
 //! The holder writes its pid into the file, so the refusal names it.
 //!
@@ -35,34 +43,13 @@ pub struct InstanceLock {
 /// Takes an exclusive lock on `path`, writing this process's pid into it; an error naming the
 /// holder's pid if another process holds it.
 pub fn lock(path: &Path, what: &str) -> Result<InstanceLock, String> {
-    let mut file = open_lock_file(path)?;
-    // SAFETY: flock on a file descriptor we own; no memory is passed.
-    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if r != 0 {
-        let err = std::io::Error::last_os_error();
-        if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
-            let mut text = String::new();
-            let _ = file.read_to_string(&mut text);
-            let holder = text.trim();
-            let holder = if holder.is_empty() { "unknown" } else { holder };
-            return Err(format!(
-                "refusing to start: another pendubotd (pid {holder}) is running on {what} (lock {})",
-                path.display()
-            ));
-        }
-        return Err(format!(
-            "refusing to start: cannot lock {}: {err}",
-            path.display()
-        ));
-    }
+    let mut held = flock_or_refuse(open_lock_file(path)?, path, what)?;
+    let file = &mut held._file;
     let _ = file.set_len(0);
     let _ = file.rewind();
     let _ = writeln!(file, "{}", std::process::id());
     let _ = file.flush();
-    Ok(InstanceLock {
-        _file: file,
-        path: path.to_path_buf(),
-    })
+    Ok(held)
 }
 
 /// This process's effective user id.
@@ -148,25 +135,133 @@ pub fn board_lock_name(cfg: &Config) -> Option<String> {
     }
 }
 
-/// Where board locks live: `/run/lock` when it exists, else the temporary directory.
+/// The runtime directory systemd gives the service, and the one a by-hand run shares with it.
+const RUN_PENDUBOT: &str = "/run/pendubot";
+/// The machine's lock directory.
+const RUN_LOCK: &str = "/run/lock";
+
+/// Whether this process may create files in `dir` (false on a read-only mount).
+fn writable(dir: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let Ok(c) = std::ffi::CString::new(dir.as_os_str().as_bytes()) else {
+        return false;
+    };
+    // SAFETY: access(2) on a NUL-terminated path we own.
+    dir.is_dir() && unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0
+}
+
+/// Where board locks are created (see the module docs): `$RUNTIME_DIRECTORY`, else
+/// `/run/pendubot` if writable, else `/run/lock` if writable, else the temporary directory.
 pub fn board_lock_dir() -> PathBuf {
-    let run = Path::new("/run/lock");
-    if run.is_dir() {
-        run.to_path_buf()
-    } else {
-        std::env::temp_dir()
+    let runtime = std::env::var_os("RUNTIME_DIRECTORY")
+        .map(PathBuf::from)
+        // systemd may pass several, separated by ':'; the first is ours.
+        .and_then(|p| {
+            let s = p.to_string_lossy().split(':').next().map(PathBuf::from);
+            s.filter(|d| writable(d))
+        });
+    runtime
+        .into_iter()
+        .chain([PathBuf::from(RUN_PENDUBOT), PathBuf::from(RUN_LOCK)])
+        .find(|d| writable(d))
+        .unwrap_or_else(std::env::temp_dir)
+}
+
+/// The board lock files: the one created in [`board_lock_dir`] first, then those of
+/// `/run/pendubot` and `/run/lock` that are other directories and exist.
+pub fn board_lock_paths(name: &str) -> Vec<PathBuf> {
+    let file = format!("pendubotd-{name}.lock");
+    let first = board_lock_dir();
+    let mut out = vec![first.join(&file)];
+    for d in [RUN_PENDUBOT, RUN_LOCK].map(Path::new) {
+        if d.is_dir() && !same_dir(d, &first) {
+            out.push(d.join(&file));
+        }
+    }
+    out
+}
+
+/// Whether `a` and `b` are one directory.
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => (x.dev(), x.ino()) == (y.dev(), y.ino()),
+        _ => a == b,
     }
 }
 
-/// Takes the log-directory lock and, for a hardware board, the board lock.
+/// Locks an existing lock file that this process may not create or write (the service's
+/// read-only `/run/lock`): opened read-only without following a link, and `flock`ed, so a
+/// daemon holding it is found. Nothing is written to it, so its owner does not matter.
+/// `Ok(None)` if there is no such file (nobody holds it).
+fn lock_read_only(path: &Path, what: &str) -> Result<Option<InstanceLock>, String> {
+    let file = match std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .open(path)
+    {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => {
+            return Err(format!(
+                "refusing to start: cannot open the lock file {}: {e}",
+                path.display()
+            ));
+        }
+    };
+    if !file.metadata().is_ok_and(|m| m.file_type().is_file()) {
+        return Err(format!(
+            "refusing to start: the lock file {} is not a regular file",
+            path.display()
+        ));
+    }
+    flock_or_refuse(file, path, what).map(Some)
+}
+
+/// `flock`s `file` exclusively without waiting; a refusal naming the holder's pid (read from
+/// the file) if another process holds it.
+fn flock_or_refuse(mut file: File, path: &Path, what: &str) -> Result<InstanceLock, String> {
+    // SAFETY: flock on a file descriptor we own; no memory is passed.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r != 0 {
+        let err = std::io::Error::last_os_error();
+        if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
+            let mut text = String::new();
+            let _ = file.read_to_string(&mut text);
+            let holder = text.trim();
+            let holder = if holder.is_empty() { "unknown" } else { holder };
+            return Err(format!(
+                "refusing to start: another pendubotd (pid {holder}) is running on {what} (lock {})",
+                path.display()
+            ));
+        }
+        return Err(format!(
+            "refusing to start: cannot lock {}: {err}",
+            path.display()
+        ));
+    }
+    Ok(InstanceLock {
+        _file: file,
+        path: path.to_path_buf(),
+    })
+}
+
+/// Takes the log-directory lock and, for a hardware board, the board locks
+/// ([`board_lock_paths`]).
 pub fn lock_for(cfg: &Config) -> Result<Vec<InstanceLock>, String> {
     let mut held = vec![lock(
         &cfg.log.dir.join(".pendubotd.lock"),
         &format!("the log directory {}", cfg.log.dir.display()),
     )?];
     if let Some(name) = board_lock_name(cfg) {
-        let path = board_lock_dir().join(format!("pendubotd-{name}.lock"));
-        held.push(lock(&path, &format!("the board {name}"))?);
+        let what = format!("the board {name}");
+        for (i, path) in board_lock_paths(&name).into_iter().enumerate() {
+            let dir = path.parent().unwrap_or(Path::new("/"));
+            if i == 0 || writable(dir) {
+                held.push(lock(&path, &what)?);
+            } else if let Some(l) = lock_read_only(&path, &what)? {
+                held.push(l);
+            }
+        }
     }
     Ok(held)
 }

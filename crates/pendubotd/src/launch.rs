@@ -183,8 +183,9 @@ where
         compression: cfg.log.compression,
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
         queue_capacity: cfg.log.queue_capacity,
-        rotate_after: (cfg.log.rotate_minutes > 0)
-            .then(|| Duration::from_secs(u64::from(cfg.log.rotate_minutes) * 60)),
+        rotate_after: Some(Duration::from_secs(u64::from(cfg.log.rotate_s))),
+        rotate_bytes: cfg.log.rotate_bytes(),
+        keep_bytes: cfg.log.keep_bytes(),
         config_toml: cfg.resolved_toml.clone(),
         start_time,
         node_name: "pendubotd".into(),

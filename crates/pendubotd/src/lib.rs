@@ -14,7 +14,8 @@
 //!    `true` the first refusal is the error and the daemon exits 3 before any log file exists);
 //! 4. move the main thread off the loop's core (the writer and live-view threads started after
 //!    it inherit that), start the MCAP writer (file named by the start time in `log.dir`, a new
-//!    file every `log.rotate_minutes`, the resolved configuration stored in each) and hand its
+//!    file every `log.rotate_s` or `log.rotate_mb`, the oldest beyond `log.keep_mb` deleted, the
+//!    resolved configuration stored in each) and hand its
 //!    sink, a wait-free ring, to the loop, which then runs ([`rtloop`]);
 //! 5. supervise from the main thread: systemd notify ([`notify`]), STATUS about once a second
 //!    from the loop's atomics, WATCHDOG=1 only while the heartbeat advances;

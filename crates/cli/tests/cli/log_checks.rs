@@ -13,9 +13,10 @@ fn a_flipped_bit_in_the_summary_fails_log_info_naming_the_offset_and_tolerant_re
     let start = pendubot_log::integrity::check(&bytes)
         .summary_start
         .unwrap();
-    // The first ChunkIndex record (opcode 0x08) of the summary.
+    // The Statistics record (opcode 0x0B) of the summary (the summary has no chunk indexes
+    // since issue 21).
     let mut at = start as usize;
-    while bytes[at] != 0x08 {
+    while bytes[at] != 0x0B {
         at += 9 + u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
     }
     bytes[at + 9 + 2] ^= 0x01;

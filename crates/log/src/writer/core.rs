@@ -68,6 +68,8 @@ pub(crate) struct Core<W: Write + Seek> {
     out: McapOut<W>,
     enc: Encoder,
     drops_shared: Arc<AtomicU64>,
+    /// `t` of the first and the last state sample written, s.
+    state_t: Option<(f64, f64)>,
 }
 
 impl<W: Write + Seek> Core<W> {
@@ -101,7 +103,13 @@ impl<W: Write + Seek> Core<W> {
             .compression(compression)
             .chunk_size(Some(opts.chunk_size.max(1024)))
             .compression_threads(0)
-            .compression_level(ZSTD_LEVEL)
+            .compression_level(opts.zstd_level)
+            // No message or chunk indexes: 16 bytes a message, more than a third of the file
+            // (docs/performance.md, "Where the bytes go"). Readers read the chunks in order
+            // (ours, Foxglove's unindexed path: a file of at most log.rotate_mb); the summary
+            // keeps the statistics, schemas, channels and the attachment and metadata indexes.
+            .emit_message_indexes(false)
+            .emit_chunk_indexes(false)
             .library(concat!("pendubot-log ", env!("CARGO_PKG_VERSION")))
             .create(w)
             .map_err(werr)?;
@@ -111,8 +119,13 @@ impl<W: Write + Seek> Core<W> {
             let sid = mcap
                 .add_schema(topic.schema_name(), schema_encoding, &schema)
                 .map_err(werr)?;
+            let mut meta = std::collections::BTreeMap::new();
+            if topic == Topic::State {
+                let (k, v) = crate::proto::T_FROM_LOG_TIME;
+                meta.insert(k.to_string(), v.to_string());
+            }
             *slot = mcap
-                .add_channel(sid, topic.name(), message_encoding, &Default::default())
+                .add_channel(sid, topic.name(), message_encoding, &meta)
                 .map_err(werr)?;
         }
         let enc = Encoder::new(opts.start_time, opts.scene, &opts.node_name);
@@ -148,6 +161,7 @@ impl<W: Write + Seek> Core<W> {
             },
             enc,
             drops_shared,
+            state_t: None,
         })
     }
 
@@ -175,8 +189,17 @@ impl<W: Write + Seek> Core<W> {
             self.log_line(self.log_time(env.record.t()), Level::Warn, &msg)?;
         }
         let mut record = env.record;
-        if let Record::Timing(ts) = &mut record {
-            ts.drops = ts.drops.max(self.drops_shared.load(Ordering::Relaxed));
+        match &mut record {
+            Record::Timing(ts) => {
+                ts.drops = ts.drops.max(self.drops_shared.load(Ordering::Relaxed));
+            }
+            Record::State(s) => {
+                // As a reader gets them back (the log time).
+                let t = crate::proto::stored_t(s.t);
+                let first = self.state_t.map_or(t, |(f, _)| f);
+                self.state_t = Some((first, t));
+            }
+            _ => {}
         }
         Ok(self.enc.record(&record, &mut self.out)?)
     }
@@ -195,13 +218,27 @@ impl<W: Write + Seek> Core<W> {
         self.out.stats
     }
 
-    /// Writes the summary and footer and returns the underlying writer.
+    /// Writes the file's [`schema::PART_METADATA`], the summary and the footer, and returns the
+    /// underlying writer.
     pub(crate) fn finish(self) -> Result<(W, WriterStats), WriterError> {
         let mut out = self.out;
-        out.mcap.finish().map_err(|source| WriterError::Write {
+        let werr = |source| WriterError::Write {
             path: out.path.clone(),
             source,
-        })?;
+        };
+        let mut meta = std::collections::BTreeMap::new();
+        meta.insert("states".to_string(), out.stats.state.to_string());
+        if let Some((first, last)) = self.state_t {
+            // `{:?}` of an f64 reads back exactly.
+            meta.insert("first_t".to_string(), format!("{first:?}"));
+            meta.insert("last_t".to_string(), format!("{last:?}"));
+        }
+        let part = mcap::records::Metadata {
+            name: schema::PART_METADATA.to_string(),
+            metadata: meta,
+        };
+        out.mcap.write_metadata(&part).map_err(werr)?;
+        out.mcap.finish().map_err(werr)?;
         Ok((out.mcap.into_inner(), out.stats))
     }
 }

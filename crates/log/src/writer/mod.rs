@@ -39,10 +39,12 @@ use crate::sink::{Envelope, RingReceiver, RingSink};
 
 mod core;
 mod naming;
+pub mod retention;
 mod thread;
 
 pub(crate) use self::core::*;
 pub use naming::{check_dir_writable, log_file_name, part_path, prepare_log_dir};
+pub use retention::{LogName, OurFile, our_files, parse_log_name};
 
 pub use thread::{WriterHandle, spawn_writer};
 
@@ -123,6 +125,12 @@ pub struct WriterOptions {
     pub flush_interval: Duration,
     /// Target uncompressed chunk size, bytes (a flush closes a chunk earlier).
     pub chunk_size: u64,
+    /// The zstd level of the chunks ([`ZSTD_LEVEL`] by default).
+    pub zstd_level: u32,
+    /// Also close the chunk after every this many state samples of a file (replays and
+    /// benches, whose wall-time flushes say nothing about sample time; `None`: only flushes and
+    /// `chunk_size` close chunks, as in the daemon).
+    pub chunk_states: Option<u64>,
     /// Records the queue holds (allocated once, at spawn).
     pub queue_capacity: usize,
     /// How often the writer thread wakes to drain the queue (default 2 ms; at least 100 µs).
@@ -133,6 +141,14 @@ pub struct WriterOptions {
     /// It bounds the writer's memory: the MCAP summary's chunk index grows by one entry per
     /// chunk (two a second at the default flush interval) until the file is finished.
     pub rotate_after: Option<Duration>,
+    /// Also start a new file at the first state sample after a flush that found the file at
+    /// least this big, bytes (`None`: no size limit). A file ends at most one flush past it.
+    pub rotate_bytes: Option<u64>,
+    /// Keep the files of ours in the first file's directory (every run's, see [`retention`])
+    /// within this many bytes: at the start and after each rotation the oldest complete ones
+    /// are deleted, leaving room for the file being written (`rotate_bytes`, else the size of
+    /// the last finished file). `None`: keep everything.
+    pub keep_bytes: Option<u64>,
     /// The resolved configuration, stored in the file.
     pub config_toml: String,
     /// The scene drawing.
@@ -154,9 +170,13 @@ impl Default for WriterOptions {
             compression: Compression::Zstd,
             flush_interval: Duration::from_millis(500),
             chunk_size: 1024 * 1024,
+            zstd_level: ZSTD_LEVEL,
+            chunk_states: None,
             queue_capacity: 16 * 1024,
             drain_interval: DEFAULT_DRAIN_INTERVAL,
             rotate_after: None,
+            rotate_bytes: None,
+            keep_bytes: None,
             config_toml: String::new(),
             scene: SceneOptions::default(),
             start_time: SystemTime::now(),
@@ -273,6 +293,8 @@ pub struct WriterStats {
     pub bytes: u64,
     /// Files written (more than one when the log was rotated, `WriterOptions::rotate_after`).
     pub files: u32,
+    /// Old files deleted to keep the directory within `WriterOptions::keep_bytes`.
+    pub deleted: u32,
 }
 
 impl WriterStats {
@@ -286,6 +308,7 @@ impl WriterStats {
         self.flushes += o.flushes;
         self.bytes += o.bytes;
         self.files += o.files;
+        self.deleted += o.deleted;
     }
 
     /// Messages on all topics.

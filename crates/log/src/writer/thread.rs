@@ -1,5 +1,5 @@
 //! The writer thread: spawning it, its timer-driven drain of the ring, flushing, rotation into
-//! parts, and its handle.
+//! parts (by sample time and by size), retention of the directory, and its handle.
 
 use super::*;
 
@@ -193,6 +193,8 @@ pub fn spawn_writer(
                 .rotate_after
                 .map(|d| d.as_secs_f64())
                 .filter(|s| *s > 0.0),
+            rotate_bytes: opts.rotate_bytes.filter(|b| *b > 0),
+            keep_bytes: opts.keep_bytes,
             opts,
             drops,
         };
@@ -228,6 +230,8 @@ pub(crate) struct Timing {
 pub(crate) struct Files {
     first: PathBuf,
     rotate_s: Option<f64>,
+    rotate_bytes: Option<u64>,
+    keep_bytes: Option<u64>,
     opts: WriterOptions,
     drops: Arc<AtomicU64>,
 }
@@ -238,6 +242,10 @@ pub(crate) struct State<'a> {
     part_no: u32,
     /// Sample time at which the next part starts (rotation), s.
     next_part_t: f64,
+    /// A flush found the part at `rotate_bytes`: the next state sample starts a new one.
+    size_due: bool,
+    /// Size of the last part finished, bytes (the room retention leaves without `rotate_bytes`).
+    last_part_bytes: u64,
     /// Figures of the parts already finished.
     done: WriterStats,
     failed: Option<WriterError>,
@@ -256,11 +264,23 @@ impl State<'_> {
         t
     }
 
-    /// Finishes the current part and starts the next one, before the state sample at `t`.
-    fn rotate(&mut self, t: f64, every: f64) -> Result<(), WriterError> {
-        self.next_part_t = ((t / every).floor() + 1.0) * every;
+    /// Whether a new part is due before the state sample at `t`.
+    fn rotation_due(&self, t: f64) -> bool {
+        self.size_due || (self.files.rotate_s.is_some() && t >= self.next_part_t)
+    }
+
+    /// Finishes the current part and starts the next one, before the state sample at `t`;
+    /// then holds the directory to `keep_bytes`.
+    fn rotate(&mut self, t: f64) -> Result<(), WriterError> {
+        if let Some(every) = self.files.rotate_s
+            && t >= self.next_part_t
+        {
+            self.next_part_t = ((t / every).floor() + 1.0) * every;
+        }
+        self.size_due = false;
         if let Some(p) = self.part.take() {
             let stats = p.finish()?;
+            self.last_part_bytes = stats.bytes;
             self.done.add(&stats);
         }
         self.part_no += 1;
@@ -271,6 +291,42 @@ impl State<'_> {
             &self.files.opts,
             &self.files.drops,
         )?);
+        self.retain(t)
+    }
+
+    /// Deletes the oldest complete files of ours beyond `keep_bytes` (see [`retention`]), each
+    /// deletion noted on `/log` in the current file; a file that cannot be deleted is a
+    /// warning there, not a logging failure.
+    fn retain(&mut self, t: f64) -> Result<(), WriterError> {
+        let (Some(keep), Some(part)) = (self.files.keep_bytes, self.part.as_mut()) else {
+            return Ok(());
+        };
+        let dir = match self.files.first.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let reserve = self.files.rotate_bytes.unwrap_or(self.last_part_bytes);
+        let lt = part.core.log_time(t);
+        let retention::Pruned { deleted, failed } =
+            match retention::prune(&dir, keep, reserve, &part.path) {
+                Ok(r) => r,
+                Err(e) => {
+                    let msg = format!("cannot list the log directory {}: {e}", dir.display());
+                    return part.core.log_line(lt, Level::Warn, &msg);
+                }
+            };
+        for (path, bytes) in &deleted {
+            let msg = format!(
+                "deleted the old log {} ({bytes} bytes) to keep the log directory within {keep} bytes",
+                path.display()
+            );
+            part.core.log_line(lt, Level::Info, &msg)?;
+        }
+        for (path, e) in &failed {
+            let msg = format!("cannot delete the old log {}: {e}", path.display());
+            part.core.log_line(lt, Level::Warn, &msg)?;
+        }
+        self.done.deleted += deleted.len() as u32;
         Ok(())
     }
 
@@ -280,9 +336,9 @@ impl State<'_> {
         if self.failed.is_none() {
             let t = env.record.t();
             self.last_t = t;
-            if let (Some(every), Record::State(_)) = (self.files.rotate_s, &env.record)
-                && t >= self.next_part_t
-                && let Err(e) = self.rotate(t, every)
+            if matches!(env.record, Record::State(_))
+                && self.rotation_due(t)
+                && let Err(e) = self.rotate(t)
             {
                 self.failed = Some(e);
             }
@@ -290,8 +346,17 @@ impl State<'_> {
         match (&self.failed, self.part.as_mut()) {
             (None, Some(p)) => match p.core.write(env) {
                 Ok(()) => {
-                    let n = self.done.state + p.core.stats().state;
+                    let in_file = p.core.stats().state;
+                    let n = self.done.state + in_file;
                     self.progress.states_written.store(n, Ordering::Release);
+                    if let (Some(every), Record::State(_)) =
+                        (self.files.opts.chunk_states, &env.record)
+                        && every > 0
+                        && in_file % every == 0
+                        && let Err(e) = p.core.flush()
+                    {
+                        self.failed = Some(e);
+                    }
                 }
                 Err(e) => self.failed = Some(e),
             },
@@ -307,6 +372,10 @@ impl State<'_> {
     fn flush(&mut self) -> Result<(), WriterError> {
         if let Some(p) = self.part.as_mut() {
             p.flush()?;
+            if let Some(limit) = self.files.rotate_bytes {
+                let len = p.sync_file.metadata().map_err(|e| p.sync_err(e))?.len();
+                self.size_due |= len >= limit;
+            }
         }
         let s = self.total();
         self.progress
@@ -333,6 +402,8 @@ pub(crate) fn writer_loop(
         part: Some(first),
         part_no: 1,
         next_part_t: files.rotate_s.unwrap_or(f64::INFINITY),
+        size_due: false,
+        last_part_bytes: 0,
         done: WriterStats::default(),
         failed: None,
         last_t: 0.0,
@@ -340,6 +411,10 @@ pub(crate) fn writer_loop(
         progress,
         files,
     };
+    // The directory held to keep_bytes from the start, counting the previous runs' files.
+    if let Err(e) = st.retain(0.0) {
+        st.failed = Some(e);
+    }
     let mut announced = false;
     let mut next_flush = Instant::now() + timing.flush;
     let mut dirty = false;

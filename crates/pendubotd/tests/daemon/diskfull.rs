@@ -19,7 +19,8 @@ impl SmallDisk {
     /// two seconds of samples.
     fn new(at: std::path::PathBuf, head: usize) -> SmallDisk {
         std::fs::create_dir_all(&at).unwrap();
-        let kib = head / 1024 + 200;
+        // About 25 bytes a state sample since issue 21 (44 before): 100 KiB ≈ 2 s at 2 kHz.
+        let kib = head / 1024 + 100;
         let st = Command::new("mount")
             .args([
                 "-t",
