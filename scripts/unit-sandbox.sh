@@ -111,12 +111,16 @@ sed -i '/^kind = "sim"/{
 r /opt/board.toml
 d
 }' /etc/pendubot/pendubot.toml
+# This VM's stalls (docs/performance.md, soak): a 20 ms gap would stop the service on a fault.
+sed -i '/^\[rt\]/a max_gap_ms = 1000' /etc/pendubot/pendubot.toml
 check "the configuration loads (pendubotd --duration 0)" /usr/local/bin/pendubotd --config /etc/pendubot/pendubot.toml --duration 0 --log-dir /tmp
 
 finish() {
+  echo "== lock directories"
+  ls -la /run/lock /run/pendubot 2>&1 | sed 's/^/  /'
   echo "== journal"
-  journalctl -u pendubotd --no-pager -o cat | tail -n 60 | sed 's/^/  /'
-  check "no live view failure in the journal" bash -c "! journalctl -u pendubotd -o cat | grep -qi 'live view.*\\(cannot\\|fail\\|denied\\)'"
+  journalctl -b -u pendubotd --no-pager -o cat | tail -n 60 | sed 's/^/  /'
+  check "no live view failure in the journal" bash -c "! journalctl -b -u pendubotd -o cat | grep -qi 'live view.*\\(cannot\\|fail\\|denied\\)'"
   echo "RESULT $([ $FAIL = 0 ] && echo PASS || echo FAIL)"
   systemctl poweroff
   exit 0
@@ -134,7 +138,7 @@ check "watchdog pinged while the loop runs" test "${W2:-0}" -gt "${W1:-0}"
 ls -l /run/pendubot/ | sed 's/^/  /'
 check "board lock in /run/pendubot" compgen -G '/run/pendubot/pendubotd-quanser-hil-*.lock'
 REPLY=$(timeout 5 bash -c 'exec 3<>/dev/tcp/127.0.0.1/8765 || exit 1
-  printf "GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n" >&3
+  printf "GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n" >&3
   head -n1 <&3' 2>&1 | tr -d '\r')
 echo "  live view answered: $REPLY"
 check "live view: WebSocket upgrade on 127.0.0.1:8765" grep -q " 101 " <<<"$REPLY"

@@ -253,14 +253,27 @@ pub fn lock_for(cfg: &Config) -> Result<Vec<InstanceLock>, String> {
         &format!("the log directory {}", cfg.log.dir.display()),
     )?];
     if let Some(name) = board_lock_name(cfg) {
-        let what = format!("the board {name}");
-        for (i, path) in board_lock_paths(&name).into_iter().enumerate() {
-            let dir = path.parent().unwrap_or(Path::new("/"));
-            if i == 0 || writable(dir) {
-                held.push(lock(&path, &what)?);
-            } else if let Some(l) = lock_read_only(&path, &what)? {
-                held.push(l);
-            }
+        held.extend(lock_board(
+            &board_lock_paths(&name),
+            &format!("the board {name}"),
+        )?);
+    }
+    Ok(held)
+}
+
+/// Locks a board's lock files `paths` ([`board_lock_paths`]): the first is created (or opened
+/// for writing) and gets the pid; of the others, one that exists is only locked, read-only (it
+/// may be another user's: a by-hand run as root leaves `/run/lock/…` 0644 root, which the
+/// service, user pendubot, cannot open for writing; found by `scripts/unit-sandbox.sh`), and
+/// one that does not is created where the directory is writable.
+fn lock_board(paths: &[PathBuf], what: &str) -> Result<Vec<InstanceLock>, String> {
+    let mut held = Vec::new();
+    for (i, path) in paths.iter().enumerate() {
+        let dir = path.parent().unwrap_or(Path::new("/"));
+        if i > 0 && std::fs::symlink_metadata(path).is_ok() {
+            held.extend(lock_read_only(path, what)?);
+        } else if i == 0 || writable(dir) {
+            held.push(lock(path, what)?);
         }
     }
     Ok(held)
@@ -351,6 +364,36 @@ mod tests {
         let err = lock(&lock_path, "the test").unwrap_err();
         assert!(err.contains("owned by uid 65534"), "{err}");
         assert_eq!(std::fs::read_to_string(&lock_path).unwrap(), "precious\n");
+    }
+
+    #[test]
+    fn another_users_board_lock_in_the_second_directory_is_locked_read_only_and_unchanged() {
+        if euid() != 0 {
+            eprintln!("SKIPPED: giving a file to another user needs root");
+            return;
+        }
+        // The service (first: its runtime directory) meets the lock a by-hand run as another
+        // user left in /run/lock (second). Before: refused, "owned by uid" (the service: "cannot
+        // open the lock file: Permission denied", exit 3).
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let theirs = b.path().join("pendubotd-board.lock");
+        std::fs::write(&theirs, "4242\n").unwrap();
+        std::os::unix::fs::chown(&theirs, Some(65534), Some(65534)).unwrap();
+        let paths = [a.path().join("pendubotd-board.lock"), theirs.clone()];
+        let held = lock_board(&paths, "the board").unwrap();
+        assert_eq!(held.len(), 2);
+        assert_eq!(std::fs::read_to_string(&theirs).unwrap(), "4242\n");
+        // Held: a daemon with another runtime directory but the same second one is refused.
+        let c = tempfile::tempdir().unwrap();
+        let other = [c.path().join("pendubotd-board.lock"), theirs.clone()];
+        let err = lock_board(&other, "the board").unwrap_err();
+        assert!(err.contains("another pendubotd"), "{err}");
+        drop(held);
+        // The other user's daemon holding it: we are refused, naming its pid.
+        let theirs_held = lock_read_only(&theirs, "the board").unwrap().unwrap();
+        let err = lock_board(&paths, "the board").unwrap_err();
+        assert!(err.contains("pid 4242"), "{err}");
+        drop(theirs_held);
     }
 
     #[test]
