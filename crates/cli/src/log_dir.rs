@@ -118,7 +118,7 @@ pub fn info_dir(dir: &Path) -> Result<()> {
             .map_or("?".to_string(), utc);
         let range = f
             .state_t
-            .map_or("no state".to_string(), |(a, b)| format!("{a:.3} .. {b:.3}"));
+            .map_or("no state".to_string(), |(a, b)| format!("{a:.4} .. {b:.4}"));
         outln!(
             "  {:<42} {:>4} {start:>21} {:>10}  {range:>22}  {:>10}  {}",
             f.path

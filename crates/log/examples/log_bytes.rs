@@ -7,8 +7,8 @@
 //! `cargo run --release -p pendubot-log --example log_bytes -- LOG.mcap [--chunk N]`
 //!
 //! A field's cost is the baseline minus the file without it (a field left out is zero, which
-//! protobuf does not write). The MCAP message index costs 16 bytes a message whatever the
-//! content; it is reported apart.
+//! protobuf does not write). The MCAP message index, 16 bytes a message whatever the content,
+//! is no longer written (issue 21); what it would cost is reported apart.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -220,7 +220,7 @@ fn main() {
         config.len()
     );
     println!(
-        "MCAP message index: 16 bytes a message = {:.2} bytes per state (in every variant)",
+        "MCAP message index (not written since issue 21): 16 bytes a message would be {:.2} bytes per state",
         16.0 * messages / n
     );
     println!("| variant | bytes | bytes per state | difference |");

@@ -75,7 +75,10 @@ pub enum LiveError {
         message: String,
     },
     /// The server could not listen.
-    #[error("cannot start the Foxglove live server on {bind}: {message}")]
+    #[error(
+        "cannot start the Foxglove live server on live.bind = \"{bind}\": {message} \
+         (another server on that port? set another live.bind, or live.enabled = false)"
+    )]
     Bind {
         /// Where.
         bind: SocketAddr,

@@ -30,6 +30,19 @@ pub fn status_text(shared: &Shared, log_drops: u64, log_stopped: bool) -> String
     )
 }
 
+/// Prints the mode when it differs from `seen` (run by hand, the daemon shows its mode changes
+/// as `pendubot sim` does). Sampled every 20 ms from the loop's atomic: changes closer together
+/// show as the last of them; `/pendubot/mode` in the log has every one.
+fn report_mode(shared: &Shared, seen: &mut Option<(i8, u8)>, hb: u64) {
+    let now = shared.mode();
+    if *seen != Some(now) {
+        *seen = Some(now);
+        let (q, p) = now;
+        let name = pendubot_control::Mode::name_of(q, p);
+        tracing::info!("mode q={q} p={p} ({name}) at period {hb}");
+    }
+}
+
 /// How the supervision ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Supervised {
@@ -69,9 +82,11 @@ pub(crate) fn supervise<T>(
     let log_stopped = std::cell::Cell::new(false);
     let status = |_hb: u64| status_text(shared, drops.load(Ordering::Relaxed), log_stopped.get());
     let mut deaths_seen = 0;
+    let mut mode_seen = None;
     while !rt.is_finished() {
         std::thread::sleep(Duration::from_millis(20));
         let hb = shared.heartbeat.load(Ordering::Relaxed);
+        report_mode(shared, &mut mode_seen, hb);
         if !ready && hb > 0 {
             ready = true;
             send(&status(hb));
@@ -137,6 +152,13 @@ pub(crate) fn supervise<T>(
     if !stopping {
         send("STOPPING=1");
     }
+    let hb = shared.heartbeat.load(Ordering::Relaxed);
+    report_mode(shared, &mut mode_seen, hb);
+    let (q, p) = shared.mode();
+    tracing::info!(
+        "end state: mode q={q} p={p} ({}) after {hb} periods",
+        pendubot_control::Mode::name_of(q, p)
+    );
     Supervised {
         log_failed: log_stopped.get() || writer.failure().is_some(),
         stopped_for_log,

@@ -455,3 +455,25 @@ fn bare_connections_are_counted_in_a_few_warn_lines_not_an_error_each() {
         lines.join("\n")
     );
 }
+
+#[test]
+fn a_busy_live_port_is_a_warning_naming_live_bind_and_the_rig_runs_on() {
+    // Issue 21, item 8: the message named the address, not the key to change.
+    let _turn = turn();
+    let f = Fixture::new();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let set = format!("live.bind=\"{addr}\"");
+    let mut d = Daemon::start(&f, &["--duration", "1", "--set", &set]);
+    let (code, stderr) = d.wait();
+    assert_eq!(code, Some(0), "{stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("no live view"))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    assert!(
+        line.contains("WARN") && line.contains(&format!("live.bind = \"{addr}\"")),
+        "{line}"
+    );
+    drop(taken);
+}
