@@ -72,6 +72,7 @@ irq_snapshot >"$WORK/irq.before"
 
 echo "== pendubotd --bench-latency $SECONDS_EACH (sim board, hybrid controller, MCAP logging)"
 "$ROOT/target/release/pendubotd" --config "$WORK/pendubot.toml" --log-dir "$WORK/logs" \
+  --set daemon.start=armed --set "daemon.socket=$WORK/control.sock" \
   --set rt.require_realtime=false --set "rt.cpu=$CPU" --set "rt.priority=$PRIO" \
   --set "rt.period_us=$PERIOD_US" --set rt.max_gap_ms=10000 \
   --set rt.max_consecutive_overruns=100000 --bench-latency "$SECONDS_EACH" \

@@ -53,6 +53,7 @@ echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(np
 echo "kernel: $(uname -r); load average: $(cut -d' ' -f1-3 /proc/loadavg); $(date -u '+%F %T UTC')"
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
+  --set daemon.start=armed --set "daemon.socket=$WORK/control.sock" \
   --duration $((2 * SECS + 8)) --set rt.max_gap_ms=2000 --set rt.max_consecutive_overruns=100000 --set rt.cpu=1 "${SETS[@]}" \
   2>"$WORK/pendubotd.stderr" &
 PID=$!

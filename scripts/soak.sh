@@ -60,6 +60,7 @@ echo "== soak: ${MINUTES} min, $(( ${#KNOCKS[@]} / 2 )) knocks, seed $SEED ${SET
 rss_kib() { awk '/^VmRSS:/ {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; }
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
+  --set daemon.start=armed --set "daemon.socket=$WORK/control.sock" \
   --duration "$SECONDS_TOTAL" "${SETS[@]}" "${KNOCKS[@]}" 2>"$WORK/pendubotd.stderr" &
 PID=$!
 sleep 10

@@ -52,6 +52,7 @@ echo "cpu:    $(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -n1), $(np
 echo "kernel: $(uname -r); clocksource: $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource 2>/dev/null || echo ?); load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 "$WORK/pendubotd" --config "$WORK/config/pendubot.toml" --log-dir "$WORK/logs" \
+  --set daemon.start=armed --set "daemon.socket=$WORK/control.sock" \
   --duration $((SECS + 6)) --set rt.max_gap_ms=2000 --set rt.max_consecutive_overruns=100000 "${SETS[@]}" 2>"$WORK/pendubotd.stderr" &
 PID=$!
 

@@ -9,6 +9,7 @@ mod common;
 mod args;
 mod bench_cmd;
 mod board_cmd;
+mod ctl_cmd;
 mod design_cmd;
 mod design_files;
 mod design_throws_cl;
@@ -68,6 +69,9 @@ enum Command {
         #[command(subcommand)]
         command: log_cmd::LogCommand,
     },
+    /// Operate the running daemon over its control socket: status, arm, disarm, swing-up,
+    /// hold, excite, stop, reset, get KEY, set KEY=VALUE.
+    Ctl(ctl_cmd::CtlArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +85,7 @@ fn main() -> ExitCode {
         Command::Log { command } => log_cmd::run(command),
         Command::Board { command } => board_cmd::run(command),
         Command::Bench { command } => bench_cmd::run(command),
+        Command::Ctl(a) => ctl_cmd::run(a),
     };
     let result = result.and_then(|()| {
         use std::io::Write;

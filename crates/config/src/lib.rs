@@ -15,6 +15,7 @@
 //! starts on a bad file.
 
 mod error;
+pub mod live;
 pub mod ranges;
 pub mod raw;
 mod schedule;
@@ -110,7 +111,38 @@ pub struct LiveConfig {
     pub bind: std::net::SocketAddr,
     /// `live.state_rate_hz`: state messages per second sent (default 100).
     pub state_rate_hz: f64,
+    /// `live.control` (default false): the live view's Foxglove services and parameters
+    /// operate the rig (the commands and live keys of `pendubot ctl`, issue 21).
+    pub control: bool,
+    /// `live.allow_remote_control` (default false): `control` on a `bind` that is not a
+    /// loopback address (refused at load otherwise).
+    pub allow_remote_control: bool,
 }
+
+/// `daemon.start`: what the daemon does once its loop runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StartState {
+    /// `"disarmed"` (default): zero torque and the amplifier off until a command arms it.
+    #[default]
+    Disarmed,
+    /// `"armed"`: swing up at once (the behaviour before issue 21; the simulated board and
+    /// unattended rigs that ask for it).
+    Armed,
+}
+
+/// `[daemon]`: how the daemon starts and where it takes commands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonConfig {
+    /// `daemon.start` (default `"disarmed"`).
+    pub start: StartState,
+    /// `daemon.socket`: the control socket `pendubot ctl` talks to (default
+    /// `/run/pendubot/control.sock`; relative paths are relative to the main file); None with
+    /// `daemon.socket = ""` (only with `start = "armed"`: nothing could arm it otherwise).
+    pub socket: Option<PathBuf>,
+}
+
+/// The default `daemon.socket`.
+pub const DEFAULT_SOCKET: &str = "/run/pendubot/control.sock";
 
 /// `[excite]`: the open-loop identification excitation of section III-A (`--mode excite`);
 /// the defaults are the paper's: u uniform in [−1, 1] N·m for 15 s, each draw held 0.1 s.
@@ -145,6 +177,9 @@ pub struct ThrowConfig {
     pub design_coulomb_nm: [f64; 2],
     /// `throw.design_family_max`: the most members a throw family may get (default 3).
     pub design_family_max: u32,
+    /// `throw.family_retries`: misses in a row of a member that has landed on this plant
+    /// before the family moves on to its next member (default 1; settable while running).
+    pub family_retries: u32,
 }
 
 impl Default for ThrowConfig {
@@ -155,6 +190,7 @@ impl Default for ThrowConfig {
             design_random_plants: 24,
             design_coulomb_nm: [0.05, 0.02],
             design_family_max: 3,
+            family_retries: 1,
         }
     }
 }
@@ -212,6 +248,8 @@ pub struct Config {
     pub log: LogConfig,
     /// `[live]`.
     pub live: LiveConfig,
+    /// `[daemon]`.
+    pub daemon: DaemonConfig,
     /// `[safety]`: the limits of the daemon's safety monitor, when given.
     pub safety: Option<pendubot_control::safety::SafetyConfig>,
     /// `[excite]`, with defaults.
@@ -333,6 +371,7 @@ impl Config {
             schedules,
             tracking: self.throw.tracking,
             planner: self.planner,
+            family_retries: u8::try_from(self.throw.family_retries).unwrap_or(u8::MAX),
         })
     }
 }
@@ -373,6 +412,7 @@ pub fn load(
     let rt = validate_rt(&main, &raw.rt)?;
     let log = validate_log(&main, &raw.log, &dir)?;
     let live = validate_live(&main, &raw.live)?;
+    let daemon = validate_daemon(&main, &raw.daemon, &dir)?;
     if let Some(s) = &raw.safety {
         s.validate().map_err(|e| main.locate(e))?;
     }
@@ -507,6 +547,7 @@ pub fn load(
         rt,
         log,
         live,
+        daemon,
         safety: raw.safety,
         excite,
         throw,

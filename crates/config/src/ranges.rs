@@ -225,6 +225,7 @@ ranges! {
     THROW_RANDOM = Range::closed("throw.design_random_plants", 0.0, 10_000.0);
     THROW_COULOMB = Range::closed("throw.design_coulomb_nm", 0.0, 5.0).unit("N·m");
     THROW_FAMILY = Range::closed("throw.design_family_max", 1.0, 16.0);
+    THROW_RETRIES = Range::closed("throw.family_retries", 0.0, 10.0);
     PLANNER_DT = Range::closed("planner.dt_s", 0.0005, 0.05).unit("s");
     PLANNER_HORIZON = Range::closed("planner.horizon_s", 0.05, 10.0).unit("s");
     PLANNER_MAX_HORIZON = Range::closed("planner.max_horizon_s", 0.05, 10.0).unit("s");

@@ -30,6 +30,19 @@ pub struct RawMain {
     /// `[planner]`: the online planner and the planned throw (issue 14).
     #[serde(default)]
     pub planner: RawPlanner,
+    /// `[daemon]`: the daemon's start state and control socket (issue 21).
+    #[serde(default)]
+    pub daemon: RawDaemon,
+}
+
+/// `[daemon]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawDaemon {
+    /// `"disarmed"` (default) or `"armed"`.
+    pub start: Option<String>,
+    /// The control socket's path; `""`: none.
+    pub socket: Option<String>,
 }
 
 /// `[planner]`; every key optional (defaults in `pendubot_control::plan`).
@@ -70,6 +83,8 @@ pub struct RawThrow {
     pub design_coulomb_nm: Option<[f64; 2]>,
     /// Members per throw family the design may record (default 3).
     pub design_family_max: Option<u32>,
+    /// Misses in a row of a member that has landed before the family moves on (default 1).
+    pub family_retries: Option<u32>,
 }
 
 /// `[files]`: the other files of the configuration, relative to the main file.
@@ -181,6 +196,10 @@ pub struct RawLive {
     pub enabled: Option<bool>,
     pub bind: Option<String>,
     pub state_rate_hz: Option<f64>,
+    /// The Foxglove services and parameters operate the rig (default false; issue 21).
+    pub control: Option<bool>,
+    /// `control` on a non-loopback `bind` (default false: refused).
+    pub allow_remote_control: Option<bool>,
 }
 
 /// `[excite]`.

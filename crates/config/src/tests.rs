@@ -406,6 +406,42 @@ fn live_and_on_failure_default_to_loopback_and_continue() {
 }
 
 #[test]
+fn the_daemon_starts_disarmed_and_remote_control_must_be_asked_for() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.daemon.start, StartState::Disarmed);
+    assert!(!c.live.control && !c.live.allow_remote_control);
+    let c = f
+        .load(&["daemon.start=\"armed\"", "daemon.socket=\"run/ctl.sock\""])
+        .unwrap();
+    assert_eq!(c.daemon.start, StartState::Armed);
+    assert_eq!(c.daemon.socket, Some(f.path("run/ctl.sock")));
+    let e = f.load(&["daemon.start=\"launch\""]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("daemon.start"), "{e}");
+    assert!(e.message.contains("\"disarmed\" or \"armed\""), "{e}");
+    // Disarmed with no socket: nothing could arm it.
+    let e = f.load(&["daemon.socket=\"\""]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("daemon.socket"), "{e}");
+    // Control on a loopback address, yes; on another only when asked for, naming the key.
+    assert!(f.load(&["live.control=true"]).unwrap().live.control);
+    let remote = ["live.control=true", "live.bind=\"0.0.0.0:8765\""];
+    let e = f.load(&remote).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("live.control"), "{e}");
+    assert!(e.message.contains("SSH tunnel"), "{e}");
+    let mut asked = remote.to_vec();
+    asked.push("live.allow_remote_control=true");
+    assert!(f.load(&asked).unwrap().live.allow_remote_control);
+    // The key's line is named when it is in the file.
+    f.edit("pendubot.toml", "control = false", "control = true");
+    let e = f.load(&["live.bind=\"10.0.0.2:8765\""]).unwrap_err();
+    assert_eq!(
+        e.line,
+        Some(f.line_of("pendubot.toml", "control = true")),
+        "{e}"
+    );
+}
+
+#[test]
 fn out_of_range_values_name_their_key() {
     let cases: [(&str, &str, &str, &str); 9] = [
         ("pendubot.toml", "kind", "\"usb\"", "board.kind"),

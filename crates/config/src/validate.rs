@@ -212,11 +212,58 @@ pub(crate) fn validate_live(src: &Source, l: &raw::RawLive) -> Result<LiveConfig
     };
     let state_rate_hz = l.state_rate_hz.unwrap_or(100.0);
     check(src, &LIVE_RATE, state_rate_hz)?;
+    let enabled = l.enabled.unwrap_or(true);
+    let control = l.control.unwrap_or(false);
+    let allow_remote_control = l.allow_remote_control.unwrap_or(false);
+    if enabled && control && !bind.ip().is_loopback() && !allow_remote_control {
+        return bad(
+            "control",
+            format!(
+                "= true on live.bind = \"{bind}\", which is not a loopback address: anyone who \
+                 can reach it could move the arm; bind to 127.0.0.1 and use an SSH tunnel \
+                 (docs/deployment.md), or say live.allow_remote_control = true"
+            ),
+        );
+    }
     Ok(LiveConfig {
-        enabled: l.enabled.unwrap_or(true),
+        enabled,
         bind,
         state_rate_hz,
+        control,
+        allow_remote_control,
     })
+}
+
+pub(crate) fn validate_daemon(
+    src: &Source,
+    d: &raw::RawDaemon,
+    dir: &Path,
+) -> Result<DaemonConfig, ConfigError> {
+    let bad = |k: &str, m: String| Err(src.error(&key(&["daemon", k]), m));
+    let start = match d.start.as_deref() {
+        None | Some("disarmed") => StartState::Disarmed,
+        Some("armed") => StartState::Armed,
+        Some(other) => {
+            return bad(
+                "start",
+                format!("must be \"disarmed\" or \"armed\", got \"{other}\""),
+            );
+        }
+    };
+    let socket = match d.socket.as_deref() {
+        None => Some(PathBuf::from(DEFAULT_SOCKET)),
+        Some("") => None,
+        Some(p) => Some(dir.join(p)),
+    };
+    if socket.is_none() && start == StartState::Disarmed {
+        return bad(
+            "socket",
+            "is \"\" (no control socket), but daemon.start = \"disarmed\": nothing could arm \
+             the daemon; give a socket path or daemon.start = \"armed\""
+                .to_string(),
+        );
+    }
+    Ok(DaemonConfig { start, socket })
 }
 
 pub(crate) fn validate_log(
@@ -513,10 +560,12 @@ pub(crate) fn validate_throw(src: &Source, t: &raw::RawThrow) -> Result<ThrowCon
         design_random_plants: t.design_random_plants.unwrap_or(d.design_random_plants),
         design_coulomb_nm: t.design_coulomb_nm.unwrap_or(d.design_coulomb_nm),
         design_family_max: t.design_family_max.unwrap_or(d.design_family_max),
+        family_retries: t.family_retries.unwrap_or(d.family_retries),
     };
     check(src, &THROW_BOX, x.design_box)?;
     check(src, &THROW_RANDOM, f64::from(x.design_random_plants))?;
     check_each(src, &THROW_COULOMB, &x.design_coulomb_nm)?;
     check(src, &THROW_FAMILY, f64::from(x.design_family_max))?;
+    check(src, &THROW_RETRIES, f64::from(x.family_retries))?;
     Ok(x)
 }

@@ -5,6 +5,7 @@
 //!
 //! Real-time contract: [`Law::step`] allocates nothing, does no I/O and does not panic.
 
+use crate::operate::{Goal, Param};
 use crate::{Hybrid, Mode, Output, Plan, Q};
 use nalgebra::Vector2;
 use pendubot_model::State;
@@ -49,6 +50,53 @@ pub trait Law {
     /// The estimate a plan source reads after each period; None for a law the planner does
     /// not serve (the excitation).
     fn estimate(&self) -> Option<Estimate> {
+        None
+    }
+
+    /// One period while the daemon is disarmed or faulted (issue 21): the observer alone,
+    /// a zero command, no jump set evaluated. Provided: [`Law::step`] with the command zeroed
+    /// (a law the daemon never disarms).
+    fn observe(&mut self, y: Vector2<f64>, periods: u32) -> Output {
+        let mut out = self.step(y, periods, None);
+        out.u = 0.0;
+        out
+    }
+
+    /// Arms towards `goal` at the next period, or says why not. Provided: refuses (a law that
+    /// takes no commands: `pendubot sim`, the daemon's `--mode excite`).
+    fn start_goal(&mut self, goal: Goal) -> Result<(), &'static str> {
+        let _ = goal;
+        Err("this run's controller takes no commands")
+    }
+
+    /// The goal in force while armed; None for a law without goals.
+    fn goal(&self) -> Option<Goal> {
+        None
+    }
+
+    /// Whether the goal has ended by itself (the excitation is done): the daemon disarms.
+    fn goal_done(&self) -> bool {
+        false
+    }
+
+    /// Whether the estimate is at rest (what `reset` needs).
+    fn at_rest(&self) -> bool {
+        false
+    }
+
+    /// The observer starts again at the next measurement (after a non-finite estimate).
+    fn restart_observer(&mut self) {}
+
+    /// Sets a live parameter (already validated) at a period boundary, or says why not.
+    fn set_param(&mut self, p: Param) -> Result<(), &'static str> {
+        let _ = p;
+        Err("this run's controller has no live parameters")
+    }
+
+    /// The value of the live parameter `key` in force (booleans as 0 or 1); None where the
+    /// law has no such parameter.
+    fn param(&self, key: &str) -> Option<f64> {
+        let _ = key;
         None
     }
 }

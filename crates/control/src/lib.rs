@@ -12,6 +12,9 @@
 //! * [`law`]: the [`Law`] trait the one control path (`pendubot_runner::ControlLoop`) runs:
 //!   [`Hybrid`] and [`Excite`].
 //! * [`safety`]: the latching per-period safety monitor of the loop (`[safety]`).
+//! * [`operate`]: the daemon's states, commands and live parameters (issue 21), and
+//!   [`operate::Operated`], the daemon's law: the hybrid controller with `hold` and the
+//!   excitation on command.
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
@@ -27,6 +30,7 @@ pub mod excite;
 pub mod law;
 pub mod laws;
 pub mod observer;
+pub mod operate;
 pub mod plan;
 pub mod safety;
 pub mod schedule;

@@ -175,6 +175,18 @@ impl SafetyMonitor {
         }
     }
 
+    /// Forgets the last measurement (the loop did not drive the motor: disarmed, faulted), so
+    /// the first check after arming compares nothing stale; a fault stays latched.
+    pub fn forget(&mut self) {
+        self.last = None;
+    }
+
+    /// Clears the latched fault and the last measurement (the daemon's `reset`).
+    pub fn reset(&mut self) {
+        self.fault = None;
+        self.last = None;
+    }
+
     fn find(&self, m: [f64; 2], x: &State) -> Option<FaultCause> {
         if let Some(last) = self.last {
             for (joint, now, before) in [(1u8, m[0], last[0]), (2, m[1], last[1])] {

@@ -14,7 +14,7 @@ use std::time::SystemTime;
 
 use prost::Message;
 
-use crate::proto::{ModeChangePb, StatePb, TimingPb};
+use crate::proto::{EventPb, ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, LogEvent, Record};
 use crate::schema::{self, Topic};
 use crate::writer::{SceneOptions, unix_ns};
@@ -83,6 +83,29 @@ fn log_text(event: &LogEvent) -> String {
         event.message.to_string()
     } else {
         format!("{} {}", event.message, event.value)
+    }
+}
+
+/// The `/log` line of a daemon event, e.g. `daemon: disarmed -> armed (swing-up, from ctl)`.
+fn event_text(e: &crate::records::DaemonEvent) -> String {
+    let detail = if e.detail.is_empty() {
+        String::new()
+    } else {
+        format!(": {}", e.detail)
+    };
+    match e.kind {
+        "state" => format!(
+            "daemon: {} -> {} ({}, from {}){detail}",
+            e.from, e.to, e.command, e.source
+        ),
+        "parameter" => format!(
+            "daemon: {} set to {} (from {}){detail}",
+            e.command, e.value, e.source
+        ),
+        kind => format!(
+            "daemon: {} {kind} in state {} (from {}){detail}",
+            e.command, e.from, e.source
+        ),
     }
 }
 
@@ -163,6 +186,21 @@ impl Encoder {
                 &TimingPb::from_record(ts),
             ),
             Record::Log(l) => self.log_line(out, lt, l.level, &log_text(l)),
+            Record::Event(e) => {
+                put(
+                    &mut self.buf,
+                    out,
+                    Topic::Event,
+                    lt,
+                    &EventPb::from_record(e),
+                )?;
+                let level = if e.to == "faulted" || e.kind == "refused" {
+                    Level::Warn
+                } else {
+                    Level::Info
+                };
+                self.log_line(out, lt, level, &event_text(e))
+            }
         }
     }
 

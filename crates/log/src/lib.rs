@@ -35,9 +35,11 @@ pub mod sink;
 pub mod writer;
 
 pub use reader::{
-    LogContents, LogLine, ModeRecord, ReadError, ReadOptions, read_log, read_log_with,
+    EventRecord, LogContents, LogLine, ModeRecord, ReadError, ReadOptions, read_log, read_log_with,
 };
-pub use records::{Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot};
+pub use records::{
+    DaemonEvent, Level, LogEvent, ModeChange, Record, StateSample, Stats, TimingSnapshot,
+};
 pub use sink::{ChannelSink, Dropped, Envelope, LogSink, NoLog, RingReceiver, RingSink};
 pub use writer::{
     Compression, DEFAULT_DRAIN_INTERVAL, SceneOptions, Tap, WriterError, WriterHandle,

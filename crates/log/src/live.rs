@@ -10,8 +10,11 @@
 //! a client falls behind) → WebSocket. Nothing here runs on the real-time thread, and nothing
 //! the loop does waits for it: a slow, stalled or vanished client costs the loop nothing.
 //!
-//! The server advertises no capabilities: clients can subscribe, and nothing else. Nothing a
-//! client sends can reach the controller.
+//! Started with [`LiveServer::start`], the server advertises no capabilities: clients can
+//! subscribe, and nothing else, and nothing a client sends can reach the controller. With
+//! [`LiveServer::start_with`] and a [`LiveControl`] (the daemon's `live.control = true`, issue
+//! 21) it also advertises the services and the parameters that control holds, with JSON as
+//! the request encoding; what they do is the caller's.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -20,6 +23,8 @@ use std::thread::JoinHandle;
 use std::time::SystemTime;
 
 use crossbeam_channel::{Receiver, Sender, select};
+use foxglove::websocket::ParameterHandler;
+use foxglove::websocket::service::Service;
 use foxglove::{
     Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
 };
@@ -87,6 +92,15 @@ pub enum LiveError {
     Spawn(std::io::Error),
 }
 
+/// What a client may operate through the live server ([`LiveServer::start_with`]): services
+/// (called with JSON requests) and parameters.
+pub struct LiveControl {
+    /// The services advertised.
+    pub services: Vec<Service>,
+    /// Gets and sets the parameters.
+    pub parameters: Arc<dyn ParameterHandler>,
+}
+
 /// What the live view sent and lost.
 #[derive(Debug, Default)]
 pub struct LiveCounters {
@@ -136,18 +150,32 @@ impl LiveServer {
     /// Starts the server on `opts.bind` and its publisher thread; returns it and the [`Tap`]
     /// to put into [`crate::WriterOptions::tap`].
     pub fn start(opts: LiveOptions) -> Result<(Self, Tap), LiveError> {
+        Self::start_with(opts, None)
+    }
+
+    /// [`LiveServer::start`], with `control`'s services and parameters advertised when given.
+    pub fn start_with(
+        opts: LiveOptions,
+        control: Option<LiveControl>,
+    ) -> Result<(Self, Tap), LiveError> {
         let ctx = Context::new();
         let chans = channels(&ctx)?;
-        let server = WebSocketServer::new()
+        let mut server = WebSocketServer::new()
             .name("pendubot")
             .context(&ctx)
             .bind(opts.bind.ip().to_string(), opts.bind.port())
-            .message_backlog_size(opts.client_backlog.max(1))
-            .start_blocking()
-            .map_err(|e| LiveError::Bind {
-                bind: opts.bind,
-                message: e.to_string(),
-            })?;
+            .message_backlog_size(opts.client_backlog.max(1));
+        if let Some(c) = control {
+            // `services` and `parameter_handler` add their capabilities.
+            server = server
+                .supported_encodings(["json"])
+                .services(c.services)
+                .parameter_handler(c.parameters);
+        }
+        let server = server.start_blocking().map_err(|e| LiveError::Bind {
+            bind: opts.bind,
+            message: e.to_string(),
+        })?;
         let addr = SocketAddr::new(opts.bind.ip(), server.port());
         let (tap, rx) = Tap::new(opts.queue_capacity, opts.state_rate_hz);
         let counters = Arc::new(LiveCounters {

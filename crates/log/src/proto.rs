@@ -29,7 +29,7 @@ use prost::Message;
 use prost_types::field_descriptor_proto::{Label, Type};
 use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
 
-use crate::records::{ModeChange, StateSample, Stats, TimingSnapshot};
+use crate::records::{DaemonEvent, ModeChange, StateSample, Stats, TimingSnapshot};
 
 /// Grid of the stored angles: 2^-16 rad.
 pub const ANGLE_BITS: i32 = 16;
@@ -174,6 +174,51 @@ impl ModeChangePb {
             to: i32::from(m.to_q),
             p: u32::from(m.p),
             reason: m.reason.to_string(),
+        }
+    }
+}
+
+/// The wire form of `pendubot.Event` (issue 21).
+#[derive(Clone, PartialEq, Message)]
+pub struct EventPb {
+    /// t, s.
+    #[prost(double, tag = "1")]
+    pub t: f64,
+    /// `"state"`, `"refused"`, `"parameter"`.
+    #[prost(string, tag = "2")]
+    pub kind: String,
+    /// The state before.
+    #[prost(string, tag = "3")]
+    pub from: String,
+    /// The state after.
+    #[prost(string, tag = "4")]
+    pub to: String,
+    /// The command, fault or key.
+    #[prost(string, tag = "5")]
+    pub command: String,
+    /// Who asked.
+    #[prost(string, tag = "6")]
+    pub source: String,
+    /// Why, or the goal.
+    #[prost(string, tag = "7")]
+    pub detail: String,
+    /// A value (NaN if none).
+    #[prost(double, tag = "8")]
+    pub value: f64,
+}
+
+impl EventPb {
+    /// The message of `e`.
+    pub fn from_record(e: &DaemonEvent) -> Self {
+        Self {
+            t: e.t,
+            kind: e.kind.to_string(),
+            from: e.from.to_string(),
+            to: e.to.to_string(),
+            command: e.command.to_string(),
+            source: e.source.to_string(),
+            detail: e.detail.to_string(),
+            value: e.value,
         }
     }
 }
@@ -351,10 +396,23 @@ pub fn pendubot_descriptor_set() -> Vec<u8> {
             message_field("compute_ns", 7, ".pendubot.Stats"),
         ],
     );
+    let event = message(
+        "Event",
+        vec![
+            field("t", 1, Double, false),
+            field("kind", 2, Str, false),
+            field("from", 3, Str, false),
+            field("to", 4, Str, false),
+            field("command", 5, Str, false),
+            field("source", 6, Str, false),
+            field("detail", 7, Str, false),
+            field("value", 8, Double, false),
+        ],
+    );
     let file = FileDescriptorProto {
         name: Some("pendubot.proto".to_string()),
         package: Some("pendubot".to_string()),
-        message_type: vec![state, mode, stats, timing],
+        message_type: vec![state, mode, stats, timing, event],
         syntax: Some("proto3".to_string()),
         ..Default::default()
     };
@@ -387,7 +445,7 @@ mod tests {
         let file = &fds.file[0];
         assert_eq!(file.package(), "pendubot");
         let names: Vec<_> = file.message_type.iter().map(|m| m.name()).collect();
-        assert_eq!(names, ["State", "ModeChange", "Stats", "Timing"]);
+        assert_eq!(names, ["State", "ModeChange", "Stats", "Timing", "Event"]);
         // Every tag the State struct writes is described.
         let pb = StatePb {
             t: 1.0,

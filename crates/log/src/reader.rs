@@ -26,9 +26,12 @@ use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOp
 use serde::Deserialize;
 
 use crate::integrity::{MAX_RECORD_BYTES, Spliced};
-use crate::proto::{ModeChangePb, StatePb, TimingPb};
+use crate::proto::{EventPb, ModeChangePb, StatePb, TimingPb};
 use crate::records::{Level, StateSample, TimingSnapshot};
-use crate::schema::{self, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC_TIMING};
+use crate::schema::{
+    self, TOPIC_EVENT, TOPIC_LOG, TOPIC_MODE, TOPIC_SCENE, TOPIC_STATE, TOPIC_TIMING,
+};
+use prost::Message as _;
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -123,6 +126,27 @@ pub struct ModeRecord {
     pub reason: String,
 }
 
+/// A `/pendubot/event` message (issue 21): see [`crate::DaemonEvent`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventRecord {
+    /// Time since the run start, s.
+    pub t: f64,
+    /// `"state"`, `"refused"`, `"parameter"`.
+    pub kind: String,
+    /// The state before.
+    pub from: String,
+    /// The state after.
+    pub to: String,
+    /// The command, fault or key.
+    pub command: String,
+    /// Who asked.
+    pub source: String,
+    /// Why, or the goal.
+    pub detail: String,
+    /// A value (NaN if none).
+    pub value: f64,
+}
+
 /// A `/log` message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogLine {
@@ -147,6 +171,8 @@ pub struct LogContents {
     pub timings: Vec<TimingSnapshot>,
     /// `/log`.
     pub logs: Vec<LogLine>,
+    /// `/pendubot/event` (none in logs written before issue 21).
+    pub events: Vec<EventRecord>,
     /// Number of `/pendubot/scene` messages.
     pub scene_messages: u64,
     /// The stored configuration (`config.toml` attachment, else the metadata entry).
@@ -467,6 +493,24 @@ impl<'p> Contents<'p> {
                             .push(decode(d, ch, self.path, seq, id, |p: TimingPb| p.record())?)
                     }
                     TOPIC_SCENE => self.out.scene_messages += 1,
+                    TOPIC_EVENT => {
+                        let e = EventPb::decode(d).map_err(|e| ReadError::Decode {
+                            path: self.path.to_path_buf(),
+                            topic: ch.topic.clone(),
+                            sequence: seq,
+                            source: e.into(),
+                        })?;
+                        self.out.events.push(EventRecord {
+                            t: e.t,
+                            kind: e.kind,
+                            from: e.from,
+                            to: e.to,
+                            command: e.command,
+                            source: e.source,
+                            detail: e.detail,
+                            value: e.value,
+                        });
+                    }
                     TOPIC_LOG => self.out.logs.push(decode(
                         d,
                         ch,

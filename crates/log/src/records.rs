@@ -126,6 +126,29 @@ pub struct LogEvent {
     pub value: f64,
 }
 
+/// A change of the daemon's (issue 21): a state transition, a command applied or refused, a
+/// live parameter set; with who asked. `/pendubot/event`, and a `/log` line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DaemonEvent {
+    /// Time since the run start, s.
+    pub t: f64,
+    /// `"state"` (a transition), `"refused"` (a command not allowed now), `"parameter"`.
+    pub kind: &'static str,
+    /// The state before (`"disarmed"`, `"armed"`, `"stopping"`, `"faulted"`).
+    pub from: &'static str,
+    /// The state after (the same as `from` for a refusal or a parameter).
+    pub to: &'static str,
+    /// The command (`"arm"`, `"swing-up"`, …, `"set"`), the fault or the live key.
+    pub command: &'static str,
+    /// Who asked: `"ctl"`, `"foxglove"`, `"start"` (`daemon.start`), `"loop"` (a fault, the
+    /// excitation's end).
+    pub source: &'static str,
+    /// Why, or the goal armed.
+    pub detail: &'static str,
+    /// A value that goes with it (a parameter's new value; NaN if none).
+    pub value: f64,
+}
+
 /// Anything the loop logs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Record {
@@ -137,6 +160,8 @@ pub enum Record {
     Timing(TimingSnapshot),
     /// `/log`.
     Log(LogEvent),
+    /// `/pendubot/event` (and a `/log` line).
+    Event(DaemonEvent),
 }
 
 impl Record {
@@ -147,6 +172,7 @@ impl Record {
             Record::Mode(m) => m.t,
             Record::Timing(t) => t.t,
             Record::Log(l) => l.t,
+            Record::Event(e) => e.t,
         }
     }
 }

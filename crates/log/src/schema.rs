@@ -22,7 +22,10 @@ pub const TOPIC_TIMING: &str = "/pendubot/timing";
 pub const TOPIC_SCENE: &str = "/pendubot/scene";
 /// Topic of `foxglove.Log` lines.
 pub const TOPIC_LOG: &str = "/log";
-/// All topics a pendubot log has, in channel order.
+/// Topic of the daemon's [`crate::DaemonEvent`]s (issue 21; logs written before have none).
+pub const TOPIC_EVENT: &str = "/pendubot/event";
+/// The topics every pendubot log has, in channel order (and [`TOPIC_EVENT`] after them in
+/// logs written since issue 21).
 pub const TOPICS: [&str; 5] = [
     TOPIC_STATE,
     TOPIC_MODE,
@@ -45,16 +48,19 @@ pub enum Topic {
     Scene,
     /// [`TOPIC_LOG`].
     Log,
+    /// [`TOPIC_EVENT`].
+    Event,
 }
 
 impl Topic {
-    /// All topics, in channel order (that of [`TOPICS`]).
-    pub const ALL: [Topic; 5] = [
+    /// All topics, in channel order (that of [`TOPICS`], then [`TOPIC_EVENT`]).
+    pub const ALL: [Topic; 6] = [
         Topic::State,
         Topic::Mode,
         Topic::Timing,
         Topic::Scene,
         Topic::Log,
+        Topic::Event,
     ];
 
     /// The topic's position in [`Topic::ALL`] and [`TOPICS`].
@@ -64,7 +70,10 @@ impl Topic {
 
     /// The topic's name, e.g. `"/pendubot/state"`.
     pub const fn name(self) -> &'static str {
-        TOPICS[self.index()]
+        match self {
+            Topic::Event => TOPIC_EVENT,
+            _ => TOPICS[self.index()],
+        }
     }
 
     /// The schema name of the topic ([`schema_name`]).
@@ -92,6 +101,7 @@ pub fn schema_name(topic: &str) -> &'static str {
         TOPIC_MODE => "pendubot.ModeChange",
         TOPIC_TIMING => "pendubot.Timing",
         TOPIC_SCENE => "foxglove.SceneUpdate",
+        TOPIC_EVENT => "pendubot.Event",
         _ => "foxglove.Log",
     }
 }
@@ -207,7 +217,7 @@ mod tests {
     fn topics_are_in_channel_order() {
         for (i, t) in Topic::ALL.iter().enumerate() {
             assert_eq!(t.index(), i);
-            assert_eq!(t.name(), TOPICS[i]);
+            assert_eq!(t.name(), TOPICS.get(i).copied().unwrap_or(TOPIC_EVENT));
         }
         assert_eq!(Topic::Scene.schema_name(), "foxglove.SceneUpdate");
     }

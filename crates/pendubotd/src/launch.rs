@@ -9,13 +9,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, SystemTime};
 
 use anyhow::anyhow;
-use pendubot_config::{Config, OnLogFailure};
+use pendubot_config::{Config, OnLogFailure, StartState};
 use pendubot_control::Law;
 use pendubot_daq::Board;
 use pendubot_log::live::{LiveOptions, LiveServer};
 use pendubot_log::{Level, RingSink, WriterError, WriterOptions, spawn_writer};
 use pendubot_planner::PlanSource;
 use pendubot_rt::{MonotonicClock, RtSettings, Runner, RunnerConfig, Stats, apply_rt_settings};
+use pendubot_runner::runtime::Operator;
+use pendubot_runner::runtime::mailbox::mailbox;
 use pendubot_runner::runtime::panic::RT_THREAD;
 use pendubot_runner::{ControlLoop, RunResult, Runtime, Shared, Stop};
 
@@ -99,6 +101,15 @@ where
     let duration = ctx.duration;
     let panic_at = ctx.panic_at;
     let loop_shared = Arc::clone(&shared);
+    // The commands' mailbox (the hybrid controller only) and the daemon's start state.
+    let (post, mailbox) = match ctx.commands {
+        true => {
+            let (p, m) = mailbox(64);
+            (Some(p), Some(m))
+        }
+        false => (None, None),
+    };
+    let start_armed = cfg.daemon.start == StartState::Armed;
     let rt = std::thread::Builder::new()
         .name(RT_THREAD.into())
         .stack_size(8 << 20)
@@ -118,9 +129,12 @@ where
             };
             let mut core = Runtime::new(ctrl, plans, sink, period_ns)
                 .with_duration(duration)
-                .with_shared(loop_shared)
                 .with_drop_counter(drops)
                 .with_stop_check(|| signals::received() != 0);
+            if let Some(mb) = mailbox {
+                core = core.with_operator(Operator::new(mb, start_armed));
+            }
+            let mut core = core.with_shared(loop_shared);
             if degraded > 0 {
                 core.log_event(
                     0.0,
@@ -178,7 +192,11 @@ where
 
     let start_time = SystemTime::now();
     let path = log_path(&cfg.log.dir, start_time);
-    let (live, tap) = start_live(cfg, start_time);
+    // The live view's Foxglove services and parameters (`live.control`) serve the same
+    // commands as the socket, once its state is built below.
+    let panel = crate::panel::Panel::default();
+    let (live, tap) = start_live(cfg, start_time, cfg.live.control.then_some(&panel));
+    let live_rate = tap.as_ref().map(pendubot_log::Tap::rate_handle);
     let opts = WriterOptions {
         compression: cfg.log.compression,
         flush_interval: Duration::from_millis(cfg.log.flush_interval_ms),
@@ -200,6 +218,7 @@ where
         }
     };
     let drops = sink.drops();
+    let path_of_log = path.clone();
     tracing::info!(log = %path.display(), "logging");
     if sink_tx.send((sink, Arc::clone(&drops))).is_err() {
         return Err(Failure::start(anyhow!(
@@ -207,7 +226,36 @@ where
         )));
     }
 
+    let ops = crate::control::operations(crate::control::ControlCtx {
+        cfg: cfg.clone(),
+        shared: Arc::clone(&shared),
+        drops: Arc::clone(&drops),
+        log_file: path_of_log.clone(),
+        live_rate,
+        post,
+    });
+    panel.serve(&ops);
+    let server = match ctx.socket {
+        Some(sock) => {
+            let path = sock.path.clone();
+            match crate::control::spawn(sock, ops) {
+                Ok(s) => {
+                    tracing::info!(socket = %path.display(), "taking commands (pendubot ctl)");
+                    Some(s)
+                }
+                Err(e) => {
+                    tracing::error!("cannot serve the control socket {}: {e}", path.display());
+                    shared.stop.store(true, Ordering::Relaxed);
+                    None
+                }
+            }
+        }
+        None => None,
+    };
     let supervised = supervise(&shared, &rt, &writer, &drops, cfg.log.on_failure);
+    if let Some(s) = server {
+        s.stop();
+    }
 
     let result = rt
         .join()
@@ -232,6 +280,7 @@ where
             });
         }
     };
+    tracing::info!("{}", crate::supervise::end_text(&shared, cfg.ts()));
     let t = result.totals.window;
     tracing::info!(
         periods = result.periods,
@@ -353,9 +402,11 @@ fn bench_json<E: std::error::Error>(
 
 /// Starts the Foxglove live view when `[live]` enables it; a server that cannot start is a
 /// warning, not a reason to stop the rig.
+/// With `panel`, its Foxglove services and parameters operate the rig (`live.control`).
 pub(crate) fn start_live(
     cfg: &Config,
     start_time: SystemTime,
+    panel: Option<&crate::panel::Panel>,
 ) -> (Option<LiveServer>, Option<pendubot_log::Tap>) {
     if !cfg.live.enabled {
         return (None, None);
@@ -372,16 +423,19 @@ pub(crate) fn start_live(
         start_time,
         ..LiveOptions::default()
     };
-    match LiveServer::start(opts) {
+    match LiveServer::start_with(opts, panel.map(crate::panel::Panel::control)) {
         Ok((server, tap)) => {
             tracing::info!(
                 "Foxglove live view on ws://{} (docs/foxglove.md)",
                 server.local_addr()
             );
+            if panel.is_some() {
+                tracing::info!("its services and parameters operate the rig (live.control = true)");
+            }
             (Some(server), Some(tap))
         }
         Err(e) => {
-            tracing::warn!("no live view: {e}");
+            tracing::warn!("no live view on live.bind = {bind}: {e}");
             (None, None)
         }
     }

@@ -43,11 +43,14 @@
 )]
 
 pub mod args;
+mod control;
 pub mod instance;
 pub mod journal;
 mod launch;
 pub mod notify;
+mod panel;
 pub mod signals;
+pub mod socket;
 pub mod supervise;
 
 use std::sync::Arc;
@@ -59,6 +62,7 @@ use pendubot_boards::{self as boards, OpenedBoard, WithBoard};
 use pendubot_config::{BoardKind, Config, ConfigError, Override, ScheduleRequirement};
 use pendubot_control::Hybrid;
 use pendubot_control::excitation::{Excitation, ExcitationError};
+use pendubot_control::operate::Operated;
 use pendubot_control::safety::SafetyMonitor;
 use pendubot_daq::Board;
 use pendubot_model::Equilibrium;
@@ -183,6 +187,12 @@ pub fn run(args: Args) -> Result<i32, Failure> {
     pendubot_log::prepare_log_dir(&cfg.log.dir)
         .map_err(|e| Failure::start(anyhow!("refusing to start: {e}")))?;
     let _locks = instance::lock_for(&cfg).map_err(|e| Failure::start(anyhow!("{e}")))?;
+    // The control socket, before the board is opened: a path that cannot be served is a
+    // start-up failure naming daemon.socket.
+    let socket = match &cfg.daemon.socket {
+        Some(p) => Some(socket::bind(p).map_err(|e| Failure::start(anyhow!(e)))?),
+        None => None,
+    };
     let pulses = args
         .disturb
         .iter()
@@ -209,6 +219,8 @@ pub fn run(args: Args) -> Result<i32, Failure> {
         bench: args.bench_latency.is_some(),
         kill_planner_after: args.test_kill_planner_after,
         panic_at: args.test_panic_at,
+        socket,
+        commands: args.mode == RunMode::Hybrid,
     };
     // The one opener (shared with `pendubot board`): the loop's controller is built around
     // whichever board `[board]` names.
@@ -260,6 +272,11 @@ pub(crate) struct Ctx<'a> {
     bench: bool,
     kill_planner_after: Option<u64>,
     panic_at: Option<u64>,
+    /// The control socket (`daemon.socket`), served while the loop runs.
+    socket: Option<socket::ControlSocket>,
+    /// Whether the loop takes commands (the hybrid controller; `--mode excite` runs the
+    /// excitation from the start and takes only `stop`).
+    commands: bool,
 }
 
 fn excitation(cfg: &Config) -> Result<Excitation, Failure> {
@@ -288,10 +305,19 @@ fn with_controller<B: Board + Send + 'static>(
     match mode {
         RunMode::Hybrid => {
             let params = cfg.hybrid_params().map_err(Failure::config)?;
+            // The excitation `excite` starts, copied from this template each time.
+            let excite = match excitation(cfg) {
+                Ok(e) => Some(cfg.excite_law(e, board.torque_limit_nm())),
+                Err(f) => {
+                    tracing::warn!("`excite` will be refused: {:#}", f.error);
+                    None
+                }
+            };
+            let law = Operated::new(Hybrid::new(params.clone()), excite);
             let Some((plans, planner_side)) =
                 pendubot_planner::handoff::channel(&params, Pacing::RealTime)
             else {
-                let ctrl = ControlLoop::new(board, Hybrid::new(params));
+                let ctrl = ControlLoop::new(board, law);
                 return launch::launch(ctrl, NoPlans, shared, ctx);
             };
             // The planner on its own (not real-time) thread, a cycle every `every_periods`.
@@ -323,7 +349,7 @@ fn with_controller<B: Board + Send + 'static>(
                 fault,
             )
             .map_err(|e| Failure::start(anyhow!("cannot start the planner thread: {e}")))?;
-            let ctrl = ControlLoop::new(board, Hybrid::new(params));
+            let ctrl = ControlLoop::new(board, law);
             let code = launch::launch(ctrl, plans, shared, ctx);
             stop.store(true, Ordering::Relaxed);
             match thread.join() {

@@ -17,7 +17,8 @@ pub fn status_text(shared: &Shared, log_drops: u64, log_stopped: bool) -> String
     let name = pendubot_control::Mode::name_of(q, p);
     let deaths = shared.planner_deaths.load(Ordering::Relaxed);
     format!(
-        "STATUS=mode q={q} p={p} ({name}); periods {}; overruns {}; skipped {}; log drops {log_drops}{}{}",
+        "STATUS={}; mode q={q} p={p} ({name}); periods {}; overruns {}; skipped {}; log drops {log_drops}{}{}",
+        shared.daemon_state().as_str(),
         shared.heartbeat.load(Ordering::Relaxed),
         shared.overruns.load(Ordering::Relaxed),
         shared.skipped.load(Ordering::Relaxed),
@@ -27,6 +28,53 @@ pub fn status_text(shared: &Shared, log_drops: u64, log_stopped: bool) -> String
         } else {
             String::new()
         }
+    )
+}
+
+/// The state and mode last reported, so that a person running the daemon by hand sees its
+/// changes as `pendubot sim` shows a run (sampled every 20 ms: a mode held for less may be
+/// missed here; the log has every jump).
+#[derive(Debug, Default)]
+struct Seen {
+    state: Option<(
+        pendubot_control::operate::DaemonState,
+        Option<pendubot_control::operate::Goal>,
+    )>,
+    mode: Option<(i8, u8)>,
+}
+
+impl Seen {
+    fn report(&mut self, shared: &Shared) {
+        let state = (shared.daemon_state(), shared.goal());
+        if self.state != Some(state) {
+            self.state = Some(state);
+            match state.1 {
+                Some(goal) => tracing::info!("daemon {} ({})", state.0.as_str(), goal.as_str()),
+                None => tracing::info!("daemon {}", state.0.as_str()),
+            }
+        }
+        let mode = shared.mode();
+        if self.mode != Some(mode) {
+            self.mode = Some(mode);
+            tracing::info!(
+                "mode q = {}, p = {}: {}",
+                mode.0,
+                mode.1,
+                pendubot_control::Mode::name_of(mode.0, mode.1)
+            );
+        }
+    }
+}
+
+/// The line that ends a run, as `pendubot sim` ends one: the time, the daemon's state and
+/// the mode.
+pub fn end_text(shared: &Shared, ts: f64) -> String {
+    let (q, p) = shared.mode();
+    format!(
+        "end at {:.1} s: {} (q = {q}, p = {p}: {})",
+        shared.heartbeat.load(Ordering::Relaxed) as f64 * ts,
+        shared.daemon_state().as_str(),
+        pendubot_control::Mode::name_of(q, p)
     )
 }
 
@@ -69,9 +117,13 @@ pub(crate) fn supervise<T>(
     let log_stopped = std::cell::Cell::new(false);
     let status = |_hb: u64| status_text(shared, drops.load(Ordering::Relaxed), log_stopped.get());
     let mut deaths_seen = 0;
+    let mut seen = Seen::default();
     while !rt.is_finished() {
         std::thread::sleep(Duration::from_millis(20));
         let hb = shared.heartbeat.load(Ordering::Relaxed);
+        if hb > 0 {
+            seen.report(shared);
+        }
         if !ready && hb > 0 {
             ready = true;
             send(&status(hb));
@@ -151,7 +203,7 @@ mod tests {
     fn status_names_the_mode_the_counters_and_a_dead_planner() {
         let shared = Shared::default();
         let s = status_text(&shared, 3, false);
-        assert!(s.starts_with("STATUS=mode q=0 p=0 ("), "{s}");
+        assert!(s.starts_with("STATUS=disarmed; mode q=0 p=0 ("), "{s}");
         assert!(s.contains("log drops 3") && !s.contains("planner"), "{s}");
         shared.planner_deaths.store(2, Ordering::Relaxed);
         shared.heartbeat.store(42, Ordering::Relaxed);

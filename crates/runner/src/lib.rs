@@ -150,6 +150,34 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
         Ok(Period { k, y, out })
     }
 
+    /// One period with the motor not driven (the daemon disarmed or faulted, issue 21): read;
+    /// a live board is deactivated first (zero, then the amplifier off); the law's observer
+    /// alone ([`Law::observe`]); nothing written, no heartbeat (the watchdog stopped with the
+    /// amplifier). The safety monitor forgets its last measurement, so arming compares nothing
+    /// stale.
+    #[inline]
+    pub fn observe_elapsed(&mut self, periods: u32) -> Result<Period, LoopFault<B::Error>> {
+        let y = match self.board.read_angles() {
+            Ok(y) => y,
+            Err(e) => return Err(self.fail(LoopFault::Board(e))),
+        };
+        if self.active
+            && let Err(e) = self.deactivate()
+        {
+            return Err(self.fail(LoopFault::Board(e)));
+        }
+        if let Some(mon) = self.safety.as_mut() {
+            mon.forget();
+        }
+        let out = self.law.observe(Vector2::new(y.phi1, y.phi2), periods);
+        if out.fault {
+            return Err(LoopFault::Estimate);
+        }
+        let k = self.k;
+        self.k += 1;
+        Ok(Period { k, y, out })
+    }
+
     /// Whether the board is live (activated by a period, not deactivated since).
     pub fn is_active(&self) -> bool {
         self.active

@@ -242,7 +242,15 @@ fn every_topic_and_field_the_foxglove_layout_uses_is_in_a_log() {
     for id in &ids {
         let kind = id.split('!').next().unwrap();
         assert!(
-            ["Plot", "StateTransitions", "3D", "RawMessages"].contains(&kind),
+            [
+                "Plot",
+                "StateTransitions",
+                "3D",
+                "RawMessages",
+                "CallService",
+                "Parameters"
+            ]
+            .contains(&kind),
             "{id}"
         );
     }

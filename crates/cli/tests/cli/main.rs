@@ -13,6 +13,7 @@ mod board_check;
 mod commands;
 mod common;
 mod config_ranges;
+mod ctl;
 mod hardening;
 mod hardening2;
 mod log_checks;

@@ -58,11 +58,12 @@ impl Hybrid {
     }
 
     /// A miss of the member in use of throw `i`. A member that has landed on this plant
-    /// before is retried once (the miss may have been a knock); otherwise, or after a second
-    /// miss in a row, the family moves on to its next member.
+    /// before is retried `family_retries` times (once by default: the miss may have been a
+    /// knock); otherwise, or after that many misses in a row, the family moves on to its next
+    /// member.
     pub(super) fn missed(&mut self, i: usize) {
         self.streak[i] = self.streak[i].saturating_add(1);
-        if self.proven[i] == Some(self.member[i]) && self.streak[i] < 2 {
+        if self.proven[i] == Some(self.member[i]) && self.streak[i] <= self.params.family_retries {
             return;
         }
         let n = self.params.schedules.family(i).len().max(1);

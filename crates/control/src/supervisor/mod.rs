@@ -57,9 +57,12 @@
 //!   `D_c`, `D_r`) and the jump table above ([`Hybrid::jump_with_plan`]).
 //! * [`families`]: the throw families ([`Schedules`]) and the retry and move-on after a miss.
 //! * [`planned`]: the planned throw q = 3: `S_plan`, its leaving sets and the back-off.
+//! * [`operate`]: what the daemon's commands do to it (issue 21): the observer alone while
+//!   disarmed, `hold`, and the live parameters.
 
 pub mod families;
 pub mod mode;
+pub mod operate;
 pub mod planned;
 pub mod sets;
 
@@ -112,6 +115,9 @@ pub struct HybridParams {
     pub tracking: Tracking,
     /// The online planner and the planned throw (`[planner]`); None: the paper's controller.
     pub planner: Option<PlannerConfig>,
+    /// Misses in a row of a family member that has landed on this plant before the family
+    /// moves on (`throw.family_retries`, 1 by default: retried once).
+    pub family_retries: u8,
 }
 
 /// What one period produced.
@@ -170,6 +176,13 @@ pub struct Hybrid {
     plan_suspended_until: f64,
     /// Back-offs since a planned throw last landed and held: each doubles the next one.
     plan_backoffs: u32,
+    /// The daemon's `hold` (issue 21): no throw towards `A_u` is started.
+    hold: bool,
+    /// The planner switched off while running (`planner.enabled = false`), kept to switch it
+    /// back on.
+    planner_parked: Option<PlannerConfig>,
+    /// A jump of the daemon's (armed, disarmed) reported with the next period's output.
+    pending: Option<Jump>,
 }
 
 impl Hybrid {
@@ -197,6 +210,9 @@ impl Hybrid {
             landed_from_plan: false,
             plan_suspended_until: f64::NEG_INFINITY,
             plan_backoffs: 0,
+            hold: false,
+            planner_parked: None,
+            pending: None,
         }
     }
 
@@ -298,6 +314,11 @@ impl Hybrid {
             });
             self.observer.x_hat
         };
+        // A jump of the daemon's (armed) is this period's; the jump sets are evaluated from the
+        // next period on, as after the start.
+        if jump.is_none() {
+            jump = self.pending.take();
+        }
         let first = jump.is_some();
         if !x_hat.iter().all(|v| v.is_finite()) {
             self.u_prev = 0.0;

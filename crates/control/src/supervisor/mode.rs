@@ -213,6 +213,10 @@ pub enum Reason {
     ExcitationStart,
     /// The excitation ended; the output is zero from here on.
     ExcitationDone,
+    /// The daemon was armed (issue 21): the supervisor runs from here on.
+    Armed,
+    /// The daemon was disarmed or faulted (issue 21): zero torque, back to recovery.
+    Disarmed,
 }
 
 impl Reason {
@@ -236,6 +240,8 @@ impl Reason {
             Reason::PlanTimeOut => "D_r: tau >= tau_plan",
             Reason::ExcitationStart => "start: excitation",
             Reason::ExcitationDone => "excitation done: zero torque",
+            Reason::Armed => "armed",
+            Reason::Disarmed => "disarmed: zero torque",
         }
     }
 

@@ -15,6 +15,7 @@ impl Hybrid {
     /// planned throw (where a plan can be entered or refreshed).
     pub fn wants_plan(&self) -> bool {
         self.params.planner.is_some()
+            && !self.hold
             && matches!(self.mode.q, Q::Recovery | Q::CatchRest | Q::Planned)
             && self.time() >= self.plan_suspended_until
     }

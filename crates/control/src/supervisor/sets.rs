@@ -110,7 +110,7 @@ impl Hybrid {
         let v_u = self.params.kappa_u.v(x);
         let v_r = self.params.kappa_r.v(x);
         let p = mode.p;
-        let planned = |x: &State| self.in_s_plan(x, t, plan);
+        let planned = |x: &State| !self.hold && self.in_s_plan(x, t, plan);
         match mode.q {
             Q::CatchUpright if v_u >= s.c_hat_u => {
                 Some((Mode { q: Q::Recovery, p }, Reason::LeaveUpright))
@@ -138,7 +138,7 @@ impl Hybrid {
             Q::Planned => self
                 .plan_lost(x, t, tau, plan)
                 .map(|why| (Mode { q: Q::Recovery, p }, why)),
-            Q::CatchRest if self.in_s_r_to_u(x) => {
+            Q::CatchRest if !self.hold && self.in_s_r_to_u(x) => {
                 Some((Mode { q: Q::ThrowRToU, p }, Reason::ThrowFromRest))
             }
             Q::ThrowRToU if v_u <= s.c_u => Some((

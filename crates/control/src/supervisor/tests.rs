@@ -39,6 +39,7 @@ pub(crate) fn paper_params() -> HybridParams {
         schedules: Schedules::single(sched(1.0), sched(2.0), sched(3.0)),
         tracking: Tracking::OpenLoop,
         planner: None,
+        family_retries: 1,
     }
 }
 

@@ -11,8 +11,8 @@ use crate::schema::Topic;
 pub(crate) struct McapOut<W: Write + Seek> {
     mcap: mcap::Writer<W>,
     path: PathBuf,
-    channels: [u16; 5],
-    seq: [u32; 5],
+    channels: [u16; Topic::ALL.len()],
+    seq: [u32; Topic::ALL.len()],
     stats: WriterStats,
 }
 
@@ -46,6 +46,7 @@ impl<W: Write + Seek> Out for McapOut<W> {
             Topic::Timing => self.stats.timing += 1,
             Topic::Scene => self.stats.scene += 1,
             Topic::Log => self.stats.log += 1,
+            Topic::Event => self.stats.event += 1,
         }
         Ok(())
     }
@@ -105,7 +106,7 @@ impl<W: Write + Seek> Core<W> {
             .library(concat!("pendubot-log ", env!("CARGO_PKG_VERSION")))
             .create(w)
             .map_err(werr)?;
-        let mut channels = [0u16; 5];
+        let mut channels = [0u16; Topic::ALL.len()];
         for (slot, topic) in channels.iter_mut().zip(Topic::ALL) {
             let (schema_encoding, schema, message_encoding) = topic.channel_schema();
             let sid = mcap
@@ -143,7 +144,7 @@ impl<W: Write + Seek> Core<W> {
                 mcap,
                 path: path.to_path_buf(),
                 channels,
-                seq: [0; 5],
+                seq: [0; Topic::ALL.len()],
                 stats: WriterStats::default(),
             },
             enc,

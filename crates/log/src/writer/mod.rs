@@ -265,6 +265,8 @@ pub struct WriterStats {
     pub scene: u64,
     /// Messages on `/log` (including drop warnings).
     pub log: u64,
+    /// Messages on `/pendubot/event`.
+    pub event: u64,
     /// Records the sinks reported as dropped before one that got through.
     pub drops_seen: u64,
     /// Flushes to disk.
@@ -282,6 +284,7 @@ impl WriterStats {
         self.timing += o.timing;
         self.scene += o.scene;
         self.log += o.log;
+        self.event += o.event;
         self.drops_seen += o.drops_seen;
         self.flushes += o.flushes;
         self.bytes += o.bytes;
@@ -290,7 +293,7 @@ impl WriterStats {
 
     /// Messages on all topics.
     pub fn messages(&self) -> u64 {
-        self.state + self.mode + self.timing + self.scene + self.log
+        self.state + self.mode + self.timing + self.scene + self.log + self.event
     }
 }
 
@@ -328,6 +331,9 @@ pub struct Tap {
     tx: Sender<Record>,
     drops: Arc<AtomicU64>,
     states: Throttle,
+    /// The state rate, Hz, as `f64` bits: [`Tap::rate_handle`] changes it while running.
+    rate: Arc<AtomicU64>,
+    rate_bits: u64,
 }
 
 impl Tap {
@@ -339,6 +345,8 @@ impl Tap {
             tx,
             drops: Arc::new(AtomicU64::new(0)),
             states: Throttle::new(state_rate_hz),
+            rate: Arc::new(AtomicU64::new(state_rate_hz.to_bits())),
+            rate_bits: state_rate_hz.to_bits(),
         };
         (tap, rx)
     }
@@ -348,8 +356,19 @@ impl Tap {
         Arc::clone(&self.drops)
     }
 
+    /// The state rate, Hz, as `f64` bits: storing another rate (> 0) changes the rate from the
+    /// next state offered (the daemon's live `live.state_rate_hz`).
+    pub fn rate_handle(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.rate)
+    }
+
     /// Offers `r` (see the type's docs).
     pub fn offer(&mut self, r: &Record) {
+        let bits = self.rate.load(Ordering::Relaxed);
+        if bits != self.rate_bits {
+            self.rate_bits = bits;
+            self.states = Throttle::new(f64::from_bits(bits));
+        }
         // Keep the phase: the next state is due a period after this one was due.
         if let Record::State(s) = r
             && !self.states.due(s.t)

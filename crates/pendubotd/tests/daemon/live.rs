@@ -22,7 +22,7 @@ use tungstenite::{Message, WebSocket};
 use super::Fixture;
 use super::process::{Daemon, turn};
 
-type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
+pub(super) type Ws = WebSocket<MaybeTlsStream<TcpStream>>;
 
 /// The Foxglove WebSocket protocol v1 with inline schemas, as the SDK 0.30 names it (the
 /// successor name of `foxglove.websocket.v1`; the messages are the same).
@@ -31,7 +31,7 @@ const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 /// Starts the daemon and waits for the live view's address in its log (a hang guard of 30 s).
 /// Returns the daemon, the address and a receiver of the rest of its stderr lines. (Like every
 /// daemon test, it allows a 1 s gap between periods: `Daemon::start_in`.)
-fn start(f: &Fixture, extra: &[&str]) -> (Daemon, String, mpsc::Receiver<String>) {
+pub(super) fn start(f: &Fixture, extra: &[&str]) -> (Daemon, String, mpsc::Receiver<String>) {
     let mut d = Daemon::start(f, extra);
     let stderr = d.child.stderr.take().unwrap();
     let (tx, rx) = mpsc::channel();
@@ -57,7 +57,7 @@ fn start(f: &Fixture, extra: &[&str]) -> (Daemon, String, mpsc::Receiver<String>
 }
 
 /// The rest of the daemon's stderr after it exited.
-fn rest(rx: &mpsc::Receiver<String>) -> String {
+pub(super) fn rest(rx: &mpsc::Receiver<String>) -> String {
     let mut s = String::new();
     while let Ok(l) = rx.recv_timeout(Duration::from_secs(5)) {
         s.push_str(&l);
@@ -66,7 +66,7 @@ fn rest(rx: &mpsc::Receiver<String>) -> String {
     s
 }
 
-fn connect(addr: &str) -> Ws {
+pub(super) fn connect(addr: &str) -> Ws {
     let mut req = format!("ws://{addr}").into_client_request().unwrap();
     req.headers_mut()
         .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().unwrap());

@@ -5,11 +5,14 @@
 //! The counting allocator is this binary's global allocator; it counts per thread, so only the
 //! in-process allocation test looks at it.
 
+mod ctl;
 mod diskfull;
+mod foxglove;
 mod hardening;
 mod hardware;
 mod inproc;
 mod live;
+mod operate;
 mod planner_stop;
 mod process;
 
@@ -64,7 +67,21 @@ impl Fixture {
             }
         }
         std::fs::create_dir(dir.path().join("logs")).unwrap();
-        Fixture { dir }
+        let f = Fixture { dir };
+        // The tests of the loop's behaviour arm it at the start, as the daemon did before
+        // issue 21; `ctl` serves a socket of the fixture's own.
+        f.edit(r#"start = "disarmed""#, r#"start = "armed""#);
+        let sock = f.socket();
+        f.edit(
+            r#"socket = "/run/pendubot/control.sock""#,
+            &format!("socket = {:?}", sock.display().to_string()),
+        );
+        f
+    }
+
+    /// The fixture's control socket.
+    pub fn socket(&self) -> PathBuf {
+        self.dir.path().join("control.sock")
     }
 
     pub fn config(&self) -> PathBuf {

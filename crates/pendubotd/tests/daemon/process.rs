@@ -180,7 +180,7 @@ fn sigterm_after_three_seconds_gives_a_complete_log_with_one_sample_per_period()
     assert!(
         d.seen
             .iter()
-            .any(|m| m.starts_with("STATUS=mode q=") && m.contains("overruns")),
+            .any(|m| m.starts_with("STATUS=") && m.contains("mode q=") && m.contains("overruns")),
         "{:?}",
         d.seen
     );

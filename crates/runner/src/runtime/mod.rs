@@ -7,6 +7,11 @@
 //!
 //! Each cycle of the runner ([`Runtime::cycle`]):
 //!
+//! With an [`Operator`] (the daemon, issue 21) the commands of its mailbox are applied after
+//! step 2, at the period boundary, and a disarmed or faulted daemon runs the observer alone
+//! in step 4 (`ControlLoop::observe_elapsed`: zero torque, the amplifier off); a safety trip
+//! or a non-finite estimate latches `faulted` instead of ending the loop ([`operator`]).
+//!
 //! 1. if a timing window closed, push a `TimingSnapshot` (with the sink's drop counter);
 //! 2. if a stop was asked for or the duration is reached: the board deactivated (zero, then
 //!    the amplifier off), stop — a stop takes effect within one period;
@@ -30,11 +35,15 @@
 //! its message once, after the output is zero.
 
 pub mod fault;
+pub mod mailbox;
+pub mod operator;
 pub mod panic;
 
 pub use fault::{Fault, Stop};
+pub use operator::Operator;
 
 use crate::{ControlLoop, Period};
+use pendubot_control::operate::{DaemonState, Goal};
 use pendubot_control::{Estimate, Law};
 use pendubot_daq::Board;
 use pendubot_log::{Level, LogEvent, LogSink, Record, Stats, TimingSnapshot};
@@ -43,7 +52,7 @@ use pendubot_rt::{Clock, Cycle, Runner, StopReason, TimingTotals, TimingWindow};
 use std::ops::ControlFlow;
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU8, AtomicU64, Ordering};
 
 /// Counters the loop publishes for the non-real-time threads (notifier, status), all updated
 /// with relaxed atomic stores: no locks between the loop and its observers.
@@ -64,12 +73,28 @@ pub struct Shared {
     pub planner_deaths: AtomicU64,
     /// Set when the loop has returned.
     pub finished: AtomicBool,
+    /// The daemon's state (`DaemonState::as_u8`; armed without an operator).
+    pub state: AtomicU8,
+    /// The armed goal (`Goal::as_u8`; 0 when not armed).
+    pub goal: AtomicU8,
+    /// The wake-up latency's p99 over the last closed timing window, ns.
+    pub latency_p99_ns: AtomicU64,
 }
 
 impl Shared {
     /// A new set of counters, shared.
     pub fn new() -> Arc<Shared> {
         Arc::new(Shared::default())
+    }
+
+    /// The daemon's state last published.
+    pub fn daemon_state(&self) -> DaemonState {
+        DaemonState::from_u8(self.state.load(Ordering::Relaxed)).unwrap_or(DaemonState::Armed)
+    }
+
+    /// The armed goal last published (None when not armed).
+    pub fn goal(&self) -> Option<Goal> {
+        Goal::from_u8(self.goal.load(Ordering::Relaxed))
     }
 
     /// The mode `(q, p)` last published.
@@ -123,6 +148,7 @@ pub struct Runtime<B: Board, L: Law, S: LogSink, P: PlanSource> {
     overruns: u64,
     skipped: u64,
     last_index: Option<u64>,
+    operator: Option<Operator>,
 }
 
 fn never() -> bool {
@@ -137,6 +163,9 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
         let shared = Shared::new();
         let mode = ctrl.law.mode();
         shared.set_mode(mode.q.value(), mode.p);
+        shared
+            .state
+            .store(DaemonState::Armed.as_u8(), Ordering::Relaxed);
         Self {
             ctrl,
             plans,
@@ -153,6 +182,7 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
             overruns: 0,
             skipped: 0,
             last_index: None,
+            operator: None,
         }
     }
 
@@ -166,6 +196,9 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
     pub fn with_shared(mut self, shared: Arc<Shared>) -> Self {
         let mode = self.ctrl.law.mode();
         shared.set_mode(mode.q.value(), mode.p);
+        shared
+            .state
+            .store(self.daemon_state().as_u8(), Ordering::Relaxed);
         self.shared = shared;
         self
     }
@@ -221,6 +254,9 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
         self.skipped += w.skipped;
         self.shared.overruns.store(self.overruns, Ordering::Relaxed);
         self.shared.skipped.store(self.skipped, Ordering::Relaxed);
+        self.shared
+            .latency_p99_ns
+            .store(w.latency.p99, Ordering::Relaxed);
         self.push(Record::Timing(snap));
         if w.overruns > 0 {
             self.log_event(
@@ -266,6 +302,10 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
             let _ = self.ctrl.deactivate();
             return ControlFlow::Break(Stop::Duration);
         }
+        if self.operate(t).is_break() {
+            let _ = self.ctrl.deactivate();
+            return ControlFlow::Break(Stop::Requested);
+        }
         if self.plans.lost() {
             let n = self.shared.planner_deaths.fetch_add(1, Ordering::Relaxed) + 1;
             self.log_event(t, Level::Error, PLANNER_LOST_MESSAGE, n as f64);
@@ -276,10 +316,17 @@ impl<B: Board, L: Law, S: LogSink, P: PlanSource> Runtime<B, L, S, P> {
             c.index.saturating_sub(last).clamp(1, u64::from(u32::MAX)) as u32
         });
         self.last_index = Some(c.index);
+        let drives = self.daemon_state().drives();
         let k = self.ctrl.periods();
         let plan = self.plans.before(k, self.estimate.as_ref());
-        let period = match self.ctrl.period_elapsed(elapsed, plan) {
+        let period = if drives {
+            self.ctrl.period_elapsed(elapsed, plan)
+        } else {
+            self.ctrl.observe_elapsed(elapsed)
+        };
+        let period = match period {
             Ok(p) => p,
+            Err(f) if self.latch(t, &f) => return ControlFlow::Continue(()),
             Err(f) => return ControlFlow::Break(Stop::Fault(Fault::Period(f))),
         };
         self.estimate = self.ctrl.law.estimate();
