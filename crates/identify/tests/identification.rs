@@ -10,7 +10,7 @@ use common::{
 use pendubot_control::excitation::{Excitation, ExcitationConfig};
 use pendubot_identify::{
     IdentifyError, IdentifyOptions, Recording, Velocities, VelocitySource, Windows, WorkIntegral,
-    identify,
+    identify, identify_stretches,
 };
 use pendubot_model::{State, TS_PAPER, Theta};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -309,6 +309,45 @@ fn a_dropped_sample_is_a_non_uniform_time_step() {
     assert!(matches!(
         identify(&r, &IdentifyOptions::default()),
         Err(IdentifyError::NonUniformTime { .. })
+    ));
+}
+
+/// The samples `range` of `r`.
+fn slice(r: &Recording, range: std::ops::Range<usize>) -> Recording {
+    Recording {
+        t: r.t[range.clone()].to_vec(),
+        phi1: r.phi1[range.clone()].to_vec(),
+        phi2: r.phi2[range.clone()].to_vec(),
+        u: r.u[range].to_vec(),
+        velocities: None,
+    }
+}
+
+#[test]
+fn a_recording_with_gaps_is_identified_on_its_stretches() {
+    let truth = perturbed(PATTERNS[1]);
+    let r = simulate(&truth, &excitation(3), rest(), 0, 0).0;
+    let n = r.t.len();
+    // Samples dropped every n / 6: no stretch is the whole run, each is long enough alone;
+    // and one stretch too short to take part.
+    let cuts: Vec<usize> = (1..6).map(|i| i * n / 6).collect();
+    let mut stretches = Vec::new();
+    let mut a = 0;
+    for &c in &cuts {
+        stretches.push(slice(&r, a..c - 5));
+        a = c;
+    }
+    stretches.push(slice(&r, a..n));
+    stretches.push(slice(&r, 0..100));
+    let opts = IdentifyOptions::default();
+    let whole = identify(&r, &opts).unwrap();
+    let split = identify_stretches(&stretches, &opts).unwrap();
+    assert_accurate(&relative_errors(&split.theta, &truth), "stretches");
+    assert!(split.rows < whole.rows, "{} vs {}", split.rows, whole.rows);
+    // None long enough: the longest one's error.
+    assert!(matches!(
+        identify_stretches(&[slice(&r, 0..100), slice(&r, 0..2000)], &opts),
+        Err(IdentifyError::TooShort { samples: 2000, .. })
     ));
 }
 

@@ -292,7 +292,8 @@ fn a_client_flooding_commands_does_not_move_the_overruns() {
     assert_eq!(code, Some(0), "stderr:\n{stderr}");
     let (base, flooded) = (o1 - o0, o2 - o1);
     println!("overruns: {base} in {quiet:?} quiet, {flooded} with {sent} commands");
-    assert!(sent >= 1000, "the client sent only {sent} commands");
+    // Each command waits for the period that answers it: a few hundred a second.
+    assert!(sent >= 400, "the client sent only {sent} commands");
     // Generous: this 2-core VM overruns now and then whatever the flood does.
     assert!(
         flooded <= 2 * base + 20,
@@ -305,14 +306,14 @@ fn excite_runs_from_rest_and_its_log_identifies_theta() {
     let _turn = turn();
     let f = Fixture::new();
     let sock = f.socket();
-    let mut d = disarmed(&f, &["--set", "excite.duration_s=10"]);
+    let mut d = disarmed(&f, &[]);
     std::thread::sleep(Duration::from_millis(500));
     let r = cmd(&sock, "excite");
     assert!(ok(&r), "{r}");
     assert_eq!(r["message"], "excite");
     // The excitation ends by itself and disarms.
     wait_status(&sock, "disarmed after the excitation", |s| {
-        s["state"] == "disarmed" && s["periods"].as_u64().unwrap() > 20_000
+        s["state"] == "disarmed" && s["periods"].as_u64().unwrap() > 30_000
     });
     let r = cmd(&sock, "stop");
     assert!(ok(&r), "{r}");
@@ -325,34 +326,42 @@ fn excite_runs_from_rest_and_its_log_identifies_theta() {
             .iter()
             .any(|e| e.kind == "state" && e.to == "disarmed" && e.detail == "excitation done")
     );
-    // The longest uniform stretch of the excitation's samples (q = 4).
+    // The excitation's samples (q = 4), cut at every gap (a deadline this loaded VM skipped):
+    // the identification takes the windows of each gap-free stretch.
     let ex: Vec<_> = log.states.iter().filter(|s| s.q == 4).copied().collect();
     assert!(ex.len() > 15_000, "{}", ex.len());
-    let mut best = (0, 0);
+    let mut stretches = Vec::new();
     let mut start = 0;
-    for i in 1..ex.len() {
-        if (ex[i].t - ex[i - 1].t - super::TS).abs() > 1e-6 {
+    for i in 1..=ex.len() {
+        if i == ex.len() || (ex[i].t - ex[i - 1].t - super::TS).abs() > 1e-6 {
+            let run = &ex[start..i];
+            stretches.push(pendubot_identify::Recording {
+                t: run.iter().map(|s| s.t).collect(),
+                phi1: run.iter().map(|s| s.phi_meas[0]).collect(),
+                phi2: run.iter().map(|s| s.phi_meas[1]).collect(),
+                u: run.iter().map(|s| s.u).collect(),
+                velocities: None,
+            });
             start = i;
-        } else if i + 1 - start > best.1 - best.0 {
-            best = (start, i + 1);
         }
     }
-    let run = &ex[best.0..best.1];
-    let rec = pendubot_identify::Recording {
-        t: run.iter().map(|s| s.t).collect(),
-        phi1: run.iter().map(|s| s.phi_meas[0]).collect(),
-        phi2: run.iter().map(|s| s.phi_meas[1]).collect(),
-        u: run.iter().map(|s| s.u).collect(),
-        velocities: None,
-    };
+    println!("{} gap-free stretches", stretches.len());
+    // Windows of 0.3-0.6 s between hold centres (2 s by default): on this loaded VM a
+    // gap-free stretch is often shorter than a second.
     let opts = pendubot_identify::IdentifyOptions {
         velocity: pendubot_identify::VelocitySource::Smoothed,
+        windows: pendubot_identify::Windows::HoldCenters {
+            min_length_s: 0.3,
+            max_length_s: 0.6,
+        },
         ..pendubot_identify::IdentifyOptions::default()
     };
-    let id = pendubot_identify::identify(&rec, &opts).unwrap();
+    let id = pendubot_identify::identify_stretches(&stretches, &opts).unwrap();
     let truth = cfg.plant.to_array();
+    println!("{} windows", id.rows);
     for (i, (got, want)) in id.theta.to_array().iter().zip(truth).enumerate() {
         let e = (got - want) / want;
+        println!("θ{}: {got} (true {want}, {:+.2} %)", i + 1, 100.0 * e);
         let tol = if i < 5 { 0.02 } else { 0.10 };
         assert!(
             e.abs() <= tol,
