@@ -122,17 +122,23 @@ impl Law for Excite {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::excitation::ExcitationConfig;
     use pendubot_model::{Equilibrium, Matrix4};
 
     fn law(limit: f64) -> Excite {
+        law_of(2.0, 1.0, limit)
+    }
+
+    /// An excitation law at T_s = 0.5 ms, u uniform in ±`u_max` held 10 ms for `duration_s`,
+    /// saturated at `limit`, with zero observer gain and unit stabilizers (seed 3).
+    pub(crate) fn law_of(u_max: f64, duration_s: f64, limit: f64) -> Excite {
         let ec = ExcitationConfig {
-            u_min: -2.0,
-            u_max: 2.0,
+            u_min: -u_max,
+            u_max,
             hold_s: 0.01,
-            duration_s: 1.0,
+            duration_s,
             ts: 0.0005,
         };
         Excite::new(

@@ -1,27 +1,10 @@
 use super::*;
-use crate::excitation::{Excitation, ExcitationConfig};
-use crate::observer::ObserverGain;
+use crate::Q;
 use crate::supervisor::tests::paper_params;
-use crate::{Q, Stabilizer};
-use pendubot_model::{Equilibrium, Matrix4, Theta};
+use pendubot_model::Equilibrium;
 
 fn excite(duration_s: f64) -> Excite {
-    let ec = ExcitationConfig {
-        u_min: -1.0,
-        u_max: 1.0,
-        hold_s: 0.01,
-        duration_s,
-        ts: 0.0005,
-    };
-    Excite::new(
-        Excitation::new(&ec, 3).unwrap(),
-        Theta::PAPER,
-        ObserverGain::zeros(),
-        Stabilizer::new(Equilibrium::Upright, [0.0; 4], Matrix4::identity()),
-        Stabilizer::new(Equilibrium::Rest, [0.0; 4], Matrix4::identity()),
-        0.0005,
-        5.0,
-    )
+    crate::excite::tests::law_of(1.0, duration_s, 5.0)
 }
 
 fn rest_y() -> Vector2<f64> {

@@ -284,6 +284,33 @@ impl Hybrid {
         self.step_elapsed(y, 1, plan)
     }
 
+    /// The observer over `n` periods on `y` with the fast (throw) or the catch gain, the loop
+    /// time advanced; or, at the first period, started at the measured angles, with the start
+    /// reported (the jump sets are evaluated from the next period on).
+    pub(super) fn advance_observer(
+        &mut self,
+        y: Vector2<f64>,
+        n: u32,
+        fast: bool,
+    ) -> (State, Option<Jump>) {
+        if self.started {
+            self.k += u64::from(n);
+            self.observer.l = if fast { self.l_throw } else { self.l_catch };
+            let x = self
+                .observer
+                .step_periods(y, self.u_prev, self.params.ts, n);
+            return (x, None);
+        }
+        self.started = true;
+        self.observer.reset(y);
+        let start = Jump {
+            from: self.mode,
+            to: self.mode,
+            reason: Reason::Start,
+        };
+        (self.observer.x_hat, Some(start))
+    }
+
     /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
     /// skipped ones, at most [`MAX_ELAPSED_PERIODS`]): τ, the loop time (and with them the
     /// schedule and plan indices) and the observer advance by the time that really passed,
@@ -291,29 +318,15 @@ impl Hybrid {
     pub fn step_elapsed(&mut self, y: Vector2<f64>, periods: u32, plan: Option<&Plan>) -> Output {
         let ts = self.params.ts;
         let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
-        let mut jump = None;
-        let x_hat = if self.started {
+        if self.started {
             self.tau += ts * f64::from(n);
-            self.k += u64::from(n);
-            // The fast gain in the throws, and — with the planner on — in recovery too, where the
-            // planner plans from x̂ and a planned throw may start at any period.
-            let fast = Self::throw_index(self.mode).is_some()
-                || self.mode.q.is_planned()
-                || (self.mode.q.is_recovery() && self.params.planner.is_some());
-            self.observer.l = if fast { self.l_throw } else { self.l_catch };
-            self.observer.step_periods(y, self.u_prev, ts, n)
-        } else {
-            // The first period starts the observer at the measured angles and reports the
-            // start; the jump sets are evaluated from the next period on.
-            self.started = true;
-            self.observer.reset(y);
-            jump = Some(Jump {
-                from: self.mode,
-                to: self.mode,
-                reason: Reason::Start,
-            });
-            self.observer.x_hat
-        };
+        }
+        // The fast gain in the throws, and — with the planner on — in recovery too, where the
+        // planner plans from x̂ and a planned throw may start at any period.
+        let fast = Self::throw_index(self.mode).is_some()
+            || self.mode.q.is_planned()
+            || (self.mode.q.is_recovery() && self.params.planner.is_some());
+        let (x_hat, mut jump) = self.advance_observer(y, n, fast);
         // A jump of the daemon's (armed) is this period's; the jump sets are evaluated from the
         // next period on, as after the start.
         if jump.is_none() {

@@ -17,23 +17,10 @@ impl Hybrid {
     /// otherwise): the command is zero, no jump set is evaluated, the mode stays, the loop time
     /// advances. The first period starts the observer as [`Hybrid::step_elapsed`] does.
     pub fn observe_elapsed(&mut self, y: Vector2<f64>, periods: u32) -> Output {
-        let ts = self.params.ts;
         let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
-        let mut jump = self.pending.take();
-        let x_hat = if self.started {
-            self.k += u64::from(n);
-            self.observer.l = self.l_catch;
-            self.observer.step_periods(y, self.u_prev, ts, n)
-        } else {
-            self.started = true;
-            self.observer.reset(y);
-            jump = Some(Jump {
-                from: self.mode,
-                to: self.mode,
-                reason: Reason::Start,
-            });
-            self.observer.x_hat
-        };
+        let pending = self.pending.take();
+        let (x_hat, start) = self.advance_observer(y, n, false);
+        let jump = start.or(pending);
         self.u_prev = 0.0;
         let fault = !x_hat.iter().all(|v| v.is_finite());
         Output {
