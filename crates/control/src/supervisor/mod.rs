@@ -405,6 +405,11 @@ impl Hybrid {
             self.params.torque_limit_nm,
         );
         self.u_prev = u;
+        self.output(u, x_hat, jump, false)
+    }
+
+    /// The period's output: `u`, x̂ with its Lyapunov values, the mode and τ in force.
+    pub(super) fn output(&self, u: f64, x_hat: State, jump: Option<Jump>, fault: bool) -> Output {
         Output {
             u,
             x_hat,
@@ -414,7 +419,7 @@ impl Hybrid {
             v_u: self.params.kappa_u.v(&x_hat),
             v_r: self.params.kappa_r.v(&x_hat),
             w_r: self.params.theta.w_r(&x_hat),
-            fault: false,
+            fault,
         }
     }
 }

@@ -23,17 +23,7 @@ impl Hybrid {
         let jump = start.or(pending);
         self.u_prev = 0.0;
         let fault = !x_hat.iter().all(|v| v.is_finite());
-        Output {
-            u: 0.0,
-            x_hat,
-            mode: self.mode,
-            tau: self.tau,
-            jump,
-            v_u: self.params.kappa_u.v(&x_hat),
-            v_r: self.params.kappa_r.v(&x_hat),
-            w_r: self.params.theta.w_r(&x_hat),
-            fault,
-        }
+        self.output(0.0, x_hat, jump, fault)
     }
 
     /// The input `u` another law applied over the period just observed (the excitation): the
