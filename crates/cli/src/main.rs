@@ -11,6 +11,7 @@ mod bench_cmd;
 mod board_cmd;
 mod commission_cmd;
 mod commission_validate;
+mod ctl_cmd;
 mod design_cmd;
 mod design_files;
 mod design_throws_cl;
@@ -74,6 +75,9 @@ enum Command {
     /// A new rig in one command: wiring check, excitation and identification, design, validation
     /// in simulation, and the rig's configuration with a report (docs/commissioning.md).
     Commission(commission_cmd::CommissionArgs),
+    /// Operate the running daemon over its control socket: status, arm, disarm, swing-up,
+    /// hold, excite, stop, reset, get KEY, set KEY=VALUE.
+    Ctl(ctl_cmd::CtlArgs),
 }
 
 fn run(command: &Command) -> anyhow::Result<()> {
@@ -87,6 +91,7 @@ fn run(command: &Command) -> anyhow::Result<()> {
         Command::Board { command } => board_cmd::run(command),
         Command::Bench { command } => bench_cmd::run(command),
         Command::Commission(a) => commission_cmd::run(a),
+        Command::Ctl(a) => ctl_cmd::run(a),
     }
 }
 

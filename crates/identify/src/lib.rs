@@ -26,6 +26,8 @@
 pub mod nnls;
 pub mod rig;
 pub mod savgol;
+mod stretches;
+pub use stretches::identify_stretches;
 
 use nalgebra::{DMatrix, DVector};
 use pendubot_model::Theta;
@@ -480,7 +482,17 @@ pub(crate) fn solve(
 /// III-A).
 pub fn identify(data: &Recording, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
     let Regression { a, b, .. } = regression(data, opts)?;
-    let fit = solve(&a, &b, opts.max_condition)?;
+    fit_theta(&a, &b, opts)
+}
+
+/// θ1..θ7 from the regression `a θ = b` of eq. (3): the non-negative least-squares fit on
+/// unit-norm columns ([`solve`]), with its fit figures.
+pub(crate) fn fit_theta(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    opts: &IdentifyOptions,
+) -> Result<Identified, IdentifyError> {
+    let fit = solve(a, b, opts.max_condition)?;
     let theta: [f64; 7] = std::array::from_fn(|j| fit.x[j]);
     let mean = b.mean();
     let tss = b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();

@@ -16,6 +16,7 @@ mod commands;
 mod commission;
 mod common;
 mod config_ranges;
+mod ctl;
 mod hardening;
 mod hardening2;
 mod log_checks;

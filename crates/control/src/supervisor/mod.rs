@@ -57,9 +57,12 @@
 //!   `D_c`, `D_r`) and the jump table above ([`Hybrid::jump_with_plan`]).
 //! * [`families`]: the throw families ([`Schedules`]) and the retry and move-on after a miss.
 //! * [`planned`]: the planned throw q = 3: `S_plan`, its leaving sets and the back-off.
+//! * [`operate`]: what the daemon's commands do to it (issue 21): the observer alone while
+//!   disarmed, `hold`, and the live parameters.
 
 pub mod families;
 pub mod mode;
+pub mod operate;
 pub mod planned;
 pub mod sets;
 
@@ -112,6 +115,9 @@ pub struct HybridParams {
     pub tracking: Tracking,
     /// The online planner and the planned throw (`[planner]`); None: the paper's controller.
     pub planner: Option<PlannerConfig>,
+    /// Misses in a row of a family member that has landed on this plant before the family
+    /// moves on (`throw.family_retries`, 1 by default: retried once).
+    pub family_retries: u8,
 }
 
 /// What one period produced.
@@ -170,6 +176,13 @@ pub struct Hybrid {
     plan_suspended_until: f64,
     /// Back-offs since a planned throw last landed and held: each doubles the next one.
     plan_backoffs: u32,
+    /// The daemon's `hold` (issue 21): no throw towards `A_u` is started.
+    hold: bool,
+    /// The planner switched off while running (`planner.enabled = false`), kept to switch it
+    /// back on.
+    planner_parked: Option<PlannerConfig>,
+    /// A jump of the daemon's (armed, disarmed) reported with the next period's output.
+    pending: Option<Jump>,
 }
 
 impl Hybrid {
@@ -197,6 +210,9 @@ impl Hybrid {
             landed_from_plan: false,
             plan_suspended_until: f64::NEG_INFINITY,
             plan_backoffs: 0,
+            hold: false,
+            planner_parked: None,
+            pending: None,
         }
     }
 
@@ -268,6 +284,33 @@ impl Hybrid {
         self.step_elapsed(y, 1, plan)
     }
 
+    /// The observer over `n` periods on `y` with the fast (throw) or the catch gain, the loop
+    /// time advanced; or, at the first period, started at the measured angles, with the start
+    /// reported (the jump sets are evaluated from the next period on).
+    pub(super) fn advance_observer(
+        &mut self,
+        y: Vector2<f64>,
+        n: u32,
+        fast: bool,
+    ) -> (State, Option<Jump>) {
+        if self.started {
+            self.k += u64::from(n);
+            self.observer.l = if fast { self.l_throw } else { self.l_catch };
+            let x = self
+                .observer
+                .step_periods(y, self.u_prev, self.params.ts, n);
+            return (x, None);
+        }
+        self.started = true;
+        self.observer.reset(y);
+        let start = Jump {
+            from: self.mode,
+            to: self.mode,
+            reason: Reason::Start,
+        };
+        (self.observer.x_hat, Some(start))
+    }
+
     /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
     /// skipped ones, at most [`MAX_ELAPSED_PERIODS`]): τ, the loop time (and with them the
     /// schedule and plan indices) and the observer advance by the time that really passed,
@@ -275,29 +318,20 @@ impl Hybrid {
     pub fn step_elapsed(&mut self, y: Vector2<f64>, periods: u32, plan: Option<&Plan>) -> Output {
         let ts = self.params.ts;
         let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
-        let mut jump = None;
-        let x_hat = if self.started {
+        if self.started {
             self.tau += ts * f64::from(n);
-            self.k += u64::from(n);
-            // The fast gain in the throws, and — with the planner on — in recovery too, where the
-            // planner plans from x̂ and a planned throw may start at any period.
-            let fast = Self::throw_index(self.mode).is_some()
-                || self.mode.q.is_planned()
-                || (self.mode.q.is_recovery() && self.params.planner.is_some());
-            self.observer.l = if fast { self.l_throw } else { self.l_catch };
-            self.observer.step_periods(y, self.u_prev, ts, n)
-        } else {
-            // The first period starts the observer at the measured angles and reports the
-            // start; the jump sets are evaluated from the next period on.
-            self.started = true;
-            self.observer.reset(y);
-            jump = Some(Jump {
-                from: self.mode,
-                to: self.mode,
-                reason: Reason::Start,
-            });
-            self.observer.x_hat
-        };
+        }
+        // The fast gain in the throws, and — with the planner on — in recovery too, where the
+        // planner plans from x̂ and a planned throw may start at any period.
+        let fast = Self::throw_index(self.mode).is_some()
+            || self.mode.q.is_planned()
+            || (self.mode.q.is_recovery() && self.params.planner.is_some());
+        let (x_hat, mut jump) = self.advance_observer(y, n, fast);
+        // A jump of the daemon's (armed) is this period's; the jump sets are evaluated from the
+        // next period on, as after the start.
+        if jump.is_none() {
+            jump = self.pending.take();
+        }
         let first = jump.is_some();
         if !x_hat.iter().all(|v| v.is_finite()) {
             self.u_prev = 0.0;
@@ -371,6 +405,11 @@ impl Hybrid {
             self.params.torque_limit_nm,
         );
         self.u_prev = u;
+        self.output(u, x_hat, jump, false)
+    }
+
+    /// The period's output: `u`, x̂ with its Lyapunov values, the mode and τ in force.
+    pub(super) fn output(&self, u: f64, x_hat: State, jump: Option<Jump>, fault: bool) -> Output {
         Output {
             u,
             x_hat,
@@ -380,7 +419,7 @@ impl Hybrid {
             v_u: self.params.kappa_u.v(&x_hat),
             v_r: self.params.kappa_r.v(&x_hat),
             w_r: self.params.theta.w_r(&x_hat),
-            fault: false,
+            fault,
         }
     }
 }
