@@ -19,6 +19,7 @@ fn knockdown_score(overrides: &[&str]) -> (f64, usize, usize, Option<f64>) {
         seed: 1,
         l1_m: 0.2,
         l2_m: 0.2,
+        protocol: Default::default(),
     };
     let r = knockdown(&bench(&c), &opts, &|_| {}).unwrap();
     (r.score, r.swingups, r.unrecovered, r.recovery_s.median)

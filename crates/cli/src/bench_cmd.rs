@@ -70,6 +70,10 @@ pub enum BenchCommand {
     Robustness {
         #[command(flatten)]
         common: CommonArgs,
+        /// The protocol: `pendubot` (this project's criteria, the default) or `dfki-v2` (the
+        /// double_pendulum robustness benchmark v2, point by point).
+        #[arg(long, value_enum, default_value = "pendubot")]
+        protocol: RobustnessProtocolArg,
         /// Values per criterion, 2…1000 (the benchmark's 21; fewer only for a quick check,
         /// whose scores are not comparable).
         #[arg(long, default_value_t = 21, value_parser = args::values)]
@@ -103,10 +107,34 @@ pub enum BenchCommand {
     Knockdown {
         #[command(flatten)]
         common: CommonArgs,
+        /// The protocol: `pendubot` (resets by this project's PD, the default) or
+        /// `icra2025-sim` (the ICRA 2025 global-policy protocol's PID resets).
+        #[arg(long, value_enum, default_value = "pendubot")]
+        protocol: KnockdownProtocolArg,
         /// Number of episodes, 1…10⁶.
         #[arg(long, default_value_t = 10, value_parser = args::runs)]
         runs: usize,
     },
+}
+
+/// `bench robustness --protocol`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RobustnessProtocolArg {
+    /// This project's criteria (angle noise as the measurement noise).
+    Pendubot,
+    /// The double_pendulum robustness benchmark v2.
+    #[value(name = "dfki-v2")]
+    DfkiV2,
+}
+
+/// `bench knockdown --protocol`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum KnockdownProtocolArg {
+    /// This project's resets.
+    Pendubot,
+    /// The ICRA 2025 global-policy protocol, simulated.
+    #[value(name = "icra2025-sim")]
+    Icra2025Sim,
 }
 
 /// The keys every report starts with.
@@ -235,6 +263,7 @@ pub fn run(command: &BenchCommand) -> Result<()> {
         } => global(common, *runs, *duration),
         BenchCommand::Robustness {
             common,
+            protocol,
             values,
             noise_runs,
             perturbation_runs,
@@ -245,9 +274,22 @@ pub fn run(command: &BenchCommand) -> Result<()> {
                 noise_runs: *noise_runs,
                 perturbation_runs: *perturbation_runs,
             };
-            robustness(common, &opts)
+            match protocol {
+                RobustnessProtocolArg::Pendubot => robustness(common, &opts),
+                RobustnessProtocolArg::DfkiV2 => dfki_v2(common, &opts),
+            }
         }
-        BenchCommand::Knockdown { common, runs } => knockdown(common, *runs),
+        BenchCommand::Knockdown {
+            common,
+            protocol,
+            runs,
+        } => {
+            let protocol = match protocol {
+                KnockdownProtocolArg::Pendubot => bench::KnockdownProtocol::Pendubot,
+                KnockdownProtocolArg::Icra2025Sim => bench::KnockdownProtocol::Icra2025Sim,
+            };
+            knockdown(common, protocol, *runs)
+        }
         BenchCommand::Grid {
             common,
             runs,
@@ -349,14 +391,80 @@ fn robustness(common: &CommonArgs, opts: &bench::RobustnessOptions) -> Result<()
     })
 }
 
-fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
+fn dfki_v2(common: &CommonArgs, o: &bench::RobustnessOptions) -> Result<()> {
     let p = prepare(common)?;
+    let opts = bench::DfkiV2Options {
+        seed: o.seed,
+        physical: p.config.sim_physical,
+        values: o.values,
+        noise_runs: o.noise_runs,
+        perturbation_runs: o.perturbation_runs,
+    };
+    check_total(
+        opts.episodes(),
+        "--values, --noise-runs and --perturbation-runs",
+    )?;
+    if opts != bench::DfkiV2Options::standard(o.seed, opts.physical) {
+        errln!("warning: a reduced grid: its scores are not comparable with the benchmark's");
+    }
+    let pb = progress_bar(opts.episodes() as u64, "robustness dfki-v2");
+    let start = Instant::now();
+    let report = bench::dfki_v2(&p.bench, &opts, &|n| pb.set_position(n as u64))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let c = &report.criteria;
+    sayln!(
+        p.lines,
+        "robustness dfki-v2: overall {:.3} ({} episodes in {:.1} s wall on {} jobs; model criterion in its {} form)",
+        report.overall,
+        report.episodes,
+        wall_s,
+        p.bench.jobs,
+        report.model_form
+    );
+    for (name, crit) in [
+        ("model", &c.model),
+        ("velocity_noise", &c.velocity_noise),
+        ("torque_noise", &c.torque_noise),
+        ("motor_response", &c.motor_response),
+        ("delay", &c.delay),
+        ("perturbation", &c.perturbation),
+        ("angle_noise", &report.angle_noise),
+    ] {
+        let passed = crit.cases.iter().filter(|c| c.success).count();
+        let extra = if name == "angle_noise" {
+            "  (ours, outside the mean)"
+        } else {
+            ""
+        };
+        sayln!(
+            p.lines,
+            "  {name:<18} {:.3}  ({passed}/{} cases){extra}",
+            crit.score,
+            crit.cases.len()
+        );
+    }
+    print_failures(p.lines, &report.failures, "episodes not near A_u at 10 s")?;
+    save(&p, common, wall_s, &report, |path| {
+        bench_plot::dfki_v2(path, &report)
+    })
+}
+
+fn knockdown(common: &CommonArgs, protocol: bench::KnockdownProtocol, runs: usize) -> Result<()> {
+    let p = prepare(common)?;
+    // The "up" line: the true plant's link lengths when it is described physically, else the
+    // scene's.
     let scene = pendubot_log::SceneOptions::default();
+    let [l1_m, l2_m] = p
+        .config
+        .sim_physical
+        .map_or([scene.link1_m, scene.link2_m], |ph| ph.length_m);
     let opts = bench::KnockdownOptions {
         runs,
         seed: common.seed,
-        l1_m: scene.link1_m,
-        l2_m: scene.link2_m,
+        l1_m,
+        l2_m,
+        protocol,
     };
     let pb = progress_bar(runs as u64, "knockdown");
     let start = Instant::now();
@@ -382,9 +490,15 @@ fn knockdown(common: &CommonArgs, runs: usize) -> Result<()> {
     );
     sayln!(
         p.lines,
-        "\"up\": tip above 0.9·(l1 + l2) with the scene's l1 = {} m, l2 = {} m",
+        "\"up\": tip above 0.9·(l1 + l2) with l1 = {} m, l2 = {} m ({}); protocol {}",
         opts.l1_m,
-        opts.l2_m
+        opts.l2_m,
+        if p.config.sim_physical.is_some() {
+            "the true plant's"
+        } else {
+            "the scene's"
+        },
+        protocol.name()
     );
     print_failures(
         p.lines,

@@ -63,6 +63,11 @@ pub struct SimArgs {
     /// to (PHI1, PHI2) and ignores the controller's command meanwhile; may be repeated.
     #[arg(long, value_name = "T:DURATION:PHI1:PHI2", allow_hyphen_values = true)]
     pub reset: Vec<String>,
+    /// The law of the `--reset`s: `pd` (this project's, the default) or `icra2025` (the ICRA
+    /// 2025 knock-down protocol's PID with gravity compensation at 500 Hz; its angle errors
+    /// are not wrapped).
+    #[arg(long, value_enum, default_value = "pd")]
+    pub reset_law: ResetLawArg,
     /// Write the run to a new MCAP file (or CSV when the name ends in .csv); not `-`.
     #[arg(long, value_parser = crate::output::log_file)]
     pub log: Option<PathBuf>,
@@ -128,6 +133,15 @@ pub fn parse_gauss(s: &str) -> Result<GaussianPulse> {
 }
 
 /// Parses `T:DURATION:PHI1:PHI2`.
+/// `--reset-law`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ResetLawArg {
+    /// This project's PD shaped by the true plant.
+    Pd,
+    /// The ICRA 2025 knock-down protocol's PID.
+    Icra2025,
+}
+
 pub fn parse_reset(s: &str) -> Result<Reset> {
     let [t, duration, phi1, phi2] =
         four_numbers("--reset", s, "T:DURATION:PHI1:PHI2, e.g. 4.1:0.2:2.5:-1.0")?;
@@ -273,6 +287,12 @@ pub fn run(args: &SimArgs) -> Result<()> {
             .iter()
             .map(|s| parse_reset(s).map_err(|e| usage(format!("{e:#}"))))
             .collect::<Result<_>>()?,
+        reset_law: match args.reset_law {
+            ResetLawArg::Pd => pendubot_daq::sim::ResetLaw::Pd,
+            ResetLawArg::Icra2025 => {
+                pendubot_daq::sim::ResetLaw::Pid(pendubot_daq::sim::PidReset::ICRA2025)
+            }
+        },
     };
     let mut settings = config.sim.clone();
     settings.seed = seed;

@@ -39,7 +39,7 @@ use pendubot_control::{
 use pendubot_daq::sim::SimSettings;
 pub use pendubot_log::Compression;
 use pendubot_model::Matrix4;
-use pendubot_model::{Equilibrium, State, Theta};
+use pendubot_model::{Equilibrium, Physical, State, Theta};
 pub use pendubot_rt::CpuPin;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
@@ -202,10 +202,16 @@ pub struct Config {
     pub files: Files,
     /// `[plant]`: the controller's model.
     pub plant: Theta,
+    /// `[plant.physical]`: the physical description θ was derived from, if given.
+    pub physical: Option<Physical>,
     /// `[board]`, typed and validated.
     pub board: BoardSpec,
     /// `[sim]`: the simulated board, its true plant resolved.
     pub sim: SimSettings,
+    /// The simulated board's true plant as a physical description: `[sim.plant.physical]`
+    /// over `[plant.physical]`, or `[plant.physical]` itself without θ overrides; None for a
+    /// θ-only plant.
+    pub sim_physical: Option<Physical>,
     /// `[rt]`.
     pub rt: RtConfig,
     /// `[log]`.
@@ -367,9 +373,9 @@ pub fn load(
         schedule_ru_to_r: resolve(&raw.files.schedule_ru_to_r),
     };
 
-    let plant = validate_theta(&main, &["plant"], &raw.plant)?;
+    let (plant, physical) = validate_plant(&main, &raw.plant)?;
     let board = validate_board(&main, &raw.board)?;
-    let sim = validate_sim(&main, &raw.sim, plant)?;
+    let (sim, sim_physical) = validate_sim(&main, &raw.sim, plant, physical)?;
     let rt = validate_rt(&main, &raw.rt)?;
     let log = validate_log(&main, &raw.log, &dir)?;
     let live = validate_live(&main, &raw.live)?;
@@ -502,8 +508,10 @@ pub fn load(
     Ok(Config {
         files,
         plant,
+        physical,
         board,
         sim,
+        sim_physical,
         rt,
         log,
         live,
@@ -597,6 +605,8 @@ pub use ranges::MAX_TORQUE_NM;
 /// Longest throw schedule and timer τ, s.
 pub const MAX_SCHEDULE_S: f64 = 60.0;
 
+#[cfg(test)]
+mod physical_tests;
 #[cfg(test)]
 mod range_tests;
 #[cfg(test)]

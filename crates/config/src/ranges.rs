@@ -196,6 +196,10 @@ ranges! {
     SIM_SUBSTEPS = Range::closed("sim.substeps", 1.0, 1000.0);
     SIM_COULOMB = Range::closed("sim.coulomb_friction_nm", 0.0, MAX_TORQUE_NM).unit("N·m");
     SIM_TORQUE_NOISE = Range::closed("sim.torque_noise_nm", 0.0, MAX_TORQUE_NM).unit("N·m");
+    SIM_ATAN_FRICTION =
+        Range::closed("sim.atan_friction_nm", -MAX_TORQUE_NM, MAX_TORQUE_NM).unit("N·m");
+    SIM_VELOCITY_NOISE = Range::closed("sim.velocity_noise_rad_s", 0.0, 100.0).unit("rad/s");
+    SIM_NOISE_HOLD = Range::closed("sim.noise_hold_periods", 1.0, 1000.0);
     SIM_MOTOR_RESPONSE = Range::above(
         "sim.motor_response",
         0.0,

@@ -83,26 +83,56 @@ pub struct RawFiles {
     pub schedule_ru_to_r: String,
 }
 
-/// `[plant]`: θ1..θ7 and γ.
+/// `[plant]`: θ1..θ7 and γ, or γ and a physical description (`[plant.physical]`).
 #[derive(Debug, Deserialize, Clone, Copy)]
 #[serde(deny_unknown_fields)]
 pub struct RawPlant {
-    pub theta1: f64,
-    pub theta2: f64,
-    pub theta3: f64,
-    pub theta4: f64,
-    pub theta5: f64,
-    pub theta6: f64,
-    pub theta7: f64,
+    pub theta1: Option<f64>,
+    pub theta2: Option<f64>,
+    pub theta3: Option<f64>,
+    pub theta4: Option<f64>,
+    pub theta5: Option<f64>,
+    pub theta6: Option<f64>,
+    pub theta7: Option<f64>,
     #[serde(default = "gravity")]
     pub gravity: f64,
+    pub physical: Option<RawPhysical>,
 }
 
 fn gravity() -> f64 {
     9.81
 }
 
-/// `[sim.plant]`: any θ of the true plant that differs from `[plant]`.
+/// `[plant.physical]`: every key required (see `pendubot_model::Physical`).
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub struct RawPhysical {
+    pub mass_kg: [f64; 2],
+    pub length_m: [f64; 2],
+    pub com_m: [f64; 2],
+    pub inertia_kgm2: [f64; 2],
+    pub motor_inertia_kgm2: f64,
+    pub gear_ratio: f64,
+    pub viscous_friction_nms: [f64; 2],
+    pub coulomb_friction_nm: [f64; 2],
+}
+
+/// `[sim.plant.physical]`: any key of the true plant's physical description that differs
+/// from `[plant.physical]` (all of them without one).
+#[derive(Debug, Deserialize, Default, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub struct RawPhysicalOverride {
+    pub mass_kg: Option<[f64; 2]>,
+    pub length_m: Option<[f64; 2]>,
+    pub com_m: Option<[f64; 2]>,
+    pub inertia_kgm2: Option<[f64; 2]>,
+    pub motor_inertia_kgm2: Option<f64>,
+    pub gear_ratio: Option<f64>,
+    pub viscous_friction_nms: Option<[f64; 2]>,
+    pub coulomb_friction_nm: Option<[f64; 2]>,
+}
+
+/// `[sim.plant]`: any θ of the true plant that differs from `[plant]`, or a physical one.
 #[derive(Debug, Deserialize, Default, Clone, Copy)]
 #[serde(deny_unknown_fields)]
 pub struct RawPlantOverride {
@@ -114,6 +144,7 @@ pub struct RawPlantOverride {
     pub theta6: Option<f64>,
     pub theta7: Option<f64>,
     pub gravity: Option<f64>,
+    pub physical: Option<RawPhysicalOverride>,
 }
 
 /// `[board]`.
@@ -145,6 +176,9 @@ pub struct RawSim {
     pub coulomb_friction_nm: Option<[f64; 2]>,
     pub torque_noise_nm: Option<f64>,
     pub motor_response: Option<f64>,
+    pub atan_friction_nm: Option<[f64; 2]>,
+    pub velocity_noise_rad_s: Option<f64>,
+    pub noise_hold_periods: Option<u32>,
 }
 
 /// `[rt]`.

@@ -51,6 +51,11 @@ pub trait Law {
     fn estimate(&self) -> Option<Estimate> {
         None
     }
+
+    /// A perturbation of the estimate's velocities for the next period, rad/s (the simulated
+    /// board's velocity noise, `pendubot_daq::Board::velocity_perturbation`); ignored by a law
+    /// without an estimate to perturb.
+    fn perturb_velocity(&mut self, _dv: [f64; 2]) {}
 }
 
 impl Law for Hybrid {
@@ -61,6 +66,11 @@ impl Law for Hybrid {
 
     fn mode(&self) -> Mode {
         Hybrid::mode(self)
+    }
+
+    #[inline]
+    fn perturb_velocity(&mut self, dv: [f64; 2]) {
+        Hybrid::perturb_velocity(self, dv);
     }
 
     #[inline]

@@ -31,6 +31,7 @@ pub mod error;
 pub mod latch;
 mod pulse_arg;
 pub mod sim;
+mod sim_pid;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 
@@ -161,6 +162,14 @@ pub trait Board {
     /// loop starts, on the loop's thread. `None` where the backend has none (the hook then
     /// relies on the safe stop after unwinding). Every backend of this crate has one.
     fn emergency_zero(&mut self) -> Option<EmergencyZero> {
+        None
+    }
+
+    /// A perturbation of the velocities of the controller's estimate for the period of the
+    /// last read, rad/s: the simulated board's velocity noise (the benchmark's noise on the
+    /// measured velocities), which the loop hands to the law after the observer. `None` (the
+    /// default, every hardware backend): nothing to add.
+    fn velocity_perturbation(&self) -> Option<[f64; 2]> {
         None
     }
 }

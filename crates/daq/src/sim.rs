@@ -28,13 +28,21 @@
 //! | `coulomb_friction_nm` | [0, 0] | off: the paper's model has viscous friction only |
 //! | `torque_noise_nm` | 0 | off |
 //! | `motor_response` | 1.0 | ideal: the commanded torque is applied within the period |
+//! | `motor_inertia` | [0, 0, 0] | the paper's model: the rotor is in θ1 |
+//! | `atan_friction_nm` | [0, 0] | off: the benchmark's Coulomb law `cf·atan(100 φ̇)`, either sign |
+//! | `velocity_noise_rad_s` | 0 | off: noise on the estimate's velocities ([`Board::velocity_perturbation`]) |
+//! | `noise_hold_periods` | 1 | torque and velocity noise redrawn every period |
 //!
 //! With every one of these effects at its default (and no script), the board behaves exactly
 //! (bit for bit) as it did before they existed; the paper's experiments are tested on it.
 
+use crate::sim_pid::PidState;
+pub use crate::sim_pid::{PidReset, ResetLaw};
 use crate::{Angles, Board, DaqError, ErrorKind};
 use nalgebra::Vector2;
-use pendubot_model::{State, Theta, integrate, rk4_step_by, saturate, wrap_angle};
+use pendubot_model::{
+    ATAN_FRICTION_SLOPE, State, Theta, integrate, rk4_step_by, saturate, wrap_angle,
+};
 
 /// The longest delay of the measured angles the simulated board supports, in periods
 /// (100 ms at 2 kHz).
@@ -125,6 +133,8 @@ pub struct Script {
     pub gaussian_pulses: Vec<GaussianPulse>,
     /// Resets (should not overlap; the first active one wins).
     pub resets: Vec<Reset>,
+    /// How the resets drive the plant.
+    pub reset_law: ResetLaw,
 }
 
 /// The simulated board's settings (the `[sim]` table of the configuration).
@@ -153,6 +163,18 @@ pub struct SimSettings {
     /// `k` of the first-order motor response `u ← u + k(u_cmd − u)` per period, in
     /// `(0, MAX_MOTOR_RESPONSE]`; 1.0 is ideal.
     pub motor_response: f64,
+    /// `[ΔM11, ΔM12, ΔM22]`: the motor's share of the true plant's mass matrix, added to
+    /// `N(φ)`, kg·m² (`pendubot_model::Physical::motor_inertia_matrix`).
+    pub motor_inertia: [f64; 3],
+    /// `[cf1, cf2]`: the benchmark's Coulomb friction `cf_i · atan(100 φ̇_i)` on each joint,
+    /// N·m, either sign (its model criterion goes to −0.2 N·m).
+    pub atan_friction_nm: [f64; 2],
+    /// σ of Gaussian noise on both velocities of the controller's estimate, rad/s (handed to
+    /// the loop by [`Board::velocity_perturbation`]; the measured angles stay exact).
+    pub velocity_noise_rad_s: f64,
+    /// Periods over which the torque noise and the velocity noise are held before the next
+    /// draw (4 at 2 kHz: the 500 Hz of the benchmark's controllers); at least 1.
+    pub noise_hold_periods: u32,
 }
 
 impl Default for SimSettings {
@@ -169,6 +191,10 @@ impl Default for SimSettings {
             coulomb_friction_nm: [0.0, 0.0],
             torque_noise_nm: 0.0,
             motor_response: 1.0,
+            motor_inertia: [0.0; 3],
+            atan_friction_nm: [0.0; 2],
+            velocity_noise_rad_s: 0.0,
+            noise_hold_periods: 1,
         }
     }
 }
@@ -182,6 +208,8 @@ pub fn settings_error(message: impl std::fmt::Display) -> DaqError {
 /// The seed offset of the torque-noise generator, so that turning torque noise on leaves the
 /// angle-noise sequence of a seed unchanged.
 const TORQUE_NOISE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
+/// The seed offset of the velocity-noise generator (likewise independent of the others).
+const VELOCITY_NOISE_STREAM: u64 = 0x6a09_e667_f3bc_c909;
 
 /// The simulated board.
 #[derive(Debug, Clone)]
@@ -207,6 +235,15 @@ pub struct SimBoard {
     emergency: crate::emergency::SimLatch,
     rng: fastrand::Rng,
     torque_rng: fastrand::Rng,
+    velocity_rng: fastrand::Rng,
+    /// Periods simulated (the noise hold counts them).
+    k: u64,
+    /// The torque noise held over the current period, N·m.
+    torque_noise: f64,
+    /// The velocity noise held over the current period, rad/s.
+    velocity_noise: [f64; 2],
+    /// The state of a [`ResetLaw::Pid`] reset, kept over the episode as the benchmark keeps it.
+    pid: PidState,
 }
 
 fn check_joint(joint: u8, what: &str) -> Result<(), DaqError> {
@@ -256,6 +293,22 @@ impl SimBoard {
                 "torque_noise_nm {sigma} must be finite and >= 0"
             )));
         }
+        let extras = settings
+            .motor_inertia
+            .iter()
+            .chain(&settings.atan_friction_nm)
+            .chain(std::iter::once(&settings.velocity_noise_rad_s));
+        if let Some(v) = extras.clone().find(|v| !v.is_finite()) {
+            return Err(settings_error(format!(
+                "motor_inertia, atan_friction_nm and velocity_noise_rad_s must be finite, got {v}"
+            )));
+        }
+        if !(settings.velocity_noise_rad_s >= 0.0 && settings.noise_hold_periods >= 1) {
+            return Err(settings_error(format!(
+                "velocity_noise_rad_s {} must be >= 0 and noise_hold_periods {} >= 1",
+                settings.velocity_noise_rad_s, settings.noise_hold_periods
+            )));
+        }
         let k = settings.motor_response;
         if !(k > 0.0 && k <= MAX_MOTOR_RESPONSE) {
             return Err(settings_error(format!(
@@ -267,6 +320,7 @@ impl SimBoard {
         }
         let rng = fastrand::Rng::with_seed(settings.seed);
         let torque_rng = fastrand::Rng::with_seed(settings.seed ^ TORQUE_NOISE_STREAM);
+        let velocity_rng = fastrand::Rng::with_seed(settings.seed ^ VELOCITY_NOISE_STREAM);
         Ok(SimBoard {
             settings,
             period_s,
@@ -284,6 +338,11 @@ impl SimBoard {
             emergency: Default::default(),
             rng,
             torque_rng,
+            velocity_rng,
+            k: 0,
+            torque_noise: 0.0,
+            velocity_noise: [0.0; 2],
+            pid: PidState::default(),
         })
     }
 
@@ -419,13 +478,21 @@ impl SimBoard {
     fn advance(&mut self, u: f64, d: Vector2<f64>, reset: Option<[f64; 2]>) {
         let th = self.settings.plant;
         let [c1, c2] = self.settings.coulomb_friction_nm;
-        let coulomb = c1 != 0.0 || c2 != 0.0;
+        let [a1, a2] = self.settings.atan_friction_nm;
+        let dm = self.settings.motor_inertia;
+        let coulomb = c1 != 0.0 || c2 != 0.0 || a1 != 0.0 || a2 != 0.0;
+        let inertia = dm.iter().any(|v| *v != 0.0);
         let n = if coulomb {
             self.settings.substeps.max(MIN_SUBSTEPS_WITH_COULOMB)
         } else {
             self.settings.substeps
         };
-        if reset.is_none() && !coulomb {
+        // A PID reset's torque is sampled at the protocol's rate and held: an external torque.
+        let (d, pd_reset) = match (reset, self.script.reset_law) {
+            (Some(_), ResetLaw::Pid(_)) => (d + self.pid.held, None),
+            (r, _) => (d, r),
+        };
+        if pd_reset.is_none() && !coulomb && !inertia {
             self.x = integrate(&th, &self.x, u, d, self.period_s, n);
             return;
         }
@@ -433,14 +500,18 @@ impl SimBoard {
         let w = RESET_OMEGA_RAD_S;
         let rhs = |x: &State| {
             let mut tau = d;
-            tau[0] -= c1 * (x[1] / eps).tanh();
-            tau[1] -= c2 * (x[3] / eps).tanh();
-            if let Some([t1, t2]) = reset {
+            tau[0] -= c1 * (x[1] / eps).tanh() + a1 * (ATAN_FRICTION_SLOPE * x[1]).atan();
+            tau[1] -= c2 * (x[3] / eps).tanh() + a2 * (ATAN_FRICTION_SLOPE * x[3]).atan();
+            if let Some([t1, t2]) = pd_reset {
                 let e = Vector2::new(wrap_angle(t1 - x[0]), wrap_angle(t2 - x[2]));
                 let v = Vector2::new(x[1], x[3]);
                 tau += th.n(x[2]) * (e * (w * w) - v * (2.0 * w)) + th.p(x[0], x[2]);
             }
-            th.f_disturbed(x, u, tau)
+            if inertia {
+                with_motor_inertia(&th, dm, x, u, tau)
+            } else {
+                th.f_disturbed(x, u, tau)
+            }
         };
         let h = self.period_s / f64::from(n.max(1));
         let mut x = self.x;
@@ -449,6 +520,27 @@ impl SimBoard {
         }
         self.x = x;
     }
+}
+
+/// `f(x, u)` of eq. (1) with the motor's `[ΔM11, ΔM12, ΔM22]` added to `N(φ)` and the joint
+/// torques `tau` (the benchmark's mass matrix, `pendubot_model::Physical`).
+fn with_motor_inertia(th: &Theta, dm: [f64; 3], x: &State, u: f64, tau: Vector2<f64>) -> State {
+    let v = Vector2::new(x[1], x[3]);
+    let mut m = th.n(x[2]);
+    m[(0, 0)] += dm[0];
+    m[(0, 1)] += dm[1];
+    m[(1, 0)] += dm[1];
+    m[(1, 1)] += dm[2];
+    let r = Vector2::new(u, 0.0) + tau
+        - th.o(x[2], x[1], x[3]) * v
+        - th.p(x[0], x[2])
+        - th.q(x[1], x[3]);
+    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+    let a = Vector2::new(
+        (m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det,
+        (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det,
+    );
+    State::new(x[1], a[0], x[3], a[1])
 }
 
 impl Board for SimBoard {
@@ -460,19 +552,42 @@ impl Board for SimBoard {
             // The disturbance and the reset window are sampled at the middle of the period.
             let tm = self.t + 0.5 * self.period_s;
             let mut d = self.disturbance(tm);
+            let hold = u64::from(self.settings.noise_hold_periods.max(1));
+            let redraw = self.k.is_multiple_of(hold);
             if self.settings.torque_noise_nm > 0.0 {
-                d[0] += self.settings.torque_noise_nm * Self::gaussian(&mut self.torque_rng);
+                if redraw {
+                    self.torque_noise =
+                        self.settings.torque_noise_nm * Self::gaussian(&mut self.torque_rng);
+                }
+                d[0] += self.torque_noise;
             }
             let reset = if self.script.resets.is_empty() {
                 None
             } else {
                 self.reset_at(tm)
             };
+            if let (Some(target), ResetLaw::Pid(pid)) = (reset, self.script.reset_law) {
+                // Sampled on the protocol's grid from t = 0 (every 2 ms), held in between.
+                let every = (pid.sample_s / self.period_s).round().max(1.0) as u64;
+                if !self.resetting || self.k.is_multiple_of(every) {
+                    self.pid.sample(&pid, &self.settings.plant, &self.x, target);
+                }
+            }
             self.resetting = reset.is_some();
             let u = if self.resetting { 0.0 } else { self.applied };
             self.advance(u, d, reset);
             self.t += self.period_s;
+            self.k += 1;
             self.motor_start = self.applied;
+        }
+        let hold = u64::from(self.settings.noise_hold_periods.max(1));
+        let sigma = self.settings.velocity_noise_rad_s;
+        // Read r (from 0) follows r simulated periods: a draw at every hold-th read.
+        if sigma > 0.0 && self.k.is_multiple_of(hold) {
+            self.velocity_noise = [
+                sigma * Self::gaussian(&mut self.velocity_rng),
+                sigma * Self::gaussian(&mut self.velocity_rng),
+            ];
         }
         let sample = Angles {
             phi1: self.measure(self.x[0]),
@@ -537,6 +652,12 @@ impl Board for SimBoard {
         Some(crate::EmergencyZero::new(move || {
             flag.store(true, std::sync::atomic::Ordering::Relaxed)
         }))
+    }
+
+    /// The velocity noise of the last read (`velocity_noise_rad_s`, held `noise_hold_periods`),
+    /// `None` while it is off.
+    fn velocity_perturbation(&self) -> Option<[f64; 2]> {
+        (self.settings.velocity_noise_rad_s > 0.0).then_some(self.velocity_noise)
     }
 }
 
@@ -1074,5 +1195,117 @@ mod tests {
         assert_eq!(b.applied_torque(), 0.0);
         b.write_torque(3.0).unwrap();
         assert_eq!(b.applied_torque(), 0.0);
+    }
+
+    #[test]
+    fn velocity_noise_is_held_for_its_periods_and_reaches_nothing_but_the_loop() {
+        let s = SimSettings {
+            velocity_noise_rad_s: 0.3,
+            noise_hold_periods: 4,
+            ..SimSettings::default()
+        };
+        let mut b = board(s.clone(), Equilibrium::Rest.state());
+        let mut seen = Vec::new();
+        for _ in 0..4000 {
+            b.read_angles().unwrap();
+            seen.push(b.velocity_perturbation().unwrap());
+        }
+        // Held over each block of 4 reads, a new draw at each block.
+        for block in seen.chunks(4) {
+            assert!(block.iter().all(|v| v == &block[0]), "{block:?}");
+        }
+        assert!(
+            seen.chunks(4)
+                .zip(seen.chunks(4).skip(1))
+                .all(|(a, b)| a[0] != b[0])
+        );
+        let draws: Vec<f64> = seen.iter().step_by(4).flat_map(|v| *v).collect();
+        let sd = (draws.iter().map(|d| d * d).sum::<f64>() / draws.len() as f64).sqrt();
+        assert!((sd - 0.3).abs() < 0.03, "sd {sd}");
+        // The plant does not feel it (bit for bit the quiet board's), and without it the board
+        // has none to give.
+        let mut quiet = board(SimSettings::default(), Equilibrium::Rest.state());
+        for _ in 0..4000 {
+            quiet.read_angles().unwrap();
+        }
+        assert_eq!(b.true_state(), quiet.true_state());
+        assert_eq!(quiet.velocity_perturbation(), None);
+    }
+
+    #[test]
+    fn negative_friction_runs_and_feeds_energy_in() {
+        // The benchmark's model criterion: viscous and atan Coulomb friction down to −0.1, −0.2.
+        let x0 = State::new(std::f64::consts::PI, 0.5, 0.0, 0.0);
+        let energy = |s: SimSettings| {
+            let mut b = board(s, x0);
+            for _ in 0..2000 {
+                b.read_angles().unwrap();
+            }
+            let x = b.true_state();
+            assert!(x.iter().all(|v| v.is_finite()), "{x:?}");
+            Theta::PAPER.w_r(&x)
+        };
+        let base = SimSettings {
+            encoder_counts_per_rev: 0,
+            ..SimSettings::default()
+        };
+        let lossless = energy(SimSettings {
+            plant: Theta {
+                theta6: 0.0,
+                theta7: 0.0,
+                ..Theta::PAPER
+            },
+            ..base.clone()
+        });
+        let pumped = energy(SimSettings {
+            plant: Theta {
+                theta6: -0.01,
+                theta7: 0.0,
+                ..Theta::PAPER
+            },
+            ..base.clone()
+        });
+        let atan = energy(SimSettings {
+            plant: Theta {
+                theta6: 0.0,
+                theta7: 0.0,
+                ..Theta::PAPER
+            },
+            atan_friction_nm: [-0.005, 0.0],
+            ..base.clone()
+        });
+        assert!(
+            pumped > lossless + 1e-4 && atan > lossless + 1e-4,
+            "{lossless} {pumped} {atan}"
+        );
+        let damped = energy(SimSettings {
+            plant: Theta {
+                theta6: 0.0,
+                theta7: 0.0,
+                ..Theta::PAPER
+            },
+            atan_friction_nm: [0.005, 0.0],
+            ..base
+        });
+        assert!(damped < lossless - 1e-4);
+    }
+
+    #[test]
+    fn motor_inertia_slows_the_shoulder_as_the_benchmarks_mass_matrix_says() {
+        let th = Theta::PAPER;
+        let dm = [0.01, -0.002, 0.003];
+        let x = State::new(0.3, 0.0, 0.2, 0.0);
+        let f = with_motor_inertia(&th, dm, &x, 1.0, Vector2::zeros());
+        let mut m = th.n(x[2]);
+        m[(0, 0)] += dm[0];
+        m[(0, 1)] += dm[1];
+        m[(1, 0)] += dm[1];
+        m[(1, 1)] += dm[2];
+        let r = Vector2::new(1.0, 0.0) - th.p(x[0], x[2]);
+        let a = m.try_inverse().unwrap() * r;
+        assert!((f[1] - a[0]).abs() < 1e-9 && (f[3] - a[1]).abs() < 1e-9);
+        // Zero extra inertia is the plain model.
+        let plain = with_motor_inertia(&th, [0.0; 3], &x, 1.0, Vector2::zeros());
+        assert!((plain - th.f(&x, 1.0)).norm() < 1e-9);
     }
 }

@@ -23,8 +23,10 @@
 )]
 
 mod config_error;
+mod physical;
 mod theta_range;
 pub use config_error::ConfigError;
+pub use physical::{ATAN_FRICTION_SLOPE, PHYSICAL_KEYS, Physical};
 pub use theta_range::{MAX_GRAVITY, MAX_THETA, THETA_KEYS};
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};

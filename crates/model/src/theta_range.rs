@@ -18,15 +18,30 @@ impl Theta {
     /// `N(φ)` positive definite for every φ2 (θ1 θ2 > θ3²). The error's key is `theta1` …
     /// `theta7` or `gravity`, relative to the table θ is read from; NaN is out of every range.
     pub fn check_range(&self) -> Result<(), ConfigError> {
+        self.check_range_with(false)
+    }
+
+    /// [`Theta::check_range`], with θ6 and θ7 in [−[`MAX_THETA`], [`MAX_THETA`]] when
+    /// `signed_friction`: a simulated plant (`[sim.plant]`), which the benchmark's model
+    /// criterion gives negative viscous friction.
+    pub fn check_range_with(&self, signed_friction: bool) -> Result<(), ConfigError> {
         for (i, v) in self.to_array().into_iter().enumerate() {
             let positive = i < 5;
             let ok = if positive {
                 v > 0.0 && v <= MAX_THETA
+            } else if signed_friction {
+                v.abs() <= MAX_THETA
             } else {
                 (0.0..=MAX_THETA).contains(&v)
             };
             if !ok {
-                let range = if positive { "(0, " } else { "[0, " };
+                let range = if positive {
+                    "(0, ".to_string()
+                } else if signed_friction {
+                    format!("[-{MAX_THETA}, ")
+                } else {
+                    "[0, ".to_string()
+                };
                 return Err(ConfigError::at_key(
                     THETA_KEYS[i],
                     format!("must be in {range}{MAX_THETA}], got {v:?}"),

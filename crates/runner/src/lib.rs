@@ -129,6 +129,9 @@ impl<B: Board, L: Law> ControlLoop<B, L> {
             }
             self.active = true;
         }
+        if let Some(dv) = self.board.velocity_perturbation() {
+            self.law.perturb_velocity(dv);
+        }
         let out = self.law.step(Vector2::new(y.phi1, y.phi2), periods, plan);
         if out.fault {
             return Err(self.fail(LoopFault::Estimate));

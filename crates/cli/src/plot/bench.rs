@@ -8,8 +8,8 @@ use super::{
 use anyhow::Result;
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
-    CriterionScore, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode, RobustnessReport,
-    TracePoint,
+    Case, CriterionScore, DfkiV2Report, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode,
+    RobustnessReport, TracePoint,
 };
 use plotters::prelude::*;
 use std::path::Path;
@@ -78,132 +78,301 @@ fn draw_global(root: &Area<'_>, report: &GlobalReport) -> DrawResult {
 /// One panel per criterion: success against the parameter.
 pub fn robustness(path: &Path, report: &RobustnessReport) -> Result<()> {
     register_font()?;
-    save_png(path, (1400, 900), |root| draw_robustness(root, report))
+    save_png(path, (1500, 1100), |root| draw_robustness(root, report))
 }
 
-fn draw_robustness(root: &Area<'_>, report: &RobustnessReport) -> DrawResult {
-    let (title, body) = root.split_vertically(40);
-    title.draw(&Text::new(
-        format!(
-            "bench robustness: overall {:.3} (green: success, red: failure)",
-            report.overall
-        ),
+/// The plot of `bench robustness --protocol dfki-v2`: the model parameters one panel each,
+/// then the other five criteria and `angle_noise`.
+pub fn dfki_v2(path: &Path, report: &DfkiV2Report) -> Result<()> {
+    register_font()?;
+    save_png(path, (1500, 1100), |root| draw_dfki_v2(root, report))
+}
+
+/// One panel's x axis: what it shows, the factor from a case's value to it, the nominal.
+struct XAxis<'a> {
+    desc: &'a str,
+    /// x = value × factor (1000 for a delay in ms).
+    factor: f64,
+    nominal: Option<f64>,
+}
+
+fn title(root: &Area<'_>, text: String) -> DrawResult {
+    root.draw(&Text::new(
+        text,
         (14, 10),
         (FAMILY, 20).into_font().color(&BLACK),
     ))?;
-    let panels = body.split_evenly((2, 3));
-    let c = &report.criteria;
-    model_panel(&panels[0], &c.model)?;
-    line_panel(
-        &panels[1],
-        "measurement noise",
-        "angle noise σ [rad]",
-        &c.measurement_noise,
-    )?;
-    line_panel(
-        &panels[2],
-        "torque noise",
-        "torque noise σ [N·m]",
-        &c.torque_noise,
-    )?;
-    line_panel(
-        &panels[3],
-        "motor response",
-        "k of u ← u + k(u_cmd − u)",
-        &c.motor_response,
-    )?;
-    line_panel(&panels[4], "delay", "delay of the angles [s]", &c.delay)?;
-    line_panel(
-        &panels[5],
-        "perturbation",
-        "run (3 Gaussian pulses)",
-        &c.perturbation,
-    )?;
     Ok(())
 }
 
-/// The model-mismatch cases as a grid: one row per parameter, one column per value.
-fn model_panel(area: &Area, crit: &CriterionScore) -> DrawResult {
+/// The model cases, one small panel per parameter (at most 10, in two rows of five), each
+/// against the parameter's value (`x` of a case) with its nominal marked.
+fn model_panels(
+    area: &Area,
+    crit: &CriterionScore,
+    x: impl Fn(&Case) -> (f64, Option<f64>, &'static str),
+) -> DrawResult {
     let mut params: Vec<&str> = Vec::new();
     for c in &crit.cases {
         if !params.contains(&c.parameter.as_str()) {
             params.push(&c.parameter);
         }
     }
-    let cols = crit
-        .cases
-        .iter()
-        .filter(|c| c.parameter == params[0])
-        .count()
-        .max(1);
-    let rows = params.len().max(1);
-    let mut chart = ChartBuilder::on(area)
-        .caption(format!("model mismatch: {:.3}", crit.score), (FAMILY, 17))
-        .margin(8)
-        .x_label_area_size(40)
-        .y_label_area_size(10)
-        .build_cartesian_2d(0.0..cols as f64, 0.0..rows as f64)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .disable_y_axis()
-        .x_desc("value index (θ1–θ5: ×0.75…1.25, θ6, θ7: ×0…2, Coulomb 0…0.2 N·m)")
-        .label_style((FAMILY, 12))
-        .axis_desc_style((FAMILY, 12))
-        .draw()?;
-    for (r, p) in params.iter().enumerate() {
-        let row = (rows - 1 - r) as f64;
-        for (j, c) in crit.cases.iter().filter(|c| c.parameter == *p).enumerate() {
-            let color = if c.success { PASS } else { FAIL };
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(j as f64 + 0.05, row + 0.05), (j as f64 + 0.95, row + 0.95)],
-                color.filled(),
-            )))?;
-        }
-        chart.draw_series(std::iter::once(Text::new(
-            p.to_string(),
-            (0.2, row + 0.75),
-            (FAMILY, 13).into_font().color(&WHITE),
-        )))?;
+    let (head, grid) = area.split_vertically(28);
+    head.draw(&Text::new(
+        format!(
+            "model: {:.3} ({} of {} cases)",
+            crit.score,
+            crit.cases.iter().filter(|c| c.success).count(),
+            crit.cases.len()
+        ),
+        (14, 4),
+        (FAMILY, 17).into_font().color(&BLACK),
+    ))?;
+    let panels = grid.split_evenly((2, 5));
+    for (p, panel) in params.iter().zip(&panels) {
+        let cases: Vec<Case> = crit
+            .cases
+            .iter()
+            .filter(|c| c.parameter == *p)
+            .map(|c| Case {
+                value: x(c).0,
+                ..c.clone()
+            })
+            .collect();
+        let (nominal, desc) =
+            crit.cases
+                .iter()
+                .find(|c| c.parameter == *p)
+                .map_or((None, ""), |c| {
+                    let (_, n, d) = x(c);
+                    (n, d)
+                });
+        let passed = cases.iter().filter(|c| c.success).count();
+        line_panel(
+            panel,
+            &format!("{p}: {passed}/{}", cases.len()),
+            &cases,
+            &XAxis {
+                desc,
+                factor: 1.0,
+                nominal,
+            },
+            14,
+        )?;
     }
     Ok(())
 }
 
-/// Success (or the fraction of successful runs) against the parameter.
-fn line_panel(area: &Area, name: &str, x_desc: &str, crit: &CriterionScore) -> DrawResult {
-    let x0 = crit.cases.first().map_or(0.0, |c| c.value);
-    let mut x1 = crit.cases.last().map_or(1.0, |c| c.value);
-    if x1 <= x0 {
+fn draw_robustness(root: &Area<'_>, report: &RobustnessReport) -> DrawResult {
+    let (head, body) = root.split_vertically(40);
+    title(
+        &head,
+        format!(
+            "bench robustness: overall {:.3} (green: success, red: failure; dashed: nominal)",
+            report.overall
+        ),
+    )?;
+    let (top, bottom) = body.split_vertically(body.dim_in_pixel().1 * 9 / 20);
+    let c = &report.criteria;
+    model_panels(&top, &c.model, |c| {
+        if c.parameter.starts_with("coulomb") {
+            (c.value, Some(0.0), "Coulomb friction [N·m]")
+        } else {
+            (c.value, Some(1.0), "scale factor")
+        }
+    })?;
+    let panels = bottom.split_evenly((2, 3));
+    let criteria = [
+        (
+            "measurement noise",
+            &c.measurement_noise,
+            "angle noise σ [rad]",
+            1.0,
+            0.0,
+        ),
+        (
+            "torque noise",
+            &c.torque_noise,
+            "torque noise σ [N·m]",
+            1.0,
+            0.0,
+        ),
+        (
+            "motor response",
+            &c.motor_response,
+            "k of u ← u + k(u_cmd − u) per period",
+            1.0,
+            1.0,
+        ),
+        ("delay", &c.delay, "delay of the angles [ms]", 1000.0, 0.0),
+        (
+            "perturbation",
+            &c.perturbation,
+            "run (3 Gaussian pulses)",
+            1.0,
+            f64::NAN,
+        ),
+    ];
+    for ((name, crit, desc, factor, nominal), panel) in criteria.into_iter().zip(&panels) {
+        criterion_panel(panel, name, crit, desc, factor, nominal)?;
+    }
+    Ok(())
+}
+
+fn draw_dfki_v2(root: &Area<'_>, report: &DfkiV2Report) -> DrawResult {
+    let (head, body) = root.split_vertically(40);
+    title(
+        &head,
+        format!(
+            "bench robustness --protocol dfki-v2: overall {:.3} (model criterion: {} form; green: success, red: failure; dashed: nominal)",
+            report.overall, report.model_form
+        ),
+    )?;
+    let (top, bottom) = body.split_vertically(body.dim_in_pixel().1 * 9 / 20);
+    let c = &report.criteria;
+    model_panels(&top, &c.model, |c| match c.scale {
+        Some(s) => (s, Some(1.0), "scale factor"),
+        None => {
+            let desc = match c.parameter.as_str() {
+                "Ir" => "Ir [kg·m²]",
+                "b1" | "b2" => "viscous friction [N·m·s]",
+                _ => "cf of cf·atan(100 φ̇) [N·m]",
+            };
+            (c.value, c.nominal, desc)
+        }
+    })?;
+    let panels = bottom.split_evenly((2, 3));
+    let criteria = [
+        (
+            "velocity noise",
+            &c.velocity_noise,
+            "velocity noise σ [rad/s] (held 2 ms)",
+            1.0,
+            0.0,
+        ),
+        (
+            "torque noise",
+            &c.torque_noise,
+            "torque noise σ [N·m] (held 2 ms)",
+            1.0,
+            0.0,
+        ),
+        (
+            "motor response",
+            &c.motor_response,
+            "k of u ← u + k(u_cmd − u) per 2 ms",
+            1.0,
+            1.0,
+        ),
+        ("delay", &c.delay, "delay of the angles [ms]", 1000.0, 0.0),
+        (
+            "perturbation",
+            &c.perturbation,
+            "run (Gaussian pulses)",
+            1.0,
+            f64::NAN,
+        ),
+        (
+            "angle noise (ours, outside the mean)",
+            &report.angle_noise,
+            "angle noise σ [rad]",
+            1.0,
+            0.0,
+        ),
+    ];
+    for ((name, crit, desc, factor, nominal), panel) in criteria.into_iter().zip(&panels) {
+        criterion_panel(panel, name, crit, desc, factor, nominal)?;
+    }
+    Ok(())
+}
+
+fn criterion_panel(
+    area: &Area,
+    name: &str,
+    crit: &CriterionScore,
+    desc: &str,
+    factor: f64,
+    nominal: f64,
+) -> DrawResult {
+    line_panel(
+        area,
+        &format!("{name}: {:.3}", crit.score),
+        &crit.cases,
+        &XAxis {
+            desc,
+            factor,
+            nominal: (!nominal.is_nan()).then_some(nominal),
+        },
+        17,
+    )
+}
+
+/// Success (or the fraction of successful runs) against the parameter's value, the nominal
+/// marked by a dashed vertical line.
+fn line_panel(area: &Area, caption: &str, cases: &[Case], axis: &XAxis, font: u32) -> DrawResult {
+    let xs: Vec<f64> = cases.iter().map(|c| c.value * axis.factor).collect();
+    let x0 = xs.iter().copied().fold(f64::INFINITY, f64::min).min(1e300);
+    let mut x1 = xs
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(-1e300);
+    let x0 = if x0.is_finite() { x0 } else { 0.0 };
+    if x1.partial_cmp(&x0) != Some(std::cmp::Ordering::Greater) {
         x1 = x0 + 1.0;
     }
-    let pad = 0.03 * (x1 - x0);
+    let pad = 0.05 * (x1 - x0);
     let mut chart = ChartBuilder::on(area)
-        .caption(format!("{name}: {:.3}", crit.score), (FAMILY, 17))
+        .caption(caption, (FAMILY, font))
         .margin(8)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
+        .x_label_area_size(36)
+        .y_label_area_size(40)
         .build_cartesian_2d((x0 - pad)..(x1 + pad), -0.05..1.05)?;
     chart
         .configure_mesh()
-        .x_desc(x_desc)
+        .x_desc(axis.desc)
         .y_desc("successful fraction")
-        .x_labels(6)
-        .label_style((FAMILY, 12))
-        .axis_desc_style((FAMILY, 13))
+        .x_labels(5)
+        .x_label_formatter(&|v| {
+            let a = v.abs();
+            if a < 1e-12 {
+                "0".to_string()
+            } else if !(1e-2..1e4).contains(&a) {
+                format!("{v:.0e}")
+            } else {
+                format!("{v:.3}")
+                    .trim_end_matches('0')
+                    .trim_end_matches('.')
+                    .to_string()
+            }
+        })
+        .label_style((FAMILY, 11))
+        .axis_desc_style((FAMILY, 12))
         .draw()?;
-    let pts: Vec<(f64, f64)> = crit
-        .cases
+    if let Some(n) = axis.nominal.map(|n| n * axis.factor)
+        && (x0 - pad..=x1 + pad).contains(&n)
+    {
+        chart.draw_series(DashedLineSeries::new(
+            [(n, -0.05), (n, 1.05)],
+            3,
+            3,
+            BLUE.mix(0.6).stroke_width(1),
+        ))?;
+    }
+    let pts: Vec<(f64, f64)> = cases
         .iter()
-        .map(|c| (c.value, c.successes as f64 / c.runs.max(1) as f64))
+        .zip(&xs)
+        .map(|(c, &x)| (x, c.successes as f64 / c.runs.max(1) as f64))
         .collect();
     chart.draw_series(LineSeries::new(pts.clone(), BLACK.mix(0.4)))?;
     chart.draw_series(
-        crit.cases
+        cases
             .iter()
             .zip(&pts)
-            .map(|(c, &p)| Circle::new(p, 5, if c.success { PASS } else { FAIL }.filled())),
+            .map(|(c, &p)| Circle::new(p, 4, if c.success { PASS } else { FAIL }.filled())),
     )?;
-    if crit.cases.iter().any(|c| c.runs > 1) {
+    if cases.iter().any(|c| c.runs > 1) {
         chart.draw_series(DashedLineSeries::new(
             [(x0 - pad, 0.5), (x1 + pad, 0.5)],
             4,
@@ -235,13 +404,22 @@ fn shade<DB: DrawingBackend>(
     >,
     resets: &[Reset],
     (y0, y1): (f64, f64),
+    t1: f64,
 ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    chart.draw_series(resets.iter().map(|r| {
-        Rectangle::new(
-            [(r.t_start_s, y0), (r.t_start_s + r.duration_s, y1)],
-            SHADE.filled(),
-        )
-    }))?;
+    // Clipped to the panel: plotters draws an element's coordinates outside the axes' range
+    // beyond the plotting area.
+    chart.draw_series(
+        resets
+            .iter()
+            .map(|r| {
+                (
+                    r.t_start_s.clamp(0.0, t1),
+                    (r.t_start_s + r.duration_s).clamp(0.0, t1),
+                )
+            })
+            .filter(|(a, b)| b > a)
+            .map(|(a, b)| Rectangle::new([(a, y0), (b, y1)], SHADE.filled())),
+    )?;
     Ok(())
 }
 
@@ -272,7 +450,7 @@ fn draw_knockdown(
         whole: false,
     };
     let mut chart = strip(&panels[0], (0.0, t1), (y0, y1), upper("φ1, φ2 [rad]"))?;
-    shade(&mut chart, resets, (y0, y1))?;
+    shade(&mut chart, resets, (y0, y1), t1)?;
     for (i, color, name) in [(0usize, PHI1, "φ1"), (1, PHI2, "φ2")] {
         let mut segs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
         for p in trace {
@@ -307,7 +485,7 @@ fn draw_knockdown(
         (y0, y1),
         upper("tip height / (l1 + l2)"),
     )?;
-    shade(&mut chart, resets, (y0, y1))?;
+    shade(&mut chart, resets, (y0, y1), t1)?;
     chart.draw_series(DashedLineSeries::new(
         [(0.0, KNOCKDOWN_UP_FRACTION), (t1, KNOCKDOWN_UP_FRACTION)],
         4,
@@ -321,7 +499,7 @@ fn draw_knockdown(
     // q.
     let (y0, y1) = (-3.6, 3.0);
     let mut chart = strip(&panels[2], (0.0, t1), (y0, y1), Q_AXES)?;
-    shade(&mut chart, resets, (y0, y1))?;
+    shade(&mut chart, resets, (y0, y1), t1)?;
     chart.draw_series(LineSeries::new(
         trace.iter().map(|p| (p.t, f64::from(p.q))),
         BLACK.stroke_width(2),

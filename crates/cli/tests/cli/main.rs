@@ -18,3 +18,4 @@ mod hardening2;
 mod log_checks;
 mod logs;
 mod planner_budget;
+mod protocols;

@@ -170,6 +170,11 @@ pub struct Hybrid {
     plan_suspended_until: f64,
     /// Back-offs since a planned throw last landed and held: each doubles the next one.
     plan_backoffs: u32,
+    /// The perturbation of the estimate's velocities for the next period, rad/s
+    /// ([`Hybrid::perturb_velocity`]).
+    dv: [f64; 2],
+    /// The estimate the last period acted on: x̂ with `dv` added.
+    x_read: State,
 }
 
 impl Hybrid {
@@ -197,7 +202,17 @@ impl Hybrid {
             landed_from_plan: false,
             plan_suspended_until: f64::NEG_INFINITY,
             plan_backoffs: 0,
+            dv: [0.0; 2],
+            x_read: State::zeros(),
         }
+    }
+
+    /// Adds `dv` to the velocities of the estimate that the next period's supervisor, law and
+    /// planner read — not to the observer's own state, which goes on from its unperturbed
+    /// estimate. The simulated board's velocity noise (the benchmark's noise on the measured
+    /// velocities) comes in here; it stays until the next call.
+    pub fn perturb_velocity(&mut self, dv: [f64; 2]) {
+        self.dv = dv;
     }
 
     /// The parameters it runs on.
@@ -210,9 +225,10 @@ impl Hybrid {
         self.mode
     }
 
-    /// The current estimate.
+    /// The current estimate, as the last period read it (with [`Hybrid::perturb_velocity`]'s
+    /// perturbation).
     pub fn x_hat(&self) -> State {
-        self.observer.x_hat
+        self.x_read
     }
 
     /// The loop time of the current estimate, s (0 at the first period): the clock plans
@@ -298,6 +314,8 @@ impl Hybrid {
             });
             self.observer.x_hat
         };
+        let x_hat = x_hat + State::new(0.0, self.dv[0], 0.0, self.dv[1]);
+        self.x_read = x_hat;
         let first = jump.is_some();
         if !x_hat.iter().all(|v| v.is_finite()) {
             self.u_prev = 0.0;

@@ -540,3 +540,35 @@ fn output_is_saturated_and_a_bad_estimate_faults_to_zero() {
     assert!(bad.fault);
     assert_eq!(bad.u, 0.0);
 }
+
+#[test]
+fn a_velocity_perturbation_reaches_the_law_and_the_estimate_but_not_the_observer() {
+    let y = Vector2::new(0.01, -0.02);
+    let dv = [0.7, -0.4];
+    let mut clean = Hybrid::new(paper_params());
+    let mut noisy = Hybrid::new(paper_params());
+    for k in 0..20 {
+        let on = (5..15).contains(&k);
+        noisy.perturb_velocity(if on { dv } else { [0.0; 2] });
+        let a = clean.step(y);
+        let b = noisy.step(y);
+        // What the supervisor, the law and the planner read: x̂ plus the perturbation, on the
+        // velocities only; the observer's own state: never perturbed.
+        let d = b.x_hat - noisy.observer.x_hat;
+        let want = if on { dv } else { [0.0; 2] };
+        assert_eq!([d[0], d[2]], [0.0, 0.0], "{k}");
+        assert!(
+            (d[1] - want[0]).abs() < 1e-12 && (d[3] - want[1]).abs() < 1e-12,
+            "{k}: {d:?}"
+        );
+        assert_eq!(noisy.x_hat(), b.x_hat);
+        if k < 5 {
+            assert_eq!(a, b);
+        }
+        if k == 5 {
+            // Same observer state, different estimate read, different command.
+            assert_eq!(clean.observer.x_hat, noisy.observer.x_hat);
+            assert_ne!(a.u, b.u);
+        }
+    }
+}

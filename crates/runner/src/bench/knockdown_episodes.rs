@@ -4,7 +4,7 @@
 use super::{Bench, Failure, Quantiles, command, linspace, par_map, run_seed};
 use crate::sim::SimRun;
 use pendubot_daq::DaqError;
-use pendubot_daq::sim::{Reset, Script};
+use pendubot_daq::sim::{PidReset, Reset, ResetLaw, Script};
 use pendubot_model::{State, wrap_angle};
 use serde::Serialize;
 
@@ -19,6 +19,61 @@ pub struct KnockdownOptions {
     pub l1_m: f64,
     /// Drawn length of link 2, m.
     pub l2_m: f64,
+    /// The protocol: resets and their law.
+    pub protocol: KnockdownProtocol,
+}
+
+/// The knock-down protocols.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum KnockdownProtocol {
+    /// This project's (`bench knockdown` without `--protocol`): resets by a critically damped
+    /// PD shaped by the true plant ([`ResetLaw::Pd`]).
+    #[default]
+    Pendubot,
+    /// The ICRA 2025 global-policy protocol (`leaderboard/pendubot/simulation_v3`, the
+    /// `GlobalPolicyTestingControllerV2`): resets by its PID with gravity compensation on both
+    /// joints at 500 Hz ([`PidReset::ICRA2025`]), each starting on the 2 ms grid, toward
+    /// joint angles U[−π, π) in its coordinates (hanging = 0).
+    Icra2025Sim,
+}
+
+impl KnockdownProtocol {
+    /// The name `--protocol` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            KnockdownProtocol::Pendubot => "pendubot",
+            KnockdownProtocol::Icra2025Sim => "icra2025-sim",
+        }
+    }
+
+    /// The resets' law.
+    pub fn reset_law(self) -> ResetLaw {
+        match self {
+            KnockdownProtocol::Pendubot => ResetLaw::Pd,
+            KnockdownProtocol::Icra2025Sim => ResetLaw::Pid(PidReset::ICRA2025),
+        }
+    }
+
+    /// The resets of episode `seed` under this protocol.
+    pub fn resets(self, seed: u64) -> Vec<Reset> {
+        let resets = knockdown_resets(seed);
+        match self {
+            KnockdownProtocol::Pendubot => resets,
+            KnockdownProtocol::Icra2025Sim => {
+                let dt = PidReset::ICRA2025.sample_s;
+                resets
+                    .into_iter()
+                    .map(|r| Reset {
+                        // The first 500 Hz step at or after the drawn time.
+                        t_start_s: (r.t_start_s / dt - 1e-9).ceil() * dt,
+                        duration_s: r.duration_s,
+                        // q1 = φ1 − π: the protocol's q1* in [−π, π) is φ1* = q1* + π.
+                        target: [r.target[0] + std::f64::consts::PI, r.target[1]],
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// Episode length, s.
@@ -83,6 +138,8 @@ pub struct KnockdownEpisode {
 /// The report of `bench knockdown`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct KnockdownReport {
+    /// The protocol (`pendubot`, `icra2025-sim`).
+    pub protocol: &'static str,
     /// Episodes.
     pub runs: usize,
     /// Mean of the episodes' scores.
@@ -123,9 +180,10 @@ fn knockdown_episode(
     seed: u64,
     mut trace: Option<(&mut Vec<TracePoint>, u64)>,
 ) -> Result<KnockdownEpisode, DaqError> {
-    let resets = knockdown_resets(seed);
+    let resets = opts.protocol.resets(seed);
     let script = Script {
         resets: resets.clone(),
+        reset_law: opts.protocol.reset_law(),
         ..Script::default()
     };
     let mut settings = bench.sim.clone();
@@ -194,6 +252,9 @@ fn knockdown_episode(
         "--duration".into(),
         format!("{KNOCKDOWN_DURATION_S:?}"),
     ];
+    if opts.protocol == KnockdownProtocol::Icra2025Sim {
+        args.extend(["--reset-law".into(), "icra2025".into()]);
+    }
     for r in &resets {
         args.push("--reset".into());
         args.push(format!(
@@ -239,6 +300,7 @@ pub fn knockdown(
         })
         .collect();
     Ok(KnockdownReport {
+        protocol: opts.protocol.name(),
         runs: opts.runs,
         score: episodes.iter().map(|e| e.score).sum::<f64>() / n,
         uptime_s: episodes.iter().map(|e| e.uptime_s).sum::<f64>() / n,
@@ -260,5 +322,5 @@ pub fn knockdown_trace(
 ) -> Result<(KnockdownEpisode, Vec<Reset>, Vec<TracePoint>), DaqError> {
     let mut points = Vec::new();
     let e = knockdown_episode(bench, opts, seed, Some((&mut points, decimate.max(1))))?;
-    Ok((e, knockdown_resets(seed), points))
+    Ok((e, opts.protocol.resets(seed), points))
 }

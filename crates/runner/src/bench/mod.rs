@@ -15,10 +15,12 @@
 //!
 //! Not real-time code: it allocates and spawns threads freely.
 
+mod dfki_v2;
 mod global_runs;
 mod knockdown_episodes;
 mod robustness_criteria;
 
+pub use dfki_v2::*;
 pub use global_runs::*;
 pub use knockdown_episodes::*;
 pub use robustness_criteria::*;

@@ -77,6 +77,12 @@ pub struct Case {
     /// The scale factor for a θ, N·m for Coulomb friction, σ for noise, k, s of delay, the
     /// run's index for a perturbation.
     pub value: f64,
+    /// The parameter's nominal value, where the case varies a model parameter (`dfki-v2`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nominal: Option<f64>,
+    /// `value / nominal`, where the protocol scales the parameter (`dfki-v2`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
     /// Whether it passed.
     pub success: bool,
     /// Runs that ended near A_u (for the noise criteria, out of `runs`).
@@ -124,10 +130,12 @@ pub struct RobustnessReport {
     pub failures: Vec<Failure>,
 }
 
+/// A criterion of either protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Crit {
+pub(super) enum Crit {
     Model,
     MeasurementNoise,
+    VelocityNoise,
     TorqueNoise,
     MotorResponse,
     Delay,
@@ -136,15 +144,18 @@ enum Crit {
 
 /// One robustness episode, fully described.
 #[derive(Debug, Clone)]
-struct Episode {
-    crit: Crit,
-    parameter: String,
-    value: f64,
-    seed: u64,
-    settings: SimSettings,
-    script: Script,
+pub(super) struct Episode {
+    pub(super) crit: Crit,
+    pub(super) parameter: String,
+    pub(super) value: f64,
+    /// The parameter's nominal value and, where it is scaled, the factor.
+    pub(super) nominal: Option<f64>,
+    pub(super) scale: Option<f64>,
+    pub(super) seed: u64,
+    pub(super) settings: SimSettings,
+    pub(super) script: Script,
     /// The `pendubot sim` arguments beyond the prefix.
-    args: Vec<String>,
+    pub(super) args: Vec<String>,
 }
 
 /// The three perturbation pulses of run `seed`: each peak 1 + U·0.5 s after the previous one
@@ -178,6 +189,8 @@ fn episodes(bench: &Bench, opts: &RobustnessOptions) -> Vec<Episode> {
             crit,
             parameter: parameter.to_string(),
             value,
+            nominal: None,
+            scale: None,
             seed: 0,
             settings,
             script,
@@ -301,11 +314,22 @@ fn episodes(bench: &Bench, opts: &RobustnessOptions) -> Vec<Episode> {
         );
     }
     // Seeds from the index; the perturbations drawn from the episode's seed.
-    for (i, e) in out.iter_mut().enumerate() {
-        e.seed = run_seed(opts.seed, i);
+    finish_episodes(&mut out, opts.seed, perturbation_pulses);
+    out
+}
+
+/// The seeds and the reproducing arguments of `eps` (seeded from their index), the
+/// perturbation pulses drawn by `pulses` from each perturbation episode's seed.
+pub(super) fn finish_episodes(
+    eps: &mut [Episode],
+    seed: u64,
+    pulses: impl Fn(u64) -> Vec<GaussianPulse>,
+) {
+    for (i, e) in eps.iter_mut().enumerate() {
+        e.seed = run_seed(seed, i);
         e.settings.seed = e.seed;
         if e.crit == Crit::Perturbation {
-            e.script.gaussian_pulses = perturbation_pulses(e.seed);
+            e.script.gaussian_pulses = pulses(e.seed);
             for g in &e.script.gaussian_pulses {
                 e.args.push("--gauss".into());
                 e.args.push(format!(
@@ -323,18 +347,16 @@ fn episodes(bench: &Bench, opts: &RobustnessOptions) -> Vec<Episode> {
             format!("{ROBUSTNESS_DURATION_S:?}"),
         ]);
     }
-    out
 }
 
-/// `bench robustness`.
-pub fn robustness(
+/// Every episode of `eps` from rest for 10 s: whether each ended near A_u, and its final state.
+pub(super) fn run_episodes(
     bench: &Bench,
-    opts: &RobustnessOptions,
+    eps: &[Episode],
     done: &(dyn Fn(usize) + Sync),
-) -> Result<RobustnessReport, DaqError> {
-    let eps = episodes(bench, opts);
+) -> Result<(Vec<bool>, Vec<[f64; 4]>), DaqError> {
     let x0 = pendubot_model::Equilibrium::Rest.state();
-    let ok = par_map(eps.len(), bench.jobs, done, |i| {
+    let finals = par_map(eps.len(), bench.jobs, done, |i| {
         let e = &eps[i];
         let run = SimRun {
             x0,
@@ -348,34 +370,68 @@ pub fn robustness(
     })
     .into_iter()
     .collect::<Result<Vec<[f64; 4]>, _>>()?;
-    let finals = ok;
-    let ok: Vec<bool> = finals.iter().map(near_upright).collect();
-    let score = |crit: Crit, grouped: bool| {
-        let mut cases: Vec<Case> = Vec::new();
-        for (e, &good) in eps.iter().zip(&ok).filter(|(e, _)| e.crit == crit) {
-            match cases.last_mut() {
-                Some(c) if grouped && c.parameter == e.parameter && c.value == e.value => {
-                    c.runs += 1;
-                    c.successes += usize::from(good);
-                }
-                _ => cases.push(Case {
-                    parameter: e.parameter.clone(),
-                    value: e.value,
-                    success: false,
-                    successes: usize::from(good),
-                    runs: 1,
-                }),
+    let ok = finals.iter().map(near_upright).collect();
+    Ok((ok, finals))
+}
+
+/// The cases of `crit` (runs of one value grouped when `grouped`: a value passes when more
+/// than half of its runs succeed) and its score, the fraction of cases passed.
+pub(super) fn score(eps: &[Episode], ok: &[bool], crit: Crit, grouped: bool) -> CriterionScore {
+    let mut cases: Vec<Case> = Vec::new();
+    for (e, &good) in eps.iter().zip(ok).filter(|(e, _)| e.crit == crit) {
+        match cases.last_mut() {
+            Some(c) if grouped && c.parameter == e.parameter && c.value == e.value => {
+                c.runs += 1;
+                c.successes += usize::from(good);
             }
+            _ => cases.push(Case {
+                parameter: e.parameter.clone(),
+                value: e.value,
+                nominal: e.nominal,
+                scale: e.scale,
+                success: false,
+                successes: usize::from(good),
+                runs: 1,
+            }),
         }
-        for c in &mut cases {
-            c.success = 2 * c.successes > c.runs;
-        }
-        let passed = cases.iter().filter(|c| c.success).count();
-        CriterionScore {
-            score: passed as f64 / cases.len().max(1) as f64,
-            cases,
-        }
-    };
+    }
+    for c in &mut cases {
+        c.success = 2 * c.successes > c.runs;
+    }
+    let passed = cases.iter().filter(|c| c.success).count();
+    CriterionScore {
+        score: passed as f64 / cases.len().max(1) as f64,
+        cases,
+    }
+}
+
+/// The failures among `eps`, with their reproducing commands.
+pub(super) fn failures(
+    bench: &Bench,
+    eps: &[Episode],
+    ok: &[bool],
+    finals: &[[f64; 4]],
+) -> Vec<Failure> {
+    eps.iter()
+        .zip(ok.iter().zip(finals))
+        .filter(|(_, (good, _))| !**good)
+        .map(|(e, (_, x))| Failure {
+            seed: e.seed,
+            command: command(&bench.command_prefix, &e.args),
+            final_state: *x,
+        })
+        .collect()
+}
+
+/// `bench robustness`.
+pub fn robustness(
+    bench: &Bench,
+    opts: &RobustnessOptions,
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<RobustnessReport, DaqError> {
+    let eps = episodes(bench, opts);
+    let (ok, finals) = run_episodes(bench, &eps, done)?;
+    let score = |crit, grouped| score(&eps, &ok, crit, grouped);
     let criteria = Criteria {
         model: score(Crit::Model, false),
         measurement_noise: score(Crit::MeasurementNoise, true),
@@ -396,16 +452,7 @@ pub fn robustness(
     .map(|c| c.score)
     .sum::<f64>()
         / 6.0;
-    let failures = eps
-        .iter()
-        .zip(ok.iter().zip(&finals))
-        .filter(|(_, (good, _))| !**good)
-        .map(|(e, (_, x))| Failure {
-            seed: e.seed,
-            command: command(&bench.command_prefix, &e.args),
-            final_state: *x,
-        })
-        .collect();
+    let failures = failures(bench, &eps, &ok, &finals);
     Ok(RobustnessReport {
         criteria,
         overall,
