@@ -260,10 +260,10 @@ fn episode(
     }
 }
 
-/// Every episode of the protocol, in the criteria's order, angle noise last.
-fn dfki_episodes(bench: &Bench, opts: &DfkiV2Options) -> Vec<Episode> {
-    let base = &bench.sim;
-    let hold = ((DFKI_DT_S / bench.params.ts).round() as u32).max(1);
+/// Every episode of the protocol on the board `base` with the loop period `ts`, in the
+/// criteria's order, angle noise last.
+fn dfki_episodes(base: &SimSettings, ts: f64, opts: &DfkiV2Options) -> Vec<Episode> {
+    let hold = ((DFKI_DT_S / ts).round() as u32).max(1);
     let mut out = Vec::new();
     let mut model = Vec::new();
     match &opts.physical {
@@ -418,7 +418,7 @@ pub fn dfki_v2(
     opts: &DfkiV2Options,
     done: &(dyn Fn(usize) + Sync),
 ) -> Result<DfkiV2Report, DaqError> {
-    let eps = dfki_episodes(bench, opts);
+    let eps = dfki_episodes(&bench.sim, bench.params.ts, opts);
     let (ok, finals) = run_episodes(bench, &eps, done)?;
     let score = |crit, grouped| score(&eps, &ok, crit, grouped);
     let criteria = DfkiV2Criteria {
@@ -488,6 +488,84 @@ mod tests {
         );
         let (q, _) = with_physical(&p, "m2r2", 0.1);
         assert!((q.mass_kg[1] * q.com_m[1] - 0.1).abs() < 1e-15);
+    }
+
+    /// The values of criterion `crit`'s episodes, each once, in order.
+    fn values(eps: &[Episode], crit: Crit) -> Vec<f64> {
+        let mut v: Vec<f64> = eps
+            .iter()
+            .filter(|e| e.crit == crit)
+            .map(|e| e.value)
+            .collect();
+        v.dedup();
+        v
+    }
+
+    fn close(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12)
+    }
+
+    #[test]
+    fn the_episodes_are_the_protocols_grids_with_the_noise_held_2_ms() {
+        let base = SimSettings::default();
+        let opts = DfkiV2Options::standard(1, Some(Physical::DFKI_C1));
+        let eps = dfki_episodes(&base, 0.0005, &opts);
+        assert_eq!(eps.len(), opts.episodes());
+        let grid = |a: f64, b: f64| {
+            (0..21)
+                .map(|i| a + (b - a) * i as f64 / 20.0)
+                .collect::<Vec<_>>()
+        };
+        assert!(close(&values(&eps, Crit::VelocityNoise), &grid(0.0, 0.5)));
+        assert!(close(&values(&eps, Crit::TorqueNoise), &grid(0.0, 1.1)));
+        assert!(close(&values(&eps, Crit::MotorResponse), &grid(0.1, 2.0)));
+        assert!(close(&values(&eps, Crit::Delay), &grid(0.0, 0.04)));
+        assert_eq!(
+            eps.iter().filter(|e| e.crit == Crit::Perturbation).count(),
+            50
+        );
+        for e in &eps {
+            let s = &e.settings;
+            match e.crit {
+                Crit::VelocityNoise => {
+                    // On the velocities only, redrawn every 4 periods of 0.5 ms: 2 ms.
+                    assert_eq!(s.velocity_noise_rad_s, e.value);
+                    assert_eq!(s.noise_hold_periods, 4);
+                    assert_eq!((s.angle_noise_rad, s.torque_noise_nm), (0.0, 0.0));
+                    assert!(e.args.iter().any(|a| a == "sim.noise_hold_periods=4"));
+                }
+                Crit::TorqueNoise => {
+                    assert_eq!(s.torque_noise_nm, e.value);
+                    assert_eq!(s.noise_hold_periods, 4);
+                }
+                Crit::Delay => {
+                    // Whole 2 ms steps of the protocol, 4 of our periods each.
+                    assert_eq!(s.delay_steps as f64, (e.value / 0.0005).round());
+                    assert_eq!(s.delay_steps % 4, 0);
+                }
+                Crit::MeasurementNoise => assert_eq!(s.angle_noise_rad, e.value),
+                _ => assert_eq!(s.velocity_noise_rad_s, 0.0),
+            }
+        }
+        // Physical form: ten parameters of 21 values, negative frictions among them.
+        let model: Vec<&Episode> = eps.iter().filter(|e| e.crit == Crit::Model).collect();
+        assert_eq!(model.len(), 210);
+        for name in PHYSICAL_PARAMETERS {
+            assert_eq!(model.iter().filter(|e| e.parameter == name).count(), 21);
+        }
+        let cf2: Vec<&&Episode> = model.iter().filter(|e| e.parameter == "cf2").collect();
+        assert_eq!(cf2[0].settings.atan_friction_nm, [0.0, cf2[0].value]);
+        assert!(cf2[0].value < -0.19);
+        let b1 = model.iter().find(|e| e.parameter == "b1").unwrap();
+        assert!((b1.settings.plant.theta6 + 0.1).abs() < 1e-12);
+        // θ-form: nine parameters of 21.
+        let theta = dfki_episodes(&base, 0.0005, &DfkiV2Options::standard(1, None));
+        assert_eq!(theta.iter().filter(|e| e.crit == Crit::Model).count(), 189);
+        // Seeds from the index: all distinct.
+        let mut seeds: Vec<u64> = eps.iter().map(|e| e.seed).collect();
+        seeds.sort_unstable();
+        seeds.dedup();
+        assert_eq!(seeds.len(), eps.len());
     }
 
     #[test]
