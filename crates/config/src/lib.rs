@@ -15,6 +15,7 @@
 //! starts on a bad file.
 
 mod error;
+mod plant;
 pub mod ranges;
 pub mod raw;
 mod schedule;
@@ -23,6 +24,7 @@ mod validate;
 mod write;
 
 pub use error::ConfigError;
+use plant::*;
 use schedule::{TorqueLimit, check_schedule_limit, validate_schedule};
 pub use source::{Override, read_bounded};
 use source::{Source, key};
