@@ -164,28 +164,21 @@ pub(crate) fn validate_true_plant(
     let need1 = |v: Option<f64>, base: Option<f64>, k: &str| {
         need(v.map(|v| [v, 0.0]), base.map(|v| [v, 0.0]), k).map(|a| a[0])
     };
-    let b = physical;
+    // Each key from [sim.plant.physical], else from [plant.physical].
+    macro_rules! pick {
+        ($need:ident, $k:ident) => {
+            $need(po.$k, physical.map(|b| b.$k), stringify!($k))?
+        };
+    }
     let true_physical = Physical {
-        mass_kg: need(po.mass_kg, b.map(|b| b.mass_kg), "mass_kg")?,
-        length_m: need(po.length_m, b.map(|b| b.length_m), "length_m")?,
-        com_m: need(po.com_m, b.map(|b| b.com_m), "com_m")?,
-        inertia_kgm2: need(po.inertia_kgm2, b.map(|b| b.inertia_kgm2), "inertia_kgm2")?,
-        motor_inertia_kgm2: need1(
-            po.motor_inertia_kgm2,
-            b.map(|b| b.motor_inertia_kgm2),
-            "motor_inertia_kgm2",
-        )?,
-        gear_ratio: need1(po.gear_ratio, b.map(|b| b.gear_ratio), "gear_ratio")?,
-        viscous_friction_nms: need(
-            po.viscous_friction_nms,
-            b.map(|b| b.viscous_friction_nms),
-            "viscous_friction_nms",
-        )?,
-        coulomb_friction_nm: need(
-            po.coulomb_friction_nm,
-            b.map(|b| b.coulomb_friction_nm),
-            "coulomb_friction_nm",
-        )?,
+        mass_kg: pick!(need, mass_kg),
+        length_m: pick!(need, length_m),
+        com_m: pick!(need, com_m),
+        inertia_kgm2: pick!(need, inertia_kgm2),
+        motor_inertia_kgm2: pick!(need1, motor_inertia_kgm2),
+        gear_ratio: pick!(need1, gear_ratio),
+        viscous_friction_nms: pick!(need, viscous_friction_nms),
+        coulomb_friction_nm: pick!(need, coulomb_friction_nm),
         gravity,
     };
     check_physical(src, &["sim", "plant", "physical"], &true_physical, false)?;
