@@ -47,27 +47,6 @@ pub(crate) fn check_rows<const N: usize>(
     Ok(())
 }
 
-/// θ of the table at `at` (`plant` or `sim.plant`), in its physical range
-/// ([`Theta::check_range`]).
-pub(crate) fn validate_theta(
-    src: &Source,
-    at: &[&str],
-    p: &raw::RawPlant,
-) -> Result<Theta, ConfigError> {
-    let theta = Theta::from_array(
-        [
-            p.theta1, p.theta2, p.theta3, p.theta4, p.theta5, p.theta6, p.theta7,
-        ],
-        p.gravity,
-    );
-    theta.check_range().map_err(|e| {
-        let mut k = key(at);
-        k.extend(e.key_path());
-        src.error(&k, e.message)
-    })?;
-    Ok(theta)
-}
-
 pub(crate) fn validate_board(src: &Source, b: &raw::RawBoard) -> Result<BoardSpec, ConfigError> {
     if !["sim", "quanser-hil", "comedi"].contains(&b.kind.as_str()) {
         return Err(src.error(
@@ -93,21 +72,30 @@ pub(crate) fn validate_sim(
     src: &Source,
     s: &raw::RawSim,
     plant: Theta,
-) -> Result<SimSettings, ConfigError> {
+    physical: Option<Physical>,
+) -> Result<(SimSettings, Option<Physical>), ConfigError> {
     let d = SimSettings::default();
-    let o = &s.plant;
-    let true_plant = raw::RawPlant {
-        theta1: o.theta1.unwrap_or(plant.theta1),
-        theta2: o.theta2.unwrap_or(plant.theta2),
-        theta3: o.theta3.unwrap_or(plant.theta3),
-        theta4: o.theta4.unwrap_or(plant.theta4),
-        theta5: o.theta5.unwrap_or(plant.theta5),
-        theta6: o.theta6.unwrap_or(plant.theta6),
-        theta7: o.theta7.unwrap_or(plant.theta7),
-        gravity: o.gravity.unwrap_or(plant.gravity),
+    let TruePlant {
+        theta: true_plant,
+        physical: true_physical,
+        motor_inertia,
+        atan_friction_nm: physical_cf,
+    } = validate_true_plant(src, s, plant, physical)?;
+    let atan_friction_nm = match (s.atan_friction_nm, true_physical) {
+        (Some(_), Some(_)) => {
+            return Err(error_at(
+                src,
+                &["sim", "atan_friction_nm"],
+                "given twice: the physical true plant's coulomb_friction_nm is this friction; \
+                 set sim.plant.physical.coulomb_friction_nm instead"
+                    .to_string(),
+            ));
+        }
+        (Some(a), None) => a,
+        (None, _) => physical_cf,
     };
     let settings = SimSettings {
-        plant: validate_theta(src, &["sim", "plant"], &true_plant)?,
+        plant: true_plant,
         encoder_counts_per_rev: s.encoder_counts_per_rev.unwrap_or(d.encoder_counts_per_rev),
         angle_noise_rad: s.angle_noise_rad.unwrap_or(d.angle_noise_rad),
         torque_limit_nm: s.torque_limit_nm.unwrap_or(d.torque_limit_nm),
@@ -118,6 +106,10 @@ pub(crate) fn validate_sim(
         coulomb_friction_nm: s.coulomb_friction_nm.unwrap_or(d.coulomb_friction_nm),
         torque_noise_nm: s.torque_noise_nm.unwrap_or(d.torque_noise_nm),
         motor_response: s.motor_response.unwrap_or(d.motor_response),
+        motor_inertia,
+        atan_friction_nm,
+        velocity_noise_rad_s: s.velocity_noise_rad_s.unwrap_or(d.velocity_noise_rad_s),
+        noise_hold_periods: s.noise_hold_periods.unwrap_or(d.noise_hold_periods),
     };
     if settings.encoder_counts_per_rev != 0 {
         check(src, &SIM_COUNTS, f64::from(settings.encoder_counts_per_rev))?;
@@ -130,7 +122,10 @@ pub(crate) fn validate_sim(
     check_each(src, &SIM_COULOMB, &settings.coulomb_friction_nm)?;
     check(src, &SIM_TORQUE_NOISE, settings.torque_noise_nm)?;
     check(src, &SIM_MOTOR_RESPONSE, settings.motor_response)?;
-    Ok(settings)
+    check_each(src, &SIM_ATAN_FRICTION, &settings.atan_friction_nm)?;
+    check(src, &SIM_VELOCITY_NOISE, settings.velocity_noise_rad_s)?;
+    check(src, &SIM_NOISE_HOLD, f64::from(settings.noise_hold_periods))?;
+    Ok((settings, true_physical))
 }
 
 pub(crate) fn validate_rt(src: &Source, r: &raw::RawRt) -> Result<RtConfig, ConfigError> {
@@ -438,7 +433,7 @@ pub(crate) fn validate_sets(
                 &key(&[k]),
                 format!(
                     "must be below the energy from rest to upright of [plant], \
-                     2γ(θ4 + θ5) = {gap:.4} J, got {}",
+                     2γ(θ4 + θ5) = {gap:.4} J (γ: plant.gravity), got {}",
                     shown(v)
                 ),
             ));

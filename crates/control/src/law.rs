@@ -99,6 +99,11 @@ pub trait Law {
         let _ = key;
         None
     }
+
+    /// A perturbation of the estimate's velocities for the next period, rad/s (the simulated
+    /// board's velocity noise, `pendubot_daq::Board::velocity_perturbation`); ignored by a law
+    /// without an estimate to perturb.
+    fn perturb_velocity(&mut self, _dv: [f64; 2]) {}
 }
 
 impl Law for Hybrid {
@@ -109,6 +114,11 @@ impl Law for Hybrid {
 
     fn mode(&self) -> Mode {
         Hybrid::mode(self)
+    }
+
+    #[inline]
+    fn perturb_velocity(&mut self, dv: [f64; 2]) {
+        Hybrid::perturb_velocity(self, dv);
     }
 
     #[inline]

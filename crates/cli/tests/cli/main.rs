@@ -22,4 +22,5 @@ mod hardening2;
 mod log_checks;
 mod logs;
 mod planner_budget;
+mod protocols;
 mod wiring;

@@ -15,11 +15,13 @@
 //!
 //! Not real-time code: it allocates and spawns threads freely.
 
+mod dfki_v2;
 mod global_runs;
 mod knockdown_episodes;
 mod limit_bound;
 mod robustness_criteria;
 
+pub use dfki_v2::*;
 pub use global_runs::*;
 pub use knockdown_episodes::*;
 pub use limit_bound::*;
