@@ -3,7 +3,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::{Identified, IdentifyError, IdentifyOptions, Recording, Regression, fit_theta, regression};
+use crate::{
+    Identified, IdentifyError, IdentifyOptions, Recording, Regression, fit_theta, regression,
+};
 
 /// [`crate::identify`] on several gap-free stretches of one experiment (a log whose stream has
 /// gaps: skipped deadlines, dropped samples): the windows of every stretch long enough for

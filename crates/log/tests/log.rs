@@ -833,9 +833,10 @@ fn a_file_at_rotate_bytes_ends_at_the_next_flush_and_the_next_starts_at_a_period
     assert_eq!(files.len() as u32, stats.files);
     assert!(stats.files >= 3, "{stats:?}");
     for f in &files[..files.len() - 1] {
-        // Past the limit by at most a block of 250 samples (a few kB).
+        // Past the limit by a few blocks of 250 samples at most. (Seen under load on the
+        // 2-core machine: 57.5 kB, about three blocks past, in 1 of 3 runs; at rest one block.)
         assert!(
-            f.bytes >= limit && f.bytes < limit + 16_384,
+            f.bytes >= limit && f.bytes < limit + 24_576,
             "{}: {} bytes",
             f.path.display(),
             f.bytes

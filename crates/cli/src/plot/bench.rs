@@ -9,8 +9,7 @@ use anyhow::Result;
 use pendubot_daq::sim::Reset;
 use pendubot_runner::bench::{
     Case, CriterionScore, DfkiV2Report, GlobalReport, KNOCKDOWN_UP_FRACTION, KnockdownEpisode,
-    LimitReport,
-    RobustnessReport, TracePoint,
+    LimitReport, RobustnessReport, TracePoint,
 };
 use plotters::prelude::*;
 use std::path::Path;
