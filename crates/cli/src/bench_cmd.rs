@@ -357,6 +357,12 @@ fn global(common: &CommonArgs, runs: usize, duration: f64) -> Result<()> {
     );
     sayln!(
         p.lines,
+        "ended within 0.35 rad and 1 rad/s of upright (the double-pendulum benchmark's tolerance): {}/{}",
+        report.ended_near_upright,
+        report.runs
+    );
+    sayln!(
+        p.lines,
         "upright_since_s: {}",
         fmt_q(&report.upright_since_s)
     );

@@ -24,6 +24,7 @@ const ROBUSTNESS_WARN: f64 = 0.5;
 struct Figures {
     global: f64,
     global_runs: u64,
+    global_near: u64,
     grid: f64,
     grid_runs: u64,
     robustness: Option<f64>,
@@ -38,6 +39,7 @@ fn figures(dir: &Dir) -> Result<Figures> {
     Ok(Figures {
         global: g["success_rate"].as_f64().unwrap_or(0.0),
         global_runs: g["runs"].as_u64().unwrap_or(0),
+        global_near: g["ended_near_upright"].as_u64().unwrap_or(0),
         grid: grid["rate"].as_f64().unwrap_or(0.0),
         grid_runs: grid["runs"].as_u64().unwrap_or(0),
         robustness,
@@ -114,10 +116,11 @@ pub fn validate(dir: &Dir, state: &State) -> Result<(String, bool)> {
     let f = figures(dir)?;
     let ok = f.global >= GLOBAL_MIN && f.grid >= GRID_MIN;
     let mut line = format!(
-        "global {:.1} % of {} (needs {:.0} %), grid ±5/±10 % {:.1} % of {} (needs {:.0} %)",
+        "global {:.1} % of {} (needs {:.0} %; {} ended within 0.35 rad of upright), grid ±5/±10 % {:.1} % of {} (needs {:.0} %)",
         100.0 * f.global,
         f.global_runs,
         100.0 * GLOBAL_MIN,
+        f.global_near,
         100.0 * f.grid,
         f.grid_runs,
         100.0 * GRID_MIN

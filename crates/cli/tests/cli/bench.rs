@@ -434,3 +434,33 @@ fn limit_reports_the_bound_ours_and_their_ratio_the_same_for_any_jobs() {
     assert!(weak["results"][0]["bound_s"].is_null());
     assert!(weak["ratio"]["median"].is_null());
 }
+
+#[test]
+fn ended_near_upright_counts_the_benchmarks_tolerance_which_a_creep_under_stiction_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |set: &str| {
+        let mut args = vec![
+            "bench",
+            "global",
+            "--runs",
+            "3",
+            "--duration",
+            "10",
+            "--seed",
+            "5",
+        ];
+        if !set.is_empty() {
+            args.extend(["--set", set]);
+        }
+        report(dir.path(), &args, 2)
+    };
+    // On the design plant every run ends at A_u, by either criterion.
+    let nominal = run("");
+    assert_eq!(nominal["succeeded"].as_u64(), Some(3), "{nominal}");
+    assert_eq!(nominal["ended_near_upright"].as_u64(), Some(3), "{nominal}");
+    // Coulomb friction on the unactuated joint 2: κ_u keeps V_u under ĉ_u (upright by the
+    // summary) while the arm creeps to a tilted balance far outside the benchmark's 0.35 rad.
+    let creep = run("sim.coulomb_friction_nm=[0.0, 0.02]");
+    assert_eq!(creep["succeeded"].as_u64(), Some(3), "{creep}");
+    assert_eq!(creep["ended_near_upright"].as_u64(), Some(0), "{creep}");
+}

@@ -46,6 +46,10 @@ pub struct GlobalReport {
     pub succeeded: usize,
     /// `succeeded / runs`.
     pub success_rate: f64,
+    /// Runs whose true final state is within the double-pendulum benchmark's tolerance of A_u
+    /// ([`super::ROBUSTNESS_TOLERANCE`]: 0.35 rad, 1 rad/s). Stricter than `succeeded` (κ_u in
+    /// force for a second and `V_u ≤ ĉ_u`), which a slow creep away from A_u can still meet.
+    pub ended_near_upright: usize,
     /// Simulated duration of each run, s.
     pub duration_s: f64,
     /// `upright_since_s` over the successful runs.
@@ -128,6 +132,10 @@ pub fn global(
         runs: opts.runs,
         succeeded: ok.len(),
         success_rate: ok.len() as f64 / opts.runs.max(1) as f64,
+        ended_near_upright: results
+            .iter()
+            .filter(|r| super::near_upright(&r.summary.final_state))
+            .count(),
         duration_s: opts.duration_s,
         upright_since_s: Quantiles::of(&times),
         throws: ThrowTotals {
