@@ -115,9 +115,12 @@ fn disarmed_at_start_then_swing_up_catches_disarm_zeroes_and_stop_exits_cleanly(
         .collect();
     assert!(after.len() > 500, "{}", after.len());
     assert!(after.iter().all(|s| s.u == 0.0), "torque after the disarm");
-    assert_eq!(
-        after[0].t, t_disarmed,
-        "the disarm's own period is logged at zero"
+    // The same period: the state's t comes from the log time in whole nanoseconds, the mode
+    // change's from the loop's f64 (2.9995 against 2.9995000000000003, seen once).
+    assert!(
+        (after[0].t - t_disarmed).abs() < eps,
+        "the disarm's own period is logged at zero: {} vs {t_disarmed}",
+        after[0].t
     );
     assert!(log.states.iter().any(|s| s.u != 0.0));
     // Every transition is on /pendubot/event and /log, with who asked.
