@@ -17,7 +17,8 @@
 //! board as the per-period `k'` of the same decay ([`per_period_response`]).
 
 use super::robustness_criteria::{
-    Crit, CriterionScore, Episode, failures, finish_episodes, linspace, run_episodes, score,
+    Crit, CriterionScore, Episode, failures, finish_episodes, linspace, mean_score, run_episodes,
+    score,
 };
 use super::{Bench, Failure, set};
 use pendubot_daq::DaqError;
@@ -429,18 +430,14 @@ pub fn dfki_v2(
         delay: score(Crit::Delay, false),
         perturbation: score(Crit::Perturbation, false),
     };
-    let overall = [
+    let overall = mean_score(&[
         &criteria.model,
         &criteria.velocity_noise,
         &criteria.torque_noise,
         &criteria.motor_response,
         &criteria.delay,
         &criteria.perturbation,
-    ]
-    .iter()
-    .map(|c| c.score)
-    .sum::<f64>()
-        / 6.0;
+    ]);
     Ok(DfkiV2Report {
         protocol: "dfki-v2",
         model_form: if opts.physical.is_some() {

@@ -60,6 +60,11 @@ pub fn linspace(a: f64, b: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
+/// The benchmark's `overall`: the mean of its six criteria's scores.
+pub fn mean_score(criteria: &[&CriterionScore; 6]) -> f64 {
+    criteria.iter().map(|c| c.score).sum::<f64>() / criteria.len() as f64
+}
+
 /// Whether a final state (angles wrapped) is within [`ROBUSTNESS_TOLERANCE`] of A_u.
 pub fn near_upright(x: &[f64; 4]) -> bool {
     (0..4).all(|i| {
@@ -440,18 +445,14 @@ pub fn robustness(
         delay: score(Crit::Delay, false),
         perturbation: score(Crit::Perturbation, false),
     };
-    let overall = [
+    let overall = mean_score(&[
         &criteria.model,
         &criteria.measurement_noise,
         &criteria.torque_noise,
         &criteria.motor_response,
         &criteria.delay,
         &criteria.perturbation,
-    ]
-    .iter()
-    .map(|c| c.score)
-    .sum::<f64>()
-        / 6.0;
+    ]);
     let failures = failures(bench, &eps, &ok, &finals);
     Ok(RobustnessReport {
         criteria,
