@@ -16,6 +16,8 @@ use anyhow::{Result, anyhow};
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
 
+use pendubot_control::operate::Command;
+
 use crate::common::{Refused, UsageError};
 
 /// How long `ctl` waits for the daemon's reply.
@@ -76,18 +78,28 @@ impl CtlCommand {
         }
     }
 
+    /// The loop's command this one sends (`None` for `status`, `get` and `set`, which the daemon
+    /// answers outside the loop or parses itself). The names on the wire are the loop's own
+    /// ([`Command::NAMED`]), so the two lists cannot spell a command differently.
+    fn loop_command(&self) -> Option<Command> {
+        Some(match self {
+            CtlCommand::Arm => Command::Arm,
+            CtlCommand::Disarm => Command::Disarm,
+            CtlCommand::SwingUp => Command::SwingUp,
+            CtlCommand::Hold => Command::Hold,
+            CtlCommand::Excite => Command::Excite,
+            CtlCommand::Stop => Command::Stop,
+            CtlCommand::Reset => Command::Reset,
+            CtlCommand::Status | CtlCommand::Get { .. } | CtlCommand::Set { .. } => return None,
+        })
+    }
+
     fn name(&self) -> &'static str {
         match self {
             CtlCommand::Status => "status",
-            CtlCommand::Arm => "arm",
-            CtlCommand::Disarm => "disarm",
-            CtlCommand::SwingUp => "swing-up",
-            CtlCommand::Hold => "hold",
-            CtlCommand::Excite => "excite",
-            CtlCommand::Stop => "stop",
-            CtlCommand::Reset => "reset",
             CtlCommand::Get { .. } => "get",
             CtlCommand::Set { .. } => "set",
+            c => c.loop_command().map_or("status", Command::name),
         }
     }
 }
@@ -198,4 +210,45 @@ fn print_status(r: &Value) -> Result<()> {
     outln!("planner: {}", s("planner"));
     outln!("log file: {}", s("log_file"));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        ctl: CtlArgs,
+    }
+
+    fn parse(words: &[&str]) -> CtlCommand {
+        let argv = std::iter::once("ctl").chain(words.iter().copied());
+        Cli::try_parse_from(argv).expect("parses").ctl.command
+    }
+
+    #[test]
+    fn every_loop_command_is_a_ctl_subcommand_of_the_same_name() {
+        for (name, c) in Command::NAMED {
+            let ctl = parse(&[name]);
+            assert_eq!(ctl.loop_command(), Some(c), "`ctl {name}`");
+            assert_eq!(ctl.request(), json!({"command": name}));
+        }
+    }
+
+    #[test]
+    fn status_get_and_set_are_answered_outside_the_loop() {
+        assert_eq!(parse(&["status"]).request(), json!({"command": "status"}));
+        let get = parse(&["get", "planner.enabled"]);
+        assert_eq!(get.loop_command(), None);
+        assert_eq!(
+            get.request(),
+            json!({"command": "get", "key": "planner.enabled"})
+        );
+        assert_eq!(
+            parse(&["set", "planner.enabled=false"]).request(),
+            json!({"command": "set", "arg": "planner.enabled=false"})
+        );
+    }
 }
