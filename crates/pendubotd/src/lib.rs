@@ -90,21 +90,38 @@ pub const EXIT_LOG_FAILED: i32 = 4;
 /// glibc's initial default), returned to the system when freed.
 pub const MMAP_THRESHOLD_BYTES: i32 = 128 * 1024;
 
-/// Fixes glibc malloc's mmap threshold at [`MMAP_THRESHOLD_BYTES`] (which also fixes its trim
-/// threshold), instead of glibc's default of raising both each time a mapped block is freed.
+/// The heap's headroom (`M_TOP_PAD`): each time the one arena grows, it grows by this much more,
+/// touched (and so locked) at once.
+pub const TOP_PAD_BYTES: i32 = 2 * 1024 * 1024;
+
+/// Fixes glibc malloc's parameters for a process under `mlockall(MCL_FUTURE)`, where every page
+/// the heap ever touches stays resident:
 ///
-/// Why: under `mlockall(MCL_FUTURE)` every page the heap ever touches stays resident. With the
-/// moving threshold, the large buffers of the start-up (configuration, schedules) and of each
-/// log file (zstd context, chunk buffers, the MCAP index) are reused from the heap once freed,
-/// and fragmentation kept about 3.6 MB more resident at every log rotation (measured:
-/// docs/performance.md, "Soak"); with it fixed they are mapped and unmapped, and the RSS stays
-/// flat. The loop thread allocates nothing, so it never sees these mappings. Call it first in
-/// `main`, before anything large is allocated. A no-op on other C libraries.
+/// - **the mmap threshold** at [`MMAP_THRESHOLD_BYTES`], instead of glibc's default of raising it
+///   each time a mapped block is freed. With the moving threshold, the large buffers of the
+///   start-up (configuration, schedules) and of each log file (zstd context, chunk buffers, the
+///   MCAP index) were reused from the heap once freed, and fragmentation kept about 3.6 MB more
+///   resident at every log rotation (docs/performance.md, "Soak"); fixed, they are mapped and
+///   unmapped.
+/// - **one arena** (`M_ARENA_MAX = 1`) with [`TOP_PAD_BYTES`] of headroom and no trimming
+///   (`M_TRIM_THRESHOLD` beyond any heap this process has). glibc gives each thread that
+///   allocates an arena of its own; a thread arena cannot give pages back under `mlockall`
+///   (its trim is an `madvise`, refused on locked pages), so the small blocks of the writer, the
+///   live view and the journal crept each arena's high-water mark up by a few KiB now and then:
+///   +280 KiB over the 60-minute soak (issue 21). In one padded arena the same blocks are served
+///   from pages already resident. The threads that allocate are the writer, the live view, the
+///   control socket and the journal; the loop and the planner's cycle allocate nothing (tests
+///   count it), so no real-time thread waits on the arena's lock.
+///
+/// Call it first in `main`, before anything is allocated. A no-op on other C libraries.
 pub fn fix_malloc_thresholds() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets a parameter of the allocator; no memory is touched.
+    // SAFETY: mallopt only sets parameters of the allocator; no memory is touched.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+        libc::mallopt(libc::M_TOP_PAD, TOP_PAD_BYTES);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
     }
 }
 
