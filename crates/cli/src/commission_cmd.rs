@@ -5,8 +5,10 @@
 //! 2. **identify**: the excitation (`pendubot sim --mode excite`), then θ, Coulomb friction and
 //!    the loop delay with their intervals (`pendubot identify`), written into `[plant]`; the
 //!    throw design's box (`throw.design_box`) is sized from the intervals, never under ±10 %,
-//!    and its friction (`throw.design_coulomb_nm`) set to the identified one;
-//! 3. **design**: `design lqr`, `observer`, `basins`, `throws`, each `--write`;
+//!    and its friction (`throw.design_coulomb_nm`) set to the identified one, as is the friction
+//!    κ_u compensates (`gains.lqr.coulomb_nm`);
+//! 3. **design**: `design lqr`, `observer`, `basins`, `throws`, each `--write` (and `design lqr`
+//!    once more after `observer`: κ_u's friction compensation depends on L);
 //! 4. **validate**: `bench global`, `bench grid` (±5 and ±10 %) and, in full, the quick form of
 //!    `bench robustness`, against the printed thresholds ([`GLOBAL_MIN`], [`GRID_MIN`]);
 //! 5. **report**: a swing-up run and the plots, and `report.md`.
@@ -473,9 +475,17 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
             ("throw.design_box", toml_edit::value(design_box)),
             (
                 "throw.design_coulomb_nm",
-                toml_edit::Item::Value(toml_edit::Value::Array(coulomb)),
+                toml_edit::Item::Value(toml_edit::Value::Array(coulomb.clone())),
             ),
         ],
+    )?;
+    // κ_u's friction compensation is designed for the identified friction (`design lqr`).
+    update_file(
+        &dir.root.join("gains.toml"),
+        &[(
+            "lqr.coulomb_nm",
+            toml_edit::Item::Value(toml_edit::Value::Array(coulomb)),
+        )],
     )?;
     Ok(format!(
         "θ = [{}] (widest 95 % interval of θ1..θ5 ±{:.2} %), Coulomb {:.3} / {:.3} N·m, delay {:.2} ± {:.2} ms; design box ±{:.0} %",
@@ -496,6 +506,8 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
 fn design(dir: &Dir, state: &State) -> Result<String> {
     pendubot(dir, state, &["design", "lqr", "--write"])?;
     pendubot(dir, state, &["design", "observer", "--write"])?;
+    // Again: κ_u's friction compensation depends on the L just designed.
+    pendubot(dir, state, &["design", "lqr", "--write"])?;
     pendubot(dir, state, &["design", "basins", "--write"])?;
     if state.quick {
         pendubot(

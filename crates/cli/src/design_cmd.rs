@@ -9,6 +9,7 @@ use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_fil
 use pendubot_control::Tracking;
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::configured::{design_throw, throw_setup};
+use pendubot_design::friction::compensation;
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
 use pendubot_design::throws::{
     LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check,
@@ -459,11 +460,15 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             };
             let up = design(&c.plant, Equilibrium::Upright, &w).context("designing κ_u")?;
             let rest = design(&c.plant, Equilibrium::Rest, &w).context("designing κ_r")?;
+            let friction = compensation(&c.plant, &up, &c.gains.l, c.gains.lqr_coulomb_nm)
+                .context("designing κ_u's friction compensation")?;
             if *json {
                 let node = |d: &LqrDesign| serde_json::json!({ "K": d.k, "P": matrix_rows(d) });
+                let mut upright = node(&up);
+                upright["friction_nm"] = serde_json::json!(friction.amplitude_nm);
                 outln!(
                     "{}",
-                    serde_json::json!({ "upright": node(&up), "rest": node(&rest) })
+                    serde_json::json!({ "upright": upright, "rest": node(&rest) })
                 );
             } else {
                 for (name, d) in [("κ_u (upright)", &up), ("κ_r (rest)", &rest)] {
@@ -495,19 +500,28 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                             .join(", ")
                     );
                 }
+                let [c1, c2] = c.gains.lqr_coulomb_nm;
+                outln!(
+                    "κ_u's friction compensation for Coulomb {c1} / {c2} N·m: friction_nm = [{:.4}, {:.4}] (h1 = {:.3}, h2 = {:.3})",
+                    friction.amplitude_nm[0],
+                    friction.amplitude_nm[1],
+                    friction.h1,
+                    friction.h2
+                );
             }
             if *write {
                 update_file(
                     &c.files.gains,
                     &[
                         ("upright.k", float_array(&up.k)),
+                        ("upright.friction_nm", float_array(&friction.amplitude_nm)),
                         ("upright.p", float_matrix(&matrix_rows(&up))),
                         ("rest.k", float_array(&rest.k)),
                         ("rest.p", float_matrix(&matrix_rows(&rest))),
                     ],
                 )?;
                 errln!(
-                    "wrote K and P of κ_u and κ_r to {}",
+                    "wrote K and P of κ_u and κ_r, and κ_u's friction compensation, to {}",
                     c.files.gains.display()
                 );
             }

@@ -39,8 +39,8 @@ use nalgebra::RowVector4;
 use pendubot_control::observer::{ObserverGain, gain_from_rows};
 use pendubot_control::supervisor::Schedules;
 use pendubot_control::{
-    Bootstrap, HybridParams, PlanRules, PlannerConfig, PlannerSettings, Schedule, Sets, Stabilizer,
-    Tracking,
+    Bootstrap, FrictionCompensation, HybridParams, PlanRules, PlannerConfig, PlannerSettings,
+    Schedule, Sets, Stabilizer, Tracking,
 };
 use pendubot_daq::sim::SimSettings;
 pub use pendubot_log::Compression;
@@ -225,6 +225,9 @@ pub struct Gains {
     pub lqr_q: [f64; 4],
     /// `R`.
     pub lqr_r: f64,
+    /// The Coulomb friction `[ĉ1, ĉ2]` N·m that `design lqr` compensates in κ_u
+    /// (`lqr.coulomb_nm`; `[0, 0]`: none).
+    pub lqr_coulomb_nm: [f64; 2],
     /// κ_u.
     pub kappa_u: Stabilizer,
     /// κ_r.

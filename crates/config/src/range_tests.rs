@@ -38,7 +38,11 @@ fn set_arg(key: &str, v: f64) -> String {
         format!("{v:?}")
     };
     let value = match key {
-        "sim.coulomb_friction_nm" | "sim.atan_friction_nm" | "throw.design_coulomb_nm" => {
+        "sim.coulomb_friction_nm"
+        | "sim.atan_friction_nm"
+        | "throw.design_coulomb_nm"
+        | "gains.lqr.coulomb_nm"
+        | "gains.upright.friction_nm" => {
             format!("[{v}, 0]")
         }
         "gains.lqr.q" | "gains.upright.k" | "gains.rest.k" => format!("[{v}, 1, 1, 1]"),

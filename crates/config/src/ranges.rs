@@ -254,10 +254,18 @@ ranges! {
     /// Each of diag(Q).
     GAINS_Q = Range::closed("gains.lqr.q", 0.0, 1e6);
     GAINS_R = Range::closed("gains.lqr.r", 1e-6, 1e6);
+    /// The Coulomb friction κ_u's compensation is designed for.
+    GAINS_LQR_COULOMB = Range::closed("gains.lqr.coulomb_nm", 0.0, MAX_TORQUE_NM).unit("N·m");
     /// Each of K_u, N·m per rad or per rad/s: the largest torque limit at an error of 0.01.
     GAINS_K_U = Range::closed("gains.upright.k", -1e5, 1e5);
     /// Each of P_u (symmetric positive definite as well).
     GAINS_P_U = Range::closed("gains.upright.p", -1e12, 1e12);
+    /// κ_u's friction compensation amplitudes a1, a2.
+    GAINS_FRICTION_U =
+        Range::closed("gains.upright.friction_nm", -MAX_TORQUE_NM, MAX_TORQUE_NM).unit("N·m");
+    /// Its ε (the velocity at which tanh reaches 76 %).
+    GAINS_FRICTION_EPS_U =
+        Range::above("gains.upright.friction_epsilon_rad_s", 0.0, 1e3).unit("rad/s");
     GAINS_K_R = Range::closed("gains.rest.k", -1e5, 1e5);
     GAINS_P_R = Range::closed("gains.rest.p", -1e12, 1e12);
     /// Each of L (1/s for the angles' rows, 1/s² for the rates').

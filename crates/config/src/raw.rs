@@ -256,7 +256,7 @@ pub struct RawExcite {
 #[serde(deny_unknown_fields)]
 pub struct RawGains {
     pub lqr: RawLqrWeights,
-    pub upright: RawStabilizer,
+    pub upright: RawUpright,
     pub rest: RawStabilizer,
     pub observer: RawObserver,
     pub bootstrap: RawBootstrap,
@@ -267,6 +267,9 @@ pub struct RawGains {
 pub struct RawLqrWeights {
     pub q: [f64; 4],
     pub r: f64,
+    /// The Coulomb friction `[ĉ1, ĉ2]` N·m that `design lqr` compensates in κ_u (absent: none).
+    #[serde(default)]
+    pub coulomb_nm: [f64; 2],
 }
 
 #[derive(Debug, Deserialize)]
@@ -274,6 +277,24 @@ pub struct RawLqrWeights {
 pub struct RawStabilizer {
     pub k: [f64; 4],
     pub p: [[f64; 4]; 4],
+}
+
+/// `[upright]`: κ_u, with its friction compensation.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawUpright {
+    pub k: [f64; 4],
+    pub p: [[f64; 4]; 4],
+    /// The friction compensation's amplitudes `[a1, a2]`, N·m (absent: none).
+    #[serde(default)]
+    pub friction_nm: [f64; 2],
+    /// Its `ε`, rad/s (absent: [`FrictionCompensation::OFF`]'s).
+    #[serde(default = "friction_epsilon")]
+    pub friction_epsilon_rad_s: f64,
+}
+
+fn friction_epsilon() -> f64 {
+    pendubot_control::FrictionCompensation::OFF.epsilon_rad_s
 }
 
 #[derive(Debug, Deserialize)]

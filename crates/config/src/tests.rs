@@ -473,6 +473,35 @@ fn out_of_range_values_name_their_key() {
 }
 
 #[test]
+fn kappa_us_friction_compensation_loads_off_by_default_and_names_a_bad_key() {
+    let f = Fixture::new();
+    let c = f.load(&[]).unwrap();
+    assert_eq!(c.gains.kappa_u.friction, FrictionCompensation::OFF);
+    assert_eq!(c.gains.lqr_coulomb_nm, [0.0, 0.0]);
+    let c = f
+        .load(&[
+            "gains.upright.friction_nm=[0.43, 4.3]",
+            "gains.upright.friction_epsilon_rad_s=0.1",
+            "gains.lqr.coulomb_nm=[0.05, 0.03]",
+        ])
+        .unwrap();
+    assert_eq!(c.gains.kappa_u.friction.amplitude_nm, [0.43, 4.3]);
+    assert_eq!(c.gains.kappa_u.friction.epsilon_rad_s, 0.1);
+    assert_eq!(c.gains.lqr_coulomb_nm, [0.05, 0.03]);
+    let e = f
+        .load(&["gains.upright.friction_epsilon_rad_s=0"])
+        .unwrap_err();
+    assert_eq!(
+        e.key.as_deref(),
+        Some("upright.friction_epsilon_rad_s"),
+        "{e}"
+    );
+    // κ_r has no such key: a typo'd table is refused, not ignored.
+    let e = f.load(&["gains.rest.friction_nm=[0.1, 0.1]"]).unwrap_err();
+    assert!(e.to_string().contains("friction_nm"), "{e}");
+}
+
+#[test]
 fn sim_rig_effects_load_and_out_of_range_ones_name_key_and_line() {
     let f = Fixture::new();
     let c = f.load(&[]).unwrap();

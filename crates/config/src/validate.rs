@@ -341,8 +341,11 @@ pub(crate) fn validate_p(
 pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, ConfigError> {
     check_each(src, &GAINS_Q, &g.lqr.q)?;
     check(src, &GAINS_R, g.lqr.r)?;
+    check_each(src, &GAINS_LQR_COULOMB, &g.lqr.coulomb_nm)?;
     check_each(src, &GAINS_K_U, &g.upright.k)?;
     check_rows(src, &GAINS_P_U, &g.upright.p)?;
+    check_each(src, &GAINS_FRICTION_U, &g.upright.friction_nm)?;
+    check(src, &GAINS_FRICTION_EPS_U, g.upright.friction_epsilon_rad_s)?;
     check_each(src, &GAINS_K_R, &g.rest.k)?;
     check_rows(src, &GAINS_P_R, &g.rest.p)?;
     check_rows(src, &GAINS_L, &g.observer.l)?;
@@ -355,7 +358,13 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
     Ok(Gains {
         lqr_q: g.lqr.q,
         lqr_r: g.lqr.r,
-        kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u),
+        lqr_coulomb_nm: g.lqr.coulomb_nm,
+        kappa_u: Stabilizer::new(Equilibrium::Upright, g.upright.k, p_u).with_friction(
+            FrictionCompensation {
+                amplitude_nm: g.upright.friction_nm,
+                epsilon_rad_s: g.upright.friction_epsilon_rad_s,
+            },
+        ),
         kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
         l: gain_from_rows(&g.observer.l),
         l_throw: g.observer.l_throw.as_ref().map(gain_from_rows),

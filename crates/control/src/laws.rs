@@ -8,6 +8,10 @@ use pendubot_model::{Equilibrium, Matrix4, State, Theta, delta};
 
 /// A local stabilizer `κ(x) = −K (x − A)` with its Lyapunov function `V(x) = (x − A)ᵀ P (x − A)`
 /// (section III-B; `x − A` wrapped). κ_u is the one at `A_u`, κ_r the one at `A_r`.
+///
+/// Not in the paper: κ_u may add a compensation of the Coulomb friction the model knows
+/// ([`FrictionCompensation`], docs/deviations.md "κ_u under Coulomb friction"); with zero
+/// amplitudes (the default) the law is the paper's.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stabilizer {
     /// The node `A` it stabilizes.
@@ -16,24 +20,68 @@ pub struct Stabilizer {
     pub k: RowVector4<f64>,
     /// `P` (the paper's `P_u`, `P_r`).
     pub p: Matrix4,
+    /// The Coulomb friction compensation ([`FrictionCompensation::OFF`]: none).
+    pub friction: FrictionCompensation,
     a: State,
 }
 
+/// The compensation of Coulomb friction `ĉ_i sign(φ̇_i)` that the model knows, added to a
+/// stabilizer: `u_f(x̂) = a1 s(φ̇1) − a2 s(φ̇2)`, `s(v) = tanh(v / ε)`, on x̂'s velocities.
+///
+/// The amplitudes come from `pendubot design lqr` (`pendubot_design::friction`): `a1` cancels
+/// joint 1's friction together with the offset it leaves in the observer's estimate; `a2`
+/// moves κ_u's target, for joint 2 sliding, to the static balance of link 2 against its
+/// friction with link 1 at A (without it the LQR meets 0.03 N·m on joint 2 with an offset of
+/// about 1 rad along φ1 = −φ2, its weakest direction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionCompensation {
+    /// `[a1, a2]`, N·m.
+    pub amplitude_nm: [f64; 2],
+    /// `ε`, rad/s (> 0).
+    pub epsilon_rad_s: f64,
+}
+
+impl FrictionCompensation {
+    /// No compensation: the paper's law.
+    pub const OFF: FrictionCompensation = FrictionCompensation {
+        amplitude_nm: [0.0, 0.0],
+        epsilon_rad_s: 0.05,
+    };
+
+    /// `u_f(x)`, N·m (0 when both amplitudes are 0).
+    #[inline]
+    pub fn u(&self, x: &State) -> f64 {
+        let [a1, a2] = self.amplitude_nm;
+        if a1 == 0.0 && a2 == 0.0 {
+            return 0.0;
+        }
+        let e = self.epsilon_rad_s;
+        a1 * (x[1] / e).tanh() - a2 * (x[3] / e).tanh()
+    }
+}
+
 impl Stabilizer {
-    /// Builds κ at `at` from its gain `K` and Lyapunov matrix `P`.
+    /// Builds κ at `at` from its gain `K` and Lyapunov matrix `P` (no friction compensation).
     pub fn new(at: Equilibrium, k: [f64; 4], p: Matrix4) -> Stabilizer {
         Stabilizer {
             at,
             k: RowVector4::from(k),
             p,
+            friction: FrictionCompensation::OFF,
             a: at.state(),
         }
     }
 
-    /// `κ(x) = −K (x − A)`.
+    /// The same stabilizer with the friction compensation `friction`.
+    pub fn with_friction(mut self, friction: FrictionCompensation) -> Stabilizer {
+        self.friction = friction;
+        self
+    }
+
+    /// `κ(x) = −K (x − A) + u_f(x)` (`u_f` = 0 without friction compensation).
     #[inline]
     pub fn u(&self, x: &State) -> f64 {
-        -(self.k * delta(x, &self.a))[0]
+        -(self.k * delta(x, &self.a))[0] + self.friction.u(x)
     }
 
     /// `V(x) = (x − A)ᵀ P (x − A)`: V_u for κ_u, V_r for κ_r.
@@ -204,5 +252,34 @@ mod tests {
         );
         let x = State::new(0.0, 0.0, wrap_angle(2.0 * std::f64::consts::PI - 0.2), 0.0);
         assert!((up.u(&x) - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn friction_compensation_adds_its_amplitudes_with_the_velocities_sign() {
+        let k = Stabilizer::new(
+            Equilibrium::Upright,
+            [-90.0, -15.0, -89.0, -10.0],
+            Matrix4::identity(),
+        );
+        let x = State::new(0.01, 0.3, -0.02, -0.4);
+        let plain = k.u(&x);
+        let f = FrictionCompensation {
+            amplitude_nm: [0.4, 4.0],
+            epsilon_rad_s: 0.05,
+        };
+        let with = k.clone().with_friction(f);
+        // Sliding well beyond ε: a1 in φ̇1's direction, a2 against φ̇2's.
+        let added = with.u(&x) - plain;
+        assert!(
+            (added - (0.4 * (6.0f64).tanh() + 4.0 * (8.0f64).tanh())).abs() < 1e-12,
+            "{added}"
+        );
+        assert!(added > 4.39, "{added}");
+        // At rest it adds nothing, and the default adds nothing anywhere.
+        let rest = State::new(0.01, 0.0, -0.02, 0.0);
+        assert_eq!(with.u(&rest), k.u(&rest));
+        assert_eq!(FrictionCompensation::OFF.u(&x), 0.0);
+        // V is the paper's either way.
+        assert_eq!(with.v(&x), k.v(&x));
     }
 }

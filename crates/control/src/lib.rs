@@ -38,7 +38,7 @@ pub mod supervisor;
 
 pub use excite::{EXCITE_MODE, Excite};
 pub use law::{Estimate, Law};
-pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
+pub use laws::{Bootstrap, FrictionCompensation, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
 pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};
 pub use schedule::{Schedule, Tracking};

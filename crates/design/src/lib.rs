@@ -7,6 +7,7 @@
 
 pub mod basins;
 pub mod configured;
+pub mod friction;
 pub mod lqr;
 pub mod observer;
 pub mod robust;

@@ -13,7 +13,7 @@ use pendubot_control::observer::ObserverGain;
 use pendubot_model::{Equilibrium, Theta};
 
 /// `C`: the measured outputs φ1 and φ2.
-fn c_matrix() -> SMatrix<f64, 2, 4> {
+pub fn c_matrix() -> SMatrix<f64, 2, 4> {
     let mut c = SMatrix::<f64, 2, 4>::zeros();
     c[(0, 0)] = 1.0;
     c[(1, 2)] = 1.0;

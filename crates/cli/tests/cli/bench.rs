@@ -464,3 +464,53 @@ fn ended_near_upright_counts_the_benchmarks_tolerance_which_a_creep_under_sticti
     assert_eq!(creep["succeeded"].as_u64(), Some(3), "{creep}");
     assert_eq!(creep["ended_near_upright"].as_u64(), Some(0), "{creep}");
 }
+
+#[test]
+fn kappa_us_friction_compensation_from_design_lqr_holds_the_arm_upright_under_coulomb_friction() {
+    // Issue 22: 0.05 / 0.03 N·m of Coulomb friction on the paper's plant. The paper's κ_u
+    // loses every catch (the creep along φ1 = −φ2 leaves ĉ_u); with the compensation that
+    // `design lqr` designs for that friction every run is caught, held and ends within the
+    // benchmark's 0.35 rad / 1 rad/s of A_u.
+    let designed: Value = serde_json::from_str(&ok(&[
+        "design",
+        "lqr",
+        "--json",
+        "--set",
+        "gains.lqr.coulomb_nm=[0.05, 0.03]",
+    ]))
+    .unwrap();
+    let a = &designed["upright"]["friction_nm"];
+    let (a1, a2) = (a[0].as_f64().unwrap(), a[1].as_f64().unwrap());
+    // a1 is more than ĉ1 (the observer's offset), a2 far more than ĉ2 (the target's move).
+    assert!(a1 > 0.1 && a2 > 1.0, "{designed}");
+    let dir = tempfile::tempdir().unwrap();
+    let friction = "sim.coulomb_friction_nm=[0.05, 0.03]";
+    let compensation = format!("gains.upright.friction_nm=[{a1}, {a2}]");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "bench",
+            "global",
+            "--runs",
+            "6",
+            "--duration",
+            "10",
+            "--seed",
+            "5",
+            "--set",
+            friction,
+        ];
+        for e in extra {
+            args.extend(["--set", e]);
+        }
+        report(dir.path(), &args, 2)
+    };
+    let plain = run(&[]);
+    assert!(plain["succeeded"].as_u64().unwrap() < 6, "{plain}");
+    let compensated = run(&[&compensation]);
+    assert_eq!(compensated["succeeded"].as_u64(), Some(6), "{compensated}");
+    assert_eq!(
+        compensated["ended_near_upright"].as_u64(),
+        Some(6),
+        "{compensated}"
+    );
+}
