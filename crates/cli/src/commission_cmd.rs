@@ -42,6 +42,10 @@ pub const GLOBAL_MIN: f64 = 1.0;
 pub const GRID_MIN: f64 = 0.95;
 /// The throw design's box is never narrower than this (relative half-width on each θ).
 pub const MIN_DESIGN_BOX: f64 = 0.10;
+/// The shortest excitation commissioning runs, s (`excite.duration_s` when longer). With
+/// Coulomb friction on joint 1 the viscous θ6 and the Coulomb term split joint 1's friction
+/// between them: 15 s left θ6 4 % off (±9 %), 60 s within 2 % (docs/commissioning.md).
+pub const MIN_EXCITE_S: f64 = 60.0;
 
 #[derive(Args, Debug)]
 pub struct CommissionArgs {
@@ -435,7 +439,9 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
     if log.exists() {
         std::fs::remove_file(&log).with_context(|| format!("removing {}", log.display()))?;
     }
-    let duration = format!("{}", c.excite.duration_s);
+    let seconds = c.excite.duration_s.max(MIN_EXCITE_S);
+    let duration = format!("{seconds}");
+    let excite_duration = format!("excite.duration_s={seconds}");
     let log_arg = log.display().to_string();
     pendubot(
         dir,
@@ -446,6 +452,8 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
             "excite",
             "--duration",
             &duration,
+            "--set",
+            &excite_duration,
             "--log",
             &log_arg,
         ],

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
-use pendubot_control::Tracking;
+use pendubot_control::{FrictionCompensation, Tracking};
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::configured::{design_throw, throw_setup};
 use pendubot_design::friction::compensation;
@@ -327,8 +327,11 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         ("upright", &c.gains.kappa_u, 15000.0, c.sets.c_hat_u, "c_u"),
         ("rest", &c.gains.kappa_r, 1000.0, c.sets.c_hat_r, "c_r"),
     ] {
+        // The basins are the paper's question, on a plant without Coulomb friction under state
+        // feedback: κ_u's friction compensation (which cancels friction that is not there, and
+        // the observer's offset that is not there either) is left out.
         let setup = BasinSetup {
-            kappa: kappa.clone(),
+            kappa: kappa.clone().with_friction(FrictionCompensation::OFF),
             plant: c.sim.plant,
             ts: c.ts(),
             torque_limit_nm: c.torque_limit_nm(),
