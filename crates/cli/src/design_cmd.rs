@@ -505,11 +505,12 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                 }
                 let [c1, c2] = c.gains.lqr_coulomb_nm;
                 outln!(
-                    "κ_u's friction compensation for Coulomb {c1} / {c2} N·m: friction_nm = [{:.4}, {:.4}] (h1 = {:.3}, h2 = {:.3})",
+                    "κ_u's friction compensation for Coulomb {c1} / {c2} N·m: friction_nm = [{:.4}, {:.4}] (h1 = {:.3}, h2 = {:.3}; without it ĉ2 would leave φ1 {:.3} rad off)",
                     friction.amplitude_nm[0],
                     friction.amplitude_nm[1],
                     friction.h1,
-                    friction.h2
+                    friction.h2,
+                    friction.offset_rad
                 );
             }
             if *write {

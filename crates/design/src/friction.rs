@@ -30,6 +30,9 @@ pub struct FrictionDesign {
     pub h2: f64,
     /// `[a1, a2]` = `[h1 ĉ1, h2 ĉ2]`, N·m.
     pub amplitude_nm: [f64; 2],
+    /// The static offset of φ1 that ĉ2 on joint 2 leaves under the LQR alone (state
+    /// feedback), rad: `|e1ᵀ (F − G K)⁻¹ E2| ĉ2`.
+    pub offset_rad: f64,
 }
 
 /// The joint-2 torque's column of the linearization: `[0, (N⁻¹)₁₂, 0, (N⁻¹)₂₂]`.
@@ -72,13 +75,19 @@ pub fn compensation(
     let e2 = joint2_column(theta, lqr.at)?;
     let (phi2_s, u_s) = static_balance(&f, &g, &e2)?;
     let h2 = lqr.k[2] * phi2_s + u_s;
-    if !(h1.is_finite() && h2.is_finite()) {
+    let offset = (f - g * k)
+        .try_inverse()
+        .ok_or(LqrError::Singular("F − G K"))?
+        * e2;
+    let offset_rad = (offset[0] * coulomb_nm[1]).abs();
+    if !(h1.is_finite() && h2.is_finite() && offset_rad.is_finite()) {
         return Err(LqrError::Singular("the friction compensation"));
     }
     Ok(FrictionDesign {
         h1,
         h2,
         amplitude_nm: [h1 * coulomb_nm[0], h2 * coulomb_nm[1]],
+        offset_rad,
     })
 }
 
@@ -121,6 +130,11 @@ mod tests {
         // The observer's offset is what makes h1 more than 1 (8.7 on this plant).
         assert!(d.h1 > 2.0, "h1 = {}", d.h1);
         assert_eq!(d.amplitude_nm, [0.05 * d.h1, 0.03 * d.h2]);
+        assert!(
+            (d.offset_rad - 0.03 * plain[0].abs()).abs() < 1e-12,
+            "{}",
+            d.offset_rad
+        );
         // No friction, no compensation.
         let none = compensation(&th, &up, &l, [0.0, 0.0]).unwrap();
         assert_eq!(none.amplitude_nm, [0.0, 0.0]);
