@@ -155,6 +155,20 @@ fn a_run_killed_in_its_design_step_resumes_from_it_and_commissions_the_hidden_pl
         let got = plant_theta(&dir, key);
         assert!((got / truth - 1.0).abs() < 0.03, "{key}: {got} vs {truth}");
     }
+    // κ_u's friction compensation is designed for the identified friction: the gains file
+    // has it as `lqr.coulomb_nm` (negative fits clamped to 0) and `design lqr`'s amplitudes.
+    let id: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("commission/identify.json")).unwrap(),
+    )
+    .unwrap();
+    let gains: toml::Table =
+        toml::from_str(&std::fs::read_to_string(dir.join("gains.toml")).unwrap()).unwrap();
+    for j in 0..2 {
+        let identified = id["coulomb_nm"][j].as_f64().unwrap().max(0.0);
+        let written = gains["lqr"]["coulomb_nm"][j].as_float().unwrap();
+        assert_eq!(written, identified, "joint {}", j + 1);
+        assert!(gains["upright"]["friction_nm"][j].as_float().is_some());
+    }
     // The rig's configuration stands on its own: `sim` runs on it and swings up.
     let rig = dir.join("pendubot.toml");
     let mut sim = vec!["sim", "--config", rig.to_str().unwrap(), "--summary", "-"];
