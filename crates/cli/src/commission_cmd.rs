@@ -5,8 +5,10 @@
 //! 2. **identify**: the excitation (`pendubot sim --mode excite`), then θ, Coulomb friction and
 //!    the loop delay with their intervals (`pendubot identify`), written into `[plant]`; the
 //!    throw design's box (`throw.design_box`) is sized from the intervals, never under ±10 %,
-//!    and its friction (`throw.design_coulomb_nm`) set to the identified one;
-//! 3. **design**: `design lqr`, `observer`, `basins`, `throws`, each `--write`;
+//!    and its friction (`throw.design_coulomb_nm`) set to the identified one, as is the friction
+//!    κ_u compensates (`gains.lqr.coulomb_nm`);
+//! 3. **design**: `design lqr`, `observer`, `basins`, `throws`, each `--write` (and `design lqr`
+//!    once more after `observer`: κ_u's friction compensation depends on L);
 //! 4. **validate**: `bench global`, `bench grid` (±5 and ±10 %) and, in full, the quick form of
 //!    `bench robustness`, against the printed thresholds ([`GLOBAL_MIN`], [`GRID_MIN`]);
 //! 5. **report**: a swing-up run and the plots, and `report.md`.
@@ -40,6 +42,10 @@ pub const GLOBAL_MIN: f64 = 1.0;
 pub const GRID_MIN: f64 = 0.95;
 /// The throw design's box is never narrower than this (relative half-width on each θ).
 pub const MIN_DESIGN_BOX: f64 = 0.10;
+/// The shortest excitation commissioning runs, s (`excite.duration_s` when longer). With
+/// Coulomb friction on joint 1 the viscous θ6 and the Coulomb term split joint 1's friction
+/// between them: 15 s left θ6 4 % off (±9 %), 60 s within 2 % (docs/commissioning.md).
+pub const MIN_EXCITE_S: f64 = 60.0;
 
 #[derive(Args, Debug)]
 pub struct CommissionArgs {
@@ -433,7 +439,9 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
     if log.exists() {
         std::fs::remove_file(&log).with_context(|| format!("removing {}", log.display()))?;
     }
-    let duration = format!("{}", c.excite.duration_s);
+    let seconds = c.excite.duration_s.max(MIN_EXCITE_S);
+    let duration = format!("{seconds}");
+    let excite_duration = format!("excite.duration_s={seconds}");
     let log_arg = log.display().to_string();
     pendubot(
         dir,
@@ -444,6 +452,8 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
             "excite",
             "--duration",
             &duration,
+            "--set",
+            &excite_duration,
             "--log",
             &log_arg,
         ],
@@ -473,9 +483,17 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
             ("throw.design_box", toml_edit::value(design_box)),
             (
                 "throw.design_coulomb_nm",
-                toml_edit::Item::Value(toml_edit::Value::Array(coulomb)),
+                toml_edit::Item::Value(toml_edit::Value::Array(coulomb.clone())),
             ),
         ],
+    )?;
+    // κ_u's friction compensation is designed for the identified friction (`design lqr`).
+    update_file(
+        &dir.root.join("gains.toml"),
+        &[(
+            "lqr.coulomb_nm",
+            toml_edit::Item::Value(toml_edit::Value::Array(coulomb)),
+        )],
     )?;
     Ok(format!(
         "θ = [{}] (widest 95 % interval of θ1..θ5 ±{:.2} %), Coulomb {:.3} / {:.3} N·m, delay {:.2} ± {:.2} ms; design box ±{:.0} %",
@@ -496,6 +514,8 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
 fn design(dir: &Dir, state: &State) -> Result<String> {
     pendubot(dir, state, &["design", "lqr", "--write"])?;
     pendubot(dir, state, &["design", "observer", "--write"])?;
+    // Again: κ_u's friction compensation depends on the L just designed.
+    pendubot(dir, state, &["design", "lqr", "--write"])?;
     pendubot(dir, state, &["design", "basins", "--write"])?;
     if state.quick {
         pendubot(

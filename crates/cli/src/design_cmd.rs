@@ -6,9 +6,10 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use pendubot_config::Config;
 use pendubot_config::{ScheduleRequirement, float_array, float_matrix, update_file};
-use pendubot_control::Tracking;
+use pendubot_control::{FrictionCompensation, Tracking};
 use pendubot_design::basins::{BasinOptions, BasinSetup};
 use pendubot_design::configured::{design_throw, throw_setup};
+use pendubot_design::friction::compensation;
 use pendubot_design::lqr::{LqrDesign, LqrWeights, design};
 use pendubot_design::throws::{
     LandingReport, SearchOptions, ThrowKind, ThrowSet, ThrowSetup, landing_check,
@@ -326,8 +327,11 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         ("upright", &c.gains.kappa_u, 15000.0, c.sets.c_hat_u, "c_u"),
         ("rest", &c.gains.kappa_r, 1000.0, c.sets.c_hat_r, "c_r"),
     ] {
+        // The basins are the paper's question, on a plant without Coulomb friction under state
+        // feedback: κ_u's friction compensation (which cancels friction that is not there, and
+        // the observer's offset that is not there either) is left out.
         let setup = BasinSetup {
-            kappa: kappa.clone(),
+            kappa: kappa.clone().with_friction(FrictionCompensation::OFF),
             plant: c.sim.plant,
             ts: c.ts(),
             torque_limit_nm: c.torque_limit_nm(),
@@ -459,11 +463,15 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             };
             let up = design(&c.plant, Equilibrium::Upright, &w).context("designing κ_u")?;
             let rest = design(&c.plant, Equilibrium::Rest, &w).context("designing κ_r")?;
+            let friction = compensation(&c.plant, &up, &c.gains.l, c.gains.lqr_coulomb_nm)
+                .context("designing κ_u's friction compensation")?;
             if *json {
                 let node = |d: &LqrDesign| serde_json::json!({ "K": d.k, "P": matrix_rows(d) });
+                let mut upright = node(&up);
+                upright["friction_nm"] = serde_json::json!(friction.amplitude_nm);
                 outln!(
                     "{}",
-                    serde_json::json!({ "upright": node(&up), "rest": node(&rest) })
+                    serde_json::json!({ "upright": upright, "rest": node(&rest) })
                 );
             } else {
                 for (name, d) in [("κ_u (upright)", &up), ("κ_r (rest)", &rest)] {
@@ -495,19 +503,29 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
                             .join(", ")
                     );
                 }
+                let [c1, c2] = c.gains.lqr_coulomb_nm;
+                outln!(
+                    "κ_u's friction compensation for Coulomb {c1} / {c2} N·m: friction_nm = [{:.4}, {:.4}] (h1 = {:.3}, h2 = {:.3}; without it ĉ2 would leave φ1 {:.3} rad off)",
+                    friction.amplitude_nm[0],
+                    friction.amplitude_nm[1],
+                    friction.h1,
+                    friction.h2,
+                    friction.offset_rad
+                );
             }
             if *write {
                 update_file(
                     &c.files.gains,
                     &[
                         ("upright.k", float_array(&up.k)),
+                        ("upright.friction_nm", float_array(&friction.amplitude_nm)),
                         ("upright.p", float_matrix(&matrix_rows(&up))),
                         ("rest.k", float_array(&rest.k)),
                         ("rest.p", float_matrix(&matrix_rows(&rest))),
                     ],
                 )?;
                 errln!(
-                    "wrote K and P of κ_u and κ_r to {}",
+                    "wrote K and P of κ_u and κ_r, and κ_u's friction compensation, to {}",
                     c.files.gains.display()
                 );
             }
