@@ -21,6 +21,8 @@
 //! let angles = boards::open(&spec, &SimSettings::default(), 0.0005, x0, Vec::new(), ReadOnce);
 //! ```
 
+pub mod lock;
+
 use pendubot_comedi::ComediBoard;
 use pendubot_daq::calibration::RawEncoders;
 use pendubot_daq::config::BoardSpec;

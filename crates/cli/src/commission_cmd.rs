@@ -16,8 +16,11 @@
 //! steps done are saved (`DIR/commission/state.json`) after each step, so `--resume` goes on
 //! from the first step not done and `--from STEP` redoes from a step.
 //!
-//! The simulated board only, for now: on a hardware board the command refuses to start (it
-//! would need the daemon's board lock and a confirmation, not built yet).
+//! On a hardware board the first two steps move the arm ([`crate::commission_rig`]): the
+//! command says what it will do and waits for a typed `yes` (unless `--yes`), refuses while
+//! another process (a `pendubotd`) holds the board's lock, holds that lock itself for the wiring
+//! check, and runs the excitation as the daemon's `--mode excite` in this process, in real
+//! time, with the board's life cycle (the amplifier enabled only while the arm is moved).
 
 use crate::common::{ConfigArgs, Transcript, usage};
 use crate::identify_cmd::{identify_log, write_plant};
@@ -62,6 +65,14 @@ pub struct CommissionArgs {
     /// Random starts per cell of the validation's grid.
     #[arg(long, default_value_t = 10, value_parser = crate::args::runs)]
     pub grid_runs: usize,
+    /// On a hardware board: go on without asking for the typed confirmation that the arm may
+    /// move.
+    #[arg(long)]
+    pub yes: bool,
+    /// Stop after this step (state saved; `--resume` goes on), e.g. `--until identify` to do the
+    /// rig's steps now and the design later.
+    #[arg(long, value_enum)]
+    pub until: Option<Step>,
     /// A quick try: the throws' search shrunk (100 landing samples, 10 refine steps, 4 random
     /// plants, families of at most 2) and the validation too (20 starts, 2 per grid cell, no
     /// robustness). The result is never an acceptance.
@@ -174,12 +185,26 @@ pub fn run(args: &CommissionArgs) -> Result<()> {
                 s.accepted = None;
             }
         }
+        let pending: Vec<Step> = STEPS
+            .into_iter()
+            .filter(|st| !s.done.contains(st) && args.until.is_none_or(|u| *st <= u))
+            .collect();
+        let c = load(&dir, &s, ScheduleRequirement::Ignored)?;
+        crate::commission_rig::before_moving(&c, &pending, args.yes)?;
         s
     } else {
         start(args, &dir)?
     };
     let total = Instant::now();
     for (i, step) in STEPS.iter().enumerate() {
+        if args.until.is_some_and(|u| *step > u) {
+            say(&format!(
+                "stopped after {} (--until); `--resume` goes on from {}",
+                args.until.map_or("", |u| u.name()),
+                step.name()
+            ))?;
+            return Ok(());
+        }
         let tag = format!("[{}/{}] {}", i + 1, STEPS.len(), step.name());
         if state.done.contains(step) {
             let earlier = state.results.get(step).cloned().unwrap_or_default();
@@ -242,12 +267,11 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
         )));
     }
     let config = args.config.load(ScheduleRequirement::Ignored)?;
-    if config.board.kind() != BoardKind::Sim {
-        return Err(usage(format!(
-            "{}: board.kind names a hardware board; `commission` runs on the simulated board only so far (on a rig: the manual steps of docs/hardware.md and docs/identification.md)",
-            base.display()
-        )));
-    }
+    let pending: Vec<Step> = STEPS
+        .into_iter()
+        .filter(|st| args.until.is_none_or(|u| *st <= u))
+        .collect();
+    crate::commission_rig::before_moving(&config, &pending, args.yes)?;
     std::fs::create_dir_all(dir.root.join("commission"))
         .and_then(|()| std::fs::create_dir_all(dir.root.join("report")))
         .and_then(|()| std::fs::create_dir_all(dir.root.join("schedules")))
@@ -386,6 +410,8 @@ fn wiring(dir: &Dir, state: &State) -> Result<String> {
         period: std::time::Duration::from_secs_f64(c.ts()),
         ..WiringOptions::default()
     };
+    // Held while the board is open: a daemon started meanwhile refuses.
+    let _lock = crate::commission_rig::lock_board(&c)?;
     let rep = boards::open(
         &c.board,
         &c.sim,
@@ -433,21 +459,25 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
     if log.exists() {
         std::fs::remove_file(&log).with_context(|| format!("removing {}", log.display()))?;
     }
-    let duration = format!("{}", c.excite.duration_s);
-    let log_arg = log.display().to_string();
-    pendubot(
-        dir,
-        state,
-        &[
-            "sim",
-            "--mode",
-            "excite",
-            "--duration",
-            &duration,
-            "--log",
-            &log_arg,
-        ],
-    )?;
+    if c.board.kind() == BoardKind::Sim {
+        let duration = format!("{}", c.excite.duration_s);
+        let log_arg = log.display().to_string();
+        pendubot(
+            dir,
+            state,
+            &[
+                "sim",
+                "--mode",
+                "excite",
+                "--duration",
+                &duration,
+                "--log",
+                &log_arg,
+            ],
+        )?;
+    } else {
+        crate::commission_rig::excite(dir, state, &c, &log)?;
+    }
     let (id, json) = identify_log(&log, false, true)?;
     std::fs::write(
         dir.data("identify.json"),

@@ -10,6 +10,7 @@ mod args;
 mod bench_cmd;
 mod board_cmd;
 mod commission_cmd;
+mod commission_rig;
 mod commission_validate;
 mod ctl_cmd;
 mod design_cmd;

@@ -45,6 +45,7 @@
 
 pub mod args;
 mod control;
+pub mod embedded;
 pub mod instance;
 pub mod journal;
 mod launch;

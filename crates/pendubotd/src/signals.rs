@@ -101,3 +101,19 @@ pub fn received() -> i32 {
 pub fn name(sig: i32) -> String {
     Signal::try_from(sig).map_or_else(|_| format!("signal {sig}"), |s| s.as_str().to_string())
 }
+
+/// Gives [`STOP_SIGNALS`] and [`IGNORED_SIGNALS`] back their default action and forgets a stop
+/// signal received: what a process that ran the daemon inside itself ([`crate::embedded`])
+/// does afterwards, so that Ctrl-C ends it again.
+pub fn restore_defaults() -> nix::Result<()> {
+    let default = SigAction::new(SigHandler::SigDfl, SaFlags::empty(), SigSet::empty());
+    for sig in STOP_SIGNALS.into_iter().chain(IGNORED_SIGNALS) {
+        // SIGPIPE stays ignored, as the Rust runtime leaves it.
+        if sig != Signal::SIGPIPE {
+            // SAFETY: the default action installs no code.
+            unsafe { sigaction(sig, &default) }?;
+        }
+    }
+    RECEIVED.store(0, Ordering::SeqCst);
+    Ok(())
+}

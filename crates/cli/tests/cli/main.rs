@@ -14,6 +14,7 @@ mod bench;
 mod board_check;
 mod commands;
 mod commission;
+mod commission_hil;
 mod common;
 mod config_ranges;
 mod ctl;
