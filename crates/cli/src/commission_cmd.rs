@@ -266,17 +266,41 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
             base.display()
         )));
     }
-    let config = args.config.load(ScheduleRequirement::Ignored)?;
     let pending: Vec<Step> = STEPS
         .into_iter()
         .filter(|st| args.until.is_none_or(|u| *st <= u))
         .collect();
-    crate::commission_rig::before_moving(&config, &pending, args.yes)?;
-    std::fs::create_dir_all(dir.root.join("commission"))
-        .and_then(|()| std::fs::create_dir_all(dir.root.join("report")))
-        .and_then(|()| std::fs::create_dir_all(dir.root.join("schedules")))
-        .with_context(|| format!("creating {}", dir.root.display()))?;
-    copy_configuration(&config, base, dir)?;
+    if crate::commission_base::is_partial(&doc) {
+        // Completed in the directory itself, which is removed again if it does not load or
+        // the rig's steps are refused: a refused start leaves nothing.
+        let made = (|| -> Result<()> {
+            create_layout(dir)?;
+            crate::commission_base::write_completed(base, &text, &dir.root)?;
+            let config = ConfigArgs {
+                config: dir.main(),
+                set: args.config.set.clone(),
+            }
+            .load(ScheduleRequirement::Ignored)
+            .with_context(|| {
+                format!(
+                    "the base {} laid over the built-in starting configuration",
+                    base.display()
+                )
+            })?;
+            crate::commission_rig::before_moving(&config, &pending, args.yes)?;
+            pin_layout(&config, dir)
+        })();
+        if let Err(e) = made {
+            let _ = std::fs::remove_dir_all(&dir.root);
+            return Err(e);
+        }
+    } else {
+        let config = args.config.load(ScheduleRequirement::Ignored)?;
+        crate::commission_rig::before_moving(&config, &pending, args.yes)?;
+        create_layout(dir)?;
+        copy_configuration(&config, base, dir)?;
+        pin_layout(&config, dir)?;
+    }
     let state = State {
         base: base.clone(),
         set: args.config.set.clone(),
@@ -292,8 +316,15 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
     Ok(state)
 }
 
-/// The files of the standard layout in `dir`; the true plant of the simulated board pinned to
-/// the base's (so that writing the identified `[plant]` does not move it).
+/// The directories of a rig's configuration.
+fn create_layout(dir: &Dir) -> Result<()> {
+    std::fs::create_dir_all(dir.root.join("commission"))
+        .and_then(|()| std::fs::create_dir_all(dir.root.join("report")))
+        .and_then(|()| std::fs::create_dir_all(dir.root.join("schedules")))
+        .with_context(|| format!("creating {}", dir.root.display()))
+}
+
+/// Copies the base's files into the standard layout of `dir`.
 fn copy_configuration(config: &Config, base: &Path, dir: &Dir) -> Result<()> {
     let f = &config.files;
     let copies = [
@@ -311,6 +342,12 @@ fn copy_configuration(config: &Config, base: &Path, dir: &Dir) -> Result<()> {
             })?;
         }
     }
+    Ok(())
+}
+
+/// Points `DIR/pendubot.toml` at the standard layout's files and pins the simulated board's
+/// true plant to the base's (so that writing the identified `[plant]` does not move it).
+fn pin_layout(config: &Config, dir: &Dir) -> Result<()> {
     let names = [
         "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
     ];
@@ -350,6 +387,12 @@ pub fn pendubot(dir: &Dir, state: &State, args: &[&str]) -> Result<()> {
         argv.push(s.clone());
     }
     crate::run_args(&argv).with_context(|| format!("pendubot {}", args.join(" ")))
+}
+
+/// The rig's configuration as the steps see it (`DIR/pendubot.toml` with the recorded
+/// overrides), its schedules not required.
+pub fn load_rig(dir: &Dir, state: &State) -> Result<Config> {
+    load(dir, state, ScheduleRequirement::Ignored)
 }
 
 fn load(dir: &Dir, state: &State, schedules: ScheduleRequirement) -> Result<Config> {
@@ -479,6 +522,7 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
         crate::commission_rig::excite(dir, state, &c, &log)?;
     }
     let (id, json) = identify_log(&log, false, true)?;
+    check_identified(&id, &json, &log)?;
     std::fs::write(
         dir.data("identify.json"),
         serde_json::to_string_pretty(&json)? + "\n",
@@ -521,6 +565,45 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
         1e3 * id.delay_ci95_s,
         100.0 * design_box
     ))
+}
+
+/// The least motion, peak to peak, each joint must show in the excitation for its θ to count
+/// as identified, rad.
+pub const MIN_MOTION_RAD: f64 = 0.1;
+
+/// Refuses an identification the excitation did not determine: a joint that barely moved, or a
+/// θ1…θ5 the non-negativity constraint holds at zero, or an interval that is not finite. Nothing
+/// is written then.
+fn check_identified(
+    id: &pendubot_identify::rig::RigIdentified,
+    json: &serde_json::Value,
+    log: &Path,
+) -> Result<()> {
+    let motion: Vec<f64> = (0..2)
+        .map(|j| json["motion_rad"][j].as_f64().unwrap_or(0.0))
+        .collect();
+    if let Some(j) = motion.iter().position(|m| *m < MIN_MOTION_RAD) {
+        bail!(
+            "too little motion in the excitation {}: φ{} moved {:.2}° peak to peak, under the {:.1}° needed; nothing written (raise excite.u_min/u_max or excite.duration_s, and check that the amplifier is enabled and the motor connected)",
+            log.display(),
+            j + 1,
+            motion[j].to_degrees(),
+            MIN_MOTION_RAD.to_degrees()
+        );
+    }
+    let names = ["θ1", "θ2", "θ3", "θ4", "θ5", "θ6", "θ7"];
+    let undetermined: Vec<&str> = (0..5)
+        .filter(|&j| id.at_bound[j] || !id.theta_ci95[j].is_finite())
+        .map(|j| names[j])
+        .collect();
+    if !undetermined.is_empty() {
+        bail!(
+            "the excitation {} did not determine {} (held at zero by the fit, or no finite interval); nothing written (a longer or stronger excitation: excite.duration_s, excite.u_min/u_max)",
+            log.display(),
+            undetermined.join(", ")
+        );
+    }
+    Ok(())
 }
 
 fn design(dir: &Dir, state: &State) -> Result<String> {

@@ -161,6 +161,9 @@ pub fn report(dir: &Dir, state: &State) -> Result<String> {
         crate::run_args(&["plot", &path(log), "-o", &path(dir.figure(png))])?;
     }
     let id = read_json(&dir.data("identify.json"))?;
+    let rig = crate::commission_cmd::load_rig(dir, state)?;
+    crate::commission_plots::fit_figure(dir, &id, rig.ts())?;
+    crate::commission_plots::basin_figure(dir, &rig)?;
     let mut md = String::new();
     let _ = writeln!(md, "# Commissioning report: {}\n", dir.root.display());
     let _ = writeln!(
@@ -218,7 +221,11 @@ pub fn report(dir: &Dir, state: &State) -> Result<String> {
     );
     let _ = writeln!(
         md,
-        "\nThe excitation run (`commission/excite.mcap`):\n\n![excitation](report/excite.png)\n"
+        "\nThe excitation run (`commission/excite.mcap`), and how well the identified plant explains it (the input work per regression window, measured and predicted; the residual by candidate delay):\n\n![excitation](report/excite.png)\n\n![excitation fit](report/fit.png)\n"
+    );
+    let _ = writeln!(
+        md,
+        "## The basins of κ_u and κ_r\n\nThe angles around each node with both velocities zero (a slice of the four-dimensional basin): green where the saturated stabilizer brings the state to the node, with the jump sets' levels V = ĉ and V = c.\n\n![basins](report/basins.png)\n"
     );
     let _ = writeln!(
         md,

@@ -313,6 +313,17 @@ fn write_schedule(
     Ok(())
 }
 
+/// The basin question for `kappa` on `c`'s simulated plant, period and torque limit.
+pub fn basin_setup(c: &Config, kappa: &pendubot_control::Stabilizer) -> BasinSetup {
+    BasinSetup {
+        kappa: kappa.clone(),
+        plant: c.sim.plant,
+        ts: c.ts(),
+        torque_limit_nm: c.torque_limit_nm(),
+        substeps: c.sim.substeps.min(2),
+    }
+}
+
 fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> Result<()> {
     if samples == 0 {
         return Err(crate::common::usage(
@@ -326,13 +337,7 @@ fn run_basins(samples: usize, json: bool, write: bool, config: &ConfigArgs) -> R
         ("upright", &c.gains.kappa_u, 15000.0, c.sets.c_hat_u, "c_u"),
         ("rest", &c.gains.kappa_r, 1000.0, c.sets.c_hat_r, "c_r"),
     ] {
-        let setup = BasinSetup {
-            kappa: kappa.clone(),
-            plant: c.sim.plant,
-            ts: c.ts(),
-            torque_limit_nm: c.torque_limit_nm(),
-            substeps: c.sim.substeps.min(2),
-        };
+        let setup = basin_setup(&c, kappa);
         let pb = crate::common::progress_bar(24, name);
         // ĉ: convergence from the boundary (V may grow on the way, up to 50×).
         let conv = BasinOptions {

@@ -107,6 +107,7 @@ fn to_json(id: &RigIdentified, samples: usize, duration_s: f64) -> serde_json::V
             "at_bound": bound_names(id),
             "rows": id.rows,
             "residual_by_delay": id.residual_by_delay,
+            "window_work_j": id.window_work_j,
         },
         "samples": samples,
         "duration_s": duration_s,
@@ -179,8 +180,19 @@ pub fn identify_log(
     if id.theta.to_array().iter().any(|x| !x.is_finite()) {
         bail!("identification gave a non-finite θ: {:?}", id.theta);
     }
-    let json = to_json(&id, samples, duration_s);
+    let mut json = to_json(&id, samples, duration_s);
+    json["motion_rad"] = serde_json::json!([spread(&data.phi1), spread(&data.phi2)]);
     Ok((id, json))
+}
+
+/// The largest minus the smallest of `v` (0 when empty): how far a joint moved.
+fn spread(v: &[f64]) -> f64 {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    if hi >= lo { hi - lo } else { 0.0 }
 }
 
 fn print_text(id: &RigIdentified, path: &Path) -> Result<()> {

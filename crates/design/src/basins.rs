@@ -147,6 +147,42 @@ pub fn estimate(
     BasinEstimate { c_hat: lo, tried }
 }
 
+/// A picture of the basin: the states `node + (δφ1, 0, δφ2, 0)` on an `n × n` grid with
+/// `|δφ1| ≤ half_width[0]`, `|δφ2| ≤ half_width[1]` (the velocities zero: a slice of the
+/// four-dimensional basin), and whether each [`converges`] (the node itself does); row by row, δφ2 from
+/// `−half_width[1]` up, δφ1 from `−half_width[0]` across.
+pub fn position_slice(
+    setup: &BasinSetup,
+    half_width: [f64; 2],
+    n: usize,
+    opts: &BasinOptions,
+) -> Vec<bool> {
+    let node = setup.kappa.at.state();
+    let at = |i: usize, h: f64| {
+        if n > 1 {
+            -h + 2.0 * h * i as f64 / (n - 1) as f64
+        } else {
+            0.0
+        }
+    };
+    (0..n * n)
+        .map(|k| {
+            let d = State::new(at(k % n, half_width[0]), 0.0, at(k / n, half_width[1]), 0.0);
+            // The node itself (V = 0) is where it converges to.
+            d == State::zeros() || converges(setup, &(node + d), opts)
+        })
+        .collect()
+}
+
+/// The half-widths in φ1 and φ2 of the ellipse `V = level` in the slice of [`position_slice`]
+/// (velocities zero): `√(level · (P_pp⁻¹)_ii)` with `P_pp` the angles' 2 × 2 block of P.
+pub fn slice_extent(kappa: &Stabilizer, level: f64) -> [f64; 2] {
+    let p = &kappa.p;
+    let (a, b, d) = (p[(0, 0)], p[(0, 2)], p[(2, 2)]);
+    let det = a * d - b * b;
+    [(level * d / det).sqrt(), (level * a / det).sqrt()]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,5 +241,27 @@ mod tests {
         };
         assert!(at(14250.0) < 1.0);
         assert_eq!(at(4500.0), 1.0);
+    }
+
+    #[test]
+    fn the_slice_converges_near_the_node_and_its_extent_is_on_the_level_set() {
+        let s = setup(Equilibrium::Upright, 10.0);
+        let e = slice_extent(&s.kappa, 100.0);
+        let p = s.kappa.p;
+        let x = s.kappa.at.state();
+        // Minimising V over φ2 with φ1 at the extent gives V = level.
+        let b = -p[(0, 2)] / p[(2, 2)] * e[0];
+        let v_min = s.kappa.v(&(x + State::new(e[0], 0.0, b, 0.0)));
+        assert!((v_min - 100.0).abs() < 1e-6, "{v_min}");
+        let opts = BasinOptions {
+            max_growth: 50.0,
+            ..BasinOptions::default()
+        };
+        let tiny = position_slice(&s, [1e-3, 1e-3], 3, &opts);
+        assert_eq!(tiny.len(), 9);
+        assert!(tiny.iter().all(|&c| c), "{tiny:?}");
+        // Far out (a quarter turn off upright with 10 N·m) it does not.
+        let far = position_slice(&s, [1.5, 1.5], 2, &opts);
+        assert!(far.iter().any(|&c| !c), "{far:?}");
     }
 }

@@ -80,6 +80,10 @@ pub struct RigIdentified {
     /// The relative residual of each candidate lag `0 ..`, in order (the last lags are missing
     /// when the recording is too short for them).
     pub residual_by_delay: Vec<f64>,
+    /// Each window of the fit at the best lag: `[t, measured, predicted]`, its middle's time
+    /// (s, the recording's clock) and the input work over it measured (`∫ u φ̇1 dt`) and
+    /// predicted by the identified θ and Coulomb friction, J (the excitation-fit plot).
+    pub window_work_j: Vec<[f64; 3]>,
 }
 
 /// The two-sided 97.5 % quantile of Student's t with `dof` degrees of freedom.
@@ -268,6 +272,14 @@ pub fn identify_rig(data: &Recording, opts: &RigOptions) -> Result<RigIdentified
     };
     let dt = (data.t[data.t.len() - 1] - data.t[0]) / (data.t.len() - 1) as f64;
     let x = &best.solved.x;
+    let lag = &lags[k];
+    let predicted = &lag.a * DVector::from_column_slice(x.as_slice());
+    let window_work_j = lag
+        .windows
+        .iter()
+        .enumerate()
+        .map(|(r, &(i, j))| [data.t[k + (i + j) / 2], lag.b[r], predicted[r]])
+        .collect();
     Ok(RigIdentified {
         theta: Theta::from_array(std::array::from_fn(|j| x[j]), opts.base.gravity),
         theta_ci95: std::array::from_fn(ci),
@@ -282,6 +294,7 @@ pub fn identify_rig(data: &Recording, opts: &RigOptions) -> Result<RigIdentified
         condition_number: best.solved.condition,
         at_bound: std::array::from_fn(|j| best.solved.at_bound[j]),
         residual_by_delay,
+        window_work_j,
     })
 }
 

@@ -12,13 +12,16 @@
 //! headless machine with no fonts installed.
 
 //!
-//! [`bench`] draws the figures of `pendubot bench` and [`grid`] the heat map of `bench grid`.
+//! [`bench`] draws the figures of `pendubot bench` and [`grid`] the heat map of `bench grid`;
+//! [`fit`] and [`basin`] the excitation fit and the basin pictures of `commission`'s report.
 //! Nothing here prints; the command line reports what it wrote. Every figure is drawn in
 //! memory and encoded there ([`save_png`]), then written with one `std::fs::write`: a write
 //! error is then a plain I/O error naming the file (plotters' own file output reports it as
 //! `ImageError(IoError(…))` Debug text).
 
+pub mod basin;
 pub mod bench;
+pub mod fit;
 pub mod grid;
 
 use anyhow::{Context, Result, anyhow, bail};

@@ -91,15 +91,98 @@ fn bad_input_is_refused_and_writes_nothing() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// The base that knows only the board and the torque limit (`config/commission-base.toml`).
+fn minimal_base() -> String {
+    root()
+        .join("config/commission-base.toml")
+        .display()
+        .to_string()
+}
+
+#[test]
+fn a_bad_key_in_a_base_that_knows_only_the_board_is_named_and_nothing_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("rig");
+    let o = pendubot(&[
+        "commission",
+        "--config",
+        &minimal_base(),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "sim.torque_limit_nm=-1",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("sim.torque_limit_nm") && err.contains("commission-base.toml"),
+        "{err}"
+    );
+    assert!(!out.exists(), "wrote {}", out.display());
+}
+
+#[test]
+fn an_excitation_with_too_little_motion_or_a_safety_trip_fails_and_identifies_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let weak = tmp.path().join("weak");
+    let o = pendubot(&[
+        "commission",
+        "--config",
+        &minimal_base(),
+        "--out",
+        weak.to_str().unwrap(),
+        "--set",
+        "excite.u_min=-0.0005",
+        "--set",
+        "excite.u_max=0.0005",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("too little motion in the excitation") && err.contains("nothing written"),
+        "{err}"
+    );
+    // No identification was written: no identify.json, the model still the starting one.
+    assert!(!weak.join("commission/identify.json").exists());
+    assert_eq!(plant_theta(&weak, "theta4"), 0.1803);
+    assert_eq!(state_done(&weak), ["wiring"]);
+
+    // A monitor the excitation trips at once: the step fails saying why.
+    let base = tmp.path().join("trip.toml");
+    std::fs::write(
+        &base,
+        "[board]\nkind = \"sim\"\n\n[safety]\nmax_joint_speed_rad_s = 100.0\nspeed_limit_rad_s = 0.5\n",
+    )
+    .unwrap();
+    let trip = tmp.path().join("trip");
+    let o = pendubot(&[
+        "commission",
+        "--config",
+        base.to_str().unwrap(),
+        "--out",
+        trip.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("commission step identify") && err.contains("safety monitor tripped"),
+        "{err}"
+    );
+    assert!(!trip.join("commission/identify.json").exists());
+    assert_eq!(state_done(&trip), ["wiring"]);
+}
+
 #[test]
 fn a_run_killed_in_its_design_step_resumes_from_it_and_commissions_the_hidden_plant() {
+    // From the base that knows only the board and the torque limit: the model, gains, sets and
+    // schedules are all the command's.
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("rig");
     let mut args: Vec<String> = vec![
         "commission".into(),
         "--quick".into(),
         "--config".into(),
-        config(),
+        minimal_base(),
         "--out".into(),
         dir.display().to_string(),
     ];
@@ -168,6 +251,8 @@ fn a_run_killed_in_its_design_step_resumes_from_it_and_commissions_the_hidden_pl
     for f in [
         "report.md",
         "report/excite.png",
+        "report/fit.png",
+        "report/basins.png",
         "report/grid.png",
         "report/swingup.png",
     ] {
