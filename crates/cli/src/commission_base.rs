@@ -9,6 +9,7 @@
 //! them.
 
 use anyhow::{Context, Result};
+use pendubot_config::{ConfigError, line_of_key};
 use std::path::Path;
 
 /// The starting point's main file (the repository's `config/pendubot.toml`).
@@ -61,6 +62,41 @@ pub fn write_completed(base: &Path, base_text: &str, root: &Path) -> Result<()> 
     Ok(())
 }
 
+/// An error of loading the completed file `completed`, placed in the base `base` (text
+/// `base_text`) at the line where the base writes the key (or its deepest written table); a key
+/// the base does not write at all is the starting point's, and said so. Other errors pass
+/// unchanged.
+pub fn in_base(e: anyhow::Error, base: &Path, base_text: &str, completed: &Path) -> anyhow::Error {
+    let Some(ce) = e.downcast_ref::<ConfigError>() else {
+        return e;
+    };
+    let completed = completed.display().to_string();
+    let Some(rest) = ce.file.strip_prefix(&completed) else {
+        return e;
+    };
+    let base_name = base.display().to_string();
+    let mut placed = ce.clone();
+    if rest.is_empty() {
+        let path: Vec<String> = ce
+            .key
+            .as_deref()
+            .map(|k| k.split('.').map(String::from).collect())
+            .unwrap_or_default();
+        let line = (!path.is_empty())
+            .then(|| line_of_key(base_text, &path))
+            .flatten();
+        placed.line = line;
+        placed.file = match line {
+            Some(_) => base_name,
+            None => format!("{base_name} (laid over the built-in starting point)"),
+        };
+    } else {
+        // An override of the command line: `FILE (overridden by --set …)`.
+        placed.file = format!("{base_name}{rest}");
+    }
+    anyhow::Error::new(placed)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,5 +118,55 @@ mod tests {
         assert_eq!(main["files"]["gains"].as_str(), Some("gains.toml"));
         assert!(main["plant"]["theta1"].as_float().is_some());
         assert!(dir.path().join("gains.toml").is_file() && dir.path().join("sets.toml").is_file());
+    }
+
+    #[test]
+    fn an_error_of_the_completed_file_is_placed_in_the_base() {
+        let base = Path::new("/b/base.toml");
+        let completed = Path::new("/rig/pendubot.toml");
+        let text = "[board]\nkind = \"sim\"\n\n[sim]\ntorque_limit_nm = -3.0\n";
+        let err = |file: &str, key: &str| {
+            anyhow::Error::new(ConfigError {
+                file: file.into(),
+                key: Some(key.into()),
+                line: Some(32),
+                message: "bad".into(),
+            })
+        };
+        let e = in_base(
+            err("/rig/pendubot.toml", "sim.torque_limit_nm"),
+            base,
+            text,
+            completed,
+        );
+        assert_eq!(
+            e.to_string(),
+            "/b/base.toml:5: key `sim.torque_limit_nm`: bad"
+        );
+        let e = in_base(
+            err("/rig/pendubot.toml", "rt.period_us"),
+            base,
+            text,
+            completed,
+        );
+        assert_eq!(
+            e.to_string(),
+            "/b/base.toml (laid over the built-in starting point): key `rt.period_us`: bad"
+        );
+        let e = in_base(
+            err(
+                "/rig/pendubot.toml (overridden by --set sim.seed=x)",
+                "sim.seed",
+            ),
+            base,
+            text,
+            completed,
+        );
+        assert!(
+            e.to_string()
+                .starts_with("/b/base.toml (overridden by --set sim.seed=x)")
+        );
+        let other = in_base(anyhow::anyhow!("disk full"), base, text, completed);
+        assert_eq!(other.to_string(), "disk full");
     }
 }

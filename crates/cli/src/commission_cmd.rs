@@ -281,12 +281,7 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
                 set: args.config.set.clone(),
             }
             .load(ScheduleRequirement::Ignored)
-            .with_context(|| {
-                format!(
-                    "the base {} laid over the built-in starting configuration",
-                    base.display()
-                )
-            })?;
+            .map_err(|e| crate::commission_base::in_base(e, base, &text, &dir.main()))?;
             crate::commission_rig::before_moving(&config, &pending, args.yes)?;
             pin_layout(&config, dir)
         })();

@@ -30,7 +30,7 @@ pub use schedule::MODEL_DRIFT_WARN;
 use schedule::{
     TorqueLimit, check_schedule_limit, model_drift, model_drift_warning, validate_schedule,
 };
-pub use source::{Override, read_bounded};
+pub use source::{Override, line_of_key, read_bounded};
 use source::{Source, key};
 use validate::*;
 pub use write::{float_array, float_matrix, update_file, write_atomically};

@@ -308,7 +308,7 @@ pub(crate) fn line_of_offset(text: &str, offset: usize) -> usize {
 
 /// The line where a dotted key (array indices as numbers) is written in the source, or the line
 /// of its deepest written parent.
-pub(crate) fn line_of_key(text: &str, key: &[String]) -> Option<usize> {
+pub fn line_of_key(text: &str, key: &[String]) -> Option<usize> {
     let doc = toml_edit::Document::parse(text.to_string()).ok()?;
     let mut item: &toml_edit::Item = doc.as_item();
     let mut best: Option<usize> = None;
