@@ -8,7 +8,9 @@
 //! - `hardening2`: those of issue 23's command-line rows, and the proptest of usage errors;
 //! - `board_check`: the interactive board tools on the stand-in HIL library;
 //! - `wiring`: the wiring check on the stand-in HIL library, miswired three ways;
-//! - `commission`: `pendubot commission` on a hidden simulated plant, killed and resumed.
+//! - `commission`: `pendubot commission` on a hidden simulated plant, killed and resumed;
+//! - `commission_hil`: `pendubot commission` on the stand-in HIL card (confirmation, board lock,
+//!   the amplifier only while the arm moves).
 
 mod bench;
 mod board_check;
