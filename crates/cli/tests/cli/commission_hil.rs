@@ -70,27 +70,64 @@ torque_limit_nm = 10.0"#,
     path
 }
 
-/// Runs `pendubot ARGS` with stdin `stdin` and the stand-in's trace into `trace`.
-fn commission(args: &[&str], trace: &Path, stdin: Stdio) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pendubot"))
-        .args(args)
-        .current_dir(root())
-        .env(pendubot_standin_probe::TRACE_DIR_ENV, trace)
-        .stdin(stdin)
-        .output()
-        .unwrap()
+/// A test's stand-in rig: its own card, base configuration, output directory and trace.
+struct Rig {
+    _tmp: tempfile::TempDir,
+    card: String,
+    cfg: PathBuf,
+    out: PathBuf,
+    trace: PathBuf,
 }
 
-/// A card id of this test and process alone (the board lock directory is the machine's).
-fn card(test: &str) -> String {
-    format!("commission-{test}-{}", std::process::id())
+impl Rig {
+    /// A card id of this test and process alone (the board lock directory is the machine's).
+    fn new(test: &str) -> Rig {
+        let tmp = tempfile::tempdir().unwrap();
+        let card = format!("commission-{test}-{}", std::process::id());
+        let cfg = base(tmp.path(), &card);
+        let out = tmp.path().join("rig");
+        let trace = tmp.path().join("trace");
+        std::fs::create_dir(&trace).unwrap();
+        Rig {
+            _tmp: tmp,
+            card,
+            cfg,
+            out,
+            trace,
+        }
+    }
+
+    /// Runs `pendubot commission --out OUT ARGS` (with `--config BASE` unless resuming), stdin
+    /// `stdin`, the stand-in's trace into the rig's.
+    fn commission(&self, args: &[&str], stdin: Stdio) -> Output {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_pendubot"));
+        cmd.arg("commission").arg("--out").arg(&self.out);
+        if !args.contains(&"--resume") {
+            cmd.arg("--config").arg(&self.cfg);
+        }
+        cmd.args(args)
+            .current_dir(root())
+            .env(pendubot_standin_probe::TRACE_DIR_ENV, &self.trace)
+            .stdin(stdin)
+            .output()
+            .unwrap()
+    }
+
+    /// The trace's lines, if the card was ever closed.
+    fn trace(&self) -> Option<Vec<String>> {
+        let file = self.trace.join(format!("{}.events", self.card));
+        let text = std::fs::read_to_string(file).ok()?;
+        Some(text.lines().map(str::to_string).collect())
+    }
 }
 
-/// The trace's lines for `card`, if the card was ever closed.
-fn trace_of(trace: &Path, card: &str) -> Option<Vec<String>> {
-    let text = std::fs::read_to_string(trace.join(format!("{card}.events"))).ok()?;
-    Some(text.lines().map(str::to_string).collect())
-}
+/// The overrides of a short run: 4 s of excitation, no memory lock in a test.
+const SHORT: [&str; 4] = [
+    "--set",
+    "excite.duration_s=4",
+    "--set",
+    "rt.lock_memory=false",
+];
 
 /// The non-zero commands written in each span of the amplifier enabled, from one opening of
 /// the card to its close; asserts that none is written with the amplifier off, and that the
@@ -138,59 +175,27 @@ fn zero_volts(e: &str) -> bool {
 
 #[test]
 fn the_rigs_steps_run_on_the_card_with_the_amplifier_on_only_while_the_arm_moves() {
-    let tmp = tempfile::tempdir().unwrap();
-    let card = card("ok");
-    let cfg = base(tmp.path(), &card);
-    let out = tmp.path().join("rig");
-    let trace = tmp.path().join("trace");
-    std::fs::create_dir(&trace).unwrap();
+    let rig = Rig::new("ok");
     // The wiring step alone (the stand-in's card lives in the process that loads the library:
     // each step's opening is traced on its own).
-    let o = commission(
-        &[
-            "commission",
-            "--yes",
-            "--until",
-            "wiring",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--set",
-            "excite.duration_s=4",
-            "--set",
-            "rt.lock_memory=false",
-        ],
-        &trace,
-        Stdio::null(),
-    );
+    let mut args = vec!["--yes", "--until", "wiring"];
+    args.extend(SHORT);
+    let o = rig.commission(&args, Stdio::null());
     let text = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(o.status.success(), "{text}\n{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(o.status.success(), "{text}\n{err}");
     assert!(
-        stderr(&o).contains("will move the arm") && stderr(&o).contains("torque pulse"),
-        "{}",
-        stderr(&o)
+        err.contains("will move the arm") && err.contains("torque pulse"),
+        "{err}"
     );
     assert!(text.contains("[1/5] wiring: ok"), "{text}");
     assert!(text.contains("stopped after wiring (--until)"), "{text}");
-    let pulse = driven_spans(&trace_of(&trace, &card).expect("the card was never closed"));
+    let pulse = driven_spans(&rig.trace().expect("the card was never closed"));
     assert_eq!(pulse.len(), 1, "enabled once, for the pulse: {pulse:?}");
     assert!(pulse[0] >= 10, "the pulse drove {} periods", pulse[0]);
 
     // Then the excitation, resumed: the daemon's --mode excite in real time.
-    let o = commission(
-        &[
-            "commission",
-            "--yes",
-            "--resume",
-            "--until",
-            "identify",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &trace,
-        Stdio::null(),
-    );
+    let o = rig.commission(&["--yes", "--resume", "--until", "identify"], Stdio::null());
     let text = String::from_utf8_lossy(&o.stdout).to_string();
     let err = stderr(&o);
     assert!(err.contains("s of excitation"), "{err}");
@@ -209,13 +214,13 @@ fn the_rigs_steps_run_on_the_card_with_the_amplifier_on_only_while_the_arm_moves
         );
         eprintln!("NOTE: the excitation ran, its log had too short a gap-free stretch: {err}");
     }
-    assert!(out.join("commission/excite.mcap").is_file());
+    assert!(rig.out.join("commission/excite.mcap").is_file());
     assert!(
-        std::fs::read_to_string(out.join("commission/identify.log"))
+        std::fs::read_to_string(rig.out.join("commission/identify.log"))
             .unwrap()
             .contains("in real time (the daemon's --mode excite)")
     );
-    let excite = driven_spans(&trace_of(&trace, &card).unwrap());
+    let excite = driven_spans(&rig.trace().unwrap());
     assert_eq!(excite.len(), 1, "enabled once, for the excitation");
     // 4 s at 2 kHz is 8000 periods; a loaded machine skips some deadlines.
     assert!(
@@ -227,24 +232,9 @@ fn the_rigs_steps_run_on_the_card_with_the_amplifier_on_only_while_the_arm_moves
 
 #[test]
 fn without_yes_and_no_terminal_it_refuses_before_writing_or_opening_anything() {
-    let tmp = tempfile::tempdir().unwrap();
-    let card = card("unconfirmed");
-    let cfg = base(tmp.path(), &card);
-    let out = tmp.path().join("rig");
-    let trace = tmp.path().join("trace");
-    std::fs::create_dir(&trace).unwrap();
+    let rig = Rig::new("unconfirmed");
     for stdin in [Stdio::null(), Stdio::piped()] {
-        let o = commission(
-            &[
-                "commission",
-                "--config",
-                cfg.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ],
-            &trace,
-            stdin,
-        );
+        let o = rig.commission(&[], stdin);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(
@@ -255,74 +245,38 @@ fn without_yes_and_no_terminal_it_refuses_before_writing_or_opening_anything() {
             err.contains("not confirmed") && err.contains("--yes"),
             "{err}"
         );
-        assert!(!out.exists(), "wrote {}", out.display());
-        assert!(trace_of(&trace, &card).is_none(), "the card was opened");
+        assert!(!rig.out.exists(), "wrote {}", rig.out.display());
+        assert!(rig.trace().is_none(), "the card was opened");
     }
 }
 
 #[test]
 fn while_another_process_holds_the_board_it_refuses_naming_it() {
-    let tmp = tempfile::tempdir().unwrap();
-    let card = card("locked");
-    let cfg = base(tmp.path(), &card);
-    let out = tmp.path().join("rig");
-    let trace = tmp.path().join("trace");
-    std::fs::create_dir(&trace).unwrap();
+    let rig = Rig::new("locked");
     // The lock a pendubotd on this board holds (the daemon's own lock function).
-    let c =
-        pendubot_config::load(&cfg, &[], pendubot_config::ScheduleRequirement::Ignored).unwrap();
+    let c = pendubot_config::load(&rig.cfg, &[], pendubot_config::ScheduleRequirement::Ignored)
+        .unwrap();
     let held = pendubot_boards::lock::lock_board_of(&c.board).unwrap();
     assert!(!held.is_empty());
-    let o = commission(
-        &[
-            "commission",
-            "--yes",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &trace,
-        Stdio::null(),
-    );
+    let o = rig.commission(&["--yes"], Stdio::null());
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(
-        err.contains(&format!("pid {}", std::process::id())) && err.contains(&card),
+        err.contains(&format!("pid {}", std::process::id())) && err.contains(&rig.card),
         "{err}"
     );
-    assert!(!out.exists(), "wrote {}", out.display());
-    assert!(trace_of(&trace, &card).is_none(), "the card was opened");
+    assert!(!rig.out.exists(), "wrote {}", rig.out.display());
+    assert!(rig.trace().is_none(), "the card was opened");
     drop(held);
 }
 
 #[test]
 fn an_excitation_that_trips_the_safety_monitor_stops_at_zero_torque_and_says_why() {
-    let tmp = tempfile::tempdir().unwrap();
-    let card = card("trip");
-    let cfg = base(tmp.path(), &card);
-    let out = tmp.path().join("rig");
-    let trace = tmp.path().join("trace");
-    std::fs::create_dir(&trace).unwrap();
+    let rig = Rig::new("trip");
     // A monitor whose speed limit the excitation's swings exceed at once.
-    let o = commission(
-        &[
-            "commission",
-            "--yes",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--set",
-            "excite.duration_s=4",
-            "--set",
-            "rt.lock_memory=false",
-            "--set",
-            "safety.speed_limit_rad_s=0.5",
-        ],
-        &trace,
-        Stdio::null(),
-    );
+    let mut args = vec!["--yes", "--set", "safety.speed_limit_rad_s=0.5"];
+    args.extend(SHORT);
+    let o = rig.commission(&args, Stdio::null());
     let text = String::from_utf8_lossy(&o.stdout).to_string();
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{text}\n{err}");
@@ -332,40 +286,23 @@ fn an_excitation_that_trips_the_safety_monitor_stops_at_zero_torque_and_says_why
             && err.contains("stopped on a fault, output zeroed and amplifier disabled"),
         "{err}"
     );
-    let ev = trace_of(&trace, &card).unwrap();
-    let last = |p: &str| ev.iter().rev().find(|e| e.starts_with(p)).cloned();
-    assert!(last("analog 0 ").is_some_and(|e| zero_volts(&e)), "{ev:?}");
-    assert_eq!(last("digital 0 ").as_deref(), Some("digital 0 0"));
-    let state = std::fs::read_to_string(out.join("commission/state.json")).unwrap();
+    // Stopped at zero torque, amplifier off (the excitation's opening of the card).
+    let spans = driven_spans(&rig.trace().unwrap());
+    assert_eq!(spans.len(), 1, "{spans:?}");
+    let state = std::fs::read_to_string(rig.out.join("commission/state.json")).unwrap();
     assert!(!state.contains("\"identify\""), "{state}");
 }
 
 #[test]
 fn a_reversed_motor_sign_stops_it_at_the_wiring_naming_the_key() {
-    let tmp = tempfile::tempdir().unwrap();
-    let card = card("motor");
-    let cfg = base(tmp.path(), &card);
-    let text = std::fs::read_to_string(&cfg).unwrap();
+    let rig = Rig::new("motor");
+    let text = std::fs::read_to_string(&rig.cfg).unwrap();
     std::fs::write(
-        &cfg,
+        &rig.cfg,
         text.replace("torque_to_volts = 1.0", "torque_to_volts = -1.0"),
     )
     .unwrap();
-    let out = tmp.path().join("rig");
-    let trace = tmp.path().join("trace");
-    std::fs::create_dir(&trace).unwrap();
-    let o = commission(
-        &[
-            "commission",
-            "--yes",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &trace,
-        Stdio::null(),
-    );
+    let o = rig.commission(&["--yes"], Stdio::null());
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
@@ -374,7 +311,7 @@ fn a_reversed_motor_sign_stops_it_at_the_wiring_naming_the_key() {
         "{err}"
     );
     // Only the pulse moved the arm: one opening, one span, then zero and off.
-    let spans = driven_spans(&trace_of(&trace, &card).unwrap());
+    let spans = driven_spans(&rig.trace().unwrap());
     assert_eq!(spans.len(), 1, "{spans:?}");
-    assert!(!out.join("commission/excite.mcap").exists());
+    assert!(!rig.out.join("commission/excite.mcap").exists());
 }
