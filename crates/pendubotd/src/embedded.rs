@@ -9,7 +9,8 @@
 //! ([`signals::restore_defaults`]), the memory lock (`munlockall`) and the calling thread's CPU
 //! affinity (the daemon moves it off the loop's core). No control socket and no live view are
 //! served (`daemon.socket = ""`, `live.enabled = false`); one log file for the run
-//! (`log.rotate_s = 3600`).
+//! (`log.rotate_s = 3600`). The daemon's journal goes to the process's stderr
+//! ([`crate::journal::init`]).
 
 use std::path::{Path, PathBuf};
 
@@ -44,6 +45,8 @@ pub fn excite(config: &Path, set: &[String], duration_s: f64, log_dir: &Path) ->
         test_kill_planner_after: None,
         test_panic_at: None,
     };
+    // The daemon's journal on stderr (its warnings: a degraded real-time setup, the loop's end).
+    crate::journal::init();
     let affinity = sched_getaffinity(Pid::from_raw(0)).ok();
     let result = crate::run(args);
     let sig = signals::received();
