@@ -121,6 +121,16 @@ impl Rig {
     }
 }
 
+impl Drop for Rig {
+    /// Removes the card's board lock files (the lock directory is the machine's).
+    fn drop(&mut self) {
+        let name = format!("quanser-hil-q8_usb-{}", self.card);
+        for p in pendubot_boards::lock::board_lock_paths(&name) {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
 /// The overrides of a short run: 4 s of excitation, no memory lock in a test.
 const SHORT: [&str; 4] = [
     "--set",
