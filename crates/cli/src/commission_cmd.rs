@@ -18,8 +18,11 @@
 //! steps done are saved (`DIR/commission/state.json`) after each step, so `--resume` goes on
 //! from the first step not done and `--from STEP` redoes from a step.
 //!
-//! The simulated board only, for now: on a hardware board the command refuses to start (it
-//! would need the daemon's board lock and a confirmation, not built yet).
+//! On a hardware board the first two steps move the arm ([`crate::commission_rig`]): the
+//! command says what it will do and waits for a typed `yes` (unless `--yes`), refuses while
+//! another process (a `pendubotd`) holds the board's lock, holds that lock itself for the wiring
+//! check, and runs the excitation as the daemon's `--mode excite` in this process, in real
+//! time, with the board's life cycle (the amplifier enabled only while the arm is moved).
 
 use crate::common::{ConfigArgs, Transcript, usage};
 use crate::identify_cmd::{identify_log, write_plant};
@@ -68,6 +71,14 @@ pub struct CommissionArgs {
     /// Random starts per cell of the validation's grid.
     #[arg(long, default_value_t = 10, value_parser = crate::args::runs)]
     pub grid_runs: usize,
+    /// On a hardware board: go on without asking for the typed confirmation that the arm may
+    /// move.
+    #[arg(long)]
+    pub yes: bool,
+    /// Stop after this step (state saved; `--resume` goes on), e.g. `--until identify` to do the
+    /// rig's steps now and the design later.
+    #[arg(long, value_enum)]
+    pub until: Option<Step>,
     /// A quick try: the throws' search shrunk (100 landing samples, 10 refine steps, 4 random
     /// plants, families of at most 2) and the validation too (20 starts, 2 per grid cell, no
     /// robustness). The result is never an acceptance.
@@ -180,12 +191,26 @@ pub fn run(args: &CommissionArgs) -> Result<()> {
                 s.accepted = None;
             }
         }
+        let pending: Vec<Step> = STEPS
+            .into_iter()
+            .filter(|st| !s.done.contains(st) && args.until.is_none_or(|u| *st <= u))
+            .collect();
+        let c = load(&dir, &s, ScheduleRequirement::Ignored)?;
+        crate::commission_rig::before_moving(&c, &pending, args.yes)?;
         s
     } else {
         start(args, &dir)?
     };
     let total = Instant::now();
     for (i, step) in STEPS.iter().enumerate() {
+        if args.until.is_some_and(|u| *step > u) {
+            say(&format!(
+                "stopped after {} (--until); `--resume` goes on from {}",
+                args.until.map_or("", |u| u.name()),
+                step.name()
+            ))?;
+            return Ok(());
+        }
         let tag = format!("[{}/{}] {}", i + 1, STEPS.len(), step.name());
         if state.done.contains(step) {
             let earlier = state.results.get(step).cloned().unwrap_or_default();
@@ -247,18 +272,36 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
             base.display()
         )));
     }
-    let config = args.config.load(ScheduleRequirement::Ignored)?;
-    if config.board.kind() != BoardKind::Sim {
-        return Err(usage(format!(
-            "{}: board.kind names a hardware board; `commission` runs on the simulated board only so far (on a rig: the manual steps of docs/hardware.md and docs/identification.md)",
-            base.display()
-        )));
+    let pending: Vec<Step> = STEPS
+        .into_iter()
+        .filter(|st| args.until.is_none_or(|u| *st <= u))
+        .collect();
+    if crate::commission_base::is_partial(&doc) {
+        // Completed in the directory itself, which is removed again if it does not load or
+        // the rig's steps are refused: a refused start leaves nothing.
+        let made = (|| -> Result<()> {
+            create_layout(dir)?;
+            crate::commission_base::write_completed(base, &text, &dir.root)?;
+            let config = ConfigArgs {
+                config: dir.main(),
+                set: args.config.set.clone(),
+            }
+            .load(ScheduleRequirement::Ignored)
+            .map_err(|e| crate::commission_base::in_base(e, base, &text, &dir.main()))?;
+            crate::commission_rig::before_moving(&config, &pending, args.yes)?;
+            pin_layout(&config, dir)
+        })();
+        if let Err(e) = made {
+            let _ = std::fs::remove_dir_all(&dir.root);
+            return Err(e);
+        }
+    } else {
+        let config = args.config.load(ScheduleRequirement::Ignored)?;
+        crate::commission_rig::before_moving(&config, &pending, args.yes)?;
+        create_layout(dir)?;
+        copy_configuration(&config, base, dir)?;
+        pin_layout(&config, dir)?;
     }
-    std::fs::create_dir_all(dir.root.join("commission"))
-        .and_then(|()| std::fs::create_dir_all(dir.root.join("report")))
-        .and_then(|()| std::fs::create_dir_all(dir.root.join("schedules")))
-        .with_context(|| format!("creating {}", dir.root.display()))?;
-    copy_configuration(&config, base, dir)?;
     let state = State {
         base: base.clone(),
         set: args.config.set.clone(),
@@ -274,8 +317,15 @@ fn start(args: &CommissionArgs, dir: &Dir) -> Result<State> {
     Ok(state)
 }
 
-/// The files of the standard layout in `dir`; the true plant of the simulated board pinned to
-/// the base's (so that writing the identified `[plant]` does not move it).
+/// The directories of a rig's configuration.
+fn create_layout(dir: &Dir) -> Result<()> {
+    std::fs::create_dir_all(dir.root.join("commission"))
+        .and_then(|()| std::fs::create_dir_all(dir.root.join("report")))
+        .and_then(|()| std::fs::create_dir_all(dir.root.join("schedules")))
+        .with_context(|| format!("creating {}", dir.root.display()))
+}
+
+/// Copies the base's files into the standard layout of `dir`.
 fn copy_configuration(config: &Config, base: &Path, dir: &Dir) -> Result<()> {
     let f = &config.files;
     let copies = [
@@ -293,6 +343,12 @@ fn copy_configuration(config: &Config, base: &Path, dir: &Dir) -> Result<()> {
             })?;
         }
     }
+    Ok(())
+}
+
+/// Points `DIR/pendubot.toml` at the standard layout's files and pins the simulated board's
+/// true plant to the base's (so that writing the identified `[plant]` does not move it).
+fn pin_layout(config: &Config, dir: &Dir) -> Result<()> {
     let names = [
         "theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7",
     ];
@@ -332,6 +388,12 @@ pub fn pendubot(dir: &Dir, state: &State, args: &[&str]) -> Result<()> {
         argv.push(s.clone());
     }
     crate::run_args(&argv).with_context(|| format!("pendubot {}", args.join(" ")))
+}
+
+/// The rig's configuration as the steps see it (`DIR/pendubot.toml` with the recorded
+/// overrides), its schedules not required.
+pub fn load_rig(dir: &Dir, state: &State) -> Result<Config> {
+    load(dir, state, ScheduleRequirement::Ignored)
 }
 
 fn load(dir: &Dir, state: &State, schedules: ScheduleRequirement) -> Result<Config> {
@@ -392,6 +454,8 @@ fn wiring(dir: &Dir, state: &State) -> Result<String> {
         period: std::time::Duration::from_secs_f64(c.ts()),
         ..WiringOptions::default()
     };
+    // Held while the board is open: a daemon started meanwhile refuses.
+    let _lock = crate::commission_rig::lock_board(&c)?;
     let rep = boards::open(
         &c.board,
         &c.sim,
@@ -440,25 +504,30 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
         std::fs::remove_file(&log).with_context(|| format!("removing {}", log.display()))?;
     }
     let seconds = c.excite.duration_s.max(MIN_EXCITE_S);
-    let duration = format!("{seconds}");
-    let excite_duration = format!("excite.duration_s={seconds}");
-    let log_arg = log.display().to_string();
-    pendubot(
-        dir,
-        state,
-        &[
-            "sim",
-            "--mode",
-            "excite",
-            "--duration",
-            &duration,
-            "--set",
-            &excite_duration,
-            "--log",
-            &log_arg,
-        ],
-    )?;
+    if c.board.kind() == BoardKind::Sim {
+        let duration = format!("{seconds}");
+        let excite_duration = format!("excite.duration_s={seconds}");
+        let log_arg = log.display().to_string();
+        pendubot(
+            dir,
+            state,
+            &[
+                "sim",
+                "--mode",
+                "excite",
+                "--duration",
+                &duration,
+                "--set",
+                &excite_duration,
+                "--log",
+                &log_arg,
+            ],
+        )?;
+    } else {
+        crate::commission_rig::excite(dir, state, seconds, &log)?;
+    }
     let (id, json) = identify_log(&log, false, true)?;
+    check_identified(&id, &json, &log)?;
     std::fs::write(
         dir.data("identify.json"),
         serde_json::to_string_pretty(&json)? + "\n",
@@ -509,6 +578,45 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
         1e3 * id.delay_ci95_s,
         100.0 * design_box
     ))
+}
+
+/// The least motion, peak to peak, each joint must show in the excitation for its θ to count
+/// as identified, rad.
+pub const MIN_MOTION_RAD: f64 = 0.1;
+
+/// Refuses an identification the excitation did not determine: a joint that barely moved, or a
+/// θ1…θ5 the non-negativity constraint holds at zero, or an interval that is not finite. Nothing
+/// is written then.
+fn check_identified(
+    id: &pendubot_identify::rig::RigIdentified,
+    json: &serde_json::Value,
+    log: &Path,
+) -> Result<()> {
+    let motion: Vec<f64> = (0..2)
+        .map(|j| json["motion_rad"][j].as_f64().unwrap_or(0.0))
+        .collect();
+    if let Some(j) = motion.iter().position(|m| *m < MIN_MOTION_RAD) {
+        bail!(
+            "too little motion in the excitation {}: φ{} moved {:.2}° peak to peak, under the {:.1}° needed; nothing written (raise excite.u_min/u_max or excite.duration_s, and check that the amplifier is enabled and the motor connected)",
+            log.display(),
+            j + 1,
+            motion[j].to_degrees(),
+            MIN_MOTION_RAD.to_degrees()
+        );
+    }
+    let names = ["θ1", "θ2", "θ3", "θ4", "θ5", "θ6", "θ7"];
+    let undetermined: Vec<&str> = (0..5)
+        .filter(|&j| id.at_bound[j] || !id.theta_ci95[j].is_finite())
+        .map(|j| names[j])
+        .collect();
+    if !undetermined.is_empty() {
+        bail!(
+            "the excitation {} did not determine {} (held at zero by the fit, or no finite interval); nothing written (a longer or stronger excitation: excite.duration_s, excite.u_min/u_max)",
+            log.display(),
+            undetermined.join(", ")
+        );
+    }
+    Ok(())
 }
 
 fn design(dir: &Dir, state: &State) -> Result<String> {
