@@ -39,8 +39,8 @@ use nalgebra::RowVector4;
 use pendubot_control::observer::{ObserverGain, gain_from_rows};
 use pendubot_control::supervisor::Schedules;
 use pendubot_control::{
-    Bootstrap, HybridParams, PlanRules, PlannerConfig, PlannerSettings, Schedule, Sets, Stabilizer,
-    Tracking,
+    Bootstrap, HybridParams, Objective, PlanRules, PlannerConfig, PlannerSettings, Schedule, Sets,
+    Stabilizer, Tracking,
 };
 use pendubot_daq::sim::SimSettings;
 pub use pendubot_log::Compression;

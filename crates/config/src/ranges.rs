@@ -251,6 +251,7 @@ ranges! {
     PLANNER_TAU = Range::closed("planner.tau_plan_s", 0.01, 60.0).unit("s");
     PLANNER_MISSES = Range::closed("planner.max_misses", 1.0, 1000.0);
     PLANNER_BACKOFF = Range::closed("planner.backoff_s", 0.0, 3600.0).unit("s");
+    PLANNER_WAIT = Range::closed("planner.wait_s", 0.0, 10.0).unit("s");
     /// Each of diag(Q).
     GAINS_Q = Range::closed("gains.lqr.q", 0.0, 1e6);
     GAINS_R = Range::closed("gains.lqr.r", 1e-6, 1e6);

@@ -50,6 +50,8 @@ pub struct RawDaemon {
 #[serde(deny_unknown_fields)]
 pub struct RawPlanner {
     pub enabled: Option<bool>,
+    /// `"effort"` (default) or `"time"`.
+    pub objective: Option<String>,
     pub dt_s: Option<f64>,
     pub horizon_s: Option<f64>,
     pub max_horizon_s: Option<f64>,
@@ -67,6 +69,7 @@ pub struct RawPlanner {
     pub tau_plan_s: Option<f64>,
     pub max_misses: Option<u32>,
     pub backoff_s: Option<f64>,
+    pub wait_s: Option<f64>,
 }
 
 /// `[throw]`.

@@ -882,8 +882,15 @@ fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
     let p = c
         .planner
         .expect("planner on in the repository's configuration");
-    assert_eq!(p.rules, PlanRules::default());
+    assert_eq!(
+        p.rules,
+        PlanRules {
+            wait_s: 0.035,
+            ..PlanRules::default()
+        }
+    );
     assert_eq!(p.settings.horizon_s, PlannerSettings::default().horizon_s);
+    assert_eq!(p.settings.objective, pendubot_control::Objective::Time);
     assert_eq!(p.settings.q_track, c.gains.lqr_q);
     // Off: the paper's controller.
     let off = f.load(&["planner.enabled=false"]).unwrap();
@@ -907,6 +914,34 @@ fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
         .load(&["planner.horizon_s=0.6", "planner.speed=1"])
         .unwrap_err();
     assert!(e.to_string().contains("speed"), "{e}");
+}
+
+#[test]
+fn the_planners_objective_is_time_or_effort_and_a_bad_one_names_its_key_and_line() {
+    use pendubot_control::Objective;
+    let f = Fixture::new();
+    let effort = f.load(&["planner.objective=\"effort\""]).unwrap();
+    assert_eq!(
+        effort.planner.unwrap().settings.objective,
+        Objective::Effort
+    );
+    let time = f.load(&["planner.objective=\"time\""]).unwrap();
+    assert_eq!(time.planner.unwrap().settings.objective, Objective::Time);
+    let e = f.load(&["planner.wait_s=-0.1"]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.wait_s"), "{e}");
+    f.edit(
+        "pendubot.toml",
+        "objective = \"time\"",
+        "objective = \"fast\"",
+    );
+    let e = f.load(&[]).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("planner.objective"), "{e}");
+    assert!(e.line.is_some(), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("\"fast\"") && msg.contains("\"time\""),
+        "{msg}"
+    );
 }
 
 #[test]

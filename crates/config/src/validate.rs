@@ -486,7 +486,20 @@ pub(crate) fn validate_planner(
         x
     };
     let int = |v: Option<u32>| v.map(f64::from);
+    let objective = match p.objective.as_deref() {
+        None => ds.objective,
+        Some(name) => match Objective::from_name(name) {
+            Some(o) => o,
+            None => {
+                return Err(src.error(
+                    &key(&["planner", "objective"]),
+                    format!("must be \"time\" or \"effort\", got \"{name}\""),
+                ));
+            }
+        },
+    };
     let settings = PlannerSettings {
+        objective,
         dt_s: num(&PLANNER_DT, p.dt_s, ds.dt_s),
         horizon_s: num(&PLANNER_HORIZON, p.horizon_s, ds.horizon_s),
         max_horizon_s: num(&PLANNER_MAX_HORIZON, p.max_horizon_s, ds.max_horizon_s),
@@ -523,6 +536,7 @@ pub(crate) fn validate_planner(
         tau_plan_s: num(&PLANNER_TAU, p.tau_plan_s, dr.tau_plan_s),
         max_misses: num(&PLANNER_MISSES, int(p.max_misses), f64::from(dr.max_misses)) as u32,
         backoff_s: num(&PLANNER_BACKOFF, p.backoff_s, dr.backoff_s),
+        wait_s: num(&PLANNER_WAIT, p.wait_s, dr.wait_s),
     };
     if let Some(e) = err {
         return Err(e);

@@ -40,6 +40,6 @@ pub use excite::{EXCITE_MODE, Excite};
 pub use law::{Estimate, Law};
 pub use laws::{Bootstrap, PdThrow, Pfl, Stabilizer};
 pub use observer::Observer;
-pub use plan::{Plan, PlanRules, PlannerConfig, PlannerSettings};
+pub use plan::{Objective, Plan, PlanRules, PlannerConfig, PlannerSettings};
 pub use schedule::{Schedule, Tracking};
 pub use supervisor::{Hybrid, HybridParams, Jump, Mode, Output, Q, Reason, Sets};

@@ -14,9 +14,34 @@
 use nalgebra::RowVector4;
 use pendubot_model::{State, delta, wrap_angle};
 
+/// What the planner's plans minimize (`planner.objective`, issue 24).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Objective {
+    /// The iLQR cost over the horizon of the cold start, kept by the shrinking horizon
+    /// (issue 14's planner).
+    #[default]
+    Effort,
+    /// The shortest horizon whose plan still lands: a bisection on the horizon, each horizon
+    /// the same iLQR cost, the torque limit a box on `u`.
+    Time,
+}
+
+impl Objective {
+    /// The objective of a configuration name (`"effort"`, `"time"`).
+    pub fn from_name(s: &str) -> Option<Objective> {
+        match s {
+            "effort" => Some(Objective::Effort),
+            "time" => Some(Objective::Time),
+            _ => None,
+        }
+    }
+}
+
 /// The settings of the planner's iLQR (`[planner]`; see `pendubot-planner`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerSettings {
+    /// What the plans minimize.
+    pub objective: Objective,
     /// The planning grid, s.
     pub dt_s: f64,
     /// The horizon of a cold start, s.
@@ -49,6 +74,7 @@ pub struct PlannerSettings {
 impl Default for PlannerSettings {
     fn default() -> PlannerSettings {
         PlannerSettings {
+            objective: Objective::Effort,
             dt_s: 0.005,
             horizon_s: 0.6,
             max_horizon_s: 3.0,
@@ -83,6 +109,10 @@ pub struct PlanRules {
     pub max_misses: u32,
     /// How long the planner is suspended after `max_misses`, s: the paper's path runs alone.
     pub backoff_s: f64,
+    /// The recorded throws (`S_r→u`, `S_ur→r`, `S_ru→r`) start only once the mode has lasted
+    /// this long, s, while the planner may throw: its first plan can be entered first, and
+    /// the recorded throw remains the safety net (issue 24).
+    pub wait_s: f64,
 }
 
 impl Default for PlanRules {
@@ -95,6 +125,7 @@ impl Default for PlanRules {
             tau_plan_s: 4.0,
             max_misses: 3,
             backoff_s: 6.0,
+            wait_s: 0.0,
         }
     }
 }

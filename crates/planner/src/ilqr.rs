@@ -25,9 +25,13 @@
 //! its end time (a shrinking horizon), or — without one — from the best of a few short
 //! torque pulses, each given a few iterations.
 
+mod shortest;
+
 use crate::budget::{BACKWARD_WORK, Budget, LINEARIZE_WORK, Spent};
 use nalgebra::{RowVector4, Vector4};
-use pendubot_control::{Bootstrap, HybridParams, Plan, PlannerSettings as Settings, Q, Stabilizer};
+use pendubot_control::{
+    Bootstrap, HybridParams, Objective, Plan, PlannerSettings as Settings, Q, Stabilizer,
+};
 use pendubot_model::{
     Equilibrium, InputVector, Matrix4, State, Theta, delta, jacobian, rk4_step, sin_cos, zoh_series,
 };
@@ -41,6 +45,9 @@ pub struct Target {
     pub p_u: Matrix4,
     /// `c_u`: the upright catch level.
     pub c_u: f64,
+    /// A plan lands when its end has `V_u ≤ land_fraction · c_u` (`planner.land_fraction`;
+    /// the time objective's feasibility test).
+    pub land_fraction: f64,
     /// The torque limit, N·m.
     pub u_max: f64,
     /// The control period the tracking weights are per, s.
@@ -80,6 +87,7 @@ impl Target {
             theta: params.theta,
             p_u: params.kappa_u.p,
             c_u: params.sets.c_u,
+            land_fraction: params.planner.map_or(1.0, |c| c.rules.land_fraction),
             u_max: params.torque_limit_nm,
             ts: params.ts,
             kappa0: params.kappa0,
@@ -126,6 +134,8 @@ pub struct Planner {
     gains: Vec<RowVector4<f64>>,
     best_x: Vec<State>,
     best_u: Vec<f64>,
+    /// Knots of the trajectory in `best_x`, `best_u` (the time objective's bisection).
+    best_n: usize,
     mu: f64,
     /// The previous cycle's start time and horizon end (for the warm start).
     prev: Option<(f64, f64)>,
@@ -163,6 +173,7 @@ impl Planner {
             gains: vec![RowVector4::zeros(); cap],
             best_x: vec![State::zeros(); cap + 1],
             best_u: vec![0.0; cap],
+            best_n: 0,
             mu: MU_MIN,
             prev: None,
             cycles: 0,
@@ -565,7 +576,10 @@ impl Planner {
             }
         }
         if !warm || !self.lands() {
-            let (it, c, took) = self.cold(x0, cold_n, cost, budget);
+            let (it, c, took) = match self.s.objective {
+                Objective::Effort => self.cold(x0, cold_n, cost, budget),
+                Objective::Time => self.ladder(x0, min_n, cold_n, cost, budget),
+            };
             iterations += it;
             cost = c;
             warm &= !took;
@@ -573,6 +587,14 @@ impl Planner {
         let (it, c) = self.iterate(x0, self.s.iterations, cost, budget);
         iterations += it;
         cost = c;
+        if self.s.objective == Objective::Time {
+            // The shortest horizon that still lands, from the one just found.
+            if self.lands_for_entry() {
+                let (it, c) = self.shorten(x0, min_n, cost, budget);
+                iterations += it;
+                cost = c;
+            }
+        }
         if self.spent == Spent::Cancelled {
             // A stop: nothing is handed on, and the next cycle starts cold.
             self.prev = None;

@@ -66,6 +66,45 @@ fn receding_horizon_plans_land_from_random_starts_within_the_torque_limit() {
     assert!(times[10] < 1.5, "median landing {} s", times[10]);
 }
 
+/// Issue 24: the time objective lands sooner than the effort one from the same starts (the
+/// median over 12), every plan inside the torque limit.
+#[test]
+fn the_time_objective_lands_sooner_than_the_effort_one() {
+    let mut rng = fastrand::Rng::with_seed(24);
+    let pi = std::f64::consts::PI;
+    let starts: Vec<State> = (0..12)
+        .map(|_| {
+            State::new(
+                rng.f64() * 2.0 * pi - pi,
+                rng.f64() * 10.0 - 5.0,
+                rng.f64() * 2.0 * pi - pi,
+                rng.f64() * 10.0 - 5.0,
+            )
+        })
+        .collect();
+    let median = |objective: &str| {
+        let p = params(&[&format!("planner.objective=\"{objective}\"")]);
+        let mut times: Vec<f64> = starts
+            .iter()
+            .map(|x0| {
+                let (t, u_max) = land(&p, *x0);
+                assert!(
+                    u_max <= p.torque_limit_nm + 1e-12,
+                    "{objective}: u* {u_max}"
+                );
+                t.unwrap_or_else(|| panic!("{objective}: {x0:?} did not land in 4 s"))
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    };
+    let (time, effort) = (median("time"), median("effort"));
+    assert!(
+        time < 0.9 * effort,
+        "median landing: time {time:.3} s, effort {effort:.3} s"
+    );
+}
+
 #[test]
 fn a_cycle_after_a_plan_starts_warm_and_a_reset_starts_cold() {
     let p = params(&[]);

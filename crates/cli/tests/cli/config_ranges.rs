@@ -66,14 +66,16 @@ fn a_set_refused_because_of_another_keys_default_names_both_keys_and_the_set() {
         "--duration",
         "0.1",
         "--set",
-        "planner.horizon_s=0.05",
+        "planner.horizon_s=5.0",
     ]);
+    // (The repository's file sets planner.min_horizon_s since issue 24; max_horizon_s is left
+    // at its default.)
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
         err.contains("key `planner.horizon_s`")
-            && err.contains("planner.min_horizon_s = 0.2 s (the default)")
-            && err.contains("--set planner.horizon_s=0.05"),
+            && err.contains("planner.max_horizon_s = 3 s (the default)")
+            && err.contains("--set planner.horizon_s=5.0"),
         "{err}"
     );
     assert!(!err.contains("pendubot.toml:65"), "{err}");

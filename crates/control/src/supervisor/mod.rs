@@ -22,6 +22,11 @@
 //! | −2 (κ_r), planner on | `D_2^r`, then `S_plan`, then `S_r→u` | 0; 3; 2 |
 //! | 3 (α_plan) | `D_3^c`: V_u ≤ c_u; then the plan stale; then the tracking error out of the funnel; then τ ≥ τ_plan | −3; 0; 0; 0 |
 //!
+//! While the planner may throw (on, not held, not backed off), the recorded throws `S_r→u`,
+//! `S_ur→r` and `S_ru→r` hold only once τ ≥ `planner.wait_s` (issue 24): the planner's first
+//! plan, which comes `planner.latency_periods` after the mode starts, is entered first, and
+//! the recorded throw stays the safety net when none lands.
+//!
 //! `S_plan` holds when a plan exists that is fresh (made from an estimate at most
 //! `max_age_s` old, and after the last planned throw was left), whose predicted end has
 //! `V_u ≤ land_fraction · c_u`, and whose trajectory at the present time is within half the

@@ -20,6 +20,17 @@ impl Hybrid {
             && self.time() >= self.plan_suspended_until
     }
 
+    /// Whether the recorded throws still wait for a plan at loop time `t`, the mode's timer
+    /// being `tau`: the planner may throw (on, not held, not suspended) and the mode has not
+    /// lasted `planner.wait_s` yet.
+    pub(super) fn waits_for_plan(&self, t: f64, tau: f64) -> bool {
+        self.params
+            .planner
+            .is_some_and(|cfg| tau < cfg.rules.wait_s)
+            && !self.hold
+            && t >= self.plan_suspended_until
+    }
+
     /// Whether planned throws are suspended (after `max_misses` misses in a row) at `t`.
     pub fn plan_suspended(&self, t: f64) -> bool {
         t < self.plan_suspended_until

@@ -111,6 +111,7 @@ impl Hybrid {
         let v_r = self.params.kappa_r.v(x);
         let p = mode.p;
         let planned = |x: &State| !self.hold && self.in_s_plan(x, t, plan);
+        let recorded = !self.waits_for_plan(t, tau);
         match mode.q {
             Q::CatchUpright if v_u >= s.c_hat_u => {
                 Some((Mode { q: Q::Recovery, p }, Reason::LeaveUpright))
@@ -138,7 +139,7 @@ impl Hybrid {
             Q::Planned => self
                 .plan_lost(x, t, tau, plan)
                 .map(|why| (Mode { q: Q::Recovery, p }, why)),
-            Q::CatchRest if !self.hold && self.in_s_r_to_u(x) => {
+            Q::CatchRest if recorded && !self.hold && self.in_s_r_to_u(x) => {
                 Some((Mode { q: Q::ThrowRToU, p }, Reason::ThrowFromRest))
             }
             Q::ThrowRToU if v_u <= s.c_u => Some((
@@ -161,14 +162,14 @@ impl Hybrid {
                 Some((Mode { q: Q::Recovery, p }, Reason::TimeOutRuToR))
             }
             Q::Recovery if v_r <= s.c_r => Some((Mode { q: Q::CatchRest, p }, Reason::CatchRest)),
-            Q::Recovery if self.in_s_ur_to_r(x) => Some((
+            Q::Recovery if recorded && self.in_s_ur_to_r(x) => Some((
                 Mode {
                     q: Q::ThrowFromSaddle,
                     p: 1,
                 },
                 Reason::ThrowFromUr,
             )),
-            Q::Recovery if self.in_s_ru_to_r(x) => Some((
+            Q::Recovery if recorded && self.in_s_ru_to_r(x) => Some((
                 Mode {
                     q: Q::ThrowFromSaddle,
                     p: 2,

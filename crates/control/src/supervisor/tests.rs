@@ -573,3 +573,40 @@ fn a_velocity_perturbation_reaches_the_law_and_the_estimate_but_not_the_observer
         }
     }
 }
+
+/// Issue 24: while the planner may throw, the recorded throws wait `planner.wait_s` in the
+/// mode for a plan; after it (or held, or backed off, or without a planner) they start as in
+/// the paper, so the recorded throw stays the safety net.
+#[test]
+fn the_recorded_throws_wait_for_a_plan_only_while_the_planner_may_throw() {
+    let mut params = with_planner();
+    let mut cfg = params.planner.unwrap();
+    cfg.rules.wait_s = 0.035;
+    params.planner = Some(cfg);
+    let h = Hybrid::new(params);
+    let a_r = Equilibrium::Rest.state();
+    let throw = Some((THROW_RU, Reason::ThrowFromRest));
+    assert_eq!(h.jump_with_plan(Q_R, &a_r, 0.0, 0.0, None), None);
+    assert_eq!(h.jump_with_plan(Q_R, &a_r, 0.034, 0.034, None), None);
+    assert_eq!(h.jump_with_plan(Q_R, &a_r, 0.035, 0.035, None), throw);
+    // A landing plan within the wait is entered instead.
+    let plan = still_plan(a_r, 0.0, 10.0, 100);
+    assert_eq!(
+        h.jump_with_plan(Q_R, &a_r, 0.01, 0.02, Some(&plan)),
+        Some((PLANNED, Reason::PlanEntry))
+    );
+    // The saddle throws from recovery wait the same way.
+    let a_ur = Equilibrium::UpRest.state();
+    assert_eq!(h.jump_with_plan(REC, &a_ur, 0.0, 0.0, None), None);
+    assert_eq!(
+        h.jump_with_plan(REC, &a_ur, 0.04, 0.04, None).map(|j| j.1),
+        Some(Reason::ThrowFromUr)
+    );
+    // Suspended after misses: no wait.
+    let mut backed_off = h.clone();
+    backed_off.plan_suspended_until = 10.0;
+    assert_eq!(backed_off.jump_with_plan(Q_R, &a_r, 0.0, 0.0, None), throw);
+    // Without a planner: no wait.
+    let paper = Hybrid::new(paper_params());
+    assert_eq!(paper.jump_with_plan(Q_R, &a_r, 0.0, 0.0, None), throw);
+}
