@@ -4,7 +4,8 @@
 //! - **A cold start** ([`Planner::ladder`]) tries the pulses of [`Planner::cold`] over
 //!   horizons from `min_horizon_s` up, each [`LADDER_RATIO`] times the last, to `horizon_s`,
 //!   and stops at the first that lands.
-//! - **Every cycle with a landing plan** ([`Planner::shorten`]) tries shorter horizons: the
+//! - **Every cycle with a landing plan** ([`Planner::shorten`]) first cuts it at its first
+//!   knot in the landing level (from `min_horizon_s` on), then tries shorter horizons: the
 //!   plan's inputs compressed in time onto the shorter grid and improved by a cycle's iLQR
 //!   iterations. A sixteenth of the horizon less first, the step halved on a failure down to
 //!   [`TOLERANCE_KNOTS`], at most [`SHORTEN_TRIALS`] trials. The receding horizon repeats
@@ -105,6 +106,14 @@ impl Planner {
         budget: &Budget<'_>,
     ) -> (usize, f64) {
         let mut best_cost = cost;
+        let level = self.target.land_fraction * self.target.c_u;
+        if let Some(k) = (floor.max(1)..self.n).find(|&k| self.v_u(&self.xs[k]) <= level) {
+            // The plan lands before its end already: cut it there (what the catch would do).
+            self.us_new[..k].copy_from_slice(&self.us[..k]);
+            self.n = k;
+            best_cost = self.rollout(x0, None);
+            self.accept();
+        }
         self.keep_best();
         let mut step = (self.n / SHRINK_DIVISOR).max(TOLERANCE_KNOTS);
         let mut iterations = 0;
