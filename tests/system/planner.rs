@@ -41,7 +41,22 @@ fn knockdown_with_the_planner_scores_at_least_0_7_and_beats_the_papers_path() {
 
 #[test]
 fn planned_throws_allocate_nothing_in_the_loop() {
-    let c = config(&[]);
+    planned_throws_allocate_nothing(&[]);
+}
+
+/// Issue 24: the time objective's search (the ladder, the cut, the shorter horizons) and the
+/// wait for a first plan reuse the planner's buffers too.
+#[test]
+fn time_optimal_planned_throws_allocate_nothing_in_the_loop() {
+    planned_throws_allocate_nothing(&[
+        "planner.objective=\"time\"",
+        "planner.min_horizon_s=0.1",
+        "planner.wait_s=0.035",
+    ]);
+}
+
+fn planned_throws_allocate_nothing(overrides: &[&str]) {
+    let c = config(overrides);
     let params = c.hybrid_params().unwrap();
     assert!(params.planner.is_some(), "the planner is on by default");
     let x0 = pendubot_model::State::new(1.8, 2.0, -1.0, -3.0);

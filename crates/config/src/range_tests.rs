@@ -124,8 +124,6 @@ fn an_in_range_value_refused_by_another_keys_default_names_both_keys_and_the_set
     // Regression (issue 23, row 13): `--set planner.horizon_s=0.05` blamed the default of
     // planner.min_horizon_s on pendubot.toml:65 and named no `--set`.
     let f = Fixture::new();
-    // (The repository's file sets planner.min_horizon_s; the default is what this is about.)
-    f.edit("pendubot.toml", "min_horizon_s = 0.1", "");
     let e = f.load(&["planner.horizon_s=0.05"]).unwrap_err();
     let text = e.to_string();
     assert_eq!(e.key.as_deref(), Some("planner.horizon_s"), "{text}");
@@ -146,8 +144,8 @@ fn an_in_range_value_refused_by_another_keys_default_names_both_keys_and_the_set
     let g = Fixture::new();
     g.edit(
         "pendubot.toml",
-        "min_horizon_s = 0.1",
-        "min_horizon_s = 0.5",
+        "[planner]\nenabled = true",
+        "[planner]\nenabled = true\nmin_horizon_s = 0.5",
     );
     let line = g.line_of("pendubot.toml", "min_horizon_s = 0.5");
     let e = g.load(&["planner.horizon_s=0.3"]).unwrap_err();

@@ -882,15 +882,9 @@ fn the_planner_table_loads_with_defaults_and_names_a_bad_key_with_its_line() {
     let p = c
         .planner
         .expect("planner on in the repository's configuration");
-    assert_eq!(
-        p.rules,
-        PlanRules {
-            wait_s: 0.035,
-            ..PlanRules::default()
-        }
-    );
+    assert_eq!(p.rules, PlanRules::default());
     assert_eq!(p.settings.horizon_s, PlannerSettings::default().horizon_s);
-    assert_eq!(p.settings.objective, pendubot_control::Objective::Time);
+    assert_eq!(p.settings.objective, pendubot_control::Objective::Effort);
     assert_eq!(p.settings.q_track, c.gains.lqr_q);
     // Off: the paper's controller.
     let off = f.load(&["planner.enabled=false"]).unwrap();
@@ -931,7 +925,7 @@ fn the_planners_objective_is_time_or_effort_and_a_bad_one_names_its_key_and_line
     assert_eq!(e.key.as_deref(), Some("planner.wait_s"), "{e}");
     f.edit(
         "pendubot.toml",
-        "objective = \"time\"",
+        "objective = \"effort\"",
         "objective = \"fast\"",
     );
     let e = f.load(&[]).unwrap_err();
