@@ -47,7 +47,8 @@ pub const GRID_MIN: f64 = 0.95;
 pub const MIN_DESIGN_BOX: f64 = 0.10;
 /// The shortest excitation commissioning runs, s (`excite.duration_s` when longer). With
 /// Coulomb friction on joint 1 the viscous θ6 and the Coulomb term split joint 1's friction
-/// between them: 15 s left θ6 4 % off (±9 %), 60 s within 2 % (docs/commissioning.md).
+/// between them: 15 s left θ6 4 % off (±9 %), 60 s within 2 % (docs/commissioning.md). A
+/// `--quick` try keeps `excite.duration_s`.
 pub const MIN_EXCITE_S: f64 = 60.0;
 
 #[derive(Args, Debug)]
@@ -503,7 +504,12 @@ fn identify(dir: &Dir, state: &State) -> Result<String> {
     if log.exists() {
         std::fs::remove_file(&log).with_context(|| format!("removing {}", log.display()))?;
     }
-    let seconds = c.excite.duration_s.max(MIN_EXCITE_S);
+    // A quick try keeps the configured length; an acceptance needs the floor.
+    let seconds = if state.quick {
+        c.excite.duration_s
+    } else {
+        c.excite.duration_s.max(MIN_EXCITE_S)
+    };
     if c.board.kind() == BoardKind::Sim {
         let duration = format!("{seconds}");
         let excite_duration = format!("excite.duration_s={seconds}");

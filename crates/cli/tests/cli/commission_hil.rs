@@ -131,12 +131,18 @@ impl Drop for Rig {
     }
 }
 
-/// The overrides of a short run: 4 s of excitation, no memory lock in a test.
-const SHORT: [&str; 4] = [
+/// The overrides of a short run: a quick one (which keeps the configured excitation length, not
+/// the acceptance's 60 s) of 4 s of excitation, no memory lock in a test, and the stall limit of
+/// the soaks (this test is about the board's lifecycle; a loaded test machine stalls the loop
+/// for tens of ms, which `rt.max_gap_ms`'s 20 ms default rightly faults on a rig).
+const SHORT: [&str; 7] = [
+    "--quick",
     "--set",
     "excite.duration_s=4",
     "--set",
     "rt.lock_memory=false",
+    "--set",
+    "rt.max_gap_ms=1000",
 ];
 
 /// The non-zero commands written in each span of the amplifier enabled, from one opening of
