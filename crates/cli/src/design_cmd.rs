@@ -67,6 +67,8 @@ pub enum DesignCommand {
         /// but passes three times more angle noise into the throw).
         #[arg(long, default_value_t = 1e-3)]
         throw_r: f64,
+        #[command(flatten)]
+        path: EstimatePath,
         /// Print {"L": [[4x2]], "poles": {...}} as JSON.
         #[arg(long)]
         json: bool,
@@ -436,10 +438,11 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
             q_vel,
             r,
             throw_r,
+            path,
             json,
             write,
             config,
-        } => run_observer(*q_vel, *r, *throw_r, *json, *write, config),
+        } => run_observer(*q_vel, *r, *throw_r, path, *json, *write, config),
         DesignCommand::Basins {
             samples,
             json,
@@ -516,10 +519,28 @@ pub fn run(cmd: &DesignCommand) -> Result<()> {
     }
 }
 
+/// The estimate path after the observer gain (issue 19): the observer bank over assumed loop
+/// delays and the laws' velocity low-pass, written with L by `design observer --write`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EstimatePath {
+    /// The longest loop delay the observer bank assumes, ms (`observer.delay_max_ms`; 0: the
+    /// paper's single observer). 40: the benchmark's whole delay range.
+    #[arg(long, default_value_t = 40.0)]
+    pub delay_max_ms: f64,
+    /// The step between the bank's assumed delays, ms (`observer.delay_step_ms`).
+    #[arg(long, default_value_t = 4.0)]
+    pub delay_step_ms: f64,
+    /// The time constant of the laws' velocity low-pass, ms (`observer.velocity_filter_ms`;
+    /// 0: none). Its lag is covered by the model's accelerations.
+    #[arg(long, default_value_t = 50.0)]
+    pub velocity_filter_ms: f64,
+}
+
 fn run_observer(
     q_vel: f64,
     r: f64,
     throw_r: f64,
+    path: &EstimatePath,
     json: bool,
     write: bool,
     config: &ConfigArgs,
@@ -589,9 +610,25 @@ fn run_observer(
             &[
                 ("observer.l", float_matrix(&gain_rows(&l))),
                 ("observer.l_throw", float_matrix(&gain_rows(&l_throw))),
+                ("observer.delay_max_ms", toml_edit::value(path.delay_max_ms)),
+                (
+                    "observer.delay_step_ms",
+                    toml_edit::value(path.delay_step_ms),
+                ),
+                (
+                    "observer.velocity_filter_ms",
+                    toml_edit::value(path.velocity_filter_ms),
+                ),
             ],
         )?;
-        errln!("wrote L and L_throw to {}", c.files.gains.display());
+        errln!(
+            "wrote L, L_throw and the estimate path (delays 0…{} ms by {} ms, velocity \
+             low-pass {} ms) to {}",
+            path.delay_max_ms,
+            path.delay_step_ms,
+            path.velocity_filter_ms,
+            c.files.gains.display()
+        );
     }
     Ok(())
 }

@@ -233,8 +233,29 @@ pub struct Gains {
     pub l: ObserverGain,
     /// The observer gain used while a throw runs (`observer.l_throw`); None: `l` throughout.
     pub l_throw: Option<ObserverGain>,
+    /// The longest loop delay the observer bank assumes, ms (`observer.delay_max_ms`; 0: the
+    /// paper's single observer).
+    pub delay_max_ms: f64,
+    /// The step between the bank's delays, ms (`observer.delay_step_ms`).
+    pub delay_step_ms: f64,
+    /// The laws' velocity low-pass, ms (`observer.velocity_filter_ms`; 0: none).
+    pub velocity_filter_ms: f64,
     /// κ0.
     pub kappa0: Bootstrap,
+}
+
+impl Gains {
+    /// The observer bank's assumed delays in whole periods of `ts`: 0, `delay_step_ms`, … up
+    /// to `delay_max_ms` (just 0 when that is 0).
+    pub fn delays_periods(&self, ts: f64) -> Vec<u32> {
+        let step = self.delay_step_ms.max(1e-9);
+        let n = (self.delay_max_ms / step + 1e-9).floor() as u32;
+        let mut d: Vec<u32> = (0..=n)
+            .map(|i| (f64::from(i) * step * 1e-3 / ts).round() as u32)
+            .collect();
+        d.dedup();
+        d
+    }
 }
 
 /// The files a configuration consists of, resolved.
@@ -399,6 +420,8 @@ impl Config {
             kappa0: self.gains.kappa0,
             l: self.gains.l,
             l_throw: self.gains.l_throw,
+            delays: self.gains.delays_periods(self.ts()),
+            velocity_filter_s: self.gains.velocity_filter_ms * 1e-3,
             sets: self.sets,
             schedules,
             tracking: self.throw.tracking,

@@ -263,6 +263,10 @@ ranges! {
     /// Each of L (1/s for the angles' rows, 1/s² for the rates').
     GAINS_L = Range::closed("gains.observer.l", -1e9, 1e9);
     GAINS_L_THROW = Range::closed("gains.observer.l_throw", -1e9, 1e9);
+    /// The longest delay of the observer bank (at most 16 members).
+    GAINS_DELAY_MAX = Range::closed("gains.observer.delay_max_ms", 0.0, 100.0).unit("ms");
+    GAINS_DELAY_STEP = Range::above("gains.observer.delay_step_ms", 0.0, 100.0).unit("ms");
+    GAINS_VELOCITY_FILTER = Range::closed("gains.observer.velocity_filter_ms", 0.0, 100.0).unit("ms");
     /// κ0 = −λ φ̇1 reaches the largest torque limit at 1 rad/s.
     GAINS_LAMBDA = Range::above("gains.bootstrap.lambda", 0.0, 1e3).unit("N·m·s/rad");
     /// V_u levels; {V_u ≤ ĉ_u} within ±π of A_u in each angle as well.

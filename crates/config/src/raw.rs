@@ -282,6 +282,12 @@ pub struct RawObserver {
     pub l: [[f64; 2]; 4],
     /// The gain used while a throw runs (optional; `l` when absent).
     pub l_throw: Option<[[f64; 2]; 4]>,
+    /// The longest loop delay the observer bank assumes, ms (optional; 0: no bank).
+    pub delay_max_ms: Option<f64>,
+    /// The step between the bank's assumed delays, ms (optional; 4).
+    pub delay_step_ms: Option<f64>,
+    /// The time constant of the laws' velocity low-pass, ms (optional; 0: none).
+    pub velocity_filter_ms: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -1210,6 +1210,38 @@ fn the_observer_gains_are_typed_matrices_in_the_file_s_row_order() {
 }
 
 #[test]
+fn the_observer_bank_s_delays_are_whole_periods_and_a_bank_too_large_is_refused() {
+    let f = Fixture::new();
+    // Without the keys: the paper's single observer, no velocity filter.
+    let c = f.load(&[]).unwrap();
+    let p = c.hybrid_params().unwrap();
+    assert_eq!((p.delays.clone(), p.velocity_filter_s), (vec![0], 0.0));
+    let c = f
+        .load(&[
+            "gains.observer.delay_max_ms=10",
+            "gains.observer.delay_step_ms=2.5",
+            "gains.observer.velocity_filter_ms=20",
+        ])
+        .unwrap();
+    let ts = c.ts();
+    let want: Vec<u32> = (0..5)
+        .map(|i| (f64::from(i) * 2.5e-3 / ts).round() as u32)
+        .collect();
+    assert!(want[4] > 0);
+    let p = c.hybrid_params().unwrap();
+    assert_eq!(p.delays, want);
+    assert!((p.velocity_filter_s - 0.02).abs() < 1e-15);
+    let e = f
+        .load(&[
+            "gains.observer.delay_max_ms=40",
+            "gains.observer.delay_step_ms=1",
+        ])
+        .unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("observer.delay_step_ms"), "{e}");
+    assert!(e.message.contains("41 members; at most 16"), "{e}");
+}
+
+#[test]
 fn the_safety_monitor_is_built_once_from_the_configuration() {
     let f = Fixture::new();
     assert!(f.load(&[]).unwrap().safety_monitor().unwrap().is_none());

@@ -349,6 +349,24 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
     if let Some(l) = &g.observer.l_throw {
         check_rows(src, &GAINS_L_THROW, l)?;
     }
+    let o = &g.observer;
+    let delay_max_ms = o.delay_max_ms.unwrap_or(0.0);
+    let delay_step_ms = o.delay_step_ms.unwrap_or(4.0);
+    check(src, &GAINS_DELAY_MAX, delay_max_ms)?;
+    check(src, &GAINS_DELAY_STEP, delay_step_ms)?;
+    let members = (delay_max_ms / delay_step_ms + 1e-9).floor() + 1.0;
+    let most = pendubot_control::predictor::MAX_MEMBERS;
+    if members > most as f64 {
+        return Err(src.error(
+            &GAINS_DELAY_STEP.file_key(),
+            format!(
+                "the bank from 0 to observer.delay_max_ms = {delay_max_ms} ms in steps of \
+                 {delay_step_ms} ms has {members} members; at most {most} (a larger step)"
+            ),
+        ));
+    }
+    let velocity_filter_ms = o.velocity_filter_ms.unwrap_or(0.0);
+    check(src, &GAINS_VELOCITY_FILTER, velocity_filter_ms)?;
     check(src, &GAINS_LAMBDA, g.bootstrap.lambda)?;
     let p_u = validate_p(src, "upright", &g.upright.p)?;
     let p_r = validate_p(src, "rest", &g.rest.p)?;
@@ -359,6 +377,9 @@ pub(crate) fn validate_gains(src: &Source, g: &raw::RawGains) -> Result<Gains, C
         kappa_r: Stabilizer::new(Equilibrium::Rest, g.rest.k, p_r),
         l: gain_from_rows(&g.observer.l),
         l_throw: g.observer.l_throw.as_ref().map(gain_from_rows),
+        delay_max_ms,
+        delay_step_ms,
+        velocity_filter_ms,
         kappa0: Bootstrap {
             lambda: g.bootstrap.lambda,
         },

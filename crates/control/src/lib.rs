@@ -16,6 +16,9 @@
 //!   [`operate::Operated`], the daemon's law: the hybrid controller with `hold` and the
 //!   excitation on command.
 //! * [`observer`]: the nonlinear observer `x̂' = f(x̂, u) + L (y − ŷ)` (III-E).
+//! * [`predictor`]: a bank of those observers over assumed loop delays, the delay learnt in
+//!   the throws and the estimate predicted across it (issue 19, not in the paper).
+//! * [`velocity_filter`]: the model-covered low-pass of the laws' velocity input (issue 19).
 //! * [`supervisor`]: the logic variables q, p and the timer τ, the jump sets D_t, D_c, D_r and
 //!   their update laws (III-F), and the output κ_c of eq. (9).
 //!
@@ -32,9 +35,11 @@ pub mod laws;
 pub mod observer;
 pub mod operate;
 pub mod plan;
+pub mod predictor;
 pub mod safety;
 pub mod schedule;
 pub mod supervisor;
+pub mod velocity_filter;
 
 pub use excite::{EXCITE_MODE, Excite};
 pub use law::{Estimate, Law};

@@ -55,6 +55,11 @@ impl Observer {
         }
     }
 
+    /// The previous measurement.
+    pub fn y_prev(&self) -> Vector2<f64> {
+        self.y_prev
+    }
+
     /// Restarts the estimate at measured angles with zero velocity.
     pub fn reset(&mut self, y: Vector2<f64>) {
         self.x_hat = wrap_state(&State::new(y[0], 0.0, y[1], 0.0));

@@ -71,9 +71,11 @@ pub use mode::{Jump, Mode, Q, Reason};
 pub use sets::{Sets, in_s_r_to_u, in_saddle_set};
 
 use crate::laws::{Bootstrap, Stabilizer};
-use crate::observer::{Observer, ObserverGain};
+use crate::observer::ObserverGain;
 use crate::plan::{Plan, PlannerConfig};
+use crate::predictor::DelayBank;
 use crate::schedule::Tracking;
+use crate::velocity_filter::VelocityFilter;
 use nalgebra::Vector2;
 use pendubot_model::{State, Theta, saturate};
 
@@ -107,6 +109,13 @@ pub struct HybridParams {
     /// observer turns into a velocity error; a faster gain during the throw keeps the
     /// tracking law's x̂ true, while the catches keep the quieter `l` (docs/deviations.md).
     pub l_throw: Option<ObserverGain>,
+    /// The loop delays the observer bank assumes, in periods (`observer.delay_max_ms` and
+    /// `observer.delay_step_ms`); `[0]` or empty: the paper's single observer
+    /// (see [`crate::predictor`]).
+    pub delays: Vec<u32>,
+    /// The time constant of the laws' velocity low-pass, s (`observer.velocity_filter_ms`);
+    /// 0: none (see [`crate::velocity_filter`]).
+    pub velocity_filter_s: f64,
     /// The jump-set constants.
     pub sets: Sets,
     /// α_r→u, α_ur→r, α_ru→r.
@@ -147,7 +156,8 @@ pub struct Output {
 #[derive(Debug, Clone)]
 pub struct Hybrid {
     params: HybridParams,
-    observer: Observer,
+    observer: DelayBank,
+    filter: VelocityFilter,
     l_catch: ObserverGain,
     l_throw: ObserverGain,
     mode: Mode,
@@ -193,12 +203,14 @@ pub struct Hybrid {
 impl Hybrid {
     /// A controller in recovery mode whose observer starts at the first measurement.
     pub fn new(params: HybridParams) -> Hybrid {
-        let observer = Observer::new(params.theta, params.l, State::zeros());
-        let l_catch = observer.l;
+        let observer = DelayBank::new(params.theta, params.l, &params.delays);
+        let filter = VelocityFilter::new(params.velocity_filter_s);
+        let l_catch = params.l;
         let l_throw = params.l_throw.unwrap_or(l_catch);
         Hybrid {
             params,
             observer,
+            filter,
             l_catch,
             l_throw,
             mode: Mode::START,
@@ -311,20 +323,23 @@ impl Hybrid {
     ) -> (State, Option<Jump>) {
         if self.started {
             self.k += u64::from(n);
-            self.observer.l = if fast { self.l_throw } else { self.l_catch };
+            let l = if fast { self.l_throw } else { self.l_catch };
+            // The bank learns the loop delay in the recorded throws only (crate::predictor).
+            let learn = self.mode.q.is_recorded_throw();
             let x = self
                 .observer
-                .step_periods(y, self.u_prev, self.params.ts, n);
+                .step(y, self.u_prev, self.params.ts, n, l, learn);
             return (x, None);
         }
         self.started = true;
         self.observer.reset(y);
+        self.filter.reset();
         let start = Jump {
             from: self.mode,
             to: self.mode,
             reason: Reason::Start,
         };
-        (self.observer.x_hat, Some(start))
+        (self.observer.x_hat(), Some(start))
     }
 
     /// [`Hybrid::step_with_plan`] after `periods` control periods (1 normally, n after n − 1
@@ -349,6 +364,9 @@ impl Hybrid {
             jump = self.pending.take();
         }
         let x_hat = x_hat + State::new(0.0, self.dv[0], 0.0, self.dv[1]);
+        let x_hat = self
+            .filter
+            .step(&self.params.theta, &x_hat, self.u_prev, ts * f64::from(n));
         self.x_read = x_hat;
         let first = jump.is_some();
         if !x_hat.iter().all(|v| v.is_finite()) {

@@ -20,6 +20,8 @@ impl Hybrid {
         let n = periods.clamp(1, MAX_ELAPSED_PERIODS);
         let pending = self.pending.take();
         let (x_hat, start) = self.advance_observer(y, n, false);
+        // The laws' velocity filter starts again when the laws next run.
+        self.filter.reset();
         let jump = start.or(pending);
         self.u_prev = 0.0;
         let fault = !x_hat.iter().all(|v| v.is_finite());
@@ -56,6 +58,7 @@ impl Hybrid {
     pub fn restart_observer(&mut self) {
         self.started = false;
         self.u_prev = 0.0;
+        self.filter.reset();
     }
 
     /// Armed: the supervisor runs from the next period; the jump (reason [`Reason::Armed`])
@@ -81,7 +84,7 @@ impl Hybrid {
 
     /// Whether x̂ is at rest: finite and inside the catch set at `A_r`, `V_r(x̂) ≤ c_r`.
     pub fn at_rest(&self) -> bool {
-        let x = self.observer.x_hat;
+        let x = self.observer.x_hat();
         x.iter().all(|v| v.is_finite()) && self.params.kappa_r.v(&x) <= self.params.sets.c_r
     }
 

@@ -31,6 +31,8 @@ pub(crate) fn paper_params() -> HybridParams {
         kappa0: Bootstrap { lambda: 0.2 },
         l: gain_from_rows(&L_PAPER),
         l_throw: None,
+        delays: Vec::new(),
+        velocity_filter_s: 0.0,
         sets: Sets {
             c_hat_u: 15000.0, c_u: 14250.0, c_hat_r: 1000.0, c_r: 950.0,
             c_r_to_u: 1e-4, c_ur_to_r: 0.1, c_ru_to_r: 0.1, rho_ur: 0.3, rho_ru: 0.3,
@@ -555,7 +557,7 @@ fn a_velocity_perturbation_reaches_the_law_and_the_estimate_but_not_the_observer
         let b = noisy.step(y);
         // What the supervisor, the law and the planner read: x̂ plus the perturbation, on the
         // velocities only; the observer's own state: never perturbed.
-        let d = b.x_hat - noisy.observer.x_hat;
+        let d = b.x_hat - noisy.observer.x_hat();
         let want = if on { dv } else { [0.0; 2] };
         assert_eq!([d[0], d[2]], [0.0, 0.0], "{k}");
         assert!(
@@ -568,7 +570,7 @@ fn a_velocity_perturbation_reaches_the_law_and_the_estimate_but_not_the_observer
         }
         if k == 5 {
             // Same observer state, different estimate read, different command.
-            assert_eq!(clean.observer.x_hat, noisy.observer.x_hat);
+            assert_eq!(clean.observer.x_hat(), noisy.observer.x_hat());
             assert_ne!(a.u, b.u);
         }
     }
