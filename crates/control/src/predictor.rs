@@ -7,10 +7,11 @@
 //! model over its `n_i` periods with the inputs applied since: the estimate of `x(t)` the
 //! supervisor, the laws and the planner read.
 //!
-//! The costs are learnt only while the caller says so (the supervisor: in a throw, where the
-//! motion is large and the input known): a rig's delay does not change, while a knock while
-//! balancing — an input the model does not know — makes a delayed member look better for a
-//! moment. Before anything is learnt, the member of no delay is used.
+//! The costs are learnt only while the caller says so (the supervisor: in the recorded throws,
+//! where the motion is large and the input known, until an upright catch has held): a rig's
+//! delay does not change, while a knock while balancing, or a reset — an input the model does
+//! not know — makes a delayed member look better for a moment. Before anything is learnt, the
+//! member of no delay is used.
 //!
 //! With one member of zero delay ([`DelayBank::plain`]) this is exactly the observer of
 //! section III-E. Allocation-free: the bank and the input history are fixed arrays.
@@ -30,7 +31,7 @@ pub const MAX_DELAY_PERIODS: u32 = 2047;
 pub const INNOVATION_WINDOW_S: f64 = 1.0;
 
 /// Another member is chosen when its cost falls below this fraction of the chosen one's.
-pub const SWITCH_RATIO: f64 = 0.8;
+pub const SWITCH_RATIO: f64 = 0.5;
 
 const HISTORY: usize = MAX_DELAY_PERIODS as usize + 1;
 

@@ -13,8 +13,9 @@
 //! A knock (a torque pulse of some 0.1 s) moves the velocities faster than `d̂` follows at
 //! `ω`; noise averages out, a knock does not. So `ω` widens with the residual `v − v̄`
 //! low-passed over [`RESIDUAL_WINDOW_S`]: `ω = max(1, |r̄| / R) / T_f` with
-//! `R =` [`RESIDUAL_REF_RAD_S`], about three times what the benchmark's largest noise leaves in
-//! `r̄`, up to [`MAX_WIDENING`] times.
+//! `R =` [`RESIDUAL_REF_RAD_S`], about the σ that the benchmark's largest noise (0.5 rad/s held
+//! 2 ms) leaves in `r̄`, up to [`MAX_WIDENING`] times. R was chosen by measurement
+//! (docs/deviations.md): 0.5 cost knocks and model cases, 0.1 the largest noise.
 //!
 //! Allocation-free.
 
@@ -24,7 +25,7 @@ use pendubot_model::{State, Theta};
 pub const RESIDUAL_WINDOW_S: f64 = 0.01;
 
 /// The low-passed residual at which the bandwidth starts to widen, rad/s.
-pub const RESIDUAL_REF_RAD_S: f64 = 0.5;
+pub const RESIDUAL_REF_RAD_S: f64 = 0.15;
 
 /// The most the bandwidth widens.
 pub const MAX_WIDENING: f64 = 10.0;

@@ -198,6 +198,10 @@ pub struct Hybrid {
     dv: [f64; 2],
     /// The estimate the last period acted on: x̂ with `dv` added.
     x_read: State,
+    /// The observer bank's delay is learnt: an upright catch has held [`CATCH_HOLD_S`]; the
+    /// bank learns no more until the observer restarts (a rig's delay does not change, and a
+    /// reset or a knock the model does not know would only mislead it).
+    delay_learnt: bool,
 }
 
 impl Hybrid {
@@ -232,6 +236,7 @@ impl Hybrid {
             pending: None,
             dv: [0.0; 2],
             x_read: State::zeros(),
+            delay_learnt: false,
         }
     }
 
@@ -324,8 +329,9 @@ impl Hybrid {
         if self.started {
             self.k += u64::from(n);
             let l = if fast { self.l_throw } else { self.l_catch };
-            // The bank learns the loop delay in the recorded throws only (crate::predictor).
-            let learn = self.mode.q.is_recorded_throw();
+            // The bank learns the loop delay in the recorded throws only (crate::predictor),
+            // until an upright catch has held.
+            let learn = self.mode.q.is_recorded_throw() && !self.delay_learnt;
             let x = self
                 .observer
                 .step(y, self.u_prev, self.params.ts, n, l, learn);
@@ -424,6 +430,9 @@ impl Hybrid {
             };
             self.mode = to;
             self.tau = 0.0;
+        }
+        if self.mode.q.is_upright() && self.tau >= CATCH_HOLD_S {
+            self.delay_learnt = true;
         }
         if self.landed_from_plan && self.tau >= CATCH_HOLD_S {
             self.landed_from_plan = false;

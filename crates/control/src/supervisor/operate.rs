@@ -59,6 +59,7 @@ impl Hybrid {
         self.started = false;
         self.u_prev = 0.0;
         self.filter.reset();
+        self.delay_learnt = false;
     }
 
     /// Armed: the supervisor runs from the next period; the jump (reason [`Reason::Armed`])
