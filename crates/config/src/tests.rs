@@ -1270,10 +1270,12 @@ fn the_observer_gains_are_typed_matrices_in_the_file_s_row_order() {
 #[test]
 fn the_observer_bank_s_delays_are_whole_periods_and_a_bank_too_large_is_refused() {
     let f = Fixture::new();
-    // Without the keys: the paper's single observer, no velocity filter.
+    // The repository's keys (0: off): the paper's single observer, no velocity filter.
     let c = f.load(&[]).unwrap();
-    let p = c.hybrid_params().unwrap();
-    assert_eq!((p.delays.clone(), p.velocity_filter_s), (vec![0], 0.0));
+    assert_eq!(
+        (c.gains.delays_periods(c.ts()), c.gains.velocity_filter_ms),
+        (vec![0], 0.0)
+    );
     let c = f
         .load(&[
             "gains.observer.delay_max_ms=10",
@@ -1286,9 +1288,8 @@ fn the_observer_bank_s_delays_are_whole_periods_and_a_bank_too_large_is_refused(
         .map(|i| (f64::from(i) * 2.5e-3 / ts).round() as u32)
         .collect();
     assert!(want[4] > 0);
-    let p = c.hybrid_params().unwrap();
-    assert_eq!(p.delays, want);
-    assert!((p.velocity_filter_s - 0.02).abs() < 1e-15);
+    assert_eq!(c.gains.delays_periods(ts), want);
+    assert!((c.gains.velocity_filter_ms - 20.0).abs() < 1e-12);
     let e = f
         .load(&[
             "gains.observer.delay_max_ms=40",
